@@ -1,0 +1,103 @@
+"""The Bouc-Wen model: parameters, conversions and constrained variants.
+
+Restoring force (paper eq. 3, with an optional viscous term)::
+
+    r = b x + c xdot + z
+    zdot = alpha xdot - beta |xdot| z |z|^(n-1) - gamma xdot |z|^n
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .errors import ModelError
+
+NAMES = ("b", "alpha", "beta", "gamma", "n")
+CONSTRAINTS = ("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma")
+
+
+@dataclasses.dataclass(frozen=True)
+class BoucWen:
+    """Five Bouc-Wen parameters (eq. 3) and an optional viscous coefficient c."""
+
+    b: float
+    alpha: float
+    beta: float
+    gamma: float
+    n: float
+    c: float = 0.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not math.isfinite(v):
+                raise ModelError(f"parameter {f.name} = {v} is not finite")
+            object.__setattr__(self, f.name, float(v))
+        if self.n <= 0:
+            raise ModelError(f"exponent n = {self.n} must be positive")
+
+    # --- array form used by the kernels: (b, alpha, beta, gamma, n, c)
+    def to_array(self) -> np.ndarray:
+        return np.array([self.b, self.alpha, self.beta, self.gamma, self.n, self.c])
+
+    @classmethod
+    def from_array(cls, p) -> "BoucWen":
+        p = [float(v) for v in p]
+        return cls(*p[:5], c=p[5] if len(p) > 5 else 0.0)
+
+    def as_dict(self, viscous: bool | None = None) -> dict:
+        keys = NAMES + (("c",) if (self.c != 0.0 if viscous is None else viscous) else ())
+        return {k: getattr(self, k) for k in keys}
+
+    @property
+    def z_m(self) -> float:
+        """Extreme value of z for softening loops, eq. (6): [alpha / (beta + gamma)]^(1/n)."""
+        s = self.beta + self.gamma
+        if s <= 0 or self.alpha <= 0:
+            return math.inf
+        return (self.alpha / s) ** (1.0 / self.n)
+
+    # --- eq. (1)-(2): six-parameter form
+    @classmethod
+    def from_six(cls, mu, K, alpha_bar, beta_bar, gamma_bar, n, c=0.0) -> "BoucWen":
+        """Map (mu, K, alpha_bar, beta_bar, gamma_bar, n) of eq. (1) to eq. (3) by eq. (2)."""
+        s = (1.0 - mu) * K
+        if s <= 0:
+            raise ModelError(f"(1 - mu) K = {s} must be positive")
+        return cls(mu * K, alpha_bar * s, beta_bar * s ** (1 - n), gamma_bar * s ** (1 - n), n, c)
+
+    # --- eqs. (24)-(25): formula 2, r = b x + alpha z1
+    def to_formula2(self) -> tuple[float, float, float, float, float]:
+        """(b, alpha, beta1, gamma1, n) with beta1 = beta alpha^(n-1), gamma1 = gamma alpha^(n-1)."""
+        if self.alpha <= 0:
+            raise ModelError("formula 2 needs alpha > 0")
+        s = self.alpha ** (self.n - 1.0)
+        return (self.b, self.alpha, self.beta * s, self.gamma * s, self.n)
+
+    @classmethod
+    def from_formula2(cls, b, alpha, beta1, gamma1, n, c=0.0) -> "BoucWen":
+        if alpha <= 0:
+            raise ModelError("formula 2 needs alpha > 0")
+        s = alpha ** (1.0 - n)
+        return cls(b, alpha, beta1 * s, gamma1 * s, n, c)
+
+    def satisfies(self, constraint: str) -> bool:
+        check = {
+            "none": True,
+            "beta>gamma": self.beta > self.gamma,
+            "beta=gamma": self.beta == self.gamma,
+            "beta<gamma": self.beta < self.gamma,
+            "no-gamma": self.gamma == 0.0,
+        }
+        if constraint not in check:
+            raise ModelError(f"unknown constraint {constraint!r}; choose from {', '.join(CONSTRAINTS)}")
+        return check[constraint]
+
+
+# Paper's parameter sets (Section 3.2) and the wire-cable isolator (Table 5, w = A^-1/2).
+SET1 = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5)
+SET2 = BoucWen(0.1, 1.0, 0.8, 0.2, 1.5)
+WIRE_CABLE = BoucWen(6.674, 38.017, 8.780, 1.423, 0.594)

@@ -1,0 +1,216 @@
+"""Isolator test records: an ``isolator.toml`` manifest plus one CSV per periodic test.
+
+Manifest::
+
+    name = "WR-112"            # free text
+    mass = 0.0                 # m of eq. 7
+    control = "displacement"   # the prescribed signal: "displacement" or "force"
+    [[tests]]
+    file = "t01.csv"           # relative to the manifest
+    frequency = 5.0            # Hz; optional, estimated from the record when absent
+
+CSV: one header line naming the columns time, displacement, force (any order, extra columns
+ignored), comma-separated; lines starting with # are ignored anywhere.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .errors import RecordError
+from .signals import TestData, prepare_test
+
+MANIFEST = "isolator.toml"
+CONTROLS = ("displacement", "force")
+COLUMNS = ("time", "displacement", "force")
+
+
+@dataclasses.dataclass(frozen=True)
+class TestSpec:
+    """One [[tests]] entry; file is resolved against the manifest folder."""
+
+    __test__ = False  # not a pytest test class
+
+    file: Path
+    frequency: float | None
+
+
+@dataclasses.dataclass(frozen=True)
+class Manifest:
+    path: Path
+    name: str
+    mass: float
+    control: str
+    tests: tuple[TestSpec, ...]
+    priors: dict  # raw [priors] table, {} when absent
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def load_manifest(path) -> Manifest:
+    """Read and check a manifest (a folder means its isolator.toml)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / MANIFEST
+    if not path.is_file():
+        raise RecordError(path, "manifest missing")
+    try:
+        with open(path, "rb") as fh:
+            raw = tomllib.load(fh)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise RecordError(path, f"malformed toml: {e}") from None
+    for key in ("name", "mass", "control"):
+        if key not in raw:
+            raise RecordError(path, f"missing key '{key}'")
+    name, mass, control = raw["name"], raw["mass"], raw["control"]
+    if not isinstance(name, str):
+        raise RecordError(path, f"name is not a string ({name!r})")
+    if not _number(mass) or not math.isfinite(mass):
+        raise RecordError(path, f"mass is not a number ({mass!r})")
+    if mass < 0:
+        raise RecordError(path, f"mass is negative ({mass!r})")
+    if control not in CONTROLS:
+        raise RecordError(path, f"unknown control mode {control!r} (expected displacement or force)")
+    entries = raw.get("tests", [])
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise RecordError(path, "tests is not an array of tables ([[tests]])")
+    if not entries:
+        raise RecordError(path, "no tests")
+    tests = []
+    for i, entry in enumerate(entries, 1):
+        file = entry.get("file")
+        if not isinstance(file, str) or not file:
+            raise RecordError(path, f"test {i}: missing key 'file'")
+        freq = entry.get("frequency")
+        if freq is not None:
+            if not _number(freq) or not math.isfinite(freq):
+                raise RecordError(path, f"test {i} ({file}): frequency is not a number ({freq!r})")
+            if freq <= 0:
+                raise RecordError(path, f"test {i} ({file}): frequency not positive ({freq!r})")
+            freq = float(freq)
+        csv = path.parent / file
+        if not csv.is_file():
+            raise RecordError(csv, f"test file missing (listed in {path})")
+        tests.append(TestSpec(csv, freq))
+    priors = raw.get("priors", {})
+    if not isinstance(priors, dict):
+        raise RecordError(path, "priors is not a table")
+    return Manifest(path, name, float(mass), control, tuple(tests), priors)
+
+
+def read_record(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, x, F) float arrays of one CSV record; RecordError if malformed."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RecordError(path, "test file missing") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise RecordError(path, f"unreadable: {e}") from None
+    header = None
+    cols: list[list[float]] = [[], [], []]
+    lines: list[int] = []  # file line number of each data row
+    for lineno, line in enumerate(text.splitlines(), 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        fields = [f.strip() for f in s.split(",")]
+        if header is None:
+            names = [f.strip("\"'").lower() for f in fields]
+            for c in COLUMNS:
+                if c not in names:
+                    raise RecordError(path, f"missing column '{c}'")
+                if names.count(c) > 1:
+                    raise RecordError(path, f"duplicate column '{c}'")
+            header = [names.index(c) for c in COLUMNS]
+            width = len(names)
+            continue
+        if len(fields) != width:
+            raise RecordError(path, f"unequal column lengths: line {lineno} has {len(fields)} fields, "
+                                    f"the header {width}")
+        for col, j, c in zip(cols, header, COLUMNS):
+            try:
+                col.append(float(fields[j]))
+            except ValueError:
+                raise RecordError(path, f"non-numeric value {fields[j]!r} in column '{c}' (line {lineno})") from None
+        lines.append(lineno)
+    if header is None:
+        raise RecordError(path, "no header line")
+    if not lines:
+        raise RecordError(path, "no data rows")
+    t, x, F = (np.array(c, dtype=float) for c in cols)
+    for a, c in zip((t, x, F), COLUMNS):
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise RecordError(path, f"NaN or infinite value in column '{c}' (line {lines[bad[0]]})")
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        i = bad[0] + 1
+        raise RecordError(path, f"time not strictly increasing at line {lines[i]} "
+                                f"(t = {t[i]!r} after {t[i - 1]!r})")
+    return t, x, F
+
+
+def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None) -> tuple[Manifest, list[TestData]]:
+    """Manifest and the TestData of each of its tests (signals.prepare_test)."""
+    if L <= 2 * N:
+        raise ValueError(f"need L > 2N samples per period (L = {L}, N = {N})")
+    manifest = load_manifest(path)
+    data = []
+    for spec in manifest.tests:
+        t, x, F = read_record(spec.file)
+        try:
+            data.append(prepare_test(t, x, F, frequency=spec.frequency, N=N, L=L,
+                                     file=str(spec.file), max_periods=max_periods))
+        except ValueError as e:
+            raise RecordError(spec.file, str(e)) from None
+    return manifest, data
+
+
+def _atomic_write(target: Path, write) -> None:
+    """Call write(text_file) on a temp file next to target, then os.replace it over target."""
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _toml_str(s: str) -> str:
+    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007F")  # JSON strings are TOML basic strings
+
+
+def write_isolator(folder, name: str, mass: float, control: str, tests) -> Path:
+    """Write isolator.toml and one CSV per (filename, frequency|None, t, x, F); returns the manifest path."""
+    folder = Path(folder)
+    if control not in CONTROLS:
+        raise ValueError(f"unknown control mode {control!r} (expected displacement or force)")
+    folder.mkdir(parents=True, exist_ok=True)
+    out = [f"name = {_toml_str(str(name))}", f"mass = {float(mass)!r}", f"control = {_toml_str(control)}"]
+    for filename, freq, t, x, F in tests:
+        data = np.column_stack([np.asarray(a, dtype=float).ravel() for a in (t, x, F)])
+        target = folder / filename
+        target.parent.mkdir(parents=True, exist_ok=True)
+        _atomic_write(target, lambda fh: np.savetxt(fh, data, fmt="%.17g", delimiter=",",
+                                                     header=",".join(COLUMNS), comments=""))
+        out += ["", "[[tests]]", f"file = {_toml_str(Path(filename).as_posix())}"]
+        if freq is not None:
+            out.append(f"frequency = {float(freq)!r}")
+    manifest = folder / MANIFEST
+    _atomic_write(manifest, lambda fh: fh.write("\n".join(out) + "\n"))
+    return manifest

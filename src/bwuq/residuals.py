@@ -1,0 +1,205 @@
+"""Weighted harmonic residuals of a multi-test experiment, eqs. (11)-(18).
+
+Two kinds share one harmonic layout (eqs. 8-9, ``K = 2N + 1`` numbers per test):
+
+* ``"equation"``: harmonic vector of the determining function D(t), eq. (11), by the
+  alternating frequency/time scheme, with the analytic Jacobian (eq. 15).
+* ``"output"``: measured output harmonics minus those of the simulated periodic steady
+  state driven by the measured input (force for displacement control, displacement
+  for force control); Jacobian by sensitivity equations.
+
+Both return ``r`` of length ``M K`` and ``J = dr/dp`` of shape ``(M K, 6)`` over
+``p = (b, alpha, beta, gamma, n, c)``; the objective is ``g = r.r`` (eq. 18).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from . import kernels
+from .errors import ModelError
+from .signals import projection_matrix, synthesize
+
+RESIDUALS = ("equation", "output")
+WEIGHTS = ("unit", "sqrt-amplitude", "amplitude", "noise")
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """All tests of one isolator in the harmonic layout (one N, one L for every test).
+
+    ``x``/``F``: (M, 2N+1) period-averaged harmonic vectors of displacement and force;
+    ``x_var``/``F_var``: their variance (of the mean over periods), zeros if unknown.
+    """
+
+    control: str
+    mass: float
+    omega: np.ndarray
+    x: np.ndarray
+    F: np.ndarray
+    x_var: np.ndarray
+    F_var: np.ndarray
+    amplitude: np.ndarray
+    force_amplitude: np.ndarray
+    n_periods: np.ndarray
+    L: int = 256
+    files: tuple = ()
+
+    def __post_init__(self):
+        if self.control not in ("displacement", "force"):
+            raise ModelError(f"unknown control mode {self.control!r}")
+        if self.x.ndim != 2 or self.x.shape != self.F.shape:
+            raise ModelError("x and F harmonic arrays must both be (M, 2N+1)")
+        if self.L <= 2 * self.N:
+            raise ModelError(f"L = {self.L} samples per period cannot carry N = {self.N} harmonics")
+
+    @property
+    def M(self) -> int:
+        return self.x.shape[0]
+
+    @property
+    def N(self) -> int:
+        return (self.x.shape[1] - 1) // 2
+
+    @property
+    def noise_known(self) -> bool:
+        return bool(np.all(self.n_periods >= 2))
+
+    @classmethod
+    def from_tests(cls, tests, control, mass, L=256) -> "Experiment":
+        """Stack :class:`bwuq.signals.TestData` records."""
+        get = lambda name: np.array([getattr(t, name) for t in tests], dtype=float)
+        return cls(
+            control=control, mass=float(mass), omega=2 * np.pi * get("frequency"),
+            x=get("x"), F=get("F"), x_var=get("x_var"), F_var=get("F_var"),
+            amplitude=get("amplitude"), force_amplitude=get("force_amplitude"),
+            n_periods=get("n_periods").astype(int), L=L, files=tuple(t.file for t in tests),
+        )
+
+    def output(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured output harmonics and their variances (force, or displacement)."""
+        if self.control == "displacement":
+            return self.F, self.F_var
+        return self.x, self.x_var
+
+    def truncated(self, N: int) -> "Experiment":
+        """The same experiment with the harmonic vectors cut to order N <= self.N."""
+        if N > self.N:
+            raise ModelError(f"records carry {self.N} harmonics, {N} asked for")
+        idx = np.r_[0 : N + 1, self.N + 1 : self.N + 1 + N]
+        return dataclasses.replace(
+            self, x=self.x[:, idx], F=self.F[:, idx], x_var=self.x_var[:, idx], F_var=self.F_var[:, idx]
+        )
+
+
+def weights(exp: Experiment, scheme: str = "unit") -> np.ndarray:
+    """Per-test weights w_j of eq. (18), normalised to mean 1 (the optimum is unchanged).
+
+    ``unit``: 1; ``sqrt-amplitude``: A_j^-1/2; ``amplitude``: A_j^-1 (A_j the displacement
+    amplitude); ``noise``: inverse of the mean measured variance of the output harmonics.
+    """
+    if scheme == "unit":
+        w = np.ones(exp.M)
+    elif scheme == "sqrt-amplitude":
+        w = exp.amplitude ** -0.5
+    elif scheme == "amplitude":
+        w = 1.0 / exp.amplitude
+    elif scheme == "noise":
+        if not exp.noise_known:
+            raise ModelError("noise weights need at least 2 periods in every test")
+        _, var = exp.output()
+        w = 1.0 / np.mean(var, axis=1)
+        if not np.all(np.isfinite(w)):
+            raise ModelError("noise weights: a test has zero measured noise variance")
+    else:
+        raise ModelError(f"unknown weights {scheme!r}; choose from {', '.join(WEIGHTS)}")
+    return w / np.mean(w)
+
+
+class Residual:
+    """r(p) and J(p) for one experiment, residual kind and weighting.
+
+    ``substeps``: RK4 steps per sample interval of the output residual's simulation.
+    ``v_rel``: regularisation width of eq. (16) relative to each test's force amplitude.
+    """
+
+    def __init__(self, exp: Experiment, kind: str = "output", weights_scheme: str = "unit",
+                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-9):
+        if kind not in RESIDUALS:
+            raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
+        self.exp, self.kind, self.weights_scheme = exp, kind, weights_scheme
+        self.substeps, self.tol = int(substeps), float(tol)
+        self.w = weights(exp, weights_scheme)
+        self.sqrtw = np.sqrt(self.w)
+        L, N = exp.L, exp.N
+        self.P = projection_matrix(N, L)
+        self.size = exp.M * (2 * N + 1)
+        om = exp.omega[:, None]
+        syn = lambda h, d, LL=L: synthesize(h, LL, omega=om, deriv=d)
+        if kind == "equation":
+            self._sig = tuple(np.ascontiguousarray(a) for a in (
+                syn(exp.x, 0), syn(exp.x, 1), syn(exp.x, 2), syn(exp.x, 3), syn(exp.F, 0), syn(exp.F, 1)))
+            self.v = v_rel * exp.force_amplitude
+            return
+        s = self.substeps
+        dt = 2 * np.pi / exp.omega / (s * L)
+
+        def half(h, d):  # values on the half-step grid of one period, end point included
+            a = syn(h, d, 2 * s * L)
+            return np.concatenate([a, a[:, :1]], axis=1)
+
+        if exp.control == "displacement":
+            self.x_t = np.ascontiguousarray(syn(exp.x, 0))
+            self.xd_t = np.ascontiguousarray(syn(exp.x, 1))
+            self.xdd_t = np.ascontiguousarray(syn(exp.x, 2))
+            self.in_half = np.ascontiguousarray(half(exp.x, 1) * dt[:, None])
+            self.state = np.zeros(exp.M)
+        elif exp.mass == 0.0:
+            self.F_t = np.ascontiguousarray(syn(exp.F, 0))
+            self.in_half = np.ascontiguousarray(half(exp.F, 1) * dt[:, None])
+            self.state = np.zeros(exp.M)
+        else:
+            self.dt = dt
+            self.in_half = np.ascontiguousarray(half(exp.F, 0))
+            self.state = np.zeros((exp.M, 3))
+        self.status = np.zeros(exp.M, dtype=np.int64)
+
+    def _eval(self, p, jac):
+        p = np.asarray(p, dtype=float)
+        if p.shape != (kernels.NP,):
+            raise ModelError(f"parameter vector must have {kernels.NP} entries (b, alpha, beta, gamma, n, c)")
+        exp = self.exp
+        r = np.empty(self.size)
+        J = np.empty((self.size if jac else 0, kernels.NP))
+        if self.kind == "equation":
+            kernels.equation_residual(p, exp.mass, *self._sig, self.v, self.P, self.sqrtw, r, J)
+            return r, J
+        yh, _ = exp.output()
+        if exp.control == "displacement":
+            kernels.output_residual_disp(p, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
+                                         self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
+                                         r, J, self.status)
+        elif exp.mass == 0.0:
+            if p[5] != 0.0:
+                raise ModelError("force control with a viscous term needs mass > 0")
+            kernels.output_residual_force_qs(p, self.F_t, self.in_half, self.substeps, yh, self.P,
+                                             self.sqrtw, self.state, self.tol, r, J, self.status)
+        else:
+            kernels.output_residual_mass(p, exp.mass, self.in_half, self.dt, self.substeps, yh, self.P,
+                                         self.sqrtw, self.state, self.tol, r, J, self.status)
+        if np.any(self.status < 0):
+            self.state[...] = 0.0  # restart the shooting from rest next time
+            r[:] = np.nan
+            J[:] = np.nan
+        return r, J
+
+    def __call__(self, p) -> np.ndarray:
+        return self._eval(p, False)[0]
+
+    def jacobian(self, p) -> np.ndarray:
+        return self._eval(p, True)[1]
+
+    def both(self, p) -> tuple[np.ndarray, np.ndarray]:
+        return self._eval(p, True)

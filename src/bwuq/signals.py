@@ -1,0 +1,203 @@
+"""Harmonic layout (paper eqs. 8-9) and preprocessing of periodic test records.
+
+A periodic signal truncated at order N is the vector of length 2N+1::
+
+    h = [F0, F1..FN, F1*..FN*],   f(t) = F0/2 + sum_k Fk cos(k w t) + Fk* sin(k w t)
+
+and, from one period sampled at t_i = i T / L (i = 0..L-1)::
+
+    F0 = (2/L) sum f_i,  Fk = (2/L) sum f_i cos(2 pi k i / L),  Fk* = (2/L) sum f_i sin(2 pi k i / L)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+from scipy.optimize import minimize_scalar
+
+_MAX_FIT_HARMONICS = 10  # harmonics in the least-squares frequency refinement
+_GOOD_FIT = 0.9  # R^2 below which prepare_test also tries the force for the frequency
+
+
+def _check_order(N: int, L: int) -> None:
+    if N < 0 or L <= 2 * N:
+        raise ValueError(f"need L > 2N samples per period (L = {L}, N = {N})")
+
+
+def harmonics(samples, N: int) -> np.ndarray:
+    """Harmonic vectors (..., 2N+1) of one-period samples (..., L)."""
+    samples = np.asarray(samples, dtype=float)
+    L = samples.shape[-1]
+    _check_order(N, L)
+    X = np.fft.rfft(samples, axis=-1) * (2.0 / L)
+    return np.concatenate([X[..., :1].real, X[..., 1 : N + 1].real, -X[..., 1 : N + 1].imag], axis=-1)
+
+
+def synthesize(h, L: int, omega: float = 1.0, deriv: int = 0) -> np.ndarray:
+    """Samples (..., L) at t_i = i T / L of the deriv-th time derivative (0..3) of harmonic vectors h (..., 2N+1)."""
+    h = np.asarray(h, dtype=float)
+    if h.shape[-1] % 2 != 1:
+        raise ValueError(f"harmonic vector length {h.shape[-1]} is not odd (2N+1)")
+    if deriv not in (0, 1, 2, 3):
+        raise ValueError(f"deriv must be 0, 1, 2 or 3 (got {deriv})")
+    N = (h.shape[-1] - 1) // 2
+    _check_order(N, L)
+    X = np.zeros(h.shape[:-1] + (L // 2 + 1,), dtype=complex)
+    if deriv == 0:
+        X[..., 0] = h[..., 0]
+    k = np.arange(1, N + 1)
+    X[..., 1 : N + 1] = (h[..., 1 : N + 1] - 1j * h[..., N + 1 :]) * (1j * k * omega) ** deriv
+    return np.fft.irfft(X * (L / 2.0), n=L, axis=-1)
+
+
+def projection_matrix(N: int, L: int) -> np.ndarray:
+    """Matrix P (2N+1, L) with harmonics(f, N) == P @ f for one-period samples f."""
+    return np.ascontiguousarray(harmonics(np.eye(L), N).T)
+
+
+def _fit_frequency(t, y) -> tuple[float, float]:
+    """(frequency in Hz, R^2 of the periodic fit): Hann-windowed FFT peak refined by least squares."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or t.shape != y.shape:
+        raise ValueError("t and y must be 1-D arrays of equal length")
+    n = t.size
+    if n < 8 or not t[-1] > t[0]:
+        raise ValueError("too few samples to estimate a frequency")
+    dt = (t[-1] - t[0]) / (n - 1)
+    D = n * dt  # record length seen by the FFT: one bin = 1/D Hz
+    y0 = y - y.mean()
+    # coarse: peak of the Hann-windowed spectrum on a uniform grid, skipping DC
+    yu = np.interp(t[0] + dt * np.arange(n), t, y0)
+    a = np.abs(np.fft.rfft(yu * np.hanning(n)))
+    a[0] = 0.0
+    j = int(np.argmax(a))
+    shift = 0.0
+    if 1 <= j < a.size - 1 and min(a[j - 1], a[j], a[j + 1]) > 0:
+        lm, l0, lp = np.log(a[j - 1 : j + 2])
+        den = lm - 2 * l0 + lp
+        if den < 0:
+            shift = float(np.clip(0.5 * (lm - lp) / den, -0.5, 0.5))
+    fc = (j + shift) / D
+    if fc <= 0:
+        raise ValueError("no periodic component found")
+    # refine: variable-projection least squares of a truncated Fourier series, f in fc +- 0.6 bin
+    K = max(1, min(_MAX_FIT_HARMONICS, int(0.45 / (fc * dt))))
+    tc = t - 0.5 * (t[0] + t[-1])
+    k = np.arange(1, K + 1)
+
+    def rss(u):
+        ph = 2 * np.pi * (fc + u / D) * np.outer(tc, k)
+        A = np.column_stack([np.ones(n), np.cos(ph), np.sin(ph)])
+        coef, *_ = np.linalg.lstsq(A, y0, rcond=None)
+        r = y0 - A @ coef
+        return float(r @ r)
+
+    lo = max(-0.6, 0.5 * (1 - fc * D))  # keep the frequency positive
+    res = minimize_scalar(rss, bounds=(lo, 0.6), method="bounded", options={"xatol": 1e-9})
+    ss = float(y0 @ y0)
+    r2 = 1.0 - res.fun / ss if ss > 0 else 0.0
+    return float(fc + res.x / D), r2
+
+
+def estimate_frequency(t, y) -> float:
+    """Fundamental frequency in Hz of a periodic record y(t)."""
+    return _fit_frequency(t, y)[0]
+
+
+def resample_periods(t, y, frequency: float, L: int, max_periods: int | None = None) -> np.ndarray:
+    """Whole periods of y(t) from t[0], each resampled at L points by a quintic spline: shape (P, L).
+
+    With max_periods, only the last max_periods whole periods are kept.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if not (frequency > 0 and math.isfinite(frequency)):
+        raise ValueError(f"frequency not positive ({frequency})")
+    T = 1.0 / frequency
+    duration = t[-1] - t[0]
+    P = int(math.floor(duration / T + 1e-9))
+    if P < 1:
+        raise ValueError(f"less than one whole period (duration {duration:.6g} s, period {T:.6g} s)")
+    first = 0 if max_periods is None else max(0, P - int(max_periods))
+    if first >= P:
+        raise ValueError(f"max_periods must be at least 1 (got {max_periods})")
+    tau = t[0] + (first * L + np.arange((P - first) * L)) * (T / L)
+    spline = make_interp_spline(t, y, k=5)
+    return spline(tau).reshape(P - first, L)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TestData:
+    """One periodic test reduced to period-averaged harmonic vectors and their noise."""
+
+    __test__ = False  # not a pytest test class
+
+    file: str
+    frequency: float  # Hz
+    frequency_given: bool
+    n_periods: int
+    x: np.ndarray  # (2N+1) mean displacement harmonics
+    F: np.ndarray  # (2N+1) mean force harmonics
+    x_var: np.ndarray  # (2N+1) variance of the mean (zeros if n_periods == 1)
+    F_var: np.ndarray
+    noise_known: bool  # n_periods >= 2
+    amplitude: float  # half peak-to-peak of the mean displacement period
+    force_amplitude: float
+    samples_per_period_raw: float  # fs / f
+
+
+def _constant(y: np.ndarray) -> bool:
+    return not np.ptp(y) > 1e-12 * np.max(np.abs(y))
+
+
+def prepare_test(t, x, F, frequency: float | None = None, N: int = 10, L: int = 256,
+                 file: str = "", max_periods: int | None = None) -> TestData:
+    """Reduce a record (t, x, F) to a TestData; ValueError with a short problem if unusable."""
+    t, x, F = (np.asarray(a, dtype=float).ravel() for a in (t, x, F))
+    if not (t.size == x.size == F.size):
+        raise ValueError("unequal column lengths")
+    _check_order(N, L)
+    if t.size < 8:
+        raise ValueError(f"too few samples ({t.size}; need at least 8)")
+    for name, y in (("displacement", x), ("force", F)):
+        if _constant(y):
+            raise ValueError(f"zero amplitude ({name} constant)")
+    given = frequency is not None
+    if given:
+        frequency = float(frequency)
+        if not (frequency > 0 and math.isfinite(frequency)):
+            raise ValueError(f"frequency not positive ({frequency})")
+    else:
+        frequency, r2 = _fit_frequency(t, x)
+        if r2 < _GOOD_FIT:  # displacement barely periodic (tiny or noisy): try the force
+            fF, r2F = _fit_frequency(t, F)
+            if r2F > r2:
+                frequency = fF
+    duration = t[-1] - t[0]
+    if duration * frequency < 1 - 1e-9:
+        raise ValueError(f"less than one whole period (duration {duration:.6g} s, period {1 / frequency:.6g} s)")
+    spp = (t.size - 1) / duration / frequency
+    if spp < 2 * N + 2:
+        raise ValueError(f"fewer than 2*N+2 = {2 * N + 2} samples per period ({spp:.4g}; too coarse for N = {N} harmonics)")
+    hx = harmonics(resample_periods(t, x, frequency, L, max_periods), N)
+    hF = harmonics(resample_periods(t, F, frequency, L, max_periods), N)
+    P = hx.shape[0]
+
+    def stats(h):
+        mean = h.mean(axis=0)
+        var = h.var(axis=0, ddof=1) / P if P >= 2 else np.zeros_like(mean)
+        mean.setflags(write=False)
+        var.setflags(write=False)
+        return mean, var
+
+    (mx, vx), (mF, vF) = stats(hx), stats(hF)
+    return TestData(
+        file=str(file), frequency=float(frequency), frequency_given=given, n_periods=P,
+        x=mx, F=mF, x_var=vx, F_var=vF, noise_known=P >= 2,
+        amplitude=float(np.ptp(synthesize(mx, L))) / 2, force_amplitude=float(np.ptp(synthesize(mF, L))) / 2,
+        samples_per_period_raw=float(spp),
+    )

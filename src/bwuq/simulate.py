@@ -1,0 +1,180 @@
+"""Simulation of Bouc-Wen isolators: periodic steady state, transients, synthetic tests.
+
+Displacement control prescribes x(t) and gives the force F = m xddot + r; force control
+prescribes F(t) and solves eq. (7), ``m xddot + r = F``, for x (quasi-statically when
+m = 0). Noise models of the paper, applied to the output signal only:
+
+* ``"additive"``, eqs. (19)-(20): ``y + eps r_i Y``, r_i standard normal, Y the amplitude;
+* ``"multiplicative"``, eqs. (21)-(22): ``(1 + eps r_i) y``, r_i uniform on (-1, 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+from . import kernels
+from .errors import ModelError
+from .model import BoucWen
+from .signals import synthesize
+
+NOISE_MODELS = ("none", "additive", "multiplicative")
+
+
+@dataclasses.dataclass(frozen=True)
+class Periodic:
+    """One period of a steady state sampled at t_i = i T / L: displacement, force, z."""
+
+    t: np.ndarray
+    x: np.ndarray
+    F: np.ndarray
+    z: np.ndarray
+
+
+def _check_control(control, mass, params):
+    if control not in ("displacement", "force"):
+        raise ModelError(f"unknown control mode {control!r}; expected displacement or force")
+    if mass < 0:
+        raise ModelError(f"mass {mass} must be >= 0")
+    if control == "force" and mass == 0.0 and params.c != 0.0:
+        raise ModelError("force control with a viscous term needs mass > 0")
+
+
+def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: float = 0.0,
+                 L: int = 256, substeps: int = 32, tol: float = 1e-12) -> Periodic:
+    """Periodic steady state driven by a periodic input given as a harmonic vector (eqs. 8-9).
+
+    ``h_in`` is the displacement (displacement control) or force (force control) in the
+    layout ``[a0, a1..aN, a1*..aN*]``; any number of harmonics. RK4 with ``substeps``
+    steps per sample, Newton shooting on the initial state.
+    """
+    _check_control(control, mass, params)
+    h_in = np.asarray(h_in, dtype=float)
+    p = params.to_array()
+    s = int(substeps)
+    T = 2 * np.pi / omega
+    dt = T / (s * L)
+    t = np.arange(L) * (T / L)
+
+    def half(d):
+        a = synthesize(h_in, 2 * s * L, omega=omega, deriv=d)
+        return np.ascontiguousarray(np.append(a, a[0]))
+
+    if control == "displacement":
+        Z = np.empty(L + 1)
+        S = np.empty((L + 1, 5))
+        _, it = kernels.disp_periodic(p, half(1) * dt, s, 0.0, tol, 200, Z, S)
+        x = synthesize(h_in, L, omega)
+        xd = synthesize(h_in, L, omega, 1)
+        xdd = synthesize(h_in, L, omega, 2)
+        z = Z[:L]
+        F = mass * xdd + params.b * x + params.c * xd + z
+    elif mass == 0.0:
+        Z = np.empty(L + 1)
+        S = np.empty((L + 1, 6))
+        _, it = kernels.force_qs_periodic(p, half(1) * dt, s, 0.0, tol, 200, Z, S)
+        F = synthesize(h_in, L, omega)
+        z = Z[:L]
+        x = (F - z) / params.b
+    else:
+        Y = np.empty((L + 1, 3))
+        S = np.empty((L + 1, 27))
+        y0 = np.zeros(3)
+        Fh = half(0)
+        # a few periods from rest bring the shooting into its basin
+        for _ in range(3):
+            kernels.mass_pass(p, mass, Fh, dt, s, y0, False, Y, S)
+            y0 = Y[L].copy()
+        it = kernels.mass_periodic(p, mass, Fh, dt, s, y0, tol, 200, Y, S)
+        x, z = Y[:L, 0], Y[:L, 2]
+        F = synthesize(h_in, L, omega)
+    if it < 0:
+        raise ModelError("no periodic steady state found (the shooting did not converge)")
+    return Periodic(t, x, F, z)
+
+
+def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: int = 8):
+    """Response from rest (x = xdot = z = 0 at t[0]) to a sampled input u(t).
+
+    ``t`` must be uniformly spaced. Returns ``(x, F, z)`` at the instants ``t``; the input
+    is interpolated by a quintic spline between samples.
+    """
+    _check_control(control, mass, params)
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if t.ndim != 1 or t.shape != u.shape or t.size < 6:
+        raise ModelError("t and u must be 1-D arrays of equal length (>= 6 samples)")
+    dts = np.diff(t)
+    if not np.all(dts > 0) or np.ptp(dts) > 1e-6 * dts.mean():
+        raise ModelError("transient simulation needs uniformly spaced, increasing time")
+    s = int(substeps)
+    dt = dts.mean() / s
+    tau = t[0] + np.arange((t.size - 1) * 2 * s + 1) * (dt / 2)
+    spl = make_interp_spline(t, u, k=5)
+    p = params.to_array()
+    n = t.size
+    if control == "displacement":
+        Z = np.empty(n)
+        kernels.disp_pass(p, spl(tau, 1) * dt, s, 0.0, False, Z, np.empty((0, 5)))
+        x = u
+        F = mass * spl(t, 2) + params.b * u + params.c * spl(t, 1) + Z
+        return x, F, Z
+    if mass == 0.0:
+        Z = np.empty(n)
+        kernels.force_qs_pass(p, spl(tau, 1) * dt, s, 0.0, False, Z, np.empty((0, 6)))
+        return (u - Z) / params.b, u, Z
+    Y = np.empty((n, 3))
+    kernels.mass_pass(p, mass, spl(tau), dt, s, np.zeros(3), False, Y, np.empty((0, 27)))
+    return Y[:, 0], u, Y[:, 2]
+
+
+def add_noise(y, eps: float, model: str, rng: np.random.Generator, amplitude: float | None = None):
+    """Noise of eqs. (19)-(22) on the output samples y."""
+    y = np.asarray(y, dtype=float)
+    if model == "none" or eps == 0.0:
+        return y.copy()
+    if model == "additive":
+        Y = 0.5 * np.ptp(y) if amplitude is None else amplitude
+        return y + eps * rng.standard_normal(y.shape) * Y
+    if model == "multiplicative":
+        return (1.0 + eps * rng.uniform(-1.0, 1.0, y.shape)) * y
+    raise ModelError(f"unknown noise model {model!r}; choose from {', '.join(NOISE_MODELS)}")
+
+
+def sine_test(params: BoucWen, control: str, amplitude: float, frequency: float, *, mass: float = 0.0,
+              n_periods: int = 8, fs: float | None = None, samples_per_period: float = 256.0,
+              eps: float = 0.0, noise: str = "additive", rng=None, phase: float = 0.0):
+    """A sampled periodic test: input ``amplitude cos(w t + phase)``, output noisy (eqs. 19-22).
+
+    The record holds ``n_periods`` whole periods of the steady state sampled at ``fs``
+    (default ``samples_per_period * frequency``; need not give an integer number of samples
+    per period). Returns ``(t, x, F)``.
+    """
+    if amplitude <= 0 or frequency <= 0:
+        raise ModelError("amplitude and frequency must be positive")
+    rng = np.random.default_rng(rng)
+    fs = samples_per_period * frequency if fs is None else fs
+    omega = 2 * np.pi * frequency
+    h = np.zeros(3)
+    h[1] = amplitude * np.cos(phase)
+    h[2] = -amplitude * np.sin(phase)
+    Lf = 2048
+    ss = steady_state(params, control, h, omega, mass, L=Lf)
+    T = 1.0 / frequency
+    t = np.arange(int(np.floor(n_periods * T * fs + 1e-9)) + 1) / fs
+    # the steady state is smooth between its samples: evaluate by its Fourier series
+    def at(y):
+        c = np.fft.rfft(y) / Lf
+        k = np.arange(c.size)
+        ph = np.exp(1j * omega * np.outer(t, k))
+        wk = np.where((k == 0) | (k == Lf // 2), 1.0, 2.0)
+        return (ph * (wk * c)).real.sum(axis=1)
+    xin = amplitude * np.cos(omega * t + phase)
+    if control == "displacement":
+        F = at(ss.F)
+        return t, xin, add_noise(F, eps, noise, rng, 0.5 * np.ptp(ss.F))
+    Fin = xin
+    x = at(ss.x)
+    return t, add_noise(x, eps, noise, rng, 0.5 * np.ptp(ss.x)), Fin
