@@ -69,24 +69,26 @@ class Parameterization:
         th = np.asarray(theta, dtype=float)
         k = th.size
         ns = 2 if self.constraint in ("none", "beta>gamma", "beta<gamma") else 1
-        b, alpha, n = th[0], th[1], th[2 + ns]
+        # alpha and n enter as logarithms: LM cannot step them through zero
+        b, alpha, n = th[0], np.exp(th[1]), np.exp(th[2 + ns])
         c = th[3 + ns] if self.viscous else 0.0
         bs, gs, dslot = self._slots(th)
         T = np.zeros((6, k))
-        T[0, 0] = T[1, 1] = T[4, 2 + ns] = 1.0
+        T[0, 0] = 1.0
+        T[1, 1] = alpha
+        T[4, 2 + ns] = n
         if self.viscous:
             T[5, 3 + ns] = 1.0
         if self.formula == 1:
             beta, gamma = bs, gs
             T[2:4, 2 : 2 + ns] = dslot
         else:
-            with np.errstate(all="ignore"):
-                f = alpha ** (1.0 - n) if alpha > 0 else np.nan
+            la = th[1]
+            f = np.exp((1.0 - n) * la)
             beta, gamma = bs * f, gs * f
             T[2:4, 2 : 2 + ns] = f * dslot
-            la = np.log(alpha) if alpha > 0 else np.nan
-            T[2, 1], T[3, 1] = bs * (1 - n) * f / alpha, gs * (1 - n) * f / alpha
-            T[2, 2 + ns], T[3, 2 + ns] = -bs * f * la, -gs * f * la
+            T[2, 1], T[3, 1] = bs * (1 - n) * f, gs * (1 - n) * f
+            T[2, 2 + ns], T[3, 2 + ns] = -bs * f * la * n, -gs * f * la * n
         return np.array([b, alpha, beta, gamma, n, c]), T
 
     def from_params(self, params: BoucWen) -> np.ndarray:
@@ -98,7 +100,9 @@ class Parameterization:
         slots = {"none": [bs, gs], "beta>gamma": [np.sqrt(max(bs - gs, 1e-6 * abs(bs) + 1e-12)), gs],
                  "beta<gamma": [bs, np.sqrt(max(gs - bs, 1e-6 * abs(gs) + 1e-12))],
                  "beta=gamma": [0.5 * (bs + gs)], "no-gamma": [bs]}[self.constraint]
-        th = [params.b, params.alpha, *slots, params.n] + ([params.c] if self.viscous else [])
+        if params.alpha <= 0:
+            raise ModelError(f"a start needs alpha > 0 (got {params.alpha})")
+        th = [params.b, np.log(params.alpha), *slots, np.log(params.n)] + ([params.c] if self.viscous else [])
         return np.array(th, dtype=float)
 
     def params(self, theta) -> BoucWen:
@@ -178,40 +182,62 @@ def classify(params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
     return "converged" if ok else "not-converged"
 
 
-def _lm(res: Residual, par: Parameterization, theta0, max_nfev):
-    def fun(th):
-        p, _ = par.to_p(th)
-        if not np.all(np.isfinite(p)) or p[4] <= 0:
+def _lm(res: Residual, par: Parameterization, theta0, max_nfev, free=None):
+    """LM (eq. 14) over the entries ``free`` of theta (all by default), the rest held."""
+    theta0 = np.asarray(theta0, dtype=float)
+    free = np.arange(theta0.size) if free is None else np.asarray(free)
+
+    def full(u):
+        th = theta0.copy()
+        th[free] = u
+        return th
+
+    def fun(u):
+        p, _ = par.to_p(full(u))
+        if not np.all(np.isfinite(p)):
             return np.full(res.size, PENALTY)
         r = res(p)
         return np.where(np.isfinite(r), r, PENALTY)
 
-    def jac(th):
-        p, T = par.to_p(th)
-        if not np.all(np.isfinite(p)) or p[4] <= 0:
-            return np.zeros((res.size, len(th)))
-        J = res.jacobian(p) @ T
+    def jac(u):
+        p, T = par.to_p(full(u))
+        if not np.all(np.isfinite(p)):
+            return np.zeros((res.size, free.size))
+        J = res.jacobian(p) @ T[:, free]
         return np.where(np.isfinite(J), J, 0.0)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return least_squares(fun, theta0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                             max_nfev=max_nfev, x_scale="jac")
+        sol = least_squares(fun, theta0[free], jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                            max_nfev=max_nfev, x_scale="jac")
+    return full(sol.x), sol
 
 
-def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict, max_nfev=2000) -> StartResult:
+def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict, max_nfev=2000,
+              staged=True) -> StartResult:
+    """LM from one start. ``staged``: first with n held at its start value, then all free.
+
+    Holding n first keeps LM out of the spurious minima (small n, gamma < 0) that some
+    starts otherwise reach; the second stage is plain LM on every parameter.
+    """
     theta0 = par.from_params(start)
+    nfev = 0
     try:
-        sol = _lm(res, par, theta0, max_nfev)
+        if staged:
+            i_n = par.names.index("n")
+            theta0, sol = _lm(res, par, theta0, max_nfev, [i for i in range(theta0.size) if i != i_n])
+            nfev = sol.nfev
+        theta, sol = _lm(res, par, theta0, max_nfev)
+        nfev += sol.nfev
     except (ValueError, np.linalg.LinAlgError, FloatingPointError) as e:
-        return StartResult(label, None, np.inf, "failed", str(e), 0)
+        return StartResult(label, None, np.inf, "failed", str(e), nfev)
     try:
-        params = par.params(sol.x)
+        params = par.params(theta)
     except ModelError as e:
-        return StartResult(label, None, np.inf, "failed", str(e), sol.nfev)
+        return StartResult(label, None, np.inf, "failed", str(e), nfev)
     cost = float(sol.cost)
     status = classify(params, cost, res.exp, sol.status > 0)
-    return StartResult(label, params, cost, status, sol.message, sol.nfev, sol.x)
+    return StartResult(label, params, cost, status, sol.message, nfev, theta)
 
 
 def uncertainty(res: Residual, par: Parameterization, theta) -> tuple[dict, np.ndarray]:

@@ -183,12 +183,17 @@ def disp_periodic(p, xd_half, s, z0, tol, maxit, Z, S):
     periodic z at the L+1 sample instants and ``S[:, 1:]`` its sensitivities to
     alpha, beta, gamma, n (steady-state, i.e. including the shift of z0).
     """
+    L = Z.shape[0] - 1
+    if z0 == 0.0:
+        # cold start: one period from rest first (the period map contracts), which also
+        # keeps the sensitivities away from the singular |z|^(n-1) at z = 0 when n < 1
+        disp_pass(p, xd_half, s, z0, False, Z, S)
+        z0 = Z[L]
     for it in range(maxit):
         disp_pass(p, xd_half, s, z0, True, Z, S)
-        L = Z.shape[0] - 1
         G = Z[L] - z0
         dG = S[L, 0] - 1.0
-        if not np.isfinite(G) or dG == 0.0:
+        if not (np.isfinite(G) and np.isfinite(dG)) or dG == 0.0:
             return z0, -1
         dz = -G / dG
         scale = max(abs(Z[L]), abs(z0), 1e-30)
@@ -318,14 +323,17 @@ def force_qs_periodic(p, Fd_half, s, z0, tol, maxit, Z, S):
 
     ``S[:, 1:]`` = steady-state dz/d(b, alpha, beta, gamma, n).
     """
+    L = Z.shape[0] - 1
+    if z0 == 0.0:  # cold start, as in disp_periodic
+        force_qs_pass(p, Fd_half, s, z0, False, Z, S)
+        z0 = Z[L]
     for it in range(maxit):
         ok = force_qs_pass(p, Fd_half, s, z0, True, Z, S)
         if not ok:
             return z0, -1
-        L = Z.shape[0] - 1
         G = Z[L] - z0
         dG = S[L, 0] - 1.0
-        if not np.isfinite(G) or dG == 0.0:
+        if not (np.isfinite(G) and np.isfinite(dG)) or dG == 0.0:
             return z0, -1
         dz = -G / dG
         scale = max(abs(Z[L]), abs(z0), 1e-30)
@@ -475,6 +483,12 @@ def mass_periodic(p, m, F_half, dt, s, y0, tol, maxit, Y, S):
     L = Y.shape[0] - 1
     A = np.empty((3, 3))
     g = np.empty(3)
+    if y0[0] == 0.0 and y0[1] == 0.0 and y0[2] == 0.0:
+        # cold start: a few periods from rest bring the shooting into its basin
+        for _ in range(3):
+            mass_pass(p, m, F_half, dt, s, y0, False, Y, S)
+            for a in range(3):
+                y0[a] = Y[L, a]
     for it in range(maxit):
         mass_pass(p, m, F_half, dt, s, y0, True, Y, S)
         for a in range(3):

@@ -123,17 +123,19 @@ class Residual:
 
     ``substeps``: RK4 steps per sample interval of the output residual's simulation.
     ``v_rel``: regularisation width of eq. (16) relative to each test's force amplitude.
+    ``L``: points of the time grid per period (default: the records' resampling).
     """
 
     def __init__(self, exp: Experiment, kind: str = "output", weights_scheme: str = "unit",
-                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-9):
+                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-9, L: int | None = None):
         if kind not in RESIDUALS:
             raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
         self.exp, self.kind, self.weights_scheme = exp, kind, weights_scheme
         self.substeps, self.tol = int(substeps), float(tol)
         self.w = weights(exp, weights_scheme)
         self.sqrtw = np.sqrt(self.w)
-        L, N = exp.L, exp.N
+        L, N = (exp.L if L is None else int(L)), exp.N
+        self.L = L
         self.P = projection_matrix(N, L)
         self.size = exp.M * (2 * N + 1)
         om = exp.omega[:, None]

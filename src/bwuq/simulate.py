@@ -83,10 +83,6 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
         S = np.empty((L + 1, 27))
         y0 = np.zeros(3)
         Fh = half(0)
-        # a few periods from rest bring the shooting into its basin
-        for _ in range(3):
-            kernels.mass_pass(p, mass, Fh, dt, s, y0, False, Y, S)
-            y0 = Y[L].copy()
         it = kernels.mass_periodic(p, mass, Fh, dt, s, y0, tol, 200, Y, S)
         x, z = Y[:L, 0], Y[:L, 2]
         F = synthesize(h_in, L, omega)
@@ -163,7 +159,7 @@ def sine_test(params: BoucWen, control: str, amplitude: float, frequency: float,
     Lf = 2048
     ss = steady_state(params, control, h, omega, mass, L=Lf)
     T = 1.0 / frequency
-    t = np.arange(int(np.floor(n_periods * T * fs + 1e-9)) + 1) / fs
+    t = np.arange(int(np.ceil(n_periods * T * fs - 1e-9)) + 1) / fs
     # the steady state is smooth between its samples: evaluate by its Fourier series
     def at(y):
         c = np.fft.rfft(y) / Lf
@@ -178,3 +174,44 @@ def sine_test(params: BoucWen, control: str, amplitude: float, frequency: float,
     Fin = xin
     x = at(ss.x)
     return t, add_noise(x, eps, noise, rng, 0.5 * np.ptp(ss.x)), Fin
+
+
+def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, frequencies, *, mass: float = 0.0,
+                       n_periods: int = 8, samples_per_period: float = 256.0, fs: float | None = None,
+                       eps: float = 0.0, noise: str = "additive", seed: int = 0, name: str = "synthetic",
+                       write_frequency: bool = True):
+    """Write a synthetic isolator folder (manifest + one CSV per test) and ``generator.json``.
+
+    One test per (frequency, amplitude) pair, frequencies outer. Each test draws its noise
+    from its own stream spawned from ``seed``, so a test's record does not depend on how many
+    tests precede it. ``generator.json`` records the truth, the noise and the seed.
+    """
+    import json
+    import os
+    from .records import write_isolator
+
+    amplitudes = [float(a) for a in amplitudes]
+    frequencies = [float(f) for f in frequencies]
+    if noise not in NOISE_MODELS:
+        raise ModelError(f"unknown noise model {noise!r}; choose from {', '.join(NOISE_MODELS)}")
+    streams = np.random.SeedSequence(seed).spawn(len(amplitudes) * len(frequencies))
+    tests, meta = [], []
+    k = 0
+    for f in frequencies:
+        for A in amplitudes:
+            t, x, F = sine_test(params, control, A, f, mass=mass, n_periods=n_periods, fs=fs,
+                                samples_per_period=samples_per_period, eps=eps, noise=noise,
+                                rng=np.random.default_rng(streams[k]))
+            fname = f"t{k + 1:02d}.csv"
+            tests.append((fname, f if write_frequency else None, t, x, F))
+            meta.append({"file": fname, "frequency": f, "amplitude": A})
+            k += 1
+    manifest = write_isolator(folder, name, mass, control, tests)
+    info = {"truth": params.as_dict(viscous=params.c != 0.0), "control": control, "mass": mass,
+            "noise": noise, "eps": eps, "seed": seed, "n_periods": n_periods,
+            "samples_per_period": samples_per_period if fs is None else None, "fs": fs, "tests": meta}
+    target = os.path.join(folder, "generator.json")
+    with open(target + ".tmp", "w") as fh:
+        json.dump(info, fh, indent=2)
+    os.replace(target + ".tmp", target)
+    return manifest
