@@ -1,0 +1,224 @@
+"""Command line: ``bwuq simulate``, ``bwuq identify``, ``bwuq demo``.
+
+Bad input exits with status 2 and one line naming the file and the problem; output
+files are written to a temporary name and renamed, so nothing is half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import BwuqError, RecordError
+
+DEFAULT_HARMONICS = 15
+DEFAULT_SAMPLES = 256
+PRESETS = ("set1", "set2", "wire-cable")
+
+
+def _floats(text):
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _preset(name):
+    from . import model
+    return {"set1": model.SET1, "set2": model.SET2, "wire-cable": model.WIRE_CABLE}[name]
+
+
+def write_json(path, data) -> None:
+    """Write JSON atomically (temporary file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(data, fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+# --------------------------------------------------------------------------- simulate
+
+def cmd_simulate(args) -> int:
+    from .model import BoucWen
+    from .simulate import synthetic_isolator
+    out = Path(args.out)
+    if (out / "isolator.toml").exists() and not args.force:
+        raise RecordError(out / "isolator.toml", "already exists (use --force to overwrite)")
+    if args.params is not None:
+        if len(args.params) not in (5, 6):
+            raise BwuqError("--params takes 5 or 6 numbers: b,alpha,beta,gamma,n[,c]")
+        params = BoucWen.from_array(args.params)
+    else:
+        params = _preset(args.preset)
+    freqs = args.frequencies if args.frequencies else [1.0 / (2 * np.pi)]
+    manifest = synthetic_isolator(out, params, args.control, args.amplitudes, freqs, mass=args.mass,
+                                  n_periods=args.periods, samples_per_period=args.samples_per_period,
+                                  fs=args.fs, eps=args.eps, noise=args.noise, seed=args.seed, name=args.name,
+                                  write_frequency=not args.no_frequency)
+    print(f"wrote {len(args.amplitudes) * len(freqs)} tests to {manifest}")
+    return 0
+
+
+# --------------------------------------------------------------------------- identify
+
+def load_experiment(manifest_path, harmonics=DEFAULT_HARMONICS, samples=DEFAULT_SAMPLES):
+    """Manifest -> (Manifest, Experiment) in the harmonic layout."""
+    from .records import load_isolator
+    from .residuals import Experiment
+    manifest, tests = load_isolator(manifest_path, N=harmonics, L=samples)
+    return manifest, Experiment.from_tests(tests, manifest.control, manifest.mass, L=samples)
+
+
+def format_fit(fit, name="", truth=None) -> str:
+    """Readable table of every start and the answer."""
+    keys = fit.names
+    w = 11
+    lines = []
+    head = f"{'start':>6} {'stage':<9}" + "".join(f"{k:>{w}}" for k in keys) + f"{'cost':>{w + 2}}  status"
+    lines += [head, "-" * len(head)]
+    for s in fit.starts:
+        vals = ("".join(f"{getattr(s.params, k):>{w}.5g}" for k in keys) if s.params is not None
+                else "".join(f"{'-':>{w}}" for _ in keys))
+        lines.append(f"{str(s.start.get('index')):>6} {str(s.start.get('stage')):<9}{vals}{s.cost:>{w + 2}.4g}  {s.status}")
+    lines.append("")
+    lines.append(f"{'parameter':<10}{'estimate':>13}{'std. error':>13}" + (f"{'truth':>13}" if truth else ""))
+    for k in keys:
+        row = f"{k:<10}{getattr(fit.params, k):>13.6g}{fit.standard_errors[k]:>13.3g}"
+        if truth:
+            row += f"{truth.get(k, 0.0):>13.6g}"
+        lines.append(row)
+    lines.append(f"z_m = {fit.params.z_m:.6g} (eq. 6); cost = {fit.cost:.6g}; converged = {fit.converged}")
+    return (f"{name}\n" if name else "") + "\n".join(lines)
+
+
+def run_identify(manifest_path, args):
+    from .identify import identify
+    if args.harmonics < 1 or args.samples_per_period <= 2 * args.harmonics:
+        raise BwuqError(f"--samples-per-period ({args.samples_per_period}) must exceed 2 x --harmonics "
+                        f"({args.harmonics}), and --harmonics must be >= 1")
+    t0 = time.perf_counter()
+    manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period)
+    fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
+                   constraint=args.constraint, viscous=args.viscous)
+    data = fit.to_json()
+    data["settings"].update({"manifest": str(Path(manifest_path)), "isolator": manifest.name,
+                             "files": list(exp.files), "seconds": round(time.perf_counter() - t0, 3)})
+    data["tests"] = [{"file": f, "frequency": float(om / (2 * np.pi)), "amplitude": float(a), "periods": int(p)}
+                     for f, om, a, p in zip(exp.files, exp.omega, exp.amplitude, exp.n_periods)]
+    return manifest, fit, data
+
+
+def cmd_identify(args) -> int:
+    manifest, fit, data = run_identify(args.manifest, args)
+    print(format_fit(fit, f"{manifest.name}: {len(data['tests'])} tests, {manifest.control} control, "
+                          f"N = {args.harmonics}, weights {args.weights}, residual {args.residual}"))
+    if args.json:
+        write_json(args.json, data)
+        print(f"wrote {args.json}")
+    return 0
+
+
+# --------------------------------------------------------------------------- demo
+
+DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)
+DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)
+
+
+def cmd_demo(args) -> int:
+    """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth), then identify."""
+    from .model import WIRE_CABLE
+    from .simulate import synthetic_isolator
+    out = Path(args.out)
+    folder = out / "isolator"
+    manifest = synthetic_isolator(folder, WIRE_CABLE, "displacement", DEMO_AMPLITUDES, DEMO_FREQUENCIES,
+                                  fs=2048.0, n_periods=8, eps=0.02, noise="additive", seed=args.seed,
+                                  name="WR-112 (synthetic, Table 5 truth)")
+    print(f"built-in example: {manifest} (20 tests, 5-50 Hz, 2 % force noise, seed {args.seed})")
+    ns = argparse.Namespace(harmonics=DEFAULT_HARMONICS, samples_per_period=DEFAULT_SAMPLES, residual="pipeline",
+                            weights="sqrt-amplitude", formula=1, constraint="none", viscous=False)
+    m, fit, data = run_identify(manifest, ns)
+    data["settings"]["seed"] = args.seed
+    print(format_fit(fit, f"{m.name}: identification, weights A^-1/2", truth=WIRE_CABLE.as_dict()))
+    write_json(out / "identify.json", data)
+    print(f"results: {out / 'identify.json'}")
+    return 0
+
+
+# --------------------------------------------------------------------------- parser
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="bwuq", description="Bouc-Wen identification of hysteretic isolators "
+                                 "from periodic vibration tests.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("simulate", help="write a synthetic isolator folder (manifest + CSV records)")
+    s.add_argument("--out", required=True, help="folder to write")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--preset", choices=PRESETS, default="set1", help="parameter set (default set1)")
+    g.add_argument("--params", type=_floats, help="b,alpha,beta,gamma,n[,c]")
+    s.add_argument("--control", choices=("displacement", "force"), default="displacement")
+    s.add_argument("--amplitudes", type=_floats, default=[2.0, 4.0, 6.0], help="input amplitudes (default 2,4,6)")
+    s.add_argument("--frequencies", type=_floats, default=None, help="Hz (default 1/(2 pi): omega = 1)")
+    s.add_argument("--mass", type=float, default=0.0)
+    s.add_argument("--periods", type=int, default=8)
+    s.add_argument("--samples-per-period", type=float, default=256.0)
+    s.add_argument("--fs", type=float, default=None, help="sampling rate in Hz (overrides --samples-per-period)")
+    s.add_argument("--noise", choices=("none", "additive", "multiplicative"), default="additive",
+                   help="eqs. 19-20 (additive) or 21-22 (multiplicative)")
+    s.add_argument("--eps", type=float, default=0.0, help="noise level (default 0)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--name", default="synthetic")
+    s.add_argument("--no-frequency", action="store_true", help="omit frequencies from the manifest")
+    s.add_argument("--force", action="store_true", help="overwrite an existing isolator folder")
+    s.set_defaults(func=cmd_simulate)
+
+    i = sub.add_parser("identify", help="identify the Bouc-Wen parameters from an isolator manifest")
+    i.add_argument("manifest", help="isolator.toml (or its folder)")
+    i.add_argument("--json", help="write the results to this JSON file")
+    i.add_argument("--residual", choices=("pipeline", "equation", "output"), default="pipeline",
+                   help="pipeline (default): equation residual from the starts, then output refinement")
+    i.add_argument("--weights", choices=("unit", "sqrt-amplitude", "amplitude", "noise"), default="unit")
+    i.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS, help=f"N (default {DEFAULT_HARMONICS})")
+    i.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES,
+                   help=f"L, resampling of each period (default {DEFAULT_SAMPLES})")
+    i.add_argument("--formula", type=int, choices=(1, 2), default=1, help="1: eq. 3; 2: eqs. 24-25")
+    i.add_argument("--constraint", choices=("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma"),
+                   default="none")
+    i.add_argument("--viscous", action="store_true", help="identify a viscous term c too")
+    i.set_defaults(func=cmd_identify)
+
+    d = sub.add_parser("demo", help="the main job on the built-in synthetic wire-cable isolator")
+    d.add_argument("--out", default="demo-output")
+    d.add_argument("--seed", type=int, default=2024)
+    d.set_defaults(func=cmd_demo)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (BwuqError, OSError) as e:
+        msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.filename}: {e.strerror}"
+        print(f"bwuq {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("bwuq: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

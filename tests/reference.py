@@ -1,0 +1,258 @@
+"""Plain-NumPy/Python oracle of the harmonic residuals of :mod:`bwuq.residuals`.
+
+Written from the defining formulas (paper eqs. 8-9, 11, 18 and the RK4 discretisation
+described in :mod:`bwuq.kernels`), independently of the compiled kernels: no numba and
+no import of ``bwuq.kernels``. Only the input signals are synthesised with
+:func:`bwuq.signals.synthesize` (tested on its own in ``test_signals.py``).
+
+Parameter vector ``p = (b, alpha, beta, gamma, n, c)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from bwuq.signals import synthesize
+
+
+# ---------------------------------------------------------------------------
+# Harmonic layout and weights
+# ---------------------------------------------------------------------------
+
+def project(f, N):
+    """Harmonic vector [d0, d1..dN, d1*..dN*] of one-period samples f (L,) by the sums of eq. (9)."""
+    f = np.asarray(f, dtype=float)
+    L = f.shape[0]
+    i = np.arange(L)
+    out = np.empty(2 * N + 1)
+    out[0] = 2.0 / L * np.sum(f)
+    for k in range(1, N + 1):
+        ang = 2.0 * np.pi * k * i / L
+        out[k] = 2.0 / L * np.sum(f * np.cos(ang))
+        out[N + k] = 2.0 / L * np.sum(f * np.sin(ang))
+    return out
+
+
+def weights(amplitude, scheme):
+    """Normalised per-test weights: unit, A^-1/2, A^-1, divided by their mean."""
+    A = np.asarray(amplitude, dtype=float)
+    if scheme == "unit":
+        w = np.ones_like(A)
+    elif scheme == "sqrt-amplitude":
+        w = 1.0 / np.sqrt(A)
+    elif scheme == "amplitude":
+        w = 1.0 / A
+    else:
+        raise ValueError(scheme)
+    return w / w.mean()
+
+
+def _stack(exp, per_test, scheme):
+    w = weights(exp.amplitude, scheme)
+    return np.concatenate([math.sqrt(w[j]) * per_test[j] for j in range(exp.M)])
+
+
+# ---------------------------------------------------------------------------
+# Equation residual, eq. (11)
+# ---------------------------------------------------------------------------
+
+def reg_sign(z, v):
+    """S(z) = (2 - |z|/v) z / v for |z| <= v, sign(z) otherwise (vectorised)."""
+    z = np.asarray(z, dtype=float)
+    return np.where(np.abs(z) <= v, (2.0 - np.abs(z) / v) * z / v, np.sign(z))
+
+
+def determining_function(p, m, x, xd, xdd, xddd, F, Fd, v):
+    b, alpha, beta, gamma, n, c = p
+    z = F - b * x - c * xd - m * xdd
+    sx = np.sign(xd)
+    S = reg_sign(z, v)
+    return Fd - m * xddd - c * xdd - xd * (b + alpha - (beta * sx * S + gamma) * np.abs(z) ** n)
+
+
+def equation_residual(p, exp, scheme="unit", v_rel=1e-4, L=None):
+    L = exp.L if L is None else L
+    N = exp.N
+    per = []
+    for j in range(exp.M):
+        om = exp.omega[j]
+        x, xd, xdd, xddd = (synthesize(exp.x[j], L, omega=om, deriv=d) for d in range(4))
+        F, Fd = (synthesize(exp.F[j], L, omega=om, deriv=d) for d in range(2))
+        D = determining_function(p, exp.mass, x, xd, xdd, xddd, F, Fd, v_rel * exp.force_amplitude[j])
+        per.append(project(D, N))
+    return _stack(exp, per, scheme)
+
+
+# ---------------------------------------------------------------------------
+# RK4 over one period with inputs on the half-step grid
+# ---------------------------------------------------------------------------
+
+def _sgn(a):
+    return 1.0 if a > 0 else (-1.0 if a < 0 else 0.0)
+
+
+def _h(z, sx, alpha, beta, gamma, n):
+    """alpha - (beta sx sgn z + gamma) |z|^n."""
+    return alpha - (beta * sx * _sgn(z) + gamma) * abs(z) ** n
+
+
+def _half_grid(h, omega, deriv, s, L):
+    """Input at t = q dt/2, q = 0..2sL (end point = start point), as a list of floats."""
+    a = synthesize(h, 2 * s * L, omega=omega, deriv=deriv)
+    return [float(u) for u in a] + [float(a[0])]
+
+
+def scalar_period(rhs, u_half, dt, s, z0):
+    """One period of z' = rhs(z, u(t)) by RK4; returns z at the L+1 sample instants."""
+    nsteps = (len(u_half) - 1) // 2
+    out = [z0]
+    z = z0
+    for q in range(nsteps):
+        ua, um, ub = u_half[2 * q], u_half[2 * q + 1], u_half[2 * q + 2]
+        k1 = rhs(z, ua)
+        k2 = rhs(z + 0.5 * dt * k1, um)
+        k3 = rhs(z + 0.5 * dt * k2, um)
+        k4 = rhs(z + dt * k3, ub)
+        z = z + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if (q + 1) % s == 0:
+            out.append(z)
+    return np.array(out)
+
+
+def scalar_fixed_point(rhs, u_half, dt, s):
+    """Periodic z: root of g(z0) = z(T; z0) - z0 by Brent's method, to ~1e-15 relative."""
+    g = lambda z0: scalar_period(rhs, u_half, dt, s, z0)[-1] - z0
+    # a few periods from rest land close to the periodic orbit
+    z = 0.0
+    for _ in range(3):
+        z = scalar_period(rhs, u_half, dt, s, z)[-1]
+    scale = max(abs(z), 1e-3)
+    ga = g(z)
+    if ga == 0.0:
+        return z
+    step = 1e-3 * scale
+    lo = hi = z
+    glo = ghi = ga
+    for _ in range(60):
+        lo, hi = z - step, z + step
+        glo, ghi = g(lo), g(hi)
+        if glo * ghi <= 0:
+            break
+        step *= 2.0
+    else:
+        raise RuntimeError("no bracket for the periodic fixed point")
+    z0 = brentq(g, lo, hi, xtol=1e-15 * scale, rtol=4 * np.finfo(float).eps, maxiter=200)
+    return z0
+
+
+# ---------------------------------------------------------------------------
+# Output residuals
+# ---------------------------------------------------------------------------
+
+def simulate_displacement(p, m, hx, omega, s, L):
+    """F_sim at the L instants: m xdd + b x + c xd + z, z periodic RK4 solution."""
+    b, alpha, beta, gamma, n, c = (float(a) for a in p)
+    T = 2 * np.pi / omega
+    dt = T / (s * L)
+    xd_half = _half_grid(hx, omega, 1, s, L)
+
+    def rhs(z, xd):
+        return xd * _h(z, _sgn(xd), alpha, beta, gamma, n)
+
+    z0 = scalar_fixed_point(rhs, xd_half, dt, s)
+    z = scalar_period(rhs, xd_half, dt, s, z0)[:L]
+    x, xd, xdd = (synthesize(hx, L, omega=omega, deriv=d) for d in range(3))
+    return m * xdd + b * x + c * xd + z
+
+
+def simulate_force_qs(p, hF, omega, s, L):
+    """x_sim = (F - z)/b with z' = Fd h/(b + h), periodic RK4 solution."""
+    b, alpha, beta, gamma, n, c = (float(a) for a in p)
+    T = 2 * np.pi / omega
+    dt = T / (s * L)
+    Fd_half = _half_grid(hF, omega, 1, s, L)
+
+    def rhs(z, Fd):
+        hh = _h(z, _sgn(Fd), alpha, beta, gamma, n)
+        return Fd * hh / (b + hh)
+
+    z0 = scalar_fixed_point(rhs, Fd_half, dt, s)
+    z = scalar_period(rhs, Fd_half, dt, s, z0)[:L]
+    F = synthesize(hF, L, omega=omega)
+    return (F - z) / b
+
+
+def mass_period(p, m, F_half, dt, s, y0):
+    """One period of x' = v, v' = (F - b x - c v - z)/m, z' = v h by RK4; states at L+1 instants."""
+    b, alpha, beta, gamma, n, c = (float(a) for a in p)
+
+    def rhs(x, v, z, F):
+        return v, (F - b * x - c * v - z) / m, v * _h(z, _sgn(v), alpha, beta, gamma, n)
+
+    nsteps = (len(F_half) - 1) // 2
+    x, v, z = (float(a) for a in y0)
+    out = [(x, v, z)]
+    for q in range(nsteps):
+        Fa, Fm, Fb = F_half[2 * q], F_half[2 * q + 1], F_half[2 * q + 2]
+        a1 = rhs(x, v, z, Fa)
+        a2 = rhs(x + 0.5 * dt * a1[0], v + 0.5 * dt * a1[1], z + 0.5 * dt * a1[2], Fm)
+        a3 = rhs(x + 0.5 * dt * a2[0], v + 0.5 * dt * a2[1], z + 0.5 * dt * a2[2], Fm)
+        a4 = rhs(x + dt * a3[0], v + dt * a3[1], z + dt * a3[2], Fb)
+        x = x + dt / 6.0 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
+        v = v + dt / 6.0 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
+        z = z + dt / 6.0 * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2])
+        if (q + 1) % s == 0:
+            out.append((x, v, z))
+    return np.array(out)
+
+
+def mass_fixed_point(p, m, F_half, dt, s, tol=1e-13, maxit=40):
+    """Periodic (x, v, z) at t = 0: Newton on y(T; y0) - y0 with a finite-difference Jacobian."""
+    y = np.zeros(3)
+    for _ in range(5):  # periods from rest: into the basin of the periodic orbit
+        y = mass_period(p, m, F_half, dt, s, y)[-1]
+    for _ in range(maxit):
+        Y = mass_period(p, m, F_half, dt, s, y)
+        g = Y[-1] - y
+        scale = np.max(np.abs(Y), axis=0)
+        A = np.empty((3, 3))
+        for a in range(3):
+            e = np.zeros(3)
+            e[a] = 1e-7 * max(scale[a], 1e-8)
+            A[:, a] = (mass_period(p, m, F_half, dt, s, y + e)[-1] - (y + e) - g) / e[a]
+        d = np.linalg.solve(A, -g)
+        y = y + d
+        if np.all(np.abs(d) <= tol * scale):
+            return y
+    raise RuntimeError("periodic state with mass: Newton did not converge")
+
+
+def simulate_force_mass(p, m, hF, omega, s, L):
+    """x_sim at the L instants, force control with mass."""
+    T = 2 * np.pi / omega
+    dt = T / (s * L)
+    F_half = _half_grid(hF, omega, 0, s, L)
+    y0 = mass_fixed_point(p, m, F_half, dt, s)
+    return mass_period(p, m, F_half, dt, s, y0)[:L, 0]
+
+
+def output_residual(p, exp, scheme="unit", substeps=2, L=None):
+    """Measured output harmonics minus simulated ones, weighted and stacked over tests."""
+    L = exp.L if L is None else L
+    N = exp.N
+    per = []
+    for j in range(exp.M):
+        om = exp.omega[j]
+        if exp.control == "displacement":
+            y = simulate_displacement(p, exp.mass, exp.x[j], om, substeps, L)
+            per.append(exp.F[j] - project(y, N))
+        elif exp.mass == 0.0:
+            y = simulate_force_qs(p, exp.F[j], om, substeps, L)
+            per.append(exp.x[j] - project(y, N))
+        else:
+            y = simulate_force_mass(p, exp.mass, exp.F[j], om, substeps, L)
+            per.append(exp.x[j] - project(y, N))
+    return _stack(exp, per, scheme)
