@@ -156,10 +156,14 @@ def _num(v):
 
 
 def data_scales(exp: Experiment) -> tuple[float, float]:
-    """(stiffness K = force / displacement amplitude, displacement scale X), medians over tests."""
-    X = float(np.median(exp.amplitude))
-    Fa = float(np.median(exp.force_amplitude))
-    return Fa / X, X
+    """(stiffness scale K, displacement scale X) of the data.
+
+    K is the largest force-to-displacement amplitude ratio over the tests: the stiffest
+    (smallest) loop, the closest to the initial stiffness b + alpha. X is the median
+    displacement amplitude.
+    """
+    K = float(np.max(exp.force_amplitude / exp.amplitude))
+    return K, float(np.median(exp.amplitude))
 
 
 def default_starts(exp: Experiment) -> list[BoucWen]:
@@ -172,12 +176,12 @@ def default_starts(exp: Experiment) -> list[BoucWen]:
 
 
 def classify(params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
-    """Flag a start that ran away: non-finite cost, b -> +inf with alpha -> -inf, n at a bound."""
+    """Flag a start that ran away: non-finite cost, b -> +inf with alpha -> -inf (or alpha -> 0:
+    the hysteretic part lost), n at a bound (outside [0.05, 20]). K is the data's stiffness scale."""
     if not np.isfinite(cost) or params is None:
         return "failed"
     K, _ = data_scales(exp)
-    big = 1e3 * K
-    if (abs(params.b) > big or abs(params.alpha) > big or params.alpha <= 0
+    if (abs(params.b) > 1e3 * K or abs(params.alpha) > 1e3 * K or params.alpha < 1e-6 * K
             or not (0.05 <= params.n <= 20.0) or cost >= 0.5 * PENALTY):
         return "runaway"
     return "converged" if ok else "not-converged"
