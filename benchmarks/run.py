@@ -1,0 +1,137 @@
+"""Speed of the compiled residuals and the identification, beside their plain-NumPy baselines.
+
+Run: ``.venv/bin/python benchmarks/run.py`` (``make bench``). One core: thread pools are
+pinned to 1 before numpy/numba load. The data: 20 synthetic displacement-controlled tests
+of the wire-cable isolator (Table 5, 4 frequencies x 5 amplitudes, 2 % noise), N = 5,
+L = 256 samples per period. Prints a Markdown table; targets from issue 2.
+"""
+
+import os
+
+for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[var] = "1"
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the NumPy oracle lives with the tests
+
+import reference  # noqa: E402
+
+from bwuq.cli import load_experiment  # noqa: E402
+from bwuq.identify import Parameterization, default_starts, identify  # noqa: E402
+from bwuq.model import WIRE_CABLE  # noqa: E402
+from bwuq.residuals import Residual  # noqa: E402
+from bwuq.simulate import synthetic_isolator  # noqa: E402
+
+N, L = 5, 256
+
+
+def best_of(fn, repeat=7, min_time=0.2):
+    """Best mean time per call over `repeat` batches of >= min_time seconds."""
+    fn()
+    n = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        dt = time.perf_counter() - t0
+        if dt >= min_time or n >= 1 << 20:
+            break
+        n *= 2
+    best = dt / n
+    for _ in range(repeat - 1):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best
+
+
+def fd_lm_baseline(exp, fun, starts):
+    """The four-start LM with a NumPy residual and a 2-point finite-difference Jacobian."""
+    par = Parameterization()
+    for s in starts:
+        th0 = par.from_params(s)
+        least_squares(lambda th: fun(par.to_p(th)[0]), th0, method="lm", x_scale="jac", max_nfev=200)
+
+
+def main():
+    tmp = Path(tempfile.mkdtemp())
+    manifest = synthetic_isolator(tmp / "iso", WIRE_CABLE, "displacement", (0.2, 0.4, 0.8, 1.2, 2.0),
+                                  (5.0, 10.0, 25.0, 50.0), fs=2048.0, n_periods=8, eps=0.02, seed=1)
+    _, exp = load_experiment(manifest, N, L)
+    p = WIRE_CABLE.to_array() * np.array([1.05, 0.97, 1.1, 0.9, 1.02, 1.0])
+    rows = []
+
+    eq = Residual(exp, "equation")
+    out = Residual(exp, "output")
+    t_eq = best_of(lambda: eq.both(p))
+    t_eq_ref = best_of(lambda: reference.equation_residual(p, exp), repeat=3)
+    rows.append(("equation residual + Jacobian, per evaluation", t_eq, "NumPy reference residual (no Jacobian)",
+                 t_eq_ref, 200e-6))
+    t_out = best_of(lambda: out.both(p))
+    t_out_r = best_of(lambda: out(p))
+    t_out_ref = best_of(lambda: reference.output_residual(p, exp), repeat=2, min_time=0.5)
+    rows.append(("output residual + Jacobian, per evaluation", t_out, "NumPy reference residual (no Jacobian)",
+                 t_out_ref, 500e-6))
+    rows.append(("output residual alone, per evaluation", t_out_r, "NumPy reference residual", t_out_ref, None))
+
+    starts = default_starts(exp)
+    for kind in ("equation", "output", "pipeline"):
+        t = best_of(lambda: identify(exp, residual=kind), repeat=3, min_time=0.5)
+        if kind == "equation":
+            fun = lambda q: reference.equation_residual(q, exp)
+            t0 = time.perf_counter()
+            fd_lm_baseline(exp, fun, starts)
+            base = ("LM, NumPy residual, finite-difference Jacobian", time.perf_counter() - t0)
+        else:
+            base = ("(same, equation residual)", rows[-1][1] if kind == "output" else rows[-2][1])
+        rows.append((f"four-start identification, {kind}", t, base[0], base[1], 0.5))
+
+    # second process: interpreter start, imports, loading the records, first compiled call (cache)
+    snippet = ("import time; t0 = time.perf_counter(); import numpy as np; "
+               "from bwuq.cli import load_experiment; from bwuq.residuals import Residual; "
+               "from bwuq.identify import default_starts; "
+               f"_, e = load_experiment({str(manifest)!r}, {N}, {L}); "
+               "[Residual(e, k).both(default_starts(e)[0].to_array()) for k in ('equation', 'output')]; "
+               "print(time.perf_counter() - t0)")
+    walls = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", snippet], check=True, capture_output=True)
+        walls.append(time.perf_counter() - t0)
+    cli_json = tmp / "fit.json"
+    t0 = time.perf_counter()
+    subprocess.run([str(Path(sys.executable).with_name("bwuq")), "identify", str(manifest), "--json",
+                    str(cli_json), "--harmonics", str(N)], check=True, capture_output=True)
+    t_cli = time.perf_counter() - t0
+    lm = json.loads(cli_json.read_text())["settings"]["seconds"]
+    rows.append(("second process reaches the LM (start, imports, load, cached kernels)", min(walls),
+                 "whole `bwuq identify` process", t_cli, 3.0))
+
+    print(f"20 tests, N = {N}, L = {L}, one core; {time.strftime('%Y-%m-%d')}, numpy {np.__version__}, "
+          f"python {sys.version.split()[0]}\n")
+    print("| what | time | target | baseline | baseline time | ratio |")
+    print("|---|---:|---:|---|---:|---:|")
+    for what, t, bname, bt, target in rows:
+        tgt = "" if target is None else fmt(target)
+        ok = "" if target is None else (" ✓" if t <= target else " ✗")
+        print(f"| {what} | {fmt(t)}{ok} | {tgt} | {bname} | {fmt(bt)} | {bt / t:.1f}x |")
+    print(f"\n`bwuq identify` CLI: LM stage {lm:.2f} s inside a {t_cli:.2f} s process.")
+
+
+def fmt(t):
+    return f"{t * 1e6:.0f} us" if t < 1e-3 else (f"{t * 1e3:.1f} ms" if t < 1 else f"{t:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
