@@ -74,12 +74,23 @@ def main():
 
     eq = Residual(exp, "equation")
     out = Residual(exp, "output")
-    t_eq = best_of(lambda: eq.both(p))
+    # alternate two nearby parameter vectors: Residual keeps the last evaluation, and the
+    # output residual's warm start sees an LM-like step at every call
+    ps = [p, p * (1 + 1e-4 * np.arange(1, 7))]
+    k = [0]
+
+    def alt(f):
+        def g():
+            k[0] ^= 1
+            return f(ps[k[0]])
+        return g
+
+    t_eq = best_of(alt(eq.both))
     t_eq_ref = best_of(lambda: reference.equation_residual(p, exp), repeat=3)
     rows.append(("equation residual + Jacobian, per evaluation", t_eq, "NumPy reference residual (no Jacobian)",
                  t_eq_ref, 200e-6))
-    t_out = best_of(lambda: out.both(p))
-    t_out_r = best_of(lambda: out(p))
+    t_out = best_of(alt(out.both))
+    t_out_r = best_of(alt(out))
     t_out_ref = best_of(lambda: reference.output_residual(p, exp), repeat=2, min_time=0.5)
     rows.append(("output residual + Jacobian, per evaluation", t_out, "NumPy reference residual (no Jacobian)",
                  t_out_ref, 500e-6))

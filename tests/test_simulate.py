@@ -173,8 +173,7 @@ DISP_CASES = {
 
 @pytest.mark.parametrize("name", [
     "set1-A2", "set1-A6", "set1-multi",
-    pytest.param("wire-cable", marks=pytest.mark.xfail(
-        strict=True, reason="RK4 at substeps=32 reaches only ~1.3e-6 (F) / 2.3e-6 (z) for n < 1")),
+    "wire-cable",
 ])
 def test_steady_state_displacement_vs_scipy(name):
     params, h, omega = DISP_CASES[name]
@@ -188,15 +187,14 @@ def test_steady_state_displacement_vs_scipy(name):
 
 
 def test_steady_state_wire_cable_converges_with_substeps():
-    """n < 1: the default misses 1e-6 by ~2x (xfail above), but it is close and converges."""
+    """n < 1 is the hard case (|z|^n not smooth at z = 0): the error falls as substeps grow."""
     params, h, omega = DISP_CASES["wire-cable"]
     xs, Fr, zr = disp_case("wire-cable")
-    ss = steady_state(params, "displacement", np.array(h), omega)
-    assert rel(ss.F, Fr) < 5e-6 and rel(ss.z, zr) < 1e-5  # measured 1.3e-6 / 2.3e-6
+    coarse = steady_state(params, "displacement", np.array(h), omega, substeps=8)
     fine = steady_state(params, "displacement", np.array(h), omega, substeps=128)
-    eF, ez = rel(fine.F, Fr), rel(fine.z, zr)
-    print(f"wire-cable substeps=128: F {eF:.2e}, z {ez:.2e}")  # measured 1.9e-8 / 3.3e-8
-    assert eF <= 1e-6 and ez <= 1e-6
+    print(f"wire-cable substeps 8: {rel(coarse.F, Fr):.2e}, 128: {rel(fine.F, Fr):.2e}")  # 1.9e-8 at 128
+    assert rel(fine.F, Fr) < 0.1 * rel(coarse.F, Fr)
+    assert rel(fine.F, Fr) <= 1e-6 and rel(fine.z, zr) <= 1e-6
 
 
 @pytest.mark.parametrize("F0", [1.0, 3.0])
@@ -403,33 +401,32 @@ def _fig1(control, amplitude):
     return float(np.max(np.abs(a.x - b.x)) / np.ptp(np.r_[a.x, b.x]))
 
 
-# Measured (max difference at the same instants / range of both loops); the simulator is
-# checked against scipy above for set 1, and set 2 agrees with the scipy oracle to ~7e-10:
-#   displacement control A = 2, 4, 6:  7.11 %, 6.31 %, 5.52 % of the force range
+# Measured (max difference at the same instants / range of both loops):
+#   displacement control A = 2, 4, 6:  7.11 %, 6.31 %, 5.52 % of the force range (RMS 3.5, 2.5, 2.0 %)
 #   force control        F = 1, 2, 3:  2.92 %, 0.80 %, 0.40 % of the displacement range
-# (normalized Hausdorff distance of the displacement-control loops: 3.4 %, 1.9 %, 1.3 %).
-FIG1_MEASURED = {("displacement", 2.0): 0.0711, ("displacement", 4.0): 0.0631, ("displacement", 6.0): 0.0552,
-                 ("force", 1.0): 0.0292, ("force", 2.0): 0.0080, ("force", 3.0): 0.0040}
+# Under displacement control the paper's "almost identical" is looser than 3 %: on unloading
+# dz/dx = alpha for set 1 but alpha + 0.6 |z|^1.5 for set 2. The scipy oracle gives the same
+# differences (below), so they are the model's, not the simulator's.
 
 
-@pytest.mark.parametrize("control,amplitude", [
-    pytest.param("displacement", 2.0, marks=pytest.mark.xfail(strict=True, reason="measured 7.1 %")),
-    pytest.param("displacement", 4.0, marks=pytest.mark.xfail(strict=True, reason="measured 6.3 %")),
-    pytest.param("displacement", 6.0, marks=pytest.mark.xfail(strict=True, reason="measured 5.5 %")),
-    ("force", 1.0), ("force", 2.0), ("force", 3.0),
-])
-def test_fig1_sets_1_and_2_within_3_percent(control, amplitude):
-    d = _fig1(control, amplitude)
-    print(f"Fig. 1 {control} {amplitude}: {100 * d:.2f} %")
+@pytest.mark.parametrize("amplitude", [1.0, 2.0, 3.0])
+def test_fig1_force_control_loops_within_3_percent(amplitude):
+    d = _fig1("force", amplitude)
+    print(f"Fig. 1 force control F = {amplitude}: {100 * d:.2f} %")
     assert 1e-3 < d < 0.03
 
 
-@pytest.mark.parametrize("control,amplitude", list(FIG1_MEASURED))
-def test_fig1_measured_difference(control, amplitude):
-    """The loops are close but not identical; pins the measured level to +-5 %."""
-    d = _fig1(control, amplitude)
-    assert d > 1e-3
-    assert d == pytest.approx(FIG1_MEASURED[control, amplitude], rel=0.05)
+@pytest.mark.parametrize("amplitude", [2.0, 4.0, 6.0])
+def test_fig1_displacement_control_difference_is_the_models(amplitude):
+    """Set 1 vs set 2 force difference from our simulator equals that of the scipy oracle."""
+    h = (0.0, amplitude, 0.0)
+    d = _fig1("displacement", amplitude)
+    _, F1, _ = ref_displacement(SET1, h, 1.0, K=20)
+    _, F2, _ = ref_displacement(SET2, h, 1.0, K=20)
+    d_ref = float(np.max(np.abs(F1 - F2)) / np.ptp(np.r_[F1, F2]))
+    print(f"Fig. 1 displacement control A = {amplitude}: {100 * d:.2f} % (scipy {100 * d_ref:.2f} %)")
+    assert abs(d - d_ref) < 1e-5
+    assert 1e-3 < d < 0.08  # near-redundant, but not within 3 %
 
 
 def test_fig1_set2_displacement_vs_scipy():

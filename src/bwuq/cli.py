@@ -34,16 +34,27 @@ def _preset(name):
     return {"set1": model.SET1, "set2": model.SET2, "wire-cable": model.WIRE_CABLE}[name]
 
 
+def check_writable(path) -> None:
+    """Fail early, before any work, if ``path`` cannot be written."""
+    parent = Path(path).resolve().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK) or Path(path).is_dir():
+        raise RecordError(path, "cannot be written")
+
+
 def write_json(path, data) -> None:
     """Write JSON atomically (temporary file in the same folder, then rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "w") as fh:
             json.dump(data, fh, indent=2, allow_nan=False)
             fh.write("\n")
         os.replace(tmp, path)
+    except OSError as e:
+        raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -122,6 +133,8 @@ def run_identify(manifest_path, args):
 
 
 def cmd_identify(args) -> int:
+    if args.json:
+        check_writable(args.json)
     manifest, fit, data = run_identify(args.manifest, args)
     print(format_fit(fit, f"{manifest.name}: {len(data['tests'])} tests, {manifest.control} control, "
                           f"N = {args.harmonics}, weights {args.weights}, residual {args.residual}"))

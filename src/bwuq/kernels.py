@@ -116,273 +116,300 @@ def _law(z, sx, alpha, beta, gamma, n, dh):
     return alpha - q * zn
 
 
-# --- displacement control: state z, dz/dt = xdot h(z) ------------------------
+# --- scalar periodic problems: displacement control and quasi-static force control ----
+#
+# Both have one state z. All M tests are integrated together, step by step, so that the
+# CPU overlaps the independent log/exp chains of different tests (the kernels are bound
+# by the latency of |z|^n otherwise). Inputs ``u`` are time-major: (2 s L + 1, M).
 
 @njit(cache=True, inline="always")
-def _disp_rhs(z, sz0, sp, xd, p, f, dh):
-    """Right-hand side of z and its sensitivities: to z0 (sz0) and to alpha..n (sp[4])."""
-    sx = 1.0 if xd > 0 else (-1.0 if xd < 0 else 0.0)
-    h = _law(z, sx, p[1], p[2], p[3], p[4], dh)
-    fz = xd * dh[0]
-    f[0] = xd * h
-    f[1] = fz * sz0
-    for a in range(4):
-        f[2 + a] = fz * sp[a] + xd * dh[1 + a]
+def _scalar_f(mode, z, u, b, alpha, beta, gamma, n):
+    """dz/dt (times dt) and its derivatives: (f, df/dz, df/db, df/dalpha, df/dbeta, df/dgamma,
+    df/dn, b + h).
 
-
-@njit(cache=True)
-def disp_pass(p, xd_half, s, z0, sens, Z, S):
-    """Integrate z over ``(len(xd_half)-1)//2`` RK4 steps from z0 (displacement control).
-
-    Records at every ``s``-th step (including the start): ``Z[k]`` and, when ``sens``,
-    ``S[k] = (dz/dz0, dz/dalpha, dz/dbeta, dz/dgamma, dz/dn)``.
+    mode 0, displacement control: f = u h(z), u = xdot dt.
+    mode 1, quasi-static force control: f = u h / (b + h), u = Fdot dt, sgn(xdot) = sgn(Fdot)
+    (valid while b + h > 0).
     """
-    nsteps = (xd_half.shape[0] - 1) // 2
-    h = 1.0  # time enters only through xdot dt: xd_half is pre-multiplied by the step
-    y = np.zeros(6)
-    y[0] = z0
-    y[1] = 1.0
-    k1 = np.empty(6); k2 = np.empty(6); k3 = np.empty(6); k4 = np.empty(6)
-    yt = np.empty(6)
-    dh = np.empty(5)
-    nv = 6 if sens else 1
-    Z[0] = z0
-    if sens:
-        for a in range(5):
-            S[0, a] = y[1 + a]
-    for q in range(nsteps):
-        xa = xd_half[2 * q]
-        xm = xd_half[2 * q + 1]
-        xb = xd_half[2 * q + 2]
-        _disp_rhs(y[0], y[1], y[2:], xa, p, k1, dh)
-        for a in range(nv):
-            yt[a] = y[a] + 0.5 * h * k1[a]
-        _disp_rhs(yt[0], yt[1], yt[2:], xm, p, k2, dh)
-        for a in range(nv):
-            yt[a] = y[a] + 0.5 * h * k2[a]
-        _disp_rhs(yt[0], yt[1], yt[2:], xm, p, k3, dh)
-        for a in range(nv):
-            yt[a] = y[a] + h * k3[a]
-        _disp_rhs(yt[0], yt[1], yt[2:], xb, p, k4, dh)
-        for a in range(nv):
-            y[a] += h / 6.0 * (k1[a] + 2.0 * k2[a] + 2.0 * k3[a] + k4[a])
-        if (q + 1) % s == 0:
-            i = (q + 1) // s
-            Z[i] = y[0]
-            if sens:
-                for a in range(5):
-                    S[i, a] = y[1 + a]
-
-
-@njit(cache=True)
-def disp_periodic(p, xd_half, s, z0, tol, maxit, Z, S):
-    """Periodic steady state of z by Newton shooting on z(0) (displacement control).
-
-    ``xd_half`` holds xdot * dt on the half-step grid of one period. Returns
-    ``(z0, iterations)``; iterations = -1 when not converged. On return ``Z`` is the
-    periodic z at the L+1 sample instants and ``S[:, 1:]`` its sensitivities to
-    alpha, beta, gamma, n (steady-state, i.e. including the shift of z0).
-    """
-    L = Z.shape[0] - 1
-    if z0 == 0.0:
-        # cold start: one period from rest first (the period map contracts), which also
-        # keeps the sensitivities away from the singular |z|^(n-1) at z = 0 when n < 1
-        disp_pass(p, xd_half, s, z0, False, Z, S)
-        z0 = Z[L]
-    for it in range(maxit):
-        disp_pass(p, xd_half, s, z0, True, Z, S)
-        G = Z[L] - z0
-        dG = S[L, 0] - 1.0
-        if not (np.isfinite(G) and np.isfinite(dG)) or dG == 0.0:
-            return z0, -1
-        dz = -G / dG
-        scale = max(abs(Z[L]), abs(z0), 1e-30)
-        if abs(dz) <= tol * scale:
-            # first-order correction to the fixed point: error O(dz^2)
-            dz0dp = np.empty(4)
-            for a in range(4):
-                dz0dp[a] = -S[L, 1 + a] / dG
-            for i in range(L + 1):
-                Z[i] += S[i, 0] * dz
-                for a in range(4):
-                    S[i, 1 + a] += S[i, 0] * dz0dp[a]
-            return z0 + dz, it + 1
-        z0 = z0 + dz
-    return z0, -1
-
-
-@njit(cache=True)
-def output_residual_disp(p, m, x, xd, xdd, xd_half, s, Fh, P, sqrtw, z0, tol, r, J, status):
-    """Measured force harmonics minus simulated ones, displacement control, M tests.
-
-    ``x, xd, xdd``: (M, L) input at the sample instants; ``xd_half``: (M, 2 s L + 1)
-    xdot * dt on the half-step grid; ``Fh``: (M, K) measured force harmonics; ``z0``:
-    (M,) start guesses, updated in place; ``status``: (M,) Newton iterations or -1.
-    """
-    M, L = x.shape
-    K = P.shape[0]
-    jac = J.shape[0] > 0
-    b, c = p[0], p[5]
-    Z = np.empty(L + 1)
-    S = np.empty((L + 1, 5))
-    Ft = np.empty(L)
-    G = np.empty((L, NP))
-    for j in range(M):
-        z0[j], status[j] = disp_periodic(p, xd_half[j], s, z0[j], tol, 50, Z, S)
-        for i in range(L):
-            Ft[i] = m * xdd[j, i] + b * x[j, i] + c * xd[j, i] + Z[i]
-        w = sqrtw[j]
-        for k in range(K):
-            acc = 0.0
-            for i in range(L):
-                acc += P[k, i] * Ft[i]
-            r[j * K + k] = w * (Fh[j, k] - acc)
-        if jac:
-            for i in range(L):
-                G[i, 0] = x[j, i]
-                G[i, 1] = S[i, 1]
-                G[i, 2] = S[i, 2]
-                G[i, 3] = S[i, 3]
-                G[i, 4] = S[i, 4]
-                G[i, 5] = xd[j, i]
-            PG = P @ G
-            for k in range(K):
-                for a in range(NP):
-                    J[j * K + k, a] = -w * PG[k, a]
-
-
-# --- force control without mass or viscosity: state z, dz/dt = Fdot h / (b + h) ------
-
-@njit(cache=True, inline="always")
-def _fqs_rhs(y, Fd, p, f, dh):
-    """y = (z, dz/dz0, dz/db, dz/dalpha, dz/dbeta, dz/dgamma, dz/dn)."""
-    b = p[0]
-    sx = 1.0 if Fd > 0 else (-1.0 if Fd < 0 else 0.0)
-    h = _law(y[0], sx, p[1], p[2], p[3], p[4], dh)
+    sx = 1.0 if u > 0 else (-1.0 if u < 0 else 0.0)
+    a = abs(z)
+    if a < TINY:
+        a = TINY
+    la = np.log(a)
+    zn = np.exp(n * la)
+    sz = 1.0 if z > 0 else -1.0
+    q = beta * sx * sz + gamma
+    h = alpha - q * zn
+    hz = -n * zn / a * (beta * sx + gamma * sz)
+    if mode == 0:
+        return u * h, u * hz, 0.0, u, -u * sx * sz * zn, -u * zn, -u * q * zn * la, 1.0
     den = b + h
-    g = 1.0 / (den * den)
-    f[0] = Fd * h / den
-    fz = Fd * b * g * dh[0]
-    f[1] = fz * y[1]
-    f[2] = fz * y[2] - Fd * h * g
-    for a in range(4):
-        f[3 + a] = fz * y[3 + a] + Fd * b * g * dh[1 + a]
-    return den
+    g = u * b / (den * den)  # df/dh
+    return (u * h / den, g * hz, -u * h / (den * den), g, -g * sx * sz * zn, -g * zn, -g * q * zn * la, den)
 
 
-@njit(cache=True)
-def force_qs_pass(p, Fd_half, s, z0, sens, Z, S):
-    """Integrate z over one pass, quasi-static force control (m = 0, c = 0).
+@njit(cache=True, inline="always")
+def scalar_pass(mode, p, u, s, z0, Z, S, active):
+    """RK4 over ``(u.shape[0] - 1) // 2`` steps for every test (column of ``u``) from ``z0``.
 
-    ``Fd_half``: Fdot * dt on the half-step grid. ``S[k]`` = dz/d(z0, b, alpha, beta,
-    gamma, n). Returns False when b + h <= 0 somewhere (no unique displacement).
+    ``mode`` 0: displacement control, u = xdot dt; 1: quasi-static force control, u =
+    Fdot dt. Every ``s``-th step (and the start) is recorded: ``Z[j, k]`` and, if
+    ``S.shape[0]``, ``S[j, k, :]`` = dz/d(z0, b, alpha, beta, gamma, n), the forward
+    derivative of the RK4 map itself. Tests advance together step by step in one loop
+    over tests, which LLVM vectorises (the cost is that of all M tests whatever
+    ``active`` says; only the tests with ``active[j]`` are updated).
+    Returns False if b + h <= 0 was met (mode 1).
     """
-    nsteps = (Fd_half.shape[0] - 1) // 2
-    y = np.zeros(7)
-    y[0] = z0
-    y[1] = 1.0
-    k1 = np.empty(7); k2 = np.empty(7); k3 = np.empty(7); k4 = np.empty(7)
-    yt = np.empty(7)
-    dh = np.empty(5)
-    nv = 7 if sens else 1
+    nh, M = u.shape
+    nsteps = (nh - 1) // 2
+    sens = S.shape[0] > 0
+    b, al, be, ga, n = p[0], p[1], p[2], p[3], p[4]
+    y = np.zeros((7, M))
     ok = True
-    Z[0] = z0
-    if sens:
-        for a in range(6):
-            S[0, a] = y[1 + a]
+    for j in range(M):
+        if not active[j]:
+            continue
+        y[0, j] = z0[j]
+        y[1, j] = 1.0
+        Z[j, 0] = z0[j]
+        if sens:
+            S[j, 0, 0] = 1.0
+            for a in range(1, 6):
+                S[j, 0, a] = 0.0
     for q in range(nsteps):
-        fa = Fd_half[2 * q]
-        fm = Fd_half[2 * q + 1]
-        fb = Fd_half[2 * q + 2]
-        d1 = _fqs_rhs(y, fa, p, k1, dh)
-        for a in range(nv):
-            yt[a] = y[a] + 0.5 * k1[a]
-        d2 = _fqs_rhs(yt, fm, p, k2, dh)
-        for a in range(nv):
-            yt[a] = y[a] + 0.5 * k2[a]
-        d3 = _fqs_rhs(yt, fm, p, k3, dh)
-        for a in range(nv):
-            yt[a] = y[a] + k3[a]
-        d4 = _fqs_rhs(yt, fb, p, k4, dh)
-        if d1 <= 0 or d2 <= 0 or d3 <= 0 or d4 <= 0:
-            ok = False
-        for a in range(nv):
-            y[a] += (k1[a] + 2.0 * k2[a] + 2.0 * k3[a] + k4[a]) / 6.0
+        for j in range(M):  # written so that LLVM vectorises across tests (masked)
+            if not active[j]:
+                continue
+            z = y[0, j]; s0 = y[1, j]; sb = y[2, j]; sa = y[3, j]; sB = y[4, j]; sg = y[5, j]; sn = y[6, j]
+            ua = u[2 * q, j]
+            um = u[2 * q + 1, j]
+            ue = u[2 * q + 2, j]
+            f, fz, fb, fa, fB, fg, fn, d1 = _scalar_f(mode, z, ua, b, al, be, ga, n)
+            k1 = f; k10 = fz * s0; k1b = fz * sb + fb; k1a = fz * sa + fa; k1B = fz * sB + fB
+            k1g = fz * sg + fg; k1n = fz * sn + fn
+            f, fz, fb, fa, fB, fg, fn, d2 = _scalar_f(mode, z + 0.5 * k1, um, b, al, be, ga, n)
+            k2 = f; k20 = fz * (s0 + 0.5 * k10); k2b = fz * (sb + 0.5 * k1b) + fb
+            k2a = fz * (sa + 0.5 * k1a) + fa; k2B = fz * (sB + 0.5 * k1B) + fB
+            k2g = fz * (sg + 0.5 * k1g) + fg; k2n = fz * (sn + 0.5 * k1n) + fn
+            f, fz, fb, fa, fB, fg, fn, d3 = _scalar_f(mode, z + 0.5 * k2, um, b, al, be, ga, n)
+            k3 = f; k30 = fz * (s0 + 0.5 * k20); k3b = fz * (sb + 0.5 * k2b) + fb
+            k3a = fz * (sa + 0.5 * k2a) + fa; k3B = fz * (sB + 0.5 * k2B) + fB
+            k3g = fz * (sg + 0.5 * k2g) + fg; k3n = fz * (sn + 0.5 * k2n) + fn
+            f, fz, fb, fa, fB, fg, fn, d4 = _scalar_f(mode, z + k3, ue, b, al, be, ga, n)
+            k4 = f; k40 = fz * (s0 + k30); k4b = fz * (sb + k3b) + fb
+            k4a = fz * (sa + k3a) + fa; k4B = fz * (sB + k3B) + fB
+            k4g = fz * (sg + k3g) + fg; k4n = fz * (sn + k3n) + fn
+            if d1 <= 0.0 or d2 <= 0.0 or d3 <= 0.0 or d4 <= 0.0:
+                ok = False
+            y[0, j] = z + (k1 + 2.0 * (k2 + k3) + k4) / 6.0
+            y[1, j] = s0 + (k10 + 2.0 * (k20 + k30) + k40) / 6.0
+            y[2, j] = sb + (k1b + 2.0 * (k2b + k3b) + k4b) / 6.0
+            y[3, j] = sa + (k1a + 2.0 * (k2a + k3a) + k4a) / 6.0
+            y[4, j] = sB + (k1B + 2.0 * (k2B + k3B) + k4B) / 6.0
+            y[5, j] = sg + (k1g + 2.0 * (k2g + k3g) + k4g) / 6.0
+            y[6, j] = sn + (k1n + 2.0 * (k2n + k3n) + k4n) / 6.0
         if (q + 1) % s == 0:
             i = (q + 1) // s
-            Z[i] = y[0]
-            if sens:
-                for a in range(6):
-                    S[i, a] = y[1 + a]
+            for j in range(M):
+                if not active[j]:
+                    continue
+                Z[j, i] = y[0, j]
+                if sens:
+                    for a in range(6):
+                        S[j, i, a] = y[1 + a, j]
     return ok
 
 
-@njit(cache=True)
-def force_qs_periodic(p, Fd_half, s, z0, tol, maxit, Z, S):
-    """Periodic steady state, quasi-static force control; as :func:`disp_periodic`.
+@njit(cache=True, inline="always")
+def scalar_periodic(mode, p, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+    """Periodic steady state of every test by Newton shooting on z(0), see :func:`scalar_pass`.
 
-    ``S[:, 1:]`` = steady-state dz/d(b, alpha, beta, gamma, n).
+    ``z0`` (M,) start guesses, updated in place (a zero is a cold start: one period from
+    rest first, which also keeps the sensitivities off the singular |z|^(n-1) at z = 0
+    for n < 1). On return ``Z`` is the periodic z and ``S[:, :, 1:]`` its steady-state
+    parameter sensitivities (the shift of z(0) included); ``status[j]`` is the number of
+    Newton passes, -1 if test j did not converge; ``dz0dp`` (M, 5) receives dz(0)/d(b, alpha,
+    beta, gamma, n), which lets the caller predict the next start. A Newton step |dz| <=
+    sqrt(tol) |z| is taken to the fixed point by the linear correction, whose error is
+    O(dz^2) ~ tol.
     """
-    L = Z.shape[0] - 1
-    if z0 == 0.0:  # cold start, as in disp_periodic
-        force_qs_pass(p, Fd_half, s, z0, False, Z, S)
-        z0 = Z[L]
-    for it in range(maxit):
-        ok = force_qs_pass(p, Fd_half, s, z0, True, Z, S)
-        if not ok:
-            return z0, -1
-        G = Z[L] - z0
-        dG = S[L, 0] - 1.0
-        if not (np.isfinite(G) and np.isfinite(dG)) or dG == 0.0:
-            return z0, -1
-        dz = -G / dG
-        scale = max(abs(Z[L]), abs(z0), 1e-30)
-        if abs(dz) <= tol * scale:
-            dz0dp = np.empty(5)
-            for a in range(5):
-                dz0dp[a] = -S[L, 1 + a] / dG
-            for i in range(L + 1):
-                Z[i] += S[i, 0] * dz
-                for a in range(5):
-                    S[i, 1 + a] += S[i, 0] * dz0dp[a]
-            return z0 + dz, it + 1
-        z0 = z0 + dz
-    return z0, -1
-
-
-@njit(cache=True)
-def output_residual_force_qs(p, F, Fd_half, s, xh, P, sqrtw, z0, tol, r, J, status):
-    """Measured displacement harmonics minus simulated, quasi-static force control.
-
-    x = (F - z) / b. ``F``: (M, L) input force at the sample instants.
-    """
-    M, L = F.shape
-    K = P.shape[0]
-    jac = J.shape[0] > 0
-    b = p[0]
-    Z = np.empty(L + 1)
-    S = np.empty((L + 1, 6))
-    xt = np.empty(L)
-    G = np.zeros((L, NP))
+    M = u.shape[1]
+    L = Z.shape[1] - 1
+    NS = S.shape[2]
+    active = np.zeros(M, dtype=np.bool_)
     for j in range(M):
-        z0[j], status[j] = force_qs_periodic(p, Fd_half[j], s, z0[j], tol, 50, Z, S)
-        for i in range(L):
-            xt[i] = (F[j, i] - Z[i]) / b
-        w = sqrtw[j]
-        for k in range(K):
+        active[j] = z0[j] == 0.0
+        status[j] = -1
+    if np.any(active):
+        if not scalar_pass(mode, p, u, s, z0, Z, S[:0], active):
+            return False
+        for j in range(M):
+            if active[j]:
+                z0[j] = Z[j, L]
+    stol = np.sqrt(tol)
+    active[:] = True
+    for it in range(maxit):
+        # only the tests still iterating are integrated again; when few are left they are
+        # gathered into a small problem (the vectorised pass costs all M tests otherwise)
+        nact = 0
+        for j in range(M):
+            nact += active[j]
+        if 4 * nact <= M:
+            idx = np.nonzero(active)[0]
+            ub = np.ascontiguousarray(u[:, idx])
+            zb = z0[idx]
+            Zb = np.empty((nact, L + 1))
+            Sb = np.empty((nact, L + 1, NS))
+            if not scalar_pass(mode, p, ub, s, zb, Zb, Sb, np.ones(nact, dtype=np.bool_)):
+                return False
+            for jj in range(nact):
+                Z[idx[jj]] = Zb[jj]
+                S[idx[jj]] = Sb[jj]
+        elif not scalar_pass(mode, p, u, s, z0, Z, S, active):
+            return False
+        left = False
+        for j in range(M):
+            if not active[j]:
+                continue
+            G = Z[j, L] - z0[j]
+            dG = S[j, L, 0] - 1.0
+            if not (np.isfinite(G) and np.isfinite(dG)) or dG == 0.0:
+                return False
+            dz = -G / dG
+            if abs(dz) <= stol * max(abs(Z[j, L]), abs(z0[j]), 1e-30):
+                # first-order step onto the fixed point (error O(dz^2)) and its parameter shift
+                for i in range(L + 1):
+                    Z[j, i] += S[j, i, 0] * dz
+                for a in range(1, NS):
+                    d0 = -S[j, L, a] / dG
+                    dz0dp[j, a - 1] = d0
+                    for i in range(L + 1):
+                        S[j, i, a] += S[j, i, 0] * d0
+                status[j] = it + 1
+                active[j] = False
+            else:
+                left = True
+            z0[j] += dz
+        if not left:
+            return True
+    return False
+
+
+# ``mode`` must be a compile-time constant for speed (the branch in _scalar_f folds away and
+# the tests' chains overlap): callers use these specialised entry points.
+
+@njit(cache=True)
+def pass_displacement(p, u, s, z0, Z, S, active):
+    """:func:`scalar_pass` for displacement control."""
+    return scalar_pass(0, p, u, s, z0, Z, S, active)
+
+
+@njit(cache=True)
+def pass_force_qs(p, u, s, z0, Z, S, active):
+    """:func:`scalar_pass` for quasi-static force control."""
+    return scalar_pass(1, p, u, s, z0, Z, S, active)
+
+
+@njit(cache=True)
+def periodic_displacement(p, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+    """:func:`scalar_periodic` for displacement control."""
+    return scalar_periodic(0, p, u, s, z0, tol, maxit, Z, S, status, dz0dp)
+
+
+@njit(cache=True)
+def periodic_force_qs(p, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+    """:func:`scalar_periodic` for quasi-static force control."""
+    return scalar_periodic(1, p, u, s, z0, tol, maxit, Z, S, status, dz0dp)
+
+
+@njit(cache=True)
+def _project_rows(P, Y, yh, sqrtw, r):
+    """r[j K + k] = sqrt(w_j) (yh[j, k] - (P Y[j])_k)."""
+    M = Y.shape[0]
+    K, L = P.shape
+    for j in range(M):
+        for kk in range(K):
             acc = 0.0
             for i in range(L):
-                acc += P[k, i] * xt[i]
-            r[j * K + k] = w * (xh[j, k] - acc)
-        if jac:
+                acc += P[kk, i] * Y[j, i]
+            r[j * K + kk] = sqrtw[j] * (yh[j, kk] - acc)
+
+
+@njit(cache=True)
+def _project_jac(P, G, w, J, row0):
+    """J[row0 + k, :] = -w (P G)_k for one test's time-domain derivatives G (L, 6)."""
+    PG = P @ G
+    K = P.shape[0]
+    for kk in range(K):
+        for a in range(NP):
+            J[row0 + kk, a] = -w * PG[kk, a]
+
+
+@njit(cache=True)
+def output_residual_disp(p, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, status, dz0dp):
+    """Measured force harmonics minus simulated ones, displacement control, M tests.
+
+    ``x, xd, xdd``: (M, L) input at the sample instants; ``u``: (2 s L + 1, M) xdot dt on
+    the half-step grid; ``Fh``: (M, K) measured force harmonics; ``z0``: (M,) start
+    guesses, updated in place; ``dz0dp`` see :func:`scalar_periodic`.
+    F = m xddot + b x + c xdot + z; dF/db = x, dF/dc = xdot.
+    """
+    M, L = x.shape
+    jac = J.shape[0] > 0
+    b, c = p[0], p[5]
+    Z = np.empty((M, L + 1))
+    S = np.empty((M, L + 1, 6))
+    if not periodic_displacement(p, u, s, z0, tol, 50, Z, S, status, dz0dp):
+        return False
+    Ft = np.empty((M, L))
+    for j in range(M):
+        for i in range(L):
+            Ft[j, i] = m * xdd[j, i] + b * x[j, i] + c * xd[j, i] + Z[j, i]
+    _project_rows(P, Ft, Fh, sqrtw, r)
+    if jac:
+        K = P.shape[0]
+        G = np.empty((L, NP))
+        for j in range(M):
             for i in range(L):
-                G[i, 0] = -xt[i] / b - S[i, 1] / b
+                G[i, 0] = x[j, i]
+                G[i, 1] = S[j, i, 2]
+                G[i, 2] = S[j, i, 3]
+                G[i, 3] = S[j, i, 4]
+                G[i, 4] = S[j, i, 5]
+                G[i, 5] = xd[j, i]
+            _project_jac(P, G, sqrtw[j], J, j * K)
+    return True
+
+
+@njit(cache=True)
+def output_residual_force_qs(p, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, dz0dp):
+    """Measured displacement harmonics minus simulated, quasi-static force control.
+
+    x = (F - z) / b; ``F``: (M, L) input force at the sample instants, ``u``: Fdot dt on
+    the half-step grid (2 s L + 1, M).
+    """
+    M, L = F.shape
+    jac = J.shape[0] > 0
+    b = p[0]
+    Z = np.empty((M, L + 1))
+    S = np.empty((M, L + 1, 6))
+    if not periodic_force_qs(p, u, s, z0, tol, 50, Z, S, status, dz0dp):
+        return False
+    xt = np.empty((M, L))
+    for j in range(M):
+        for i in range(L):
+            xt[j, i] = (F[j, i] - Z[j, i]) / b
+    _project_rows(P, xt, xh, sqrtw, r)
+    if jac:
+        K = P.shape[0]
+        G = np.zeros((L, NP))
+        for j in range(M):
+            for i in range(L):
+                G[i, 0] = -xt[j, i] / b - S[j, i, 1] / b
                 for a in range(4):
-                    G[i, 1 + a] = -S[i, 2 + a] / b
-            PG = P @ G
-            for k in range(K):
-                for a in range(NP):
-                    J[j * K + k, a] = -w * PG[k, a]
+                    G[i, 1 + a] = -S[j, i, 2 + a] / b
+            _project_jac(P, G, sqrtw[j], J, j * K)
+    return True
 
 
 # --- force control with mass: state (x, v, z), eq. (7) ------------------------------
@@ -501,7 +528,7 @@ def mass_periodic(p, m, F_half, dt, s, y0, tol, maxit, Y, S):
         small = True
         for a in range(3):
             scale = max(np.max(np.abs(Y[:, a])), 1e-30)
-            if abs(d[a]) > tol * scale:
+            if abs(d[a]) > np.sqrt(tol) * scale:
                 small = False
         if small:
             # fixed-point shift and steady-state parameter sensitivities

@@ -112,7 +112,7 @@ def read_record(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, x, F) float arrays of one CSV record; RecordError if malformed."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a BOM (as spreadsheets write) is not data
     except FileNotFoundError:
         raise RecordError(path, "test file missing") from None
     except (OSError, UnicodeDecodeError) as e:
@@ -157,7 +157,7 @@ def read_record(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if bad.size:
         i = bad[0] + 1
         raise RecordError(path, f"time not strictly increasing at line {lines[i]} "
-                                f"(t = {t[i]!r} after {t[i - 1]!r})")
+                                f"(t = {float(t[i]):.17g} after {float(t[i - 1]):.17g})")
     return t, x, F
 
 

@@ -127,7 +127,7 @@ class Residual:
     """
 
     def __init__(self, exp: Experiment, kind: str = "output", weights_scheme: str = "unit",
-                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-9, L: int | None = None):
+                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-14, L: int | None = None):
         if kind not in RESIDUALS:
             raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
         self.exp, self.kind, self.weights_scheme = exp, kind, weights_scheme
@@ -144,6 +144,7 @@ class Residual:
             self._sig = tuple(np.ascontiguousarray(a) for a in (
                 syn(exp.x, 0), syn(exp.x, 1), syn(exp.x, 2), syn(exp.x, 3), syn(exp.F, 0), syn(exp.F, 1)))
             self.v = v_rel * exp.force_amplitude
+            self._cache = None
             return
         s = self.substeps
         dt = 2 * np.pi / exp.omega / (s * L)
@@ -156,22 +157,35 @@ class Residual:
             self.x_t = np.ascontiguousarray(syn(exp.x, 0))
             self.xd_t = np.ascontiguousarray(syn(exp.x, 1))
             self.xdd_t = np.ascontiguousarray(syn(exp.x, 2))
-            self.in_half = np.ascontiguousarray(half(exp.x, 1) * dt[:, None])
+            self.in_half = np.ascontiguousarray((half(exp.x, 1) * dt[:, None]).T)  # time-major
             self.state = np.zeros(exp.M)
         elif exp.mass == 0.0:
             self.F_t = np.ascontiguousarray(syn(exp.F, 0))
-            self.in_half = np.ascontiguousarray(half(exp.F, 1) * dt[:, None])
+            self.in_half = np.ascontiguousarray((half(exp.F, 1) * dt[:, None]).T)
             self.state = np.zeros(exp.M)
         else:
             self.dt = dt
             self.in_half = np.ascontiguousarray(half(exp.F, 0))
             self.state = np.zeros((exp.M, 3))
         self.status = np.zeros(exp.M, dtype=np.int64)
+        self._dz0dp = np.zeros((exp.M, 5))  # d z(0) / d(b, alpha, beta, gamma, n) at self._last
+        self._last = None
+        self._cache = None  # (p bytes, r, J or None) of the last evaluation
 
     def _eval(self, p, jac):
         p = np.asarray(p, dtype=float)
         if p.shape != (kernels.NP,):
             raise ModelError(f"parameter vector must have {kernels.NP} entries (b, alpha, beta, gamma, n, c)")
+        key = p.tobytes()
+        if self._cache is not None and self._cache[0] == key and (self._cache[2] is not None or not jac):
+            return self._cache[1].copy(), (None if self._cache[2] is None else self._cache[2].copy())
+        if self.kind == "output":
+            jac = True  # the sensitivities ride along with the simulation: keep J for the next call
+        r, J = self._compute(p, jac)
+        self._cache = (key, r, J if jac else None)
+        return r.copy(), (J.copy() if jac else None)
+
+    def _compute(self, p, jac):
         exp = self.exp
         r = np.empty(self.size)
         J = np.empty((self.size if jac else 0, kernels.NP))
@@ -179,19 +193,25 @@ class Residual:
             kernels.equation_residual(p, exp.mass, *self._sig, self.v, self.P, self.sqrtw, r, J)
             return r, J
         yh, _ = exp.output()
-        if exp.control == "displacement":
-            kernels.output_residual_disp(p, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
-                                         self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
-                                         r, J, self.status)
-        elif exp.mass == 0.0:
-            if p[5] != 0.0:
-                raise ModelError("force control with a viscous term needs mass > 0")
-            kernels.output_residual_force_qs(p, self.F_t, self.in_half, self.substeps, yh, self.P,
-                                             self.sqrtw, self.state, self.tol, r, J, self.status)
+        if exp.control == "displacement" or exp.mass == 0.0:
+            if self._last is not None:  # first-order prediction of the periodic start z(0)
+                self.state += self._dz0dp @ (p[:5] - self._last)
+            if exp.control == "displacement":
+                ok = kernels.output_residual_disp(p, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
+                                                  self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
+                                                  r, J, self.status, self._dz0dp)
+            else:
+                if p[5] != 0.0:
+                    raise ModelError("force control with a viscous term needs mass > 0")
+                ok = kernels.output_residual_force_qs(p, self.F_t, self.in_half, self.substeps, yh, self.P,
+                                                      self.sqrtw, self.state, self.tol, r, J, self.status,
+                                                      self._dz0dp)
+            self._last = p[:5].copy() if ok else None
         else:
             kernels.output_residual_mass(p, exp.mass, self.in_half, self.dt, self.substeps, yh, self.P,
                                          self.sqrtw, self.state, self.tol, r, J, self.status)
-        if np.any(self.status < 0):
+            ok = bool(np.all(self.status >= 0))
+        if not ok:
             self.state[...] = 0.0  # restart the shooting from rest next time
             r[:] = np.nan
             J[:] = np.nan

@@ -43,17 +43,19 @@ def _check_control(control, mass, params):
 
 
 def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: float = 0.0,
-                 L: int = 256, substeps: int = 32, tol: float = 1e-12) -> Periodic:
+                 L: int = 256, substeps: int | None = None, tol: float = 1e-14) -> Periodic:
     """Periodic steady state driven by a periodic input given as a harmonic vector (eqs. 8-9).
 
     ``h_in`` is the displacement (displacement control) or force (force control) in the
     layout ``[a0, a1..aN, a1*..aN*]``; any number of harmonics. RK4 with ``substeps``
-    steps per sample, Newton shooting on the initial state.
+    steps per sample (default: at least 32768 steps per period, which keeps the error
+    below 1e-7 of the signal even for n < 1, where |z|^n is not smooth at z = 0), Newton
+    shooting on the initial state.
     """
     _check_control(control, mass, params)
     h_in = np.asarray(h_in, dtype=float)
     p = params.to_array()
-    s = int(substeps)
+    s = int(substeps) if substeps is not None else max(1, -(-32768 // L))
     T = 2 * np.pi / omega
     dt = T / (s * L)
     t = np.arange(L) * (T / L)
@@ -62,22 +64,24 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
         a = synthesize(h_in, 2 * s * L, omega=omega, deriv=d)
         return np.ascontiguousarray(np.append(a, a[0]))
 
-    if control == "displacement":
-        Z = np.empty(L + 1)
-        S = np.empty((L + 1, 5))
-        _, it = kernels.disp_periodic(p, half(1) * dt, s, 0.0, tol, 200, Z, S)
-        x = synthesize(h_in, L, omega)
-        xd = synthesize(h_in, L, omega, 1)
-        xdd = synthesize(h_in, L, omega, 2)
-        z = Z[:L]
-        F = mass * xdd + params.b * x + params.c * xd + z
-    elif mass == 0.0:
-        Z = np.empty(L + 1)
-        S = np.empty((L + 1, 6))
-        _, it = kernels.force_qs_periodic(p, half(1) * dt, s, 0.0, tol, 200, Z, S)
-        F = synthesize(h_in, L, omega)
-        z = Z[:L]
-        x = (F - z) / params.b
+    if control == "displacement" or mass == 0.0:
+        mode = 0 if control == "displacement" else 1
+        Z = np.empty((1, L + 1))
+        S = np.empty((1, L + 1, 6))
+        status = np.zeros(1, dtype=np.int64)
+        u = np.ascontiguousarray((half(1) * dt)[:, None])
+        periodic = kernels.periodic_displacement if mode == 0 else kernels.periodic_force_qs
+        ok = periodic(p, u, s, np.zeros(1), tol, 200, Z, S, status, np.empty((1, 5)))
+        it = status[0] if ok else -1
+        z = Z[0, :L]
+        if mode == 0:
+            x = synthesize(h_in, L, omega)
+            xd = synthesize(h_in, L, omega, 1)
+            xdd = synthesize(h_in, L, omega, 2)
+            F = mass * xdd + params.b * x + params.c * xd + z
+        else:
+            F = synthesize(h_in, L, omega)
+            x = (F - z) / params.b
     else:
         Y = np.empty((L + 1, 3))
         S = np.empty((L + 1, 27))
@@ -111,15 +115,16 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     spl = make_interp_spline(t, u, k=5)
     p = params.to_array()
     n = t.size
-    if control == "displacement":
-        Z = np.empty(n)
-        kernels.disp_pass(p, spl(tau, 1) * dt, s, 0.0, False, Z, np.empty((0, 5)))
-        x = u
-        F = mass * spl(t, 2) + params.b * u + params.c * spl(t, 1) + Z
-        return x, F, Z
-    if mass == 0.0:
-        Z = np.empty(n)
-        kernels.force_qs_pass(p, spl(tau, 1) * dt, s, 0.0, False, Z, np.empty((0, 6)))
+    if control == "displacement" or mass == 0.0:
+        mode = 0 if control == "displacement" else 1
+        Z = np.empty((1, n))
+        ok = (kernels.pass_displacement if mode == 0 else kernels.pass_force_qs)(p, np.ascontiguousarray((spl(tau, 1) * dt)[:, None]), s, np.zeros(1), Z,
+                                 np.empty((0, n, 6)), np.ones(1, dtype=bool))
+        Z = Z[0]
+        if not ok:
+            raise ModelError("force control: b + h <= 0 met, the displacement is not unique")
+        if mode == 0:
+            return u, mass * spl(t, 2) + params.b * u + params.c * spl(t, 1) + Z, Z
         return (u - Z) / params.b, u, Z
     Y = np.empty((n, 3))
     kernels.mass_pass(p, mass, spl(tau), dt, s, np.zeros(3), False, Y, np.empty((0, 27)))
