@@ -56,6 +56,24 @@ def best_of(fn, repeat=7, min_time=0.2):
     return best
 
 
+def count_calls(fn):
+    """Residual evaluations per kind made by fn: {kind: (residual-only calls, Jacobian calls)}."""
+    counts = {}
+    orig = Residual._compute
+
+    def counted(self, p, jac):
+        n_r, n_j = counts.get(self.kind, (0, 0))
+        counts[self.kind] = (n_r + (not jac or self.kind == "output"), n_j + bool(jac))
+        return orig(self, p, jac)
+
+    Residual._compute = counted
+    try:
+        fn()
+    finally:
+        Residual._compute = orig
+    return counts
+
+
 def fd_lm_baseline(exp, fun, starts):
     """The four-start LM with a NumPy residual and a 2-point finite-difference Jacobian."""
     par = Parameterization()
@@ -74,8 +92,8 @@ def main():
 
     eq = Residual(exp, "equation")
     out = Residual(exp, "output")
-    # alternate two nearby parameter vectors: Residual keeps the last evaluation, and the
-    # output residual's warm start sees an LM-like step at every call
+    # alternate two parameter vectors 1e-4 apart (a late LM step): Residual keeps its last
+    # evaluation, and the output residual's predicted warm start then needs ~2 shooting passes
     ps = [p, p * (1 + 1e-4 * np.arange(1, 7))]
     k = [0]
 
@@ -95,17 +113,24 @@ def main():
     rows.append(("output residual + Jacobian, per evaluation", t_out, "NumPy reference residual (no Jacobian)",
                  t_out_ref, 500e-6))
     rows.append(("output residual alone, per evaluation", t_out_r, "NumPy reference residual", t_out_ref, None))
+    t_out_same = best_of(lambda: out._compute(p, True))  # bypasses the cache: one Newton pass
+    rows.append(("output residual + Jacobian, same p again (one shooting pass)", t_out_same,
+                 "NumPy reference residual", t_out_ref, None))
 
     starts = default_starts(exp)
+    t_ref = {"equation": t_eq_ref, "output": t_out_ref}
     for kind in ("equation", "output", "pipeline"):
         t = best_of(lambda: identify(exp, residual=kind), repeat=3, min_time=0.5)
         if kind == "equation":
-            fun = lambda q: reference.equation_residual(q, exp)
             t0 = time.perf_counter()
-            fd_lm_baseline(exp, fun, starts)
+            fd_lm_baseline(exp, lambda q: reference.equation_residual(q, exp), starts)
             base = ("LM, NumPy residual, finite-difference Jacobian", time.perf_counter() - t0)
         else:
-            base = ("(same, equation residual)", rows[-1][1] if kind == "output" else rows[-2][1])
+            # the same LM with the NumPy residual and a 2-point finite-difference Jacobian would
+            # take minutes: estimated from the compiled run's calls x the measured reference time
+            calls = count_calls(lambda: identify(exp, residual=kind))
+            est = sum(n_r * t_ref[k] + n_j * 6 * t_ref[k] for k, (n_r, n_j) in calls.items())
+            base = ("same, NumPy residual + FD Jacobian (estimated: calls x time)", est)
         rows.append((f"four-start identification, {kind}", t, base[0], base[1], 0.5))
 
     # second process: interpreter start, imports, loading the records, first compiled call (cache)

@@ -36,11 +36,16 @@ def _preset(name):
 
 def check_writable(path) -> None:
     """Fail early, before any work, if ``path`` cannot be written."""
-    parent = Path(path).resolve().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not os.access(parent, os.W_OK) or Path(path).is_dir():
-        raise RecordError(path, "cannot be written")
+    path = Path(path)
+    if path.is_dir():
+        raise RecordError(path, "is a folder, not a file")
+    probe = path.with_name(f".{path.name}.{os.getpid()}.probe")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        probe.touch()
+        probe.unlink()
+    except OSError as e:
+        raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
 
 
 def write_json(path, data) -> None:
