@@ -149,6 +149,80 @@ def cmd_identify(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- sample
+
+def cmd_sample(args) -> int:
+    """LM estimate, then emcee on the same compiled residual; posterior.nc + summary.json."""
+    from .identify import identify
+    from .posterior import LogPosterior, PriorError, coordinate_names, default_priors, priors_from_manifest
+    from .posterior import to_coordinates
+    from . import sampling
+
+    out = Path(args.out)
+    if args.harmonics < 1 or args.samples_per_period <= 2 * args.harmonics:
+        raise BwuqError(f"--samples-per-period ({args.samples_per_period}) must exceed 2 x --harmonics "
+                        f"({args.harmonics}), and --harmonics must be >= 1")
+    if args.walkers < 2 * (5 + args.viscous) or args.walkers % 2:
+        raise BwuqError(f"--walkers must be even and at least twice the number of parameters (got {args.walkers})")
+    manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period)
+    # the priors are read before anything is computed or written
+    names = coordinate_names(args.formula, args.viscous)
+    try:
+        for name, text in (manifest.priors or {}).items():
+            if name not in names:
+                raise PriorError(f"[priors] {name}: not a sampled parameter (expected one of {', '.join(names)})")
+            from .posterior import parse_prior
+            parse_prior(text)
+    except PriorError as e:
+        raise RecordError(manifest.path, str(e)) from None
+    if out.exists() and not out.is_dir():
+        raise RecordError(out, "exists and is not a folder")
+    check_writable(out / "summary.json")
+    # walkers start at the LM optimum of the sampled residual (the pipeline ends on the output one)
+    fit = identify(exp, residual="pipeline" if args.residual == "output" else "equation", viscous=args.viscous)
+    priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous))
+    logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
+                           priors=priors)
+    lm_q = to_coordinates(fit.params, args.formula, args.viscous)
+    se = np.array([fit.standard_errors.get(n, np.nan) for n in ("b", "alpha", "beta", "gamma", "n")]
+                  + ([fit.standard_errors["c"]] if args.viscous else []))
+    if args.formula == 2:  # relative errors carried over to beta1, gamma1
+        se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(lm_q[2])
+        se[3] = se[3] / max(abs(fit.params.gamma), 1e-300) * abs(lm_q[3])
+    se = np.where(np.isfinite(se), se, 1e-3 * np.abs(lm_q))
+    st = sampling.Settings(nwalkers=args.walkers, steps=args.steps, max_steps=args.max_steps, seed=args.seed,
+                           workers=args.workers, progress=not args.quiet)
+    settings = {"manifest": str(Path(args.manifest)), "isolator": manifest.name, "residual": args.residual,
+                "formula": args.formula, "viscous": args.viscous, "harmonics": exp.N, "samples_per_period": exp.L,
+                "walkers": st.nwalkers, "steps": st.steps, "max_steps": st.max_steps, "seed": st.seed,
+                "workers": st.workers, "priors": {k: str(v) for k, v in priors.items()},
+                "noise": {"known_tests": int(logpost.known.sum()), "sampled_scales": list(logpost.scale_names)},
+                "lm": fit.params.as_dict(viscous=args.viscous), "files": list(exp.files)}
+    backend = sampling.run(logpost, lm_q, se, out, st, resume=args.resume)
+    dt = sampling.build_datatree(logpost, backend, st, settings)
+    summary = sampling.summarize(dt, logpost, backend, st, settings)
+    sampling.write_atomic(out / "posterior.nc", lambda p: dt.to_netcdf(p, engine="h5netcdf"))
+    write_json(out / "identify.json", fit.to_json())
+    write_json(out / "summary.json", summary)
+    print(format_summary(summary))
+    for w in summary["diagnostics"]["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"wrote {out / 'posterior.nc'} and {out / 'summary.json'}")
+    return 0
+
+
+def format_summary(summary) -> str:
+    rows = [f"{'parameter':<10}{'mean':>12}{'sd':>11}{'median':>12}{'90% HDI':>26}{'R-hat':>8}{'ESS':>8}"]
+    for k, v in summary["parameters"].items():
+        lo, hi = v["hdi_90"]
+        rows.append(f"{k:<10}{v['mean']:>12.5g}{v['sd']:>11.3g}{v['median']:>12.5g}"
+                    f"{f'[{lo:.4g}, {hi:.4g}]':>26}{v['r_hat']:>8.3f}{v['ess_bulk']:>8.0f}")
+    d = summary["diagnostics"]
+    rows.append(f"{d['steps']} steps x {d['walkers']} walkers ({d['steps_per_tau']:.0f} autocorrelation times), "
+                f"acceptance {d['acceptance_fraction']['mean']:.2f}, max R-hat {d['r_hat_max']:.3f}")
+    return "\n".join(rows)
+
+
 # --------------------------------------------------------------------------- demo
 
 DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)
@@ -217,6 +291,23 @@ def build_parser() -> argparse.ArgumentParser:
                    default="none")
     i.add_argument("--viscous", action="store_true", help="identify a viscous term c too")
     i.set_defaults(func=cmd_identify)
+
+    sp = sub.add_parser("sample", help="sample the posterior with emcee (after the LM estimate)")
+    sp.add_argument("manifest", help="isolator.toml (or its folder)")
+    sp.add_argument("--out", required=True, help="output folder (posterior.nc, summary.json, chain.h5)")
+    sp.add_argument("--residual", choices=("output", "equation"), default="output")
+    sp.add_argument("--formula", type=int, choices=(1, 2), default=1)
+    sp.add_argument("--viscous", action="store_true")
+    sp.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
+    sp.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)
+    sp.add_argument("--walkers", type=int, default=32)
+    sp.add_argument("--steps", type=int, default=None, help="fixed length (default: until 50 autocorrelation times)")
+    sp.add_argument("--max-steps", type=int, default=20000)
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--workers", type=int, default=1, help="processes evaluating the walkers")
+    sp.add_argument("--resume", action="store_true", help="continue the chain stored in OUT/chain.h5")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=cmd_sample)
 
     d = sub.add_parser("demo", help="the main job on the built-in synthetic wire-cable isolator")
     d.add_argument("--out", default="demo-output")

@@ -149,23 +149,22 @@ def _scalar_f(mode, z, u, b, alpha, beta, gamma, n):
 
 
 @njit(cache=True, inline="always")
-def scalar_pass(mode, p, u, s, z0, Z, S, active):
+def scalar_pass(mode, pp, u, s, z0, Z, S, active, bad):
     """RK4 over ``(u.shape[0] - 1) // 2`` steps for every test (column of ``u``) from ``z0``.
 
     ``mode`` 0: displacement control, u = xdot dt; 1: quasi-static force control, u =
-    Fdot dt. Every ``s``-th step (and the start) is recorded: ``Z[j, k]`` and, if
+    Fdot dt. ``pp`` (6, M): the parameters of each column (the same for every test of one
+    evaluation; different columns are different walkers in a batch). Every ``s``-th step (and the start) is recorded: ``Z[j, k]`` and, if
     ``S.shape[0]``, ``S[j, k, :]`` = dz/d(z0, b, alpha, beta, gamma, n), the forward
     derivative of the RK4 map itself. Tests advance together step by step in one loop
     over tests, which LLVM vectorises (the cost is that of all M tests whatever
-    ``active`` says; only the tests with ``active[j]`` are updated).
-    Returns False if b + h <= 0 was met (mode 1).
+    ``active`` says; only the tests with ``active[j]`` are updated). ``bad[j]`` is set
+    where b + h <= 0 was met (mode 1: no unique displacement) or z became non-finite.
     """
     nh, M = u.shape
     nsteps = (nh - 1) // 2
     sens = S.shape[0] > 0
-    b, al, be, ga, n = p[0], p[1], p[2], p[3], p[4]
     y = np.zeros((7, M))
-    ok = True
     for j in range(M):
         if not active[j]:
             continue
@@ -180,6 +179,7 @@ def scalar_pass(mode, p, u, s, z0, Z, S, active):
         for j in range(M):  # written so that LLVM vectorises across tests (masked)
             if not active[j]:
                 continue
+            b = pp[0, j]; al = pp[1, j]; be = pp[2, j]; ga = pp[3, j]; n = pp[4, j]
             z = y[0, j]; s0 = y[1, j]; sb = y[2, j]; sa = y[3, j]; sB = y[4, j]; sg = y[5, j]; sn = y[6, j]
             ua = u[2 * q, j]
             um = u[2 * q + 1, j]
@@ -200,7 +200,7 @@ def scalar_pass(mode, p, u, s, z0, Z, S, active):
             k4a = fz * (sa + k3a) + fa; k4B = fz * (sB + k3B) + fB
             k4g = fz * (sg + k3g) + fg; k4n = fz * (sn + k3n) + fn
             if d1 <= 0.0 or d2 <= 0.0 or d3 <= 0.0 or d4 <= 0.0:
-                ok = False
+                bad[j] = True
             y[0, j] = z + (k1 + 2.0 * (k2 + k3) + k4) / 6.0
             y[1, j] = s0 + (k10 + 2.0 * (k20 + k30) + k40) / 6.0
             y[2, j] = sb + (k1b + 2.0 * (k2b + k3b) + k4b) / 6.0
@@ -217,11 +217,13 @@ def scalar_pass(mode, p, u, s, z0, Z, S, active):
                 if sens:
                     for a in range(6):
                         S[j, i, a] = y[1 + a, j]
-    return ok
+    for j in range(M):
+        if active[j] and not np.isfinite(y[0, j]):
+            bad[j] = True
 
 
 @njit(cache=True, inline="always")
-def scalar_periodic(mode, p, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S, status, dz0dp):
     """Periodic steady state of every test by Newton shooting on z(0), see :func:`scalar_pass`.
 
     ``z0`` (M,) start guesses, updated in place (a zero is a cold start: one period from
@@ -237,44 +239,48 @@ def scalar_periodic(mode, p, u, s, z0, tol, maxit, Z, S, status, dz0dp):
     L = Z.shape[1] - 1
     NS = S.shape[2]
     active = np.zeros(M, dtype=np.bool_)
+    bad = np.zeros(M, dtype=np.bool_)
     for j in range(M):
         active[j] = z0[j] == 0.0
         status[j] = -1
     if np.any(active):
-        if not scalar_pass(mode, p, u, s, z0, Z, S[:0], active):
-            return False
+        scalar_pass(mode, pp, u, s, z0, Z, S[:0], active, bad)
         for j in range(M):
             if active[j]:
                 z0[j] = Z[j, L]
     stol = np.sqrt(tol)
-    active[:] = True
+    for j in range(M):
+        active[j] = not bad[j]
     for it in range(maxit):
         # only the tests still iterating are integrated again; when few are left they are
         # gathered into a small problem (the vectorised pass costs all M tests otherwise)
         nact = 0
         for j in range(M):
             nact += active[j]
+        if nact == 0:
+            break
         if 4 * nact <= M:
             idx = np.nonzero(active)[0]
-            ub = np.ascontiguousarray(u[:, idx])
-            zb = z0[idx]
+            badb = np.zeros(nact, dtype=np.bool_)
             Zb = np.empty((nact, L + 1))
             Sb = np.empty((nact, L + 1, NS))
-            if not scalar_pass(mode, p, ub, s, zb, Zb, Sb, np.ones(nact, dtype=np.bool_)):
-                return False
+            scalar_pass(mode, np.ascontiguousarray(pp[:, idx]), np.ascontiguousarray(u[:, idx]), s, z0[idx],
+                        Zb, Sb, np.ones(nact, dtype=np.bool_), badb)
             for jj in range(nact):
                 Z[idx[jj]] = Zb[jj]
                 S[idx[jj]] = Sb[jj]
-        elif not scalar_pass(mode, p, u, s, z0, Z, S, active):
-            return False
-        left = False
+                bad[idx[jj]] = badb[jj]
+        else:
+            scalar_pass(mode, pp, u, s, z0, Z, S, active, bad)
         for j in range(M):
             if not active[j]:
                 continue
             G = Z[j, L] - z0[j]
             dG = S[j, L, 0] - 1.0
-            if not (np.isfinite(G) and np.isfinite(dG)) or dG == 0.0:
-                return False
+            if bad[j] or not (np.isfinite(G) and np.isfinite(dG)) or dG == 0.0:
+                bad[j] = True
+                active[j] = False
+                continue
             dz = -G / dG
             if abs(dz) <= stol * max(abs(Z[j, L]), abs(z0[j]), 1e-30):
                 # first-order step onto the fixed point (error O(dz^2)) and its parameter shift
@@ -287,39 +293,39 @@ def scalar_periodic(mode, p, u, s, z0, tol, maxit, Z, S, status, dz0dp):
                         S[j, i, a] += S[j, i, 0] * d0
                 status[j] = it + 1
                 active[j] = False
-            else:
-                left = True
             z0[j] += dz
-        if not left:
-            return True
-    return False
+    ok = True
+    for j in range(M):
+        if status[j] < 0:
+            ok = False
+    return ok
 
 
 # ``mode`` must be a compile-time constant for speed (the branch in _scalar_f folds away and
 # the tests' chains overlap): callers use these specialised entry points.
 
 @njit(cache=True)
-def pass_displacement(p, u, s, z0, Z, S, active):
+def pass_displacement(pp, u, s, z0, Z, S, active, bad):
     """:func:`scalar_pass` for displacement control."""
-    return scalar_pass(0, p, u, s, z0, Z, S, active)
+    return scalar_pass(0, pp, u, s, z0, Z, S, active, bad)
 
 
 @njit(cache=True)
-def pass_force_qs(p, u, s, z0, Z, S, active):
+def pass_force_qs(pp, u, s, z0, Z, S, active, bad):
     """:func:`scalar_pass` for quasi-static force control."""
-    return scalar_pass(1, p, u, s, z0, Z, S, active)
+    return scalar_pass(1, pp, u, s, z0, Z, S, active, bad)
 
 
 @njit(cache=True)
-def periodic_displacement(p, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+def periodic_displacement(pp, u, s, z0, tol, maxit, Z, S, status, dz0dp):
     """:func:`scalar_periodic` for displacement control."""
-    return scalar_periodic(0, p, u, s, z0, tol, maxit, Z, S, status, dz0dp)
+    return scalar_periodic(0, pp, u, s, z0, tol, maxit, Z, S, status, dz0dp)
 
 
 @njit(cache=True)
-def periodic_force_qs(p, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+def periodic_force_qs(pp, u, s, z0, tol, maxit, Z, S, status, dz0dp):
     """:func:`scalar_periodic` for quasi-static force control."""
-    return scalar_periodic(1, p, u, s, z0, tol, maxit, Z, S, status, dz0dp)
+    return scalar_periodic(1, pp, u, s, z0, tol, maxit, Z, S, status, dz0dp)
 
 
 @njit(cache=True)
@@ -346,23 +352,23 @@ def _project_jac(P, G, w, J, row0):
 
 
 @njit(cache=True)
-def output_residual_disp(p, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, status, dz0dp):
+def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, status, dz0dp):
     """Measured force harmonics minus simulated ones, displacement control, M tests.
 
     ``x, xd, xdd``: (M, L) input at the sample instants; ``u``: (2 s L + 1, M) xdot dt on
     the half-step grid; ``Fh``: (M, K) measured force harmonics; ``z0``: (M,) start
     guesses, updated in place; ``dz0dp`` see :func:`scalar_periodic`.
-    F = m xddot + b x + c xdot + z; dF/db = x, dF/dc = xdot.
+    F = m xddot + b x + c xdot + z; dF/db = x, dF/dc = xdot. ``pp`` (6, M) parameters per
+    row (see :func:`scalar_pass`).
     """
     M, L = x.shape
     jac = J.shape[0] > 0
-    b, c = p[0], p[5]
     Z = np.empty((M, L + 1))
     S = np.empty((M, L + 1, 6))
-    if not periodic_displacement(p, u, s, z0, tol, 50, Z, S, status, dz0dp):
-        return False
+    ok = periodic_displacement(pp, u, s, z0, tol, 50, Z, S, status, dz0dp)
     Ft = np.empty((M, L))
     for j in range(M):
+        b, c = pp[0, j], pp[5, j]
         for i in range(L):
             Ft[j, i] = m * xdd[j, i] + b * x[j, i] + c * xd[j, i] + Z[j, i]
     _project_rows(P, Ft, Fh, sqrtw, r)
@@ -378,11 +384,11 @@ def output_residual_disp(p, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, st
                 G[i, 4] = S[j, i, 5]
                 G[i, 5] = xd[j, i]
             _project_jac(P, G, sqrtw[j], J, j * K)
-    return True
+    return ok
 
 
 @njit(cache=True)
-def output_residual_force_qs(p, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, dz0dp):
+def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, dz0dp):
     """Measured displacement harmonics minus simulated, quasi-static force control.
 
     x = (F - z) / b; ``F``: (M, L) input force at the sample instants, ``u``: Fdot dt on
@@ -390,13 +396,12 @@ def output_residual_force_qs(p, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, dz
     """
     M, L = F.shape
     jac = J.shape[0] > 0
-    b = p[0]
     Z = np.empty((M, L + 1))
     S = np.empty((M, L + 1, 6))
-    if not periodic_force_qs(p, u, s, z0, tol, 50, Z, S, status, dz0dp):
-        return False
+    ok = periodic_force_qs(pp, u, s, z0, tol, 50, Z, S, status, dz0dp)
     xt = np.empty((M, L))
     for j in range(M):
+        b = pp[0, j]
         for i in range(L):
             xt[j, i] = (F[j, i] - Z[j, i]) / b
     _project_rows(P, xt, xh, sqrtw, r)
@@ -404,12 +409,13 @@ def output_residual_force_qs(p, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, dz
         K = P.shape[0]
         G = np.zeros((L, NP))
         for j in range(M):
+            b = pp[0, j]
             for i in range(L):
                 G[i, 0] = -xt[j, i] / b - S[j, i, 1] / b
                 for a in range(4):
                     G[i, 1 + a] = -S[j, i, 2 + a] / b
             _project_jac(P, G, sqrtw[j], J, j * K)
-    return True
+    return ok
 
 
 # --- force control with mass: state (x, v, z), eq. (7) ------------------------------

@@ -170,6 +170,7 @@ class Residual:
         self.status = np.zeros(exp.M, dtype=np.int64)
         self._dz0dp = np.zeros((exp.M, 5))  # d z(0) / d(b, alpha, beta, gamma, n) at self._last
         self._last = None
+        self._anchor = None  # (p[:5], z(0), dz(0)/dp) when anchored
         self._cache = None  # (p bytes, r, J or None) of the last evaluation
 
     def _eval(self, p, jac):
@@ -194,20 +195,25 @@ class Residual:
             return r, J
         yh, _ = exp.output()
         if exp.control == "displacement" or exp.mass == 0.0:
-            if self._last is not None:  # first-order prediction of the periodic start z(0)
+            if self._anchor is not None:  # prediction from a fixed point: a function of p alone
+                self.state[:] = self._anchor[1] + self._anchor[2] @ (p[:5] - self._anchor[0])
+            elif self._last is not None:  # first-order prediction of the periodic start z(0)
                 self.state += self._dz0dp @ (p[:5] - self._last)
+            pp = np.ascontiguousarray(np.broadcast_to(p[:, None], (kernels.NP, exp.M)))
             if exp.control == "displacement":
-                ok = kernels.output_residual_disp(p, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
+                ok = kernels.output_residual_disp(pp, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
                                                   self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
                                                   r, J, self.status, self._dz0dp)
             else:
                 if p[5] != 0.0:
                     raise ModelError("force control with a viscous term needs mass > 0")
-                ok = kernels.output_residual_force_qs(p, self.F_t, self.in_half, self.substeps, yh, self.P,
+                ok = kernels.output_residual_force_qs(pp, self.F_t, self.in_half, self.substeps, yh, self.P,
                                                       self.sqrtw, self.state, self.tol, r, J, self.status,
                                                       self._dz0dp)
             self._last = p[:5].copy() if ok else None
         else:
+            if self._anchor is not None:
+                self.state[:] = self._anchor[1]
             kernels.output_residual_mass(p, exp.mass, self.in_half, self.dt, self.substeps, yh, self.P,
                                          self.sqrtw, self.state, self.tol, r, J, self.status)
             ok = bool(np.all(self.status >= 0))
@@ -216,6 +222,65 @@ class Residual:
             r[:] = np.nan
             J[:] = np.nan
         return r, J
+
+    def anchor(self, p) -> None:
+        """Start every later shooting from the first-order prediction about the fixed point at p.
+
+        The output residual then becomes a function of p alone, independent of the order of
+        the evaluations (a sampler's walkers in several processes give identical numbers).
+        """
+        if self.kind == "equation":
+            return  # no state: already a function of p alone
+        p = np.asarray(p, dtype=float)
+        self._anchor = None
+        self._cache = None
+        self.state[...] = 0.0
+        self._last = None
+        self._compute(p, True)
+        if self.kind == "output" and not np.all(self.status >= 0):
+            raise ModelError("no periodic steady state at the anchor parameters")
+        self._anchor = (p[:5].copy(), self.state.copy(), self._dz0dp.copy())
+        self._cache = None
+
+    def batch(self, ps) -> np.ndarray:
+        """Residuals of many parameter vectors ``ps`` (W, 6) at once: (W, M K), NaN rows where
+        no steady state was found. The output residual integrates all W x M tests in one
+        vectorised pass (a sampler's walkers); otherwise this loops over ``ps``.
+        """
+        ps = np.atleast_2d(np.asarray(ps, dtype=float))
+        exp = self.exp
+        if self.kind != "output" or (exp.control == "force" and exp.mass > 0.0):
+            return np.array([self(p) for p in ps])
+        if exp.control == "force" and np.any(ps[:, 5] != 0.0):
+            raise ModelError("force control with a viscous term needs mass > 0")
+        W, M = ps.shape[0], exp.M
+        if getattr(self, "_tiles", (None,))[0] != W:
+            tile = lambda a: np.ascontiguousarray(np.tile(a, (W, 1)))
+            if exp.control == "displacement":
+                self._tiles = (W, tile(self.x_t), tile(self.xd_t), tile(self.xdd_t),
+                               np.ascontiguousarray(np.tile(self.in_half, (1, W))), tile(exp.F), np.tile(self.sqrtw, W))
+            else:
+                self._tiles = (W, tile(self.F_t), np.ascontiguousarray(np.tile(self.in_half, (1, W))), tile(exp.x),
+                               np.tile(self.sqrtw, W))
+        pp = np.ascontiguousarray(np.repeat(ps.T, M, axis=1))  # column w M + j: walker w, test j
+        if self._anchor is not None:
+            z0 = (self._anchor[1][None, :] + (ps[:, :5] - self._anchor[0]) @ self._anchor[2].T).ravel()
+        else:
+            z0 = np.zeros(W * M)
+        r = np.empty(W * self.size)
+        J = np.empty((0, kernels.NP))
+        status = np.zeros(W * M, dtype=np.int64)
+        dz0dp = np.zeros((W * M, 5))
+        t = self._tiles
+        if exp.control == "displacement":
+            kernels.output_residual_disp(pp, exp.mass, t[1], t[2], t[3], t[4], self.substeps, t[5], self.P, t[6],
+                                         z0, self.tol, r, J, status, dz0dp)
+        else:
+            kernels.output_residual_force_qs(pp, t[1], t[2], self.substeps, t[3], self.P, t[4], z0, self.tol,
+                                             r, J, status, dz0dp)
+        r = r.reshape(W, self.size)
+        r[np.any(status.reshape(W, M) < 0, axis=1)] = np.nan
+        return r
 
     def __call__(self, p) -> np.ndarray:
         return self._eval(p, False)[0]

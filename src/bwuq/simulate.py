@@ -71,7 +71,7 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
         status = np.zeros(1, dtype=np.int64)
         u = np.ascontiguousarray((half(1) * dt)[:, None])
         periodic = kernels.periodic_displacement if mode == 0 else kernels.periodic_force_qs
-        ok = periodic(p, u, s, np.zeros(1), tol, 200, Z, S, status, np.empty((1, 5)))
+        ok = periodic(p[:, None].copy(), u, s, np.zeros(1), tol, 200, Z, S, status, np.empty((1, 5)))
         it = status[0] if ok else -1
         z = Z[0, :L]
         if mode == 0:
@@ -118,10 +118,12 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
         Z = np.empty((1, n))
-        ok = (kernels.pass_displacement if mode == 0 else kernels.pass_force_qs)(p, np.ascontiguousarray((spl(tau, 1) * dt)[:, None]), s, np.zeros(1), Z,
-                                 np.empty((0, n, 6)), np.ones(1, dtype=bool))
+        integrate = kernels.pass_displacement if mode == 0 else kernels.pass_force_qs
+        bad = np.zeros(1, dtype=bool)
+        integrate(p[:, None].copy(), np.ascontiguousarray((spl(tau, 1) * dt)[:, None]), s, np.zeros(1), Z,
+                  np.empty((0, n, 6)), np.ones(1, dtype=bool), bad)
         Z = Z[0]
-        if not ok:
+        if bad[0]:
             raise ModelError("force control: b + h <= 0 met, the displacement is not unique")
         if mode == 0:
             return u, mass * spl(t, 2) + params.b * u + params.c * spl(t, 1) + Z, Z

@@ -1,0 +1,259 @@
+"""Run emcee on a :class:`bwuq.posterior.LogPosterior`; diagnostics and outputs.
+
+The chain is stored as it grows in an HDF5 backend (``chain.h5``, resumable); at the end
+``posterior.nc`` (an ArviZ DataTree) and ``summary.json`` are written atomically.
+Walkers start in a ball around the LM optimum scaled by its standard errors; the default
+length runs in chunks until the chain is 50 integrated autocorrelation times long.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import multiprocessing
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelError
+from .posterior import LogPosterior, to_params_array
+
+TAU_MULTIPLE = 50
+_WORKER_LOGPOST = None  # the log-posterior inherited by forked worker processes
+
+
+def _worker_batch(thetas):
+    return _WORKER_LOGPOST.batch(thetas)
+
+
+class _Vectorised:
+    """All walkers in one call (emcee ``vectorize=True``), split over a process pool if any."""
+
+    def __init__(self, logpost, pool, workers):
+        self.logpost, self.pool, self.workers = logpost, pool, workers
+
+    def __call__(self, thetas):
+        if self.pool is None:
+            return self.logpost.batch(thetas)
+        parts = np.array_split(np.asarray(thetas), self.workers)
+        return np.concatenate(self.pool.map(_worker_batch, parts))
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    nwalkers: int = 32
+    steps: int | None = None  # None: until TAU_MULTIPLE autocorrelation times (chunked)
+    max_steps: int = 20000
+    min_steps: int = 1000
+    chunk: int = 500
+    seed: int = 0
+    workers: int = 1
+    progress: bool = True
+
+
+def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
+    """Walkers around the LM optimum: coordinates + 0.5 SE N(0, 1), scales + 0.05 N(0, 1)."""
+    rng = np.random.default_rng([seed, 1])
+    k = len(lm_coords)
+    se = np.maximum(np.abs(lm_se), 1e-4 * np.abs(lm_coords) + 1e-12)
+    p0 = np.empty((nwalkers, logpost.ndim))
+    p0[:, :k] = lm_coords + 0.5 * se * rng.standard_normal((nwalkers, k))
+    for i, name in enumerate(logpost.names):
+        pr = logpost.priors[name]
+        p0[:, i] = [pr.clip(v) for v in p0[:, i]]
+    if logpost.unknown.size:
+        p0[:, k:] = logpost.log_s_lm + 0.05 * rng.standard_normal((nwalkers, logpost.unknown.size))
+    return p0
+
+
+def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = Settings(), resume=False):
+    """Sample into ``out_dir/chain.h5``; returns the emcee backend (read-only afterwards)."""
+    import emcee
+    from tqdm import tqdm
+
+    global _WORKER_LOGPOST
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "chain.h5"
+    if path.exists() and not resume:
+        path.unlink()
+    backend = emcee.backends.HDFBackend(str(path))
+    if resume and path.exists() and backend.iteration > 0:
+        if backend.shape != (settings.nwalkers, logpost.ndim):
+            raise ModelError(f"{path}: stored chain has shape {backend.shape}, not "
+                             f"({settings.nwalkers}, {logpost.ndim}); start afresh without --resume")
+        initial = backend.get_last_sample()  # coordinates, log-probabilities and random state
+    else:
+        backend.reset(settings.nwalkers, logpost.ndim)
+        coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
+        initial = emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state())
+
+    pool = None
+    if settings.workers > 1:
+        _WORKER_LOGPOST = logpost  # inherited by the forked workers: nothing is pickled per step
+        pool = multiprocessing.get_context("fork").Pool(settings.workers)
+    fn = _Vectorised(logpost, pool, settings.workers)
+    try:
+        sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True)
+        total = settings.steps if settings.steps is not None else settings.max_steps
+        bar = tqdm(total=total, initial=backend.iteration, desc="sampling", unit="step",
+                   disable=not settings.progress, file=sys.stderr)
+        while backend.iteration < total:
+            if settings.steps is None and backend.iteration >= settings.min_steps and converged(backend):
+                break
+            n = min(settings.chunk - backend.iteration % settings.chunk, total - backend.iteration)
+            for initial in sampler.sample(initial, iterations=n, progress=False):
+                bar.update(1)
+        bar.close()
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+        _WORKER_LOGPOST = None
+    return emcee.backends.HDFBackend(str(path), read_only=True)
+
+
+def converged(backend) -> bool:
+    """Long enough: >= TAU_MULTIPLE autocorrelation times and R-hat <= 1.01 for every coordinate."""
+    import arviz as az
+    tau = autocorr_time(backend)
+    if not (np.all(np.isfinite(tau)) and backend.iteration >= TAU_MULTIPLE * tau.max()):
+        return False
+    _, chain, _, _ = draws(backend)
+    rhat = np.asarray(az.rhat(chain))  # walkers as chains
+    return bool(np.all(rhat <= 1.01))
+
+
+def autocorr_time(backend) -> np.ndarray:
+    """Integrated autocorrelation time per coordinate (emcee's estimator, no tolerance check)."""
+    import emcee
+    chain = backend.get_chain()
+    discard = chain.shape[0] // 5  # the start is not yet in the typical set
+    return emcee.autocorr.integrated_time(chain[discard:], tol=0, quiet=True)
+
+
+def draws(backend):
+    """(discard, chain (walkers, draws, ndim), log-prob (walkers, draws))."""
+    tau = autocorr_time(backend)
+    n = backend.iteration
+    discard = int(min(max(5 * np.nanmax(tau), n // 10), n // 2)) if np.all(np.isfinite(tau)) else n // 2
+    chain = backend.get_chain(discard=discard)
+    lp = backend.get_log_prob(discard=discard)
+    return discard, np.swapaxes(chain, 0, 1), np.swapaxes(lp, 0, 1), tau
+
+
+def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: dict):
+    """ArviZ DataTree: posterior, sample_stats, observed_data, constant_data."""
+    import arviz as az
+    discard, chain, lp, tau = draws(backend)
+    exp = logpost.exp
+    post = {name: chain[:, :, i] for i, name in enumerate(logpost.all_names)}
+    k = len(logpost.names)
+    flat = chain[:, :, :k].reshape(-1, k)
+    p = np.array([to_params_array(q, logpost.formula, logpost.viscous) for q in flat])
+    shape = chain.shape[:2]
+    if logpost.formula == 2:
+        post["beta"] = p[:, 2].reshape(shape)
+        post["gamma"] = p[:, 3].reshape(shape)
+    with np.errstate(all="ignore"):
+        s = p[:, 2] + p[:, 3]
+        zm = np.where((s > 0) & (p[:, 1] > 0), (p[:, 1] / s) ** (1.0 / p[:, 4]), np.inf)
+    post["z_m"] = zm.reshape(shape)
+    accepted = backend.accepted / max(backend.iteration, 1)
+    data = {
+        "posterior": post,
+        "sample_stats": {"lp": lp, "acceptance_fraction": np.broadcast_to(accepted[:, None], shape).copy()},
+        "observed_data": {"x": exp.x, "F": exp.F, "x_var": exp.x_var, "F_var": exp.F_var},
+        "constant_data": {
+            "omega": exp.omega, "amplitude": exp.amplitude, "force_amplitude": exp.force_amplitude,
+            "n_periods": exp.n_periods, "seed": np.array(settings.seed), "discard": np.array(discard),
+            "steps": np.array(backend.iteration), "nwalkers": np.array(settings.nwalkers),
+            "tau": tau, "known_noise": logpost.known.astype(int), "noise_s2": logpost.s2,
+        },
+    }
+    dims = {"x": ["test", "harmonic"], "F": ["test", "harmonic"], "x_var": ["test", "harmonic"],
+            "F_var": ["test", "harmonic"], "omega": ["test"], "amplitude": ["test"],
+            "force_amplitude": ["test"], "n_periods": ["test"], "known_noise": ["test"], "noise_s2": ["test"],
+            "tau": ["coordinate"]}
+    coords = {"test": list(exp.files) if exp.files else list(range(exp.M)),
+              "coordinate": list(logpost.all_names)}
+    dt = az.from_dict(data, dims=dims, coords=coords)
+    dt.attrs.update({"bwuq_settings": json.dumps(extra, sort_keys=True), "seed": settings.seed})
+    return dt
+
+
+def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dict):
+    """The summary.json dictionary, with diagnostics and warnings."""
+    import arviz as az
+    post = dt["posterior"]
+    names = [n for n in logpost.names] + (["beta", "gamma"] if logpost.formula == 2 else [])
+    rhat = az.rhat(dt)
+    ess_b = az.ess(dt, method="bulk")
+    ess_t = az.ess(dt, method="tail")
+    hdi = az.hdi(dt, prob=0.9)
+
+    def stats(name):
+        v = np.asarray(post[name]).ravel()
+        v = v[np.isfinite(v)]
+        lo, hi = (float(x) for x in np.asarray(hdi["posterior"][name] if "posterior" in hdi else hdi[name]))
+        return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)), "median": float(np.median(v)),
+                "hdi_90": [lo, hi], "r_hat": _f(rhat, name), "ess_bulk": _f(ess_b, name), "ess_tail": _f(ess_t, name)}
+
+    params = {n: stats(n) for n in names}
+    flat = np.column_stack([np.asarray(post[n]).ravel() for n in logpost.names])
+    corr = np.corrcoef(flat, rowvar=False)
+    zm = np.asarray(post["z_m"]).ravel()
+    zm = zm[np.isfinite(zm)]
+    tau = autocorr_time(backend)
+    n = backend.iteration
+    acc = backend.accepted / max(n, 1)
+    r_max = max(v["r_hat"] for v in params.values())
+    warn = []
+    if n < TAU_MULTIPLE * np.nanmax(tau):
+        warn.append(f"chain of {n} steps is shorter than {TAU_MULTIPLE} autocorrelation times "
+                    f"({TAU_MULTIPLE} x {np.nanmax(tau):.1f} = {TAU_MULTIPLE * np.nanmax(tau):.0f})")
+    if r_max > 1.01:
+        warn.append(f"R-hat {r_max:.3f} > 1.01: the walkers disagree, run longer")
+    diag = {"steps": int(n), "walkers": settings.nwalkers, "discard": int(dt["constant_data"]["discard"]),
+            "acceptance_fraction": {"mean": float(acc.mean()), "min": float(acc.min())},
+            "autocorr_time": {name: float(t) for name, t in zip(logpost.all_names, tau)},
+            "steps_per_tau": float(n / np.nanmax(tau)), "r_hat_max": float(r_max),
+            "ess_bulk_min": float(min(v["ess_bulk"] for v in params.values())),
+            "ess_tail_min": float(min(v["ess_tail"] for v in params.values())), "warnings": warn}
+    zq = {"mean": float(zm.mean()), "sd": float(zm.std(ddof=1)), "median": float(np.median(zm)),
+          "hdi_90": shortest_interval(zm, 0.9), "finite_fraction": float(zm.size / max(np.size(post["z_m"]), 1))}
+    return {"parameters": params,
+            "correlation": {"names": list(logpost.names), "matrix": corr.tolist()},
+            "derived": {"z_m": zq}, "diagnostics": diag, "settings": extra}
+
+
+def shortest_interval(v, prob=0.9) -> list[float]:
+    """The shortest interval holding a fraction prob of the samples v."""
+    v = np.sort(np.asarray(v, dtype=float).ravel())
+    m = int(math.ceil(prob * v.size))
+    if m < 1 or m > v.size:
+        return [math.nan, math.nan]
+    widths = v[m - 1:] - v[: v.size - m + 1]
+    i = int(np.argmin(widths))
+    return [float(v[i]), float(v[i + m - 1])]
+
+
+def _f(ds, name):
+    try:
+        return float(np.asarray(ds[name] if name in ds else ds["posterior"][name]))
+    except (KeyError, TypeError):
+        return math.nan
+
+
+def write_atomic(path: Path, write) -> None:
+    """write(tmp_path), then rename onto path."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()

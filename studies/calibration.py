@@ -1,0 +1,178 @@
+"""Calibration of the posterior: how often does the 90 % interval cover the truth?
+
+Paper set 1 (b = 0.1, alpha = 1, beta = gamma = 0.5, n = 1.5), displacement control
+A = 2, 4, 6 (quasi-static), additive noise eps = 0.05 on the force (eq. 20), 8 periods,
+N = 15 harmonics. Each replicate draws new noise (seed = [study seed, replicate]),
+identifies by LM, samples the posterior with the output residual and with the equation
+residual, and records the 90 % highest-density interval of every parameter.
+
+Run: ``.venv/bin/python studies/calibration.py --replicates 100 --seed 0 --workers 2``
+(writes studies/output/calibration.{csv,md,json} and figures/calibration.png).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import multiprocessing
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bwuq import sampling
+from bwuq.identify import identify
+from bwuq.model import SET1
+from bwuq.posterior import LogPosterior
+from bwuq.residuals import Experiment
+from bwuq.signals import prepare_test
+from bwuq.simulate import sine_test
+
+ROOT = Path(__file__).resolve().parents[1]
+NAMES = ("b", "alpha", "beta", "gamma", "n")
+AMPLITUDES = (2.0, 4.0, 6.0)
+FREQUENCY = 1.0 / (2 * np.pi)  # omega = 1
+EPS, PERIODS, N, L = 0.05, 8, 15, 256
+
+
+def experiment(seed: int) -> Experiment:
+    """Set 1 under displacement control with fresh noise (one stream per test)."""
+    streams = np.random.SeedSequence(seed).spawn(len(AMPLITUDES))
+    tests = []
+    for A, ss in zip(AMPLITUDES, streams):
+        t, x, F = sine_test(SET1, "displacement", A, FREQUENCY, n_periods=PERIODS, samples_per_period=L,
+                            eps=EPS, noise="additive", rng=np.random.default_rng(ss))
+        tests.append(prepare_test(t, x, F, frequency=FREQUENCY, N=N, L=L, file=f"A{A:g}"))
+    return Experiment.from_tests(tests, "displacement", 0.0, L=L)
+
+
+def replicate(args) -> list[dict]:
+    """One noise realisation: LM, then the posterior with each residual; 90 % HDIs."""
+    seed, index, steps, walkers = args
+    exp = experiment([seed, index])
+    rows = []
+    for kind in ("output", "equation"):
+        t0 = time.perf_counter()
+        # walkers start at the LM optimum of the same residual (pipeline for the output one)
+        fit = identify(exp, residual="pipeline" if kind == "output" else "equation")
+        lm = fit.params.to_array()[:5]
+        se = np.array([fit.standard_errors[k] for k in NAMES])
+        logpost = LogPosterior(exp, fit.params, kind=kind)
+        st = sampling.Settings(nwalkers=walkers, steps=steps, seed=index, progress=False)
+        with tempfile.TemporaryDirectory() as tmp:
+            backend = sampling.run(logpost, lm, se, tmp, st)
+            discard, chain, _, tau = sampling.draws(backend)
+            flat = chain.reshape(-1, chain.shape[-1])
+        for i, name in enumerate(NAMES):
+            lo, hi = sampling.shortest_interval(flat[:, i], 0.9)
+            truth = getattr(SET1, name)
+            rows.append({"replicate": index, "seed": f"{seed}:{index}", "residual": kind, "parameter": name,
+                         "truth": truth, "lm": float(lm[i]), "median": float(np.median(flat[:, i])),
+                         "lo": lo, "hi": hi, "covered": int(lo <= truth <= hi),
+                         "tau_max": float(np.max(tau)), "steps": steps, "seconds": time.perf_counter() - t0})
+    return rows
+
+
+def run(replicates=100, seed=0, steps=2500, walkers=32, workers=2, progress=True) -> list[dict]:
+    jobs = [(seed, i, steps, walkers) for i in range(replicates)]
+    rows = []
+    if workers > 1:
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            for k, r in enumerate(pool.imap(replicate, jobs)):
+                rows += r
+                if progress:
+                    print(f"\rreplicate {k + 1}/{replicates}", end="", file=sys.stderr, flush=True)
+    else:
+        for k, job in enumerate(jobs):
+            rows += replicate(job)
+            if progress:
+                print(f"\rreplicate {k + 1}/{replicates}", end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    return rows
+
+
+def coverage(rows) -> dict:
+    """{residual: {parameter: number of replicates covering}}."""
+    out = {}
+    for r in rows:
+        out.setdefault(r["residual"], {}).setdefault(r["parameter"], 0)
+        out[r["residual"]][r["parameter"]] += r["covered"]
+    return out
+
+
+def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "calibration.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    cov = coverage(rows)
+    R = meta["replicates"]
+    lines = [f"# Calibration of the 90 % interval ({R} replicates)", "",
+             f"Set 1, displacement control A = 2, 4, 6, eps = {EPS} additive (eq. 20), {PERIODS} periods, "
+             f"N = {N}, {meta['walkers']} walkers x {meta['steps']} steps, seed {meta['seed']}; "
+             f"wall time {meta['seconds']:.0f} s on {meta['workers']} processes.", "",
+             "Replicates (of %d) whose 90 %% highest-density interval covers the truth "
+             "(target for the output residual: 82-97):" % R, "",
+             "| residual | " + " | ".join(NAMES) + " |", "|---|" + "---:|" * len(NAMES)]
+    for kind in ("output", "equation"):
+        lines.append(f"| {kind} | " + " | ".join(str(cov[kind][n]) for n in NAMES) + " |")
+    med = {}
+    for kind in ("output", "equation"):
+        for n in NAMES:
+            v = [r["median"] for r in rows if r["residual"] == kind and r["parameter"] == n]
+            med[kind, n] = (np.mean(v), np.std(v, ddof=1) if len(v) > 1 else 0.0)
+    lines += ["", "Mean (sd over replicates) of the posterior median:", "",
+              "| residual | " + " | ".join(NAMES) + " |", "|---|" + "---:|" * len(NAMES),
+              "| truth | " + " | ".join(f"{getattr(SET1, n):g}" for n in NAMES) + " |"]
+    for kind in ("output", "equation"):
+        lines.append(f"| {kind} | " + " | ".join(f"{med[kind, n][0]:.4f} ({med[kind, n][1]:.4f})" for n in NAMES) + " |")
+    (out_dir / "calibration.md").write_text("\n".join(lines) + "\n")
+    (out_dir / "calibration.json").write_text(json.dumps({"coverage": cov, **meta}, indent=2) + "\n")
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, len(NAMES), figsize=(3 * len(NAMES), 6), sharey="row")
+    for a, kind in enumerate(("output", "equation")):
+        for b_, n in enumerate(NAMES):
+            ax = axes[a, b_]
+            rr = sorted((r for r in rows if r["residual"] == kind and r["parameter"] == n), key=lambda r: r["median"])
+            for k, r in enumerate(rr):
+                ax.plot([r["lo"], r["hi"]], [k, k], color="C0" if r["covered"] else "C3", lw=1)
+            ax.axvline(getattr(SET1, n), color="k", lw=1)
+            ax.set_title(f"{n}: {cov[kind][n]}/{R}" + (f"\n{kind} residual" if b_ == 0 else ""), fontsize=9)
+            ax.tick_params(labelsize=7)
+    axes[0, 0].set_ylabel("replicate (sorted)")
+    axes[1, 0].set_ylabel("replicate (sorted)")
+    fig.suptitle("90 % intervals over replicates (red: truth not covered)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "calibration.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--replicates", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--steps", type=int, default=2500)
+    ap.add_argument("--walkers", type=int, default=32)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default=str(ROOT / "studies" / "output"))
+    ap.add_argument("--figures", default=str(ROOT / "figures"))
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    rows = run(a.replicates, a.seed, a.steps, a.walkers, a.workers)
+    meta = {"replicates": a.replicates, "seed": a.seed, "steps": a.steps, "walkers": a.walkers,
+            "workers": a.workers, "seconds": time.perf_counter() - t0}
+    write(rows, Path(a.out), Path(a.figures), meta)
+    print((Path(a.out) / "calibration.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
