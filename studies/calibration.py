@@ -51,10 +51,10 @@ def experiment(seed: int) -> Experiment:
 
 def replicate(args) -> list[dict]:
     """One noise realisation: LM, then the posterior with each residual; 90 % HDIs."""
-    seed, index, steps, walkers = args
+    seed, index, steps, walkers, kinds = args
     exp = experiment([seed, index])
     rows = []
-    for kind in ("output", "equation"):
+    for kind in kinds:
         t0 = time.perf_counter()
         # walkers start at the LM optimum of the same residual (pipeline for the output one)
         fit = identify(exp, residual="pipeline" if kind == "output" else "equation")
@@ -76,8 +76,9 @@ def replicate(args) -> list[dict]:
     return rows
 
 
-def run(replicates=100, seed=0, steps=2500, walkers=32, workers=2, progress=True) -> list[dict]:
-    jobs = [(seed, i, steps, walkers) for i in range(replicates)]
+def run(replicates=100, seed=0, steps=2500, walkers=32, workers=2, progress=True,
+        kinds=("output", "equation")) -> list[dict]:
+    jobs = [(seed, i, steps, walkers, tuple(kinds)) for i in range(replicates)]
     rows = []
     if workers > 1:
         with multiprocessing.get_context("fork").Pool(workers) as pool:

@@ -223,6 +223,15 @@ def format_summary(summary) -> str:
     return "\n".join(rows)
 
 
+# --------------------------------------------------------------------------- report
+
+def cmd_report(args) -> int:
+    from .report import make_report
+    html, md = make_report(args.manifest, args.out, max_draws=args.draws, seed=args.seed)
+    print(f"report: {html}\n        {md}")
+    return 0
+
+
 # --------------------------------------------------------------------------- demo
 
 DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)
@@ -230,7 +239,7 @@ DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)
 
 
 def cmd_demo(args) -> int:
-    """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth), then identify."""
+    """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth): identify, sample, report."""
     from .model import WIRE_CABLE
     from .simulate import synthetic_isolator
     out = Path(args.out)
@@ -244,8 +253,15 @@ def cmd_demo(args) -> int:
     m, fit, data = run_identify(manifest, ns)
     data["settings"]["seed"] = args.seed
     print(format_fit(fit, f"{m.name}: identification, weights A^-1/2", truth=WIRE_CABLE.as_dict()))
-    write_json(out / "identify.json", data)
-    print(f"results: {out / 'identify.json'}")
+    write_json(out / "identify-weighted.json", data)
+    post = out / "posterior"
+    sp = build_parser().parse_args(["sample", str(manifest), "--out", str(post), "--seed", str(args.seed),
+                                    "--workers", str(args.workers), "--max-steps", str(args.max_steps)]
+                                   + (["--quiet"] if args.quiet else []))
+    cmd_sample(sp)
+    rp = build_parser().parse_args(["report", str(manifest), "--out", str(post), "--seed", str(args.seed)])
+    cmd_report(rp)
+    print(f"\nthe report: {(post / 'report.html').resolve()}")
     return 0
 
 
@@ -309,9 +325,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_sample)
 
+    rp = sub.add_parser("report", help="write report.html and report.md from a sample folder")
+    rp.add_argument("manifest", help="isolator.toml (or its folder)")
+    rp.add_argument("--out", required=True, help="the folder `bwuq sample` wrote")
+    rp.add_argument("--draws", type=int, default=200, help="posterior draws for the predictive figures")
+    rp.add_argument("--seed", type=int, default=0, help="seed of the draw subset")
+    rp.set_defaults(func=cmd_report)
+
     d = sub.add_parser("demo", help="the main job on the built-in synthetic wire-cable isolator")
     d.add_argument("--out", default="demo-output")
     d.add_argument("--seed", type=int, default=2024)
+    d.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    d.add_argument("--max-steps", type=int, default=6000)
+    d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=cmd_demo)
     return ap
 

@@ -149,37 +149,44 @@ def _scalar_f(mode, z, u, b, alpha, beta, gamma, n):
 
 
 @njit(cache=True, inline="always")
-def scalar_pass(mode, pp, u, s, z0, Z, S, active, bad):
+def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
     """RK4 over ``(u.shape[0] - 1) // 2`` steps for every test (column of ``u``) from ``z0``.
 
     ``mode`` 0: displacement control, u = xdot dt; 1: quasi-static force control, u =
     Fdot dt. ``pp`` (6, M): the parameters of each column (the same for every test of one
-    evaluation; different columns are different walkers in a batch). Every ``s``-th step (and the start) is recorded: ``Z[j, k]`` and, if
-    ``S.shape[0]``, ``S[j, k, :]`` = dz/d(z0, b, alpha, beta, gamma, n), the forward
-    derivative of the RK4 map itself. Tests advance together step by step in one loop
-    over tests, which LLVM vectorises (the cost is that of all M tests whatever
-    ``active`` says; only the tests with ``active[j]`` are updated). ``bad[j]`` is set
-    where b + h <= 0 was met (mode 1: no unique displacement) or z became non-finite.
+    evaluation; different columns are different walkers in a batch). Storage is
+    time-major. Every ``s``-th step (and the start) records ``Z[k, j]``, ``S0[k, j]`` =
+    dz/dz0 and, if ``S.shape[0]``, ``S[k, :, j]`` = dz/d(z0, b, alpha, beta, gamma, n),
+    the forward derivative of the RK4 map itself; ``Send[j, :]`` gets the latter at the
+    end. Tests advance together step by step in one loop over tests, which LLVM
+    vectorises (the cost is that of all M tests whatever ``active`` says; only the tests
+    with ``active[j]`` are updated). ``bad[j]`` is set where b + h <= 0 was met (mode 1:
+    no unique displacement) or z became non-finite.
     """
     nh, M = u.shape
     nsteps = (nh - 1) // 2
     sens = S.shape[0] > 0
+    # private copies: LLVM then knows no store in the loop touches them (it vectorises)
+    pb, pal, pbe, pga, pn = pp[0].copy(), pp[1].copy(), pp[2].copy(), pp[3].copy(), pp[4].copy()
+    act = active.copy()
+    dmin = np.full(M, np.inf)  # smallest b + h met (mode 1)
     y = np.zeros((7, M))
     for j in range(M):
         if not active[j]:
             continue
         y[0, j] = z0[j]
         y[1, j] = 1.0
-        Z[j, 0] = z0[j]
+        Z[0, j] = z0[j]
+        S0[0, j] = 1.0
         if sens:
-            S[j, 0, 0] = 1.0
+            S[0, 0, j] = 1.0
             for a in range(1, 6):
-                S[j, 0, a] = 0.0
+                S[0, a, j] = 0.0
     for q in range(nsteps):
         for j in range(M):  # written so that LLVM vectorises across tests (masked)
-            if not active[j]:
+            if not act[j]:
                 continue
-            b = pp[0, j]; al = pp[1, j]; be = pp[2, j]; ga = pp[3, j]; n = pp[4, j]
+            b = pb[j]; al = pal[j]; be = pbe[j]; ga = pga[j]; n = pn[j]
             z = y[0, j]; s0 = y[1, j]; sb = y[2, j]; sa = y[3, j]; sB = y[4, j]; sg = y[5, j]; sn = y[6, j]
             ua = u[2 * q, j]
             um = u[2 * q + 1, j]
@@ -199,8 +206,7 @@ def scalar_pass(mode, pp, u, s, z0, Z, S, active, bad):
             k4 = f; k40 = fz * (s0 + k30); k4b = fz * (sb + k3b) + fb
             k4a = fz * (sa + k3a) + fa; k4B = fz * (sB + k3B) + fB
             k4g = fz * (sg + k3g) + fg; k4n = fz * (sn + k3n) + fn
-            if d1 <= 0.0 or d2 <= 0.0 or d3 <= 0.0 or d4 <= 0.0:
-                bad[j] = True
+            dmin[j] = min(dmin[j], min(min(d1, d2), min(d3, d4)))  # branch-free: keeps the loop vectorised
             y[0, j] = z + (k1 + 2.0 * (k2 + k3) + k4) / 6.0
             y[1, j] = s0 + (k10 + 2.0 * (k20 + k30) + k40) / 6.0
             y[2, j] = sb + (k1b + 2.0 * (k2b + k3b) + k4b) / 6.0
@@ -211,43 +217,50 @@ def scalar_pass(mode, pp, u, s, z0, Z, S, active, bad):
         if (q + 1) % s == 0:
             i = (q + 1) // s
             for j in range(M):
-                if not active[j]:
-                    continue
-                Z[j, i] = y[0, j]
-                if sens:
-                    for a in range(6):
-                        S[j, i, a] = y[1 + a, j]
+                if active[j]:
+                    Z[i, j] = y[0, j]
+                    S0[i, j] = y[1, j]
+            if sens:
+                for a in range(6):
+                    for j in range(M):
+                        if active[j]:
+                            S[i, a, j] = y[1 + a, j]
     for j in range(M):
-        if active[j] and not np.isfinite(y[0, j]):
-            bad[j] = True
+        if active[j]:
+            for a in range(6):
+                Send[j, a] = y[1 + a, j]
+            if dmin[j] <= 0.0 or not np.isfinite(y[0, j]):
+                bad[j] = True
 
 
 @njit(cache=True, inline="always")
-def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """Periodic steady state of every test by Newton shooting on z(0), see :func:`scalar_pass`.
 
     ``z0`` (M,) start guesses, updated in place (a zero is a cold start: one period from
     rest first, which also keeps the sensitivities off the singular |z|^(n-1) at z = 0
-    for n < 1). On return ``Z`` is the periodic z and ``S[:, :, 1:]`` its steady-state
-    parameter sensitivities (the shift of z(0) included); ``status[j]`` is the number of
-    Newton passes, -1 if test j did not converge; ``dz0dp`` (M, 5) receives dz(0)/d(b, alpha,
-    beta, gamma, n), which lets the caller predict the next start. A Newton step |dz| <=
-    sqrt(tol) |z| is taken to the fixed point by the linear correction, whose error is
-    O(dz^2) ~ tol.
+    for n < 1). On return ``Z`` (L+1, M) is the periodic z and, if ``S.shape[0]``,
+    ``S[:, 1:, :]`` its steady-state parameter sensitivities (the shift of z(0)
+    included); ``status[j]`` is the number of Newton passes, -1 if test j did not
+    converge; ``dz0dp`` (M, 5) receives dz(0)/d(b, alpha, beta, gamma, n), which lets the
+    caller predict the next start. A Newton step |dz| <= sqrt(tol) |z| is taken to the
+    fixed point by the linear correction, whose error is O(dz^2) ~ tol. Returns True when
+    every test converged.
     """
     M = u.shape[1]
-    L = Z.shape[1] - 1
-    NS = S.shape[2]
+    L = Z.shape[0] - 1
+    sens = S.shape[0] > 0
     active = np.zeros(M, dtype=np.bool_)
     bad = np.zeros(M, dtype=np.bool_)
+    Send = np.zeros((M, 6))
     for j in range(M):
         active[j] = z0[j] == 0.0
         status[j] = -1
     if np.any(active):
-        scalar_pass(mode, pp, u, s, z0, Z, S[:0], active, bad)
+        scalar_pass(mode, pp, u, s, z0, Z, S0, S[:0], Send, active, bad)
         for j in range(M):
             if active[j]:
-                z0[j] = Z[j, L]
+                z0[j] = Z[L, j]
     stol = np.sqrt(tol)
     for j in range(M):
         active[j] = not bad[j]
@@ -262,35 +275,42 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S, status, dz0dp):
         if 4 * nact <= M:
             idx = np.nonzero(active)[0]
             badb = np.zeros(nact, dtype=np.bool_)
-            Zb = np.empty((nact, L + 1))
-            Sb = np.empty((nact, L + 1, NS))
+            Zb = np.empty((L + 1, nact))
+            S0b = np.empty((L + 1, nact))
+            Sb = np.empty((L + 1 if sens else 0, 6, nact))
+            Sendb = np.empty((nact, 6))
             scalar_pass(mode, np.ascontiguousarray(pp[:, idx]), np.ascontiguousarray(u[:, idx]), s, z0[idx],
-                        Zb, Sb, np.ones(nact, dtype=np.bool_), badb)
+                        Zb, S0b, Sb, Sendb, np.ones(nact, dtype=np.bool_), badb)
             for jj in range(nact):
-                Z[idx[jj]] = Zb[jj]
-                S[idx[jj]] = Sb[jj]
-                bad[idx[jj]] = badb[jj]
+                j = idx[jj]
+                Z[:, j] = Zb[:, jj]
+                S0[:, j] = S0b[:, jj]
+                if sens:
+                    S[:, :, j] = Sb[:, :, jj]
+                Send[j] = Sendb[jj]
+                bad[j] = badb[jj]
         else:
-            scalar_pass(mode, pp, u, s, z0, Z, S, active, bad)
+            scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad)
         for j in range(M):
             if not active[j]:
                 continue
-            G = Z[j, L] - z0[j]
-            dG = S[j, L, 0] - 1.0
+            G = Z[L, j] - z0[j]
+            dG = Send[j, 0] - 1.0
             if bad[j] or not (np.isfinite(G) and np.isfinite(dG)) or dG == 0.0:
                 bad[j] = True
                 active[j] = False
                 continue
             dz = -G / dG
-            if abs(dz) <= stol * max(abs(Z[j, L]), abs(z0[j]), 1e-30):
+            if abs(dz) <= stol * max(abs(Z[L, j]), abs(z0[j]), 1e-30):
                 # first-order step onto the fixed point (error O(dz^2)) and its parameter shift
                 for i in range(L + 1):
-                    Z[j, i] += S[j, i, 0] * dz
-                for a in range(1, NS):
-                    d0 = -S[j, L, a] / dG
+                    Z[i, j] += S0[i, j] * dz
+                for a in range(1, 6):
+                    d0 = -Send[j, a] / dG
                     dz0dp[j, a - 1] = d0
-                    for i in range(L + 1):
-                        S[j, i, a] += S[j, i, 0] * d0
+                    if sens:
+                        for i in range(L + 1):
+                            S[i, a, j] += S0[i, j] * d0
                 status[j] = it + 1
                 active[j] = False
             z0[j] += dz
@@ -305,40 +325,38 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S, status, dz0dp):
 # the tests' chains overlap): callers use these specialised entry points.
 
 @njit(cache=True)
-def pass_displacement(pp, u, s, z0, Z, S, active, bad):
+def pass_displacement(pp, u, s, z0, Z, S0, S, Send, active, bad):
     """:func:`scalar_pass` for displacement control."""
-    return scalar_pass(0, pp, u, s, z0, Z, S, active, bad)
+    scalar_pass(0, pp, u, s, z0, Z, S0, S, Send, active, bad)
 
 
 @njit(cache=True)
-def pass_force_qs(pp, u, s, z0, Z, S, active, bad):
+def pass_force_qs(pp, u, s, z0, Z, S0, S, Send, active, bad):
     """:func:`scalar_pass` for quasi-static force control."""
-    return scalar_pass(1, pp, u, s, z0, Z, S, active, bad)
+    scalar_pass(1, pp, u, s, z0, Z, S0, S, Send, active, bad)
 
 
 @njit(cache=True)
-def periodic_displacement(pp, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+def periodic_displacement(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """:func:`scalar_periodic` for displacement control."""
-    return scalar_periodic(0, pp, u, s, z0, tol, maxit, Z, S, status, dz0dp)
+    return scalar_periodic(0, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
 
 
 @njit(cache=True)
-def periodic_force_qs(pp, u, s, z0, tol, maxit, Z, S, status, dz0dp):
+def periodic_force_qs(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """:func:`scalar_periodic` for quasi-static force control."""
-    return scalar_periodic(1, pp, u, s, z0, tol, maxit, Z, S, status, dz0dp)
+    return scalar_periodic(1, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
 
 
 @njit(cache=True)
 def _project_rows(P, Y, yh, sqrtw, r):
-    """r[j K + k] = sqrt(w_j) (yh[j, k] - (P Y[j])_k)."""
-    M = Y.shape[0]
+    """r[j K + k] = sqrt(w_j) (yh[j, k] - (P Y[:, j])_k); Y time-major (L, M)."""
+    M = Y.shape[1]
     K, L = P.shape
+    A = P @ Y  # (K, M)
     for j in range(M):
         for kk in range(K):
-            acc = 0.0
-            for i in range(L):
-                acc += P[kk, i] * Y[j, i]
-            r[j * K + kk] = sqrtw[j] * (yh[j, kk] - acc)
+            r[j * K + kk] = sqrtw[j] * (yh[j, kk] - A[kk, j])
 
 
 @njit(cache=True)
@@ -359,18 +377,18 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
     the half-step grid; ``Fh``: (M, K) measured force harmonics; ``z0``: (M,) start
     guesses, updated in place; ``dz0dp`` see :func:`scalar_periodic`.
     F = m xddot + b x + c xdot + z; dF/db = x, dF/dc = xdot. ``pp`` (6, M) parameters per
-    row (see :func:`scalar_pass`).
+    row (see :func:`scalar_pass`). The Jacobian ``J`` is skipped when it has no rows.
     """
     M, L = x.shape
     jac = J.shape[0] > 0
-    Z = np.empty((M, L + 1))
-    S = np.empty((M, L + 1, 6))
-    ok = periodic_displacement(pp, u, s, z0, tol, 50, Z, S, status, dz0dp)
-    Ft = np.empty((M, L))
-    for j in range(M):
-        b, c = pp[0, j], pp[5, j]
-        for i in range(L):
-            Ft[j, i] = m * xdd[j, i] + b * x[j, i] + c * xd[j, i] + Z[j, i]
+    Z = np.empty((L + 1, M))
+    S0 = np.empty((L + 1, M))
+    S = np.empty((L + 1 if jac else 0, 6, M))
+    ok = periodic_displacement(pp, u, s, z0, tol, 50, Z, S0, S, status, dz0dp)
+    Ft = np.empty((L, M))
+    for i in range(L):
+        for j in range(M):
+            Ft[i, j] = m * xdd[j, i] + pp[0, j] * x[j, i] + pp[5, j] * xd[j, i] + Z[i, j]
     _project_rows(P, Ft, Fh, sqrtw, r)
     if jac:
         K = P.shape[0]
@@ -378,10 +396,10 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
         for j in range(M):
             for i in range(L):
                 G[i, 0] = x[j, i]
-                G[i, 1] = S[j, i, 2]
-                G[i, 2] = S[j, i, 3]
-                G[i, 3] = S[j, i, 4]
-                G[i, 4] = S[j, i, 5]
+                G[i, 1] = S[i, 2, j]
+                G[i, 2] = S[i, 3, j]
+                G[i, 3] = S[i, 4, j]
+                G[i, 4] = S[i, 5, j]
                 G[i, 5] = xd[j, i]
             _project_jac(P, G, sqrtw[j], J, j * K)
     return ok
@@ -396,14 +414,14 @@ def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, d
     """
     M, L = F.shape
     jac = J.shape[0] > 0
-    Z = np.empty((M, L + 1))
-    S = np.empty((M, L + 1, 6))
-    ok = periodic_force_qs(pp, u, s, z0, tol, 50, Z, S, status, dz0dp)
-    xt = np.empty((M, L))
-    for j in range(M):
-        b = pp[0, j]
-        for i in range(L):
-            xt[j, i] = (F[j, i] - Z[j, i]) / b
+    Z = np.empty((L + 1, M))
+    S0 = np.empty((L + 1, M))
+    S = np.empty((L + 1 if jac else 0, 6, M))
+    ok = periodic_force_qs(pp, u, s, z0, tol, 50, Z, S0, S, status, dz0dp)
+    xt = np.empty((L, M))
+    for i in range(L):
+        for j in range(M):
+            xt[i, j] = (F[j, i] - Z[i, j]) / pp[0, j]
     _project_rows(P, xt, xh, sqrtw, r)
     if jac:
         K = P.shape[0]
@@ -411,9 +429,9 @@ def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, d
         for j in range(M):
             b = pp[0, j]
             for i in range(L):
-                G[i, 0] = -xt[j, i] / b - S[j, i, 1] / b
+                G[i, 0] = -xt[i, j] / b - S[i, 1, j] / b
                 for a in range(4):
-                    G[i, 1 + a] = -S[j, i, 2 + a] / b
+                    G[i, 1 + a] = -S[i, 2 + a, j] / b
             _project_jac(P, G, sqrtw[j], J, j * K)
     return ok
 

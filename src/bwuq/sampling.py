@@ -22,7 +22,12 @@ from .errors import ModelError
 from .posterior import LogPosterior, to_params_array
 
 TAU_MULTIPLE = 50
-_WORKER_LOGPOST = None  # the log-posterior inherited by forked worker processes
+_WORKER_LOGPOST = None  # the log-posterior of a worker process
+
+
+def _worker_init(logpost):
+    global _WORKER_LOGPOST
+    _WORKER_LOGPOST = logpost
 
 
 def _worker_batch(thetas):
@@ -74,7 +79,6 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
     import emcee
     from tqdm import tqdm
 
-    global _WORKER_LOGPOST
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "chain.h5"
@@ -93,8 +97,8 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
 
     pool = None
     if settings.workers > 1:
-        _WORKER_LOGPOST = logpost  # inherited by the forked workers: nothing is pickled per step
-        pool = multiprocessing.get_context("fork").Pool(settings.workers)
+        # each worker receives the log-posterior once; per step only the walkers travel
+        pool = multiprocessing.get_context("spawn").Pool(settings.workers, _worker_init, (logpost,))
     fn = _Vectorised(logpost, pool, settings.workers)
     try:
         sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True)
@@ -112,7 +116,6 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
         if pool is not None:
             pool.close()
             pool.join()
-        _WORKER_LOGPOST = None
     return emcee.backends.HDFBackend(str(path), read_only=True)
 
 

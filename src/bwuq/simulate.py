@@ -66,14 +66,14 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
 
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
-        Z = np.empty((1, L + 1))
-        S = np.empty((1, L + 1, 6))
+        Z = np.empty((L + 1, 1))
         status = np.zeros(1, dtype=np.int64)
         u = np.ascontiguousarray((half(1) * dt)[:, None])
         periodic = kernels.periodic_displacement if mode == 0 else kernels.periodic_force_qs
-        ok = periodic(p[:, None].copy(), u, s, np.zeros(1), tol, 200, Z, S, status, np.empty((1, 5)))
+        ok = periodic(p[:, None].copy(), u, s, np.zeros(1), tol, 200, Z, np.empty((L + 1, 1)),
+                      np.empty((0, 6, 1)), status, np.empty((1, 5)))
         it = status[0] if ok else -1
-        z = Z[0, :L]
+        z = Z[:L, 0]
         if mode == 0:
             x = synthesize(h_in, L, omega)
             xd = synthesize(h_in, L, omega, 1)
@@ -117,12 +117,12 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     n = t.size
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
-        Z = np.empty((1, n))
+        Z = np.empty((n, 1))
         integrate = kernels.pass_displacement if mode == 0 else kernels.pass_force_qs
         bad = np.zeros(1, dtype=bool)
         integrate(p[:, None].copy(), np.ascontiguousarray((spl(tau, 1) * dt)[:, None]), s, np.zeros(1), Z,
-                  np.empty((0, n, 6)), np.ones(1, dtype=bool), bad)
-        Z = Z[0]
+                  np.empty((n, 1)), np.empty((0, 6, 1)), np.empty((1, 6)), np.ones(1, dtype=bool), bad)
+        Z = Z[:, 0]
         if bad[0]:
             raise ModelError("force control: b + h <= 0 met, the displacement is not unique")
         if mode == 0:

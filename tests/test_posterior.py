@@ -1,0 +1,208 @@
+"""Posterior: priors, likelihood against the NumPy oracle, sampler reproducibility, resume, calibration."""
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import reference as ref
+from bwuq import cli
+from bwuq.identify import identify
+from bwuq.model import SET1
+from bwuq.posterior import LogPosterior, Prior, PriorError, parse_prior, to_params_array
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "studies"))
+
+
+@pytest.mark.parametrize("text,kind,a,b", [("uniform(0, 10)", "uniform", 0, 10), (" normal( 1.5 ,0.2 ) ", "normal", 1.5, 0.2),
+                                          ("lognormal(-1, 0.5)", "lognormal", -1, 0.5), ("uniform(-1e-3, 2E2)", "uniform", -1e-3, 200)])
+def test_parse_prior(text, kind, a, b):
+    p = parse_prior(text)
+    assert (p.kind, p.a, p.b) == (kind, a, b)
+
+
+@pytest.mark.parametrize("text", ["uniform(1, 0)", "normal(0, -1)", "beta(1, 2)", "uniform(0)", "uniform(a, b)",
+                                  "lognormal(0, 0)", "uniform(0, inf)", 3.0, "normal(0, 1) + 1"])
+def test_parse_prior_rejects(text):
+    with pytest.raises(PriorError):
+        parse_prior(text)
+
+
+def test_prior_logpdf_matches_scipy():
+    xs = [0.3, 1.0, 2.7]
+    for x in xs:
+        assert Prior("uniform", 0, 5).logpdf(x) == pytest.approx(stats.uniform(0, 5).logpdf(x), rel=1e-12)
+        assert Prior("normal", 1, 0.5).logpdf(x) == pytest.approx(stats.norm(1, 0.5).logpdf(x), rel=1e-12)
+        assert Prior("lognormal", 0.2, 0.7).logpdf(x) == pytest.approx(
+            stats.lognorm(s=0.7, scale=math.exp(0.2)).logpdf(x), rel=1e-12)
+    assert Prior("uniform", 0, 5).logpdf(6) == -math.inf
+    assert Prior("lognormal", 0, 1).logpdf(-1) == -math.inf
+
+
+@pytest.fixture(scope="module")
+def noisy(tmp_path_factory):
+    d = tmp_path_factory.mktemp("iso")
+    assert cli.main(["simulate", "--out", str(d), "--preset", "set1", "--amplitudes", "2,4,6", "--periods", "8",
+                     "--eps", "0.05", "--seed", "3"]) == 0
+    _, exp = cli.load_experiment(d, 5, 256)
+    return d, exp
+
+
+def test_log_likelihood_matches_numpy_oracle(noisy):
+    """log p = log prior - 1/2 sum r^2 / (s_j^2 c_k), r from the plain-NumPy reference residual."""
+    _, exp = noisy
+    fit = identify(exp)
+    lp = LogPosterior(exp, fit.params)
+    assert lp.unknown.size == 0  # 8 periods: noise measured
+    rng = np.random.default_rng(1)
+    K = 2 * exp.N + 1
+    c = np.ones(K)
+    c[0] = 2.0
+    s2 = np.mean(exp.F_var / c, axis=1)
+    for _ in range(3):
+        theta = fit.params.to_array()[:5] * (1 + 0.01 * rng.standard_normal(5))
+        r = ref.output_residual(to_params_array(theta, 1, False), exp).reshape(exp.M, K)
+        expect = sum(lp.priors[n].logpdf(v) for n, v in zip(lp.names, theta)) - 0.5 * np.sum(r ** 2 / c / s2[:, None])
+        assert lp(theta) == pytest.approx(expect, rel=1e-9, abs=1e-6)
+    thetas = fit.params.to_array()[:5] * (1 + 0.01 * rng.standard_normal((7, 5)))
+    # one kernel call for all rows: vectorised and scalar code paths agree to rounding
+    assert np.allclose(lp.batch(thetas), np.array([lp(t) for t in thetas]), rtol=1e-12, atol=0)
+    assert lp(np.r_[fit.params.to_array()[:4], 7.0]) == -math.inf  # n outside its prior
+
+
+def test_single_period_samples_the_noise_scales(tmp_path):
+    assert cli.main(["simulate", "--out", str(tmp_path), "--amplitudes", "2,4", "--periods", "1", "--eps", "0.02"]) == 0
+    _, exp = cli.load_experiment(tmp_path, 5, 256)
+    fit = identify(exp)
+    lp = LogPosterior(exp, fit.params)
+    assert list(lp.unknown) == [0, 1] and lp.ndim == 7
+    theta = np.r_[fit.params.to_array()[:5], lp.log_s_lm]
+    assert math.isfinite(lp(theta))
+    # larger scale, same residual: likelihood changes by -K log(s) - r^2/(2 s^2) exactly
+    K = 2 * exp.N + 1
+    t2 = theta.copy()
+    t2[5] += 0.3
+    r = lp.residual(to_params_array(theta[:5], 1, False)).reshape(2, K)
+    q = np.sum(r[0] ** 2 / lp.c)
+    d = -K * 0.3 - 0.5 * q * (math.exp(-2 * t2[5]) - math.exp(-2 * theta[5]))
+    assert lp(t2) - lp(theta) == pytest.approx(d, rel=1e-9)
+
+
+def sample_args(iso, out, steps=300, extra=()):
+    return ["sample", str(iso), "--out", str(out), "--harmonics", "5", "--steps", str(steps), "--walkers", "12",
+            "--seed", "11", "--quiet", *extra]
+
+
+def test_same_seed_identical_posterior_and_outputs(noisy, tmp_path):
+    import arviz as az
+    iso, _ = noisy
+    for k in ("a", "b"):
+        assert cli.main(sample_args(iso, tmp_path / k)) == 0
+    for k in ("c",):
+        assert cli.main(sample_args(iso, tmp_path / k, extra=("--workers", "2"))) == 0
+    pa, pb, pc = (az.from_netcdf(tmp_path / k / "posterior.nc") for k in "abc")
+    for name in ("b", "alpha", "beta", "gamma", "n"):
+        a = np.asarray(pa["posterior"][name])
+        assert a.shape == (12, np.asarray(pb["posterior"][name]).shape[1])
+        assert np.array_equal(a, np.asarray(pb["posterior"][name]))
+        assert np.array_equal(a, np.asarray(pc["posterior"][name]))  # workers do not change the chain
+    assert int(pa["constant_data"]["seed"]) == 11
+    for g in ("posterior", "sample_stats", "observed_data", "constant_data"):
+        assert g in pa.children
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert set(s) >= {"parameters", "correlation", "derived", "diagnostics", "settings"}
+    for name, v in s["parameters"].items():
+        assert set(v) >= {"mean", "sd", "median", "hdi_90", "r_hat", "ess_bulk"}
+        assert v["hdi_90"][0] <= v["median"] <= v["hdi_90"][1]
+    assert s["settings"]["seed"] == 11
+    assert s["correlation"]["names"] == ["b", "alpha", "beta", "gamma", "n"]
+    assert np.allclose(np.diag(s["correlation"]["matrix"]), 1.0)
+    assert "z_m" in s["derived"]
+    # 300 steps is far too short: the user is told
+    assert any("autocorrelation" in w for w in s["diagnostics"]["warnings"])
+
+
+def test_killed_run_resumes_to_the_same_chain(noisy, tmp_path):
+    import arviz as az
+    iso, _ = noisy
+    full = tmp_path / "full"
+    assert cli.main(sample_args(iso, full, steps=1500)) == 0
+    cut = tmp_path / "cut"
+    cmd = [sys.executable, "-m", "bwuq.cli", *sample_args(iso, cut, steps=1500)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    chain = cut / "chain.h5"
+    t0 = time.time()
+    import emcee
+    while time.time() - t0 < 120:
+        time.sleep(0.5)
+        if chain.exists():
+            try:
+                if emcee.backends.HDFBackend(str(chain), read_only=True).iteration >= 200:
+                    break
+            except Exception:
+                pass
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = emcee.backends.HDFBackend(str(chain), read_only=True).iteration
+    assert 0 < done < 1500, done
+    assert not (cut / "posterior.nc").exists()
+    assert cli.main(sample_args(iso, cut, steps=1500, extra=("--resume",))) == 0
+    a, b = az.from_netcdf(full / "posterior.nc"), az.from_netcdf(cut / "posterior.nc")
+    assert int(b["constant_data"]["steps"]) == 1500
+    for name in ("b", "n"):
+        assert np.array_equal(np.asarray(a["posterior"][name]), np.asarray(b["posterior"][name]))
+
+
+@pytest.mark.parametrize("case", ["bad-prior-text", "bad-prior-name", "bad-prior-bounds", "missing-column"])
+def test_sample_bad_input_exits_2_and_writes_nothing(noisy, tmp_path, capfd, case):
+    import shutil
+    iso = tmp_path / "iso"
+    shutil.copytree(noisy[0], iso)
+    man = iso / "isolator.toml"
+    if case == "missing-column":
+        f = iso / "t01.csv"
+        f.write_text(f.read_text().replace("force", "forc", 1))
+    else:
+        entry = {"bad-prior-text": 'n = "gaussian(1, 2)"', "bad-prior-name": 'zeta = "uniform(0, 1)"',
+                 "bad-prior-bounds": 'b = "uniform(1, 0)"'}[case]
+        man.write_text(man.read_text().split("[[tests]]")[0] + "[priors]\n" + entry + "\n\n[[tests]]"
+                       + man.read_text().split("[[tests]]", 1)[1])
+    out = tmp_path / "out"
+    capfd.readouterr()
+    code = cli.main(sample_args(iso, out))
+    err = capfd.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert ("isolator.toml" in err[0]) if case != "missing-column" else ("t01.csv" in err[0])
+    assert not out.exists()
+
+
+def test_manifest_priors_are_used(noisy, tmp_path):
+    import shutil
+    iso = tmp_path / "iso"
+    shutil.copytree(noisy[0], iso)
+    man = iso / "isolator.toml"
+    man.write_text(man.read_text().split("[[tests]]")[0] + '[priors]\nn = "normal(1.5, 0.05)"\n\n[[tests]]'
+                   + man.read_text().split("[[tests]]", 1)[1])
+    assert cli.main(sample_args(iso, tmp_path / "out", steps=100)) == 0
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["settings"]["priors"]["n"] == "normal(1.5, 0.05)"
+    assert s["settings"]["priors"]["b"].startswith("uniform(")
+
+
+def test_calibration_twenty_replicates():
+    """The study of studies/calibration.py at 20 replicates: >= 14 of 20 90 % intervals cover."""
+    import calibration
+    rows = calibration.run(replicates=20, seed=101, steps=1500, walkers=32, workers=2, progress=False,
+                           kinds=("output",))
+    cov = calibration.coverage(rows)["output"]
+    assert set(cov) == set(calibration.NAMES)
+    assert all(v >= 14 for v in cov.values()), cov
