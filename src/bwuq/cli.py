@@ -183,6 +183,9 @@ def cmd_sample(args) -> int:
     priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous))
     logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
                            priors=priors)
+    if args.walkers < 2 * logpost.ndim:
+        raise BwuqError(f"--walkers must be at least twice the number of sampled coordinates "
+                        f"({logpost.ndim}: {', '.join(logpost.all_names)}); got {args.walkers}")
     lm_q = to_coordinates(fit.params, args.formula, args.viscous)
     se = np.array([fit.standard_errors.get(n, np.nan) for n in ("b", "alpha", "beta", "gamma", "n")]
                   + ([fit.standard_errors["c"]] if args.viscous else []))
@@ -202,7 +205,9 @@ def cmd_sample(args) -> int:
     dt = sampling.build_datatree(logpost, backend, st, settings)
     summary = sampling.summarize(dt, logpost, backend, st, settings)
     sampling.write_atomic(out / "posterior.nc", lambda p: dt.to_netcdf(p, engine="h5netcdf"))
-    write_json(out / "identify.json", fit.to_json())
+    lm_json = fit.to_json()
+    lm_json["settings"].update({"manifest": str(Path(args.manifest)), "isolator": manifest.name, "files": list(exp.files)})
+    write_json(out / "identify.json", lm_json)
     write_json(out / "summary.json", summary)
     print(format_summary(summary))
     for w in summary["diagnostics"]["warnings"]:

@@ -761,8 +761,8 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     B.append(("p", "Sampling (priors from the manifest's [priors] table, else the data-scaled defaults below):"))
     B.append(("code", _sample_command(st, out_dir)))
     B.append(("p", "This report:"))
-    B.append(("code", f"python -c \"from bwuq.report import make_report; make_report({str(manifest_path)!r}, "
-                      f"{str(out_dir)!r}, max_draws={int(max_draws)}, seed={int(seed)})\""))
+    B.append(("code", f"bwuq report {shlex.quote(str(manifest_path))} --out {shlex.quote(str(out_dir))} "
+                      f"--draws {int(max_draws)} --seed {int(seed)}"))
     B.append(("table", ["coordinate", "prior"], [[k, v] for k, v in st.get("priors", {}).items()]))
     B.append(("p", f"Sampler seed {st.get('seed')}; report draw seed {seed}."))
     B.append(("p", "All settings (summary.json):"))

@@ -120,14 +120,13 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
 
 
 def converged(backend) -> bool:
-    """Long enough: >= TAU_MULTIPLE autocorrelation times and R-hat <= 1.01 for every coordinate."""
-    import arviz as az
+    """Long enough: >= TAU_MULTIPLE integrated autocorrelation times for every coordinate.
+
+    (R-hat over the walkers is reported, and warned about above 1.01, but not waited for:
+    the walkers of an ensemble are not independent chains.)
+    """
     tau = autocorr_time(backend)
-    if not (np.all(np.isfinite(tau)) and backend.iteration >= TAU_MULTIPLE * tau.max()):
-        return False
-    _, chain, _, _ = draws(backend)
-    rhat = np.asarray(az.rhat(chain))  # walkers as chains
-    return bool(np.all(rhat <= 1.01))
+    return bool(np.all(np.isfinite(tau)) and backend.iteration >= TAU_MULTIPLE * tau.max())
 
 
 def autocorr_time(backend) -> np.ndarray:
