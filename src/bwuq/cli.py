@@ -49,20 +49,10 @@ def check_writable(path) -> None:
 
 
 def write_json(path, data) -> None:
-    """Write JSON atomically (temporary file in the same folder, then rename)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "w") as fh:
-            json.dump(data, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except OSError as e:
-        raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    """Write JSON atomically (see records.write_atomic)."""
+    from .records import write_atomic
+    text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    write_atomic(path, lambda p: p.write_text(text))
 
 
 # --------------------------------------------------------------------------- simulate
@@ -157,6 +147,7 @@ def cmd_sample(args) -> int:
     from .posterior import LogPosterior, PriorError, coordinate_names, default_priors, priors_from_manifest
     from .posterior import to_coordinates
     from . import sampling
+    from .records import write_atomic
 
     out = Path(args.out)
     if args.harmonics < 1 or args.samples_per_period <= 2 * args.harmonics:
@@ -204,7 +195,7 @@ def cmd_sample(args) -> int:
     backend = sampling.run(logpost, lm_q, se, out, st, resume=args.resume)
     dt = sampling.build_datatree(logpost, backend, st, settings)
     summary = sampling.summarize(dt, logpost, backend, st, settings)
-    sampling.write_atomic(out / "posterior.nc", lambda p: dt.to_netcdf(p, engine="h5netcdf"))
+    write_atomic(out / "posterior.nc", lambda p: dt.to_netcdf(p, engine="h5netcdf"))
     lm_json = fit.to_json()
     lm_json["settings"].update({"manifest": str(Path(args.manifest)), "isolator": manifest.name, "files": list(exp.files)})
     write_json(out / "identify.json", lm_json)

@@ -16,10 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import re
-import warnings
-from pathlib import Path
 
 import numpy as np
 

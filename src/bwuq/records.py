@@ -19,7 +19,6 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 import tomllib
 from pathlib import Path
 
@@ -177,18 +176,25 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None) ->
     return manifest, data
 
 
-def _atomic_write(target: Path, write) -> None:
-    """Call write(text_file) on a temp file next to target, then os.replace it over target."""
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+def write_atomic(path, write) -> Path:
+    """``write(tmp)`` to a temporary file beside ``path``, then rename it onto ``path``.
+
+    Nothing is ever half-written: a reader sees the old file or the complete new one.
+    An OSError becomes a RecordError naming ``path``.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            write(fh)
-            fh.flush()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write(tmp)
+        with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        os.replace(tmp, path)
+    except OSError as e:
+        raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
 
 
 def _toml_str(s: str) -> str:
@@ -206,11 +212,11 @@ def write_isolator(folder, name: str, mass: float, control: str, tests) -> Path:
         data = np.column_stack([np.asarray(a, dtype=float).ravel() for a in (t, x, F)])
         target = folder / filename
         target.parent.mkdir(parents=True, exist_ok=True)
-        _atomic_write(target, lambda fh: np.savetxt(fh, data, fmt="%.17g", delimiter=",",
-                                                     header=",".join(COLUMNS), comments=""))
+        write_atomic(target, lambda p: np.savetxt(p, data, fmt="%.17g", delimiter=",",
+                                                  header=",".join(COLUMNS), comments=""))
         out += ["", "[[tests]]", f"file = {_toml_str(Path(filename).as_posix())}"]
         if freq is not None:
             out.append(f"frequency = {float(freq)!r}")
     manifest = folder / MANIFEST
-    _atomic_write(manifest, lambda fh: fh.write("\n".join(out) + "\n"))
+    write_atomic(manifest, lambda p: p.write_text("\n".join(out) + "\n", encoding="utf-8"))
     return manifest

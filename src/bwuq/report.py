@@ -20,13 +20,13 @@ import html
 import io
 import json
 import math
-import os
 import shlex
 from pathlib import Path
 
 import numpy as np
 
 from .errors import ModelError, RecordError
+from .records import write_atomic
 
 FIGURES = (
     ("corner.png", "Posterior of the sampled coordinates; LM estimate and (when known) the truth marked."),
@@ -49,18 +49,7 @@ _PNG = b"\x89PNG\r\n\x1a\n"
 # --------------------------------------------------------------------------- helpers
 
 def _atomic_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except OSError as e:
-        raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    write_atomic(path, lambda p: p.write_bytes(data))
 
 
 def _png(fig) -> bytes:

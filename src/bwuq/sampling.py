@@ -12,7 +12,6 @@ import dataclasses
 import json
 import math
 import multiprocessing
-import os
 import sys
 from pathlib import Path
 
@@ -248,14 +247,3 @@ def _f(ds, name):
         return float(np.asarray(ds[name] if name in ds else ds["posterior"][name]))
     except (KeyError, TypeError):
         return math.nan
-
-
-def write_atomic(path: Path, write) -> None:
-    """write(tmp_path), then rename onto path."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()

@@ -194,8 +194,8 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
     tests precede it. ``generator.json`` records the truth, the noise and the seed.
     """
     import json
-    import os
-    from .records import write_isolator
+    from pathlib import Path
+    from .records import write_atomic, write_isolator
 
     amplitudes = [float(a) for a in amplitudes]
     frequencies = [float(f) for f in frequencies]
@@ -217,8 +217,5 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
     info = {"truth": params.as_dict(viscous=params.c != 0.0), "control": control, "mass": mass,
             "noise": noise, "eps": eps, "seed": seed, "n_periods": n_periods,
             "samples_per_period": samples_per_period if fs is None else None, "fs": fs, "tests": meta}
-    target = os.path.join(folder, "generator.json")
-    with open(target + ".tmp", "w") as fh:
-        json.dump(info, fh, indent=2)
-    os.replace(target + ".tmp", target)
+    write_atomic(Path(folder) / "generator.json", lambda p: p.write_text(json.dumps(info, indent=2) + "\n"))
     return manifest
