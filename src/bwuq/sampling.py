@@ -12,6 +12,7 @@ import dataclasses
 import json
 import math
 import multiprocessing
+import os
 import sys
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from .posterior import LogPosterior, to_params_array
 
 TAU_MULTIPLE = 50
 _WORKER_LOGPOST = None  # the log-posterior of a worker process
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 def _worker_init(logpost):
@@ -96,8 +98,18 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
 
     pool = None
     if settings.workers > 1:
-        # each worker receives the log-posterior once; per step only the walkers travel
-        pool = multiprocessing.get_context("spawn").Pool(settings.workers, _worker_init, (logpost,))
+        # each worker receives the log-posterior once; per step only the walkers travel.
+        # One BLAS thread per worker: the workers already fill the cores.
+        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+        os.environ.update({k: "1" for k in _THREAD_VARS})
+        try:
+            pool = multiprocessing.get_context("spawn").Pool(settings.workers, _worker_init, (logpost,))
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
     fn = _Vectorised(logpost, pool, settings.workers)
     try:
         sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True)
