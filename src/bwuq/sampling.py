@@ -115,7 +115,8 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
         sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True)
         total = settings.steps if settings.steps is not None else settings.max_steps
         bar = tqdm(total=total, initial=backend.iteration, desc="sampling", unit="step",
-                   disable=not settings.progress, file=sys.stderr)
+                   disable=not settings.progress, file=sys.stderr,
+                   mininterval=0.1 if sys.stderr.isatty() else 5.0)  # logs get a line every 5 s
         while backend.iteration < total:
             if settings.steps is None and backend.iteration >= settings.min_steps and converged(backend):
                 break
