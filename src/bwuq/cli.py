@@ -159,11 +159,7 @@ def cmd_sample(args) -> int:
     # the priors are read before anything is computed or written
     names = coordinate_names(args.formula, args.viscous)
     try:
-        for name, text in (manifest.priors or {}).items():
-            if name not in names:
-                raise PriorError(f"[priors] {name}: not a sampled parameter (expected one of {', '.join(names)})")
-            from .posterior import parse_prior
-            parse_prior(text)
+        priors_from_manifest(manifest.priors, dict.fromkeys(names))  # the entries only, no defaults yet
     except PriorError as e:
         raise RecordError(manifest.path, str(e)) from None
     if out.exists() and not out.is_dir():
