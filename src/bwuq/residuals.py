@@ -20,7 +20,7 @@ import numpy as np
 
 from . import kernels
 from .errors import ModelError
-from .signals import projection_matrix, synthesize
+from .signals import half_steps, projection_matrix, synthesize
 
 RESIDUALS = ("equation", "output")
 WEIGHTS = ("unit", "sqrt-amplitude", "amplitude", "noise")
@@ -148,11 +148,7 @@ class Residual:
             return
         s = self.substeps
         dt = 2 * np.pi / exp.omega / (s * L)
-
-        def half(h, d):  # values on the half-step grid of one period, end point included
-            a = syn(h, d, 2 * s * L)
-            return np.concatenate([a, a[:, :1]], axis=1)
-
+        half = lambda h, d: half_steps(h, L, s, omega=om, deriv=d)
         if exp.control == "displacement":
             self.x_t = np.ascontiguousarray(syn(exp.x, 0))
             self.xd_t = np.ascontiguousarray(syn(exp.x, 1))

@@ -53,6 +53,13 @@ def synthesize(h, L: int, omega: float = 1.0, deriv: int = 0) -> np.ndarray:
     return np.fft.irfft(X * (L / 2.0), n=L, axis=-1)
 
 
+def half_steps(h, L: int, substeps: int, omega=1.0, deriv: int = 0) -> np.ndarray:
+    """Samples (..., 2 s L + 1) of one period on the half-step grid of s RK4 steps per sample
+    interval (t = q T / (2 s L), q = 0..2 s L: end point included), as the kernels take them."""
+    a = synthesize(h, 2 * substeps * L, omega=omega, deriv=deriv)
+    return np.concatenate([a, a[..., :1]], axis=-1)
+
+
 def projection_matrix(N: int, L: int) -> np.ndarray:
     """Matrix P (2N+1, L) with harmonics(f, N) == P @ f for one-period samples f."""
     return np.ascontiguousarray(harmonics(np.eye(L), N).T)

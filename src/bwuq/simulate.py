@@ -18,7 +18,7 @@ from scipy.interpolate import make_interp_spline
 from . import kernels
 from .errors import ModelError
 from .model import BoucWen
-from .signals import synthesize
+from .signals import half_steps, synthesize
 
 NOISE_MODELS = ("none", "additive", "multiplicative")
 
@@ -61,8 +61,7 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
     t = np.arange(L) * (T / L)
 
     def half(d):
-        a = synthesize(h_in, 2 * s * L, omega=omega, deriv=d)
-        return np.ascontiguousarray(np.append(a, a[0]))
+        return np.ascontiguousarray(half_steps(h_in, L, s, omega=omega, deriv=d))
 
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
