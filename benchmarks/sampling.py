@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -43,12 +44,13 @@ def main():
     q = fit.params.to_array()[:5]
     se = np.array([fit.standard_errors[k] for k in ("b", "alpha", "beta", "gamma", "n")])
     thetas = q + se * rng.standard_normal((a.walkers // 2, 5))  # one half-ensemble, as emcee proposes it
-    lp.batch(thetas)
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < 3:
+    with threadpool_limits(limits=1):  # one core
         lp.batch(thetas)
-        n += len(thetas)
-    rate = n / (time.perf_counter() - t0)
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < 3:
+            lp.batch(thetas)
+            n += len(thetas)
+        rate = n / (time.perf_counter() - t0)
 
     K = 2 * exp.N + 1
     c = np.ones(K)

@@ -11,23 +11,99 @@ kernels never interpolate.
 """
 
 import numpy as np
-from numba import njit
+import llvmlite.binding as _llvm
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 NP = 6  # b, alpha, beta, gamma, n, c
 TINY = 1e-300
 
+# Compilation: no ZeroDivisionError checks (a branch that keeps loops from vectorising)
+# and fused multiply-adds; no other fast-math licence.
+_JIT = dict(cache=True, error_model="numpy", fastmath={"contract"})
 
-@njit(cache=True, inline="always")
+# The RK4 kernels are one long dependency chain per test (a log, an exp and a division per
+# stage). LLVM vectorises their loops over tests, but its cost model does not interleave
+# them, and consecutive vector iterations are too long to overlap in the CPU. Four
+# interleaved iterations give it independent chains to overlap: 1.5x on a shooting pass
+# (benchmarks/). The option is process-wide and only changes how loops are unrolled.
+_llvm.set_option("", "--force-vector-interleave=4")
+
+
+# --- log and exp that LLVM can vectorise -----------------------------------------
+#
+# Calls to libm's log and exp stay scalar inside a vectorised loop (there is no vector
+# math library here); these branch-free versions of fdlibm's e_log.c and e_exp.c, with
+# the same polynomials, vectorise and agree with libm to 1 ulp (tests/test_kernels.py).
+
+@intrinsic
+def _as_int(typingctx, x):
+    """The bits of a float64 as an int64."""
+    def codegen(context, builder, sig, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def _as_float(typingctx, k):
+    """The float64 whose bits are the int64 k."""
+    def codegen(context, builder, sig, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.int64), codegen
+
+
+LN2_HI, LN2_LO, INV_LN2 = 6.93147180369123816490e-01, 1.90821492927058770002e-10, 1.44269504088896338700e+00
+LG1, LG2, LG3, LG4 = 6.666666666666735130e-01, 3.999999999940941908e-01, 2.857142874366239149e-01, 2.222219843214978396e-01
+LG5, LG6, LG7 = 1.818357216161805012e-01, 1.531383769920937332e-01, 1.479819860511658591e-01
+EP1, EP2, EP3 = 1.66666666666666019037e-01, -2.77777777770155933842e-03, 6.61375632143793436117e-05
+EP4, EP5 = -1.65339022054652515390e-06, 4.13813679705723846039e-08
+SQRT_HALF_BITS = 0x3FE6A09E667F3BCD  # the bits of sqrt(1/2)
+
+
+@njit(inline="always", **_JIT)
+def flog(a):
+    """ln a for a positive normal float; inf and NaN pass through."""
+    ia = _as_int(a)
+    k = (ia - SQRT_HALF_BITS) >> 52  # a = 2^k m with m in [sqrt(1/2), sqrt(2))
+    f = _as_float(ia - (k << 52)) - 1.0
+    s = f / (2.0 + f)
+    z = s * s
+    w = z * z
+    R = z * (LG1 + w * (LG3 + w * (LG5 + w * LG7))) + w * (LG2 + w * (LG4 + w * LG6))
+    hfsq = 0.5 * f * f
+    dk = float(k)
+    la = dk * LN2_HI - ((hfsq - (s * (hfsq + R) + dk * LN2_LO)) - f)
+    return la if ia < 0x7FF0000000000000 else a
+
+
+@njit(inline="always", **_JIT)
+def fexp(x):
+    """e^x; 0 below -708 (the subnormal range is flushed), inf above 709.78."""
+    xc = min(max(x, -708.0), 709.78)
+    kf = np.floor(xc * INV_LN2 + 0.5)  # x = k ln2 + r, |r| <= ln2 / 2
+    hi = xc - kf * LN2_HI
+    lo = kf * LN2_LO
+    r = hi - lo
+    t = r * r
+    c = r - t * (EP1 + t * (EP2 + t * (EP3 + t * (EP4 + t * EP5))))
+    y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi)
+    k = np.int64(kf)
+    e = y * _as_float((k + 1023) << 52) if k < 1024 else y * 2.0 * _as_float((k + 1022) << 52)
+    return 0.0 if x < -708.0 else (np.inf if x > 709.78 else e)
+
+
+@njit(inline="always", **_JIT)
 def _powlog(z, n):
     """|z|^n and ln|z| with |z| floored away from zero."""
     a = abs(z)
     if a < TINY:
         a = TINY
-    la = np.log(a)
-    return np.exp(n * la), la, a
+    la = flog(a)
+    return fexp(n * la), la, a
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always", **_JIT)
 def reg_sign(z, v):
     """Regularised signum S(z) and S'(z), eqs. (16)-(17)."""
     a = abs(z)
@@ -40,7 +116,7 @@ def reg_sign(z, v):
 # Equation residual: the determining function D(t), eq. (11), and dD/dp, eq. (15)
 # ---------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(**_JIT)
 def determining_function(p, m, x, xd, xdd, xddd, F, Fd, v, D, G):
     """D(t) of eq. (11) on one period and, if ``G.shape[0]``, its derivatives dD/dp.
 
@@ -71,7 +147,7 @@ def determining_function(p, m, x, xd, xdd, xddd, F, Fd, v, D, G):
             G[i, 5] = -xdd[i] + xd[i] * hz * xd[i]          # dz/dc = -xdot
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def equation_residual(p, m, x, xd, xdd, xddd, F, Fd, v, P, sqrtw, r, J):
     """Weighted harmonic vectors of D(t) for M tests, eqs. (12), (18).
 
@@ -102,7 +178,7 @@ def equation_residual(p, m, x, xd, xdd, xddd, F, Fd, v, P, sqrtw, r, J):
 # Hysteresis law and its derivatives (used by the simulators)
 # ---------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(inline="always", **_JIT)
 def _law(z, sx, alpha, beta, gamma, n, dh):
     """h = alpha - (beta sx sgn z + gamma)|z|^n with dz/dt = xdot h; dh = (dh/dz, dh/dalpha..n)."""
     zn, lz, az = _powlog(z, n)
@@ -122,7 +198,7 @@ def _law(z, sx, alpha, beta, gamma, n, dh):
 # CPU overlaps the independent log/exp chains of different tests (the kernels are bound
 # by the latency of |z|^n otherwise). Inputs ``u`` are time-major: (2 s L + 1, M).
 
-@njit(cache=True, inline="always")
+@njit(inline="always", **_JIT)
 def _scalar_f(mode, z, u, b, alpha, beta, gamma, n):
     """dz/dt (times dt) and its derivatives: (f, df/dz, df/db, df/dalpha, df/dbeta, df/dgamma,
     df/dn, b + h).
@@ -135,8 +211,8 @@ def _scalar_f(mode, z, u, b, alpha, beta, gamma, n):
     a = abs(z)
     if a < TINY:
         a = TINY
-    la = np.log(a)
-    zn = np.exp(n * la)
+    la = flog(a)
+    zn = fexp(n * la)
     sz = 1.0 if z > 0 else -1.0
     q = beta * sx * sz + gamma
     h = alpha - q * zn
@@ -148,7 +224,7 @@ def _scalar_f(mode, z, u, b, alpha, beta, gamma, n):
     return (u * h / den, g * hz, -u * h / (den * den), g, -g * sx * sz * zn, -g * zn, -g * q * zn * la, den)
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always", **_JIT)
 def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
     """RK4 over ``(u.shape[0] - 1) // 2`` steps for every test (column of ``u``) from ``z0``.
 
@@ -233,7 +309,7 @@ def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
                 bad[j] = True
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always", **_JIT)
 def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """Periodic steady state of every test by Newton shooting on z(0), see :func:`scalar_pass`.
 
@@ -324,31 +400,31 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
 # ``mode`` must be a compile-time constant for speed (the branch in _scalar_f folds away and
 # the tests' chains overlap): callers use these specialised entry points.
 
-@njit(cache=True)
+@njit(**_JIT)
 def pass_displacement(pp, u, s, z0, Z, S0, S, Send, active, bad):
     """:func:`scalar_pass` for displacement control."""
     scalar_pass(0, pp, u, s, z0, Z, S0, S, Send, active, bad)
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def pass_force_qs(pp, u, s, z0, Z, S0, S, Send, active, bad):
     """:func:`scalar_pass` for quasi-static force control."""
     scalar_pass(1, pp, u, s, z0, Z, S0, S, Send, active, bad)
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def periodic_displacement(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """:func:`scalar_periodic` for displacement control."""
     return scalar_periodic(0, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def periodic_force_qs(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """:func:`scalar_periodic` for quasi-static force control."""
     return scalar_periodic(1, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def _project_rows(P, Y, yh, sqrtw, r):
     """r[j K + k] = sqrt(w_j) (yh[j, k] - (P Y[:, j])_k); Y time-major (L, M)."""
     M = Y.shape[1]
@@ -359,7 +435,7 @@ def _project_rows(P, Y, yh, sqrtw, r):
             r[j * K + kk] = sqrtw[j] * (yh[j, kk] - A[kk, j])
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def _project_jac(P, G, w, J, row0):
     """J[row0 + k, :] = -w (P G)_k for one test's time-domain derivatives G (L, 6)."""
     PG = P @ G
@@ -369,7 +445,7 @@ def _project_jac(P, G, w, J, row0):
             J[row0 + kk, a] = -w * PG[kk, a]
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, status, dz0dp):
     """Measured force harmonics minus simulated ones, displacement control, M tests.
 
@@ -405,7 +481,7 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
     return ok
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, dz0dp):
     """Measured displacement harmonics minus simulated, quasi-static force control.
 
@@ -438,7 +514,7 @@ def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, d
 
 # --- force control with mass: state (x, v, z), eq. (7) ------------------------------
 
-@njit(cache=True, inline="always")
+@njit(inline="always", **_JIT)
 def _mass_rhs(y, F, p, m, sens, f, dh):
     """y = (x, v, z, Phi (3x3, row-major), S (3x6, row-major)); f = dy/dt."""
     b, c = p[0], p[5]
@@ -478,7 +554,7 @@ def _mass_rhs(y, F, p, m, sens, f, dh):
         f[24 + 1 + a] += v * dh[1 + a]
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def mass_pass(p, m, F_half, dt, s, y0, sens, Y, S):
     """Integrate (x, v, z) from ``y0`` with RK4 step ``dt`` (force control with mass).
 
@@ -524,7 +600,7 @@ def mass_pass(p, m, F_half, dt, s, y0, sens, Y, S):
                     S[i, a] = y[3 + a]
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def mass_periodic(p, m, F_half, dt, s, y0, tol, maxit, Y, S):
     """Periodic steady state of (x, v, z) by Newton shooting, force control with mass.
 
@@ -577,7 +653,7 @@ def mass_periodic(p, m, F_half, dt, s, y0, tol, maxit, Y, S):
     return -1
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def output_residual_mass(p, m, F_half, dt, s, xh, P, sqrtw, y0, tol, r, J, status):
     """Measured displacement harmonics minus simulated, force control with mass.
 

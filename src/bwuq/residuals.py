@@ -127,7 +127,7 @@ class Residual:
     """
 
     def __init__(self, exp: Experiment, kind: str = "output", weights_scheme: str = "unit",
-                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-14, L: int | None = None):
+                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-12, L: int | None = None):
         if kind not in RESIDUALS:
             raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
         self.exp, self.kind, self.weights_scheme = exp, kind, weights_scheme

@@ -22,30 +22,123 @@ from .errors import ModelError
 from .posterior import LogPosterior, to_params_array
 
 TAU_MULTIPLE = 50
-_WORKER_LOGPOST = None  # the log-posterior of a worker process
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
-def _worker_init(logpost):
-    global _WORKER_LOGPOST
-    _WORKER_LOGPOST = logpost
+FLUSH_EVERY = 100  # steps kept in memory between writes of chain.h5
 
 
-def _worker_batch(thetas):
-    return _WORKER_LOGPOST.batch(thetas)
+def _buffered_backend(path):
+    """An emcee HDF5 backend that writes every FLUSH_EVERY steps instead of every step.
+
+    emcee's HDFBackend opens the file for each step (3.5 ms here, 18 s over 5,000 steps).
+    This one keeps the steps in memory and appends them in one write; :meth:`flush` writes
+    the rest. The file format is emcee's; a killed run loses the unflushed steps at most and
+    ``--resume`` continues from the last written one.
+    """
+    import emcee
+
+    class Buffered(emcee.backends.HDFBackend):
+        def __init__(self, filename):
+            super().__init__(filename)
+            self._steps, self._accepted = [], None
+
+        def save_step(self, state, accepted):
+            self._check(state, accepted)
+            self._steps.append((np.array(state.coords), np.array(state.log_prob), state.random_state))
+            self._accepted = accepted.astype(int) + (0 if self._accepted is None else self._accepted)
+            if len(self._steps) >= FLUSH_EVERY:
+                self.flush()
+
+        def flush(self):
+            if not self._steps:
+                return
+            with self.open("a") as f:
+                g = f[self.name]
+                it = g.attrs["iteration"]
+                k = len(self._steps)
+                if g["chain"].shape[0] < it + k:
+                    g["chain"].resize(it + k, axis=0)
+                    g["log_prob"].resize(it + k, axis=0)
+                g["chain"][it:it + k] = np.stack([c for c, _, _ in self._steps])
+                g["log_prob"][it:it + k] = np.stack([lp for _, lp, _ in self._steps])
+                g["accepted"][:] += self._accepted
+                for i, v in enumerate(self._steps[-1][2]):
+                    g.attrs[f"random_state_{i}"] = v
+                g.attrs["iteration"] = it + k
+            self._steps, self._accepted = [], None
+
+        @property
+        def iteration(self):
+            return super().iteration + len(self._steps)
+
+    return Buffered(str(path))
+
+
+def _worker(conn, logpost):
+    """A helper process: evaluates the batches of walkers it is sent until it gets None."""
+    while (thetas := conn.recv()) is not None:
+        try:
+            conn.send((True, logpost.batch(thetas)))
+        except Exception as e:  # noqa: BLE001 - handed back to the sampling process
+            conn.send((False, e))
 
 
 class _Vectorised:
-    """All walkers in one call (emcee ``vectorize=True``), split over a process pool if any."""
+    """All walkers in one call (emcee ``vectorize=True``), split over ``workers`` processes:
+    this one and ``workers - 1`` helpers, each with its own pipe (a Pool's shared task queue
+    sometimes gives both halves to one process; here each part has its process). The
+    helpers receive the log-posterior once; per call only the walkers travel.
+    """
 
-    def __init__(self, logpost, pool, workers):
-        self.logpost, self.pool, self.workers = logpost, pool, workers
+    def __init__(self, logpost, workers):
+        self.logpost, self.conns, self.procs = logpost, [], []
+        if workers <= 1:
+            return
+        ctx = multiprocessing.get_context("spawn")
+        # one BLAS thread per process: the processes already fill the cores
+        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+        os.environ.update({k: "1" for k in _THREAD_VARS})
+        try:
+            for _ in range(workers - 1):
+                mine, theirs = ctx.Pipe()
+                proc = ctx.Process(target=_worker, args=(theirs, logpost), daemon=True)
+                proc.start()
+                theirs.close()
+                self.conns.append(mine)
+                self.procs.append(proc)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
     def __call__(self, thetas):
-        if self.pool is None:
+        if not self.conns:
             return self.logpost.batch(thetas)
-        parts = np.array_split(np.asarray(thetas), self.workers)
-        return np.concatenate(self.pool.map(_worker_batch, parts))
+        parts = np.array_split(np.asarray(thetas), len(self.conns) + 1)
+        for conn, part in zip(self.conns, parts[1:]):
+            conn.send(part)
+        out = [self.logpost.batch(parts[0])]
+        for conn in self.conns:
+            ok, value = conn.recv()
+            if not ok:
+                raise value
+            out.append(value)
+        return np.concatenate(out)
+
+    def close(self):
+        for conn in self.conns:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for proc in self.procs:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+        self.conns, self.procs = [], []
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +171,7 @@ def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
 def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = Settings(), resume=False):
     """Sample into ``out_dir/chain.h5``; returns the emcee backend (read-only afterwards)."""
     import emcee
+    from threadpoolctl import threadpool_limits
     from tqdm import tqdm
 
     out_dir = Path(out_dir)
@@ -85,7 +179,7 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
     path = out_dir / "chain.h5"
     if path.exists() and not resume:
         path.unlink()
-    backend = emcee.backends.HDFBackend(str(path))
+    backend = _buffered_backend(path)
     if resume and path.exists() and backend.iteration > 0:
         if backend.shape != (settings.nwalkers, logpost.ndim):
             raise ModelError(f"{path}: stored chain has shape {backend.shape}, not "
@@ -96,21 +190,11 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
         coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
         initial = emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state())
 
-    pool = None
-    if settings.workers > 1:
-        # each worker receives the log-posterior once; per step only the walkers travel.
-        # One BLAS thread per worker: the workers already fill the cores.
-        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-        os.environ.update({k: "1" for k in _THREAD_VARS})
-        try:
-            pool = multiprocessing.get_context("spawn").Pool(settings.workers, _worker_init, (logpost,))
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-    fn = _Vectorised(logpost, pool, settings.workers)
+    fn = _Vectorised(logpost, settings.workers)
+    # one BLAS thread here too: the projections are small, and idle BLAS threads spinning
+    # beside the helper processes took a core's worth of time (benchmarks/sampling.py:
+    # 135 s without this limit, 84 s with it)
+    limits = threadpool_limits(limits=1)
     try:
         sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True)
         total = settings.steps if settings.steps is not None else settings.max_steps
@@ -123,11 +207,12 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
             n = min(settings.chunk - backend.iteration % settings.chunk, total - backend.iteration)
             for initial in sampler.sample(initial, iterations=n, progress=False):
                 bar.update(1)
+            backend.flush()
         bar.close()
     finally:
-        if pool is not None:
-            pool.close()
-            pool.join()
+        backend.flush()  # also when interrupted: the steps done so far stay resumable
+        fn.close()
+        limits.restore_original_limits()
     return emcee.backends.HDFBackend(str(path), read_only=True)
 
 
