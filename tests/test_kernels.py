@@ -1,4 +1,4 @@
-"""The vectorisable log and exp of bwuq.kernels against NumPy's (libm)."""
+"""The vectorisable log and exp of bwuq.kernels against NumPy's (libm), and |z|^n from them."""
 
 import numpy as np
 import pytest
@@ -55,10 +55,17 @@ def test_exp_within_one_ulp_and_saturates():
     assert np.isnan(out[4])
 
 
+@njit
+def _apply_power(z, n, out):
+    for i in range(z.size):
+        out[i] = kernels.fexp(n * kernels.flog(abs(z[i])))
+
+
 @pytest.mark.parametrize("n", [0.3, 0.8, 1.5, 4.0])
 def test_power_law_matches_numpy(n):
     z = np.random.default_rng(2).normal(size=1000) * 10.0 ** np.random.default_rng(3).uniform(-6, 3, 1000)
-    zn = np.array([kernels._powlog(v, n)[0] for v in z])
+    zn = np.empty_like(z)
+    _apply_power(z, n, zn)
     # exp(n ln|z|): an ulp of ln|z| becomes a relative error n |ln z| eps in |z|^n
     bound = 2.5e-16 * (1 + n * np.abs(np.log(np.abs(z))))
     assert np.all(np.abs(zn / np.abs(z) ** n - 1) <= bound)

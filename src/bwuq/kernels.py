@@ -36,6 +36,9 @@ _llvm.set_option("", "--force-vector-interleave=4")
 # Calls to libm's log and exp stay scalar inside a vectorised loop (there is no vector
 # math library here); these branch-free versions of fdlibm's e_log.c and e_exp.c, with
 # the same polynomials, vectorise and agree with libm to 1 ulp (tests/test_kernels.py).
+# They serve the loops over tests of the RK4 kernels; scalar loops (the determining
+# function, the mass kernels) keep libm's, which is faster there (164 vs 218 us for the
+# equation residual).
 
 @intrinsic
 def _as_int(typingctx, x):
@@ -99,8 +102,8 @@ def _powlog(z, n):
     a = abs(z)
     if a < TINY:
         a = TINY
-    la = flog(a)
-    return fexp(n * la), la, a
+    la = np.log(a)
+    return np.exp(n * la), la, a
 
 
 @njit(inline="always", **_JIT)
