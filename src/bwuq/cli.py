@@ -328,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="demo-output")
     d.add_argument("--seed", type=int, default=2024)
     d.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
-    d.add_argument("--max-steps", type=int, default=6000)
+    d.add_argument("--max-steps", type=int, default=10000)
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=cmd_demo)
     return ap

@@ -124,6 +124,9 @@ class Residual:
     ``substeps``: RK4 steps per sample interval of the output residual's simulation.
     ``v_rel``: regularisation width of eq. (16) relative to each test's force amplitude.
     ``L``: points of the time grid per period (default: the records' resampling).
+    ``tol``: shooting tolerance of the output residual's periodic steady state (error of z
+    ~ tol relative; at 1e-12 the residual is within 5e-13 of the NumPy oracle, and a late
+    LM step needs one pass for most tests).
     """
 
     def __init__(self, exp: Experiment, kind: str = "output", weights_scheme: str = "unit",

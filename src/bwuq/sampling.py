@@ -3,7 +3,8 @@
 The chain is stored as it grows in an HDF5 backend (``chain.h5``, resumable); at the end
 ``posterior.nc`` (an ArviZ DataTree) and ``summary.json`` are written atomically.
 Walkers start in a ball around the LM optimum scaled by its standard errors; the default
-length runs in chunks until the chain is 50 integrated autocorrelation times long.
+length runs in chunks until the chain is 50 integrated autocorrelation times long and
+R-hat over the walkers is <= 1.01.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from .errors import ModelError
 from .posterior import LogPosterior, to_params_array
 
 TAU_MULTIPLE = 50
+RHAT_MAX = 1.01
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -217,13 +219,15 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
 
 
 def converged(backend) -> bool:
-    """Long enough: >= TAU_MULTIPLE integrated autocorrelation times for every coordinate.
+    """Long enough: >= TAU_MULTIPLE integrated autocorrelation times for every coordinate
+    and R-hat over the walkers <= RHAT_MAX for every coordinate (on the draws kept, see
+    :func:`draws`), the two figures the diagnostics warn about."""
+    import arviz as az
 
-    (R-hat over the walkers is reported, and warned about above 1.01, but not waited for:
-    the walkers of an ensemble are not independent chains.)
-    """
-    tau = autocorr_time(backend)
-    return bool(np.all(np.isfinite(tau)) and backend.iteration >= TAU_MULTIPLE * tau.max())
+    discard, chain, _, tau = draws(backend)
+    if not (np.all(np.isfinite(tau)) and backend.iteration >= TAU_MULTIPLE * tau.max()):
+        return False
+    return all(float(az.rhat(chain[:, :, i])) <= RHAT_MAX for i in range(chain.shape[2]))
 
 
 def autocorr_time(backend) -> np.ndarray:
@@ -314,8 +318,8 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
     if n < TAU_MULTIPLE * np.nanmax(tau):
         warn.append(f"chain of {n} steps is shorter than {TAU_MULTIPLE} autocorrelation times "
                     f"({TAU_MULTIPLE} x {np.nanmax(tau):.1f} = {TAU_MULTIPLE * np.nanmax(tau):.0f})")
-    if r_max > 1.01:
-        warn.append(f"R-hat {r_max:.3f} > 1.01: the walkers disagree, run longer")
+    if r_max > RHAT_MAX:
+        warn.append(f"R-hat {r_max:.3f} > {RHAT_MAX}: the walkers disagree, run longer")
     diag = {"steps": int(n), "walkers": settings.nwalkers, "discard": int(dt["constant_data"]["discard"]),
             "acceptance_fraction": {"mean": float(acc.mean()), "min": float(acc.min())},
             "autocorr_time": {name: float(t) for name, t in zip(logpost.all_names, tau)},
