@@ -81,7 +81,7 @@ def run(replicates=100, seed=0, steps=2500, walkers=32, workers=2, progress=True
     jobs = [(seed, i, steps, walkers, tuple(kinds)) for i in range(replicates)]
     rows = []
     if workers > 1:
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
             for k, r in enumerate(pool.imap(replicate, jobs)):
                 rows += r
                 if progress:
