@@ -78,12 +78,19 @@ def _buffered_backend(path):
 
 
 def _worker(conn, logpost):
-    """A helper process: evaluates the batches of walkers it is sent until it gets None."""
-    while (thetas := conn.recv()) is not None:
-        try:
-            conn.send((True, logpost.batch(thetas)))
-        except Exception as e:  # noqa: BLE001 - handed back to the sampling process
-            conn.send((False, e))
+    """A helper process: evaluates the batches of walkers it is sent until it gets None or
+    its parent goes away. Ctrl-C is the parent's to handle (it then stops the helpers)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        while (thetas := conn.recv()) is not None:
+            try:
+                conn.send((True, logpost.batch(thetas)))
+            except Exception as e:  # noqa: BLE001 - handed back to the sampling process
+                conn.send((False, e))
+    except (EOFError, OSError):
+        pass  # the parent was killed
 
 
 class _Vectorised:
