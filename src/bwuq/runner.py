@@ -1,0 +1,134 @@
+"""Replicates of a study: in parallel, stored as they complete, skipped when rerun.
+
+A study is a function ``fn(job) -> dict`` over jobs (JSON-able dicts with a ``"key"``
+naming the replicate, its seed included). :func:`run_replicates` calls it for every job
+whose result is not yet in the store, on a local process pool or, given a scheduler
+address, on a dask.distributed cluster (optional extra ``bwuq[dask]``); each result is
+written to ``store/<key>.json`` (atomically) as soon as it arrives, so a killed study
+loses at most the replicates in flight, and a rerun computes only the missing ones.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from .errors import BwuqError
+from .records import write_atomic
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+class StudyError(BwuqError):
+    """A study cannot run: a bad job list, a store that does not match, no scheduler."""
+
+
+def stored(store: Path, key: str) -> dict | None:
+    """The stored result of replicate ``key``, or None."""
+    path = Path(store) / f"{key}.json"
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError:  # cannot happen with write_atomic; recompute if it does
+        return None
+
+
+def _save(store: Path, key: str, result: dict) -> None:
+    write_atomic(Path(store) / f"{key}.json", lambda p: p.write_text(json.dumps(result, indent=1) + "\n"))
+
+
+def _call(fn, job):
+    """Run one replicate with one BLAS thread (the processes fill the cores)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return fn(job)
+
+
+def run_replicates(fn, jobs: list[dict], store, workers: int | None = None, scheduler: str | None = None,
+                   progress: bool = True, desc: str = "replicates") -> list[dict]:
+    """Results of ``fn(job)`` for every job, in job order, computing only those not stored.
+
+    ``workers``: local processes (default: the number of cores); ``scheduler``: address
+    of a dask.distributed scheduler instead (``"local"`` starts a LocalCluster with
+    ``workers`` processes). ``fn`` must be importable by name (a module-level function).
+    """
+    from tqdm import tqdm
+
+    keys = [job["key"] for job in jobs]
+    if len(set(keys)) != len(keys):
+        raise StudyError("replicate keys are not unique")
+    store = Path(store)
+    store.mkdir(parents=True, exist_ok=True)
+    results = {k: stored(store, k) for k in keys}
+    todo = [job for job in jobs if results[job["key"]] is None]
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="rep", disable=not progress,
+               file=sys.stderr, mininterval=0.1 if sys.stderr.isatty() else 5.0)
+    workers = workers or os.cpu_count() or 1
+
+    def done(key, result):
+        _save(store, key, result)
+        results[key] = result
+        bar.update(1)
+
+    try:
+        if not todo:
+            pass
+        elif scheduler is not None:
+            _run_dask(fn, todo, scheduler, workers, done)
+        elif workers <= 1:
+            for job in todo:
+                done(job["key"], _call(fn, job))
+        else:
+            saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+            os.environ.update({k: "1" for k in _THREAD_VARS})  # inherited by the workers
+            try:
+                ctx = multiprocessing.get_context("spawn")
+                with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx) as pool:
+                    futures = {pool.submit(_call, fn, job): job["key"] for job in todo}
+                    for fut in as_completed(futures):
+                        done(futures[fut], fut.result())
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+    finally:
+        bar.close()
+    return [results[k] for k in keys]
+
+
+def _run_dask(fn, jobs, scheduler, workers, done):
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed as dask_completed
+    except ImportError as e:
+        raise StudyError("--scheduler needs dask.distributed: pip install 'bwuq[dask]'") from e
+    module = sys.modules.get(fn.__module__)
+    if module is not None and not fn.__module__.startswith("bwuq"):
+        import cloudpickle  # a dependency of distributed
+
+        cloudpickle.register_pickle_by_value(module)  # the study's code travels to remote workers
+    cluster = None
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as e:
+            raise StudyError(f"no dask scheduler at {scheduler}: {e}") from e
+    try:
+        futures = client.map(_call, [fn] * len(jobs), jobs, key=[f"bwuq-{j['key']}" for j in jobs], pure=False)
+        key_of = {f.key: j["key"] for f, j in zip(futures, jobs)}
+        for fut in dask_completed(futures):
+            done(key_of[fut.key], fut.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

@@ -1,0 +1,84 @@
+"""The replicate runner: order, parallel = serial, stored replicates skipped, kill and resume, dask."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bwuq.runner import StudyError, run_replicates
+
+
+def replicate(job):
+    """A seeded stand-in for a study replicate (module level: the workers import it)."""
+    if job.get("refuse"):
+        raise AssertionError(f"replicate {job['key']} was computed again")
+    time.sleep(job.get("sleep", 0.0))
+    rng = np.random.default_rng(job["seed"])
+    return {"key": job["key"], "mean": float(rng.normal(size=1000).mean()), "seed": job["seed"]}
+
+
+def jobs(n, **extra):
+    return [{"key": f"r{i:03d}", "seed": [7, i], **extra} for i in range(n)]
+
+
+def test_results_in_job_order_and_parallel_equals_serial(tmp_path):
+    a = run_replicates(replicate, jobs(6), tmp_path / "a", workers=1, progress=False)
+    b = run_replicates(replicate, jobs(6), tmp_path / "b", workers=2, progress=False)
+    assert [r["key"] for r in a] == [j["key"] for j in jobs(6)]
+    assert a == b
+    assert a[0]["mean"] == replicate(jobs(1)[0])["mean"]
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == [f"r{i:03d}.json" for i in range(6)]
+
+
+def test_stored_replicates_are_not_computed_again(tmp_path):
+    first = run_replicates(replicate, jobs(3), tmp_path, workers=1, progress=False)
+    more = jobs(5)
+    for j in more[:3]:
+        j["refuse"] = True  # computing these again would fail
+    allr = run_replicates(replicate, more, tmp_path, workers=2, progress=False)
+    assert allr[:3] == first
+    assert len(allr) == 5
+
+
+def test_duplicate_keys_are_refused(tmp_path):
+    with pytest.raises(StudyError, match="unique"):
+        run_replicates(replicate, jobs(2) + jobs(1), tmp_path, progress=False)
+
+
+SCRIPT = """
+import sys
+sys.path.insert(0, {tests!r})
+from test_runner import replicate, jobs
+from bwuq.runner import run_replicates
+run_replicates(replicate, jobs(12, sleep=0.4), {store!r}, workers=2, progress=False)
+"""
+
+
+def test_killed_study_resumes_to_the_same_results(tmp_path):
+    full = run_replicates(replicate, jobs(12), tmp_path / "full", workers=1, progress=False)
+    store = tmp_path / "cut"
+    script = SCRIPT.format(tests=str(Path(__file__).parent), store=str(store))
+    proc = subprocess.Popen([sys.executable, "-c", script])
+    t0 = time.time()
+    while time.time() - t0 < 60 and len(list(store.glob("*.json"))) < 3:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=30)
+    n_done = len(list(store.glob("*.json")))
+    assert 3 <= n_done < 12, n_done
+    for p in store.glob("*.json"):
+        json.loads(p.read_text())  # every stored replicate is whole
+    resumed = run_replicates(replicate, jobs(12), store, workers=2, progress=False)
+    assert resumed == full
+
+
+def test_dask_local_cluster_gives_the_same_results(tmp_path):
+    pytest.importorskip("distributed", reason="the dask extra (pip install 'bwuq[dask]') is not installed")
+    local = run_replicates(replicate, jobs(4), tmp_path / "pool", workers=2, progress=False)
+    dask = run_replicates(replicate, jobs(4), tmp_path / "dask", workers=2, scheduler="local", progress=False)
+    assert dask == local
