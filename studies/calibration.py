@@ -6,7 +6,8 @@ N = 15 harmonics. Each replicate draws new noise (seed = [study seed, replicate]
 identifies by LM, samples the posterior with the output residual and with the equation
 residual, and records the 90 % highest-density interval of every parameter.
 
-Run: ``.venv/bin/python studies/calibration.py --replicates 100 --seed 0 --workers 2``
+Run: ``bwuq study calibration --replicates 100 --seed 0 --workers 2`` (or
+``.venv/bin/python studies/calibration.py ...``)
 (writes studies/output/calibration.{csv,md,json} and figures/calibration.png).
 """
 
@@ -15,7 +16,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import multiprocessing
 import sys
 import tempfile
 import time
@@ -28,6 +28,7 @@ from bwuq.identify import identify
 from bwuq.model import SET1
 from bwuq.posterior import LogPosterior
 from bwuq.residuals import Experiment
+from bwuq.runner import run_replicates
 from bwuq.signals import prepare_test
 from bwuq.simulate import sine_test
 
@@ -49,9 +50,9 @@ def experiment(seed: int) -> Experiment:
     return Experiment.from_tests(tests, "displacement", 0.0, L=L)
 
 
-def replicate(args) -> list[dict]:
+def replicate(job) -> dict:
     """One noise realisation: LM, then the posterior with each residual; 90 % HDIs."""
-    seed, index, steps, walkers, kinds = args
+    seed, index, steps, walkers, kinds = job["seed"], job["index"], job["steps"], job["walkers"], job["kinds"]
     exp = experiment([seed, index])
     rows = []
     for kind in kinds:
@@ -73,27 +74,23 @@ def replicate(args) -> list[dict]:
                          "truth": truth, "lm": float(lm[i]), "median": float(np.median(flat[:, i])),
                          "lo": lo, "hi": hi, "covered": int(lo <= truth <= hi),
                          "tau_max": float(np.max(tau)), "steps": steps, "seconds": time.perf_counter() - t0})
-    return rows
+    return {"key": job["key"], "rows": rows}
+
+
+def jobs(replicates=100, seed=0, steps=2500, walkers=32, kinds=("output", "equation")) -> list[dict]:
+    return [{"key": f"{seed}-{i:03d}-{steps}-{walkers}-{'+'.join(kinds)}", "seed": seed, "index": i,
+             "steps": steps, "walkers": walkers, "kinds": list(kinds)} for i in range(replicates)]
 
 
 def run(replicates=100, seed=0, steps=2500, walkers=32, workers=2, progress=True,
-        kinds=("output", "equation")) -> list[dict]:
-    jobs = [(seed, i, steps, walkers, tuple(kinds)) for i in range(replicates)]
-    rows = []
-    if workers > 1:
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            for k, r in enumerate(pool.imap(replicate, jobs)):
-                rows += r
-                if progress:
-                    print(f"\rreplicate {k + 1}/{replicates}", end="", file=sys.stderr, flush=True)
-    else:
-        for k, job in enumerate(jobs):
-            rows += replicate(job)
-            if progress:
-                print(f"\rreplicate {k + 1}/{replicates}", end="", file=sys.stderr, flush=True)
-    if progress:
-        print(file=sys.stderr)
-    return rows
+        kinds=("output", "equation"), store=None, scheduler=None) -> list[dict]:
+    """All replicates' rows; finished replicates are kept in ``store`` (default: a temporary
+    folder) and not computed again when the study is rerun."""
+    js = jobs(replicates, seed, steps, walkers, kinds)
+    with tempfile.TemporaryDirectory() as tmp:
+        results = run_replicates(replicate, js, store or tmp, workers=workers, scheduler=scheduler,
+                                 progress=progress, desc="calibration")
+    return [row for r in results for row in r["rows"]]
 
 
 def coverage(rows) -> dict:
@@ -158,22 +155,25 @@ def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="bwuq study calibration", description=__doc__.splitlines()[0])
     ap.add_argument("--replicates", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--steps", type=int, default=2500)
     ap.add_argument("--walkers", type=int, default=32)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address ('local': a LocalCluster)")
     ap.add_argument("--out", default=str(ROOT / "studies" / "output"))
     ap.add_argument("--figures", default=str(ROOT / "figures"))
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
-    rows = run(a.replicates, a.seed, a.steps, a.walkers, a.workers)
+    store = Path(a.out) / ".store" / "calibration"  # finished replicates: a rerun skips them
+    rows = run(a.replicates, a.seed, a.steps, a.walkers, a.workers, store=store, scheduler=a.scheduler)
     meta = {"replicates": a.replicates, "seed": a.seed, "steps": a.steps, "walkers": a.walkers,
             "workers": a.workers, "seconds": time.perf_counter() - t0}
     write(rows, Path(a.out), Path(a.figures), meta)
     print((Path(a.out) / "calibration.md").read_text())
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -82,3 +82,35 @@ def test_dask_local_cluster_gives_the_same_results(tmp_path):
     local = run_replicates(replicate, jobs(4), tmp_path / "pool", workers=2, progress=False)
     dask = run_replicates(replicate, jobs(4), tmp_path / "dask", workers=2, scheduler="local", progress=False)
     assert dask == local
+
+
+def _rows(csv_path):
+    import csv
+    with open(csv_path) as fh:
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in csv.DictReader(fh)]
+
+
+def test_study_command_local_pool_and_dask_agree_and_rerun_skips(tmp_path):
+    pytest.importorskip("distributed", reason="the dask extra (pip install 'bwuq[dask]') is not installed")
+    from bwuq import cli
+    common = ["--replicates", "3", "--seed", "5", "--steps", "100", "--walkers", "16", "--workers", "2"]
+    assert cli.main(["study", "calibration", *common, "--out", str(tmp_path / "a"), "--figures", str(tmp_path / "fa")]) == 0
+    assert cli.main(["study", "calibration", *common, "--scheduler", "local", "--out", str(tmp_path / "b"),
+                     "--figures", str(tmp_path / "fb")]) == 0
+    a, b = _rows(tmp_path / "a" / "calibration.csv"), _rows(tmp_path / "b" / "calibration.csv")
+    assert len(a) == 3 * 2 * 5 and a == b
+    assert (tmp_path / "fa" / "calibration.png").stat().st_size > 0
+    # a rerun finds every replicate stored: nothing is computed again, the table is the same
+    store = tmp_path / "a" / ".store" / "calibration"
+    stamps = {p: p.stat().st_mtime_ns for p in store.glob("*.json")}
+    assert len(stamps) == 3
+    assert cli.main(["study", "calibration", *common, "--out", str(tmp_path / "a"), "--figures", str(tmp_path / "fa")]) == 0
+    assert {p: p.stat().st_mtime_ns for p in store.glob("*.json")} == stamps
+    assert _rows(tmp_path / "a" / "calibration.csv") == a
+
+
+def test_study_command_unknown_study_exits_2(capsys):
+    from bwuq import cli
+    assert cli.main(["study", "no-such-study"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no-such-study.py: no such study" in err[0]

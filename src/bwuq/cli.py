@@ -230,6 +230,32 @@ DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)
 DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)
 
 
+def studies_dir() -> Path | None:
+    """The studies/ folder: in the working directory, else beside the package's source tree."""
+    for d in (Path.cwd() / "studies", Path(__file__).resolve().parents[2] / "studies"):
+        if d.is_dir():
+            return d
+    return None
+
+
+def cmd_study(args) -> int:
+    import importlib
+
+    from .runner import StudyError
+
+    d = studies_dir()
+    if d is None:
+        raise StudyError("no studies/ folder here or beside the package (run from the bwuq repository)")
+    path = d / f"{args.name}.py"
+    if not path.exists():
+        names = sorted(p.stem for p in d.glob("*.py") if not p.stem.startswith("_"))
+        raise StudyError(f"{path}: no such study (available: {', '.join(names)})")
+    if str(d) not in sys.path:
+        sys.path.insert(0, str(d))  # the study's replicates are imported by name in the workers
+    module = importlib.import_module(args.name)
+    return int(module.main(args.args) or 0)
+
+
 def cmd_demo(args) -> int:
     """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth): identify, sample, report."""
     from .model import WIRE_CABLE
@@ -316,6 +342,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--resume", action="store_true", help="continue the chain stored in OUT/chain.h5")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_sample)
+
+    sp_ = sub.add_parser("study", help="run a study of studies/ (replicates in parallel, resumable)",
+                         description="bwuq study NAME [--replicates R] [--seed S] [--out DIR] [--scheduler ADDRESS] "
+                                     "...: the options are the study's own (bwuq study NAME --help).")
+    sp_.add_argument("name")
+    sp_.add_argument("args", nargs=argparse.REMAINDER)
+    sp_.set_defaults(func=cmd_study)
 
     rp = sub.add_parser("report", help="write report.html and report.md from a sample folder")
     rp.add_argument("manifest", help="isolator.toml (or its folder)")

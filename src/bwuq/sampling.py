@@ -180,6 +180,10 @@ def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
 def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = Settings(), resume=False):
     """Sample into ``out_dir/chain.h5``; returns the emcee backend (read-only afterwards)."""
     import emcee
+
+    if settings.nwalkers < 2 * logpost.ndim or settings.nwalkers % 2:
+        raise ModelError(f"{settings.nwalkers} walkers: the ensemble needs an even number, at least twice "
+                         f"the {logpost.ndim} sampled coordinates")
     from threadpoolctl import threadpool_limits
     from tqdm import tqdm
 
