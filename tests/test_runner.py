@@ -1,6 +1,7 @@
 """The replicate runner: order, parallel = serial, stored replicates skipped, kill and resume, dask."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -63,11 +64,11 @@ def test_killed_study_resumes_to_the_same_results(tmp_path):
     full = run_replicates(replicate, jobs(12), tmp_path / "full", workers=1, progress=False)
     store = tmp_path / "cut"
     script = SCRIPT.format(tests=str(Path(__file__).parent), store=str(store))
-    proc = subprocess.Popen([sys.executable, "-c", script])
+    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
     t0 = time.time()
     while time.time() - t0 < 60 and len(list(store.glob("*.json"))) < 3:
         time.sleep(0.1)
-    proc.send_signal(signal.SIGTERM)
+    os.killpg(proc.pid, signal.SIGTERM)  # the study and its pool, as a batch system kills a job
     proc.wait(timeout=30)
     n_done = len(list(store.glob("*.json")))
     assert 3 <= n_done < 12, n_done
