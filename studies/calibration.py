@@ -27,6 +27,7 @@ from bwuq import sampling
 from bwuq.identify import identify
 from bwuq.model import SET1
 from bwuq.posterior import LogPosterior
+from bwuq.records import write_atomic
 from bwuq.residuals import Experiment
 from bwuq.runner import run_replicates
 from bwuq.signals import prepare_test
@@ -105,10 +106,13 @@ def coverage(rows) -> dict:
 def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     fig_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / "calibration.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    def write_csv(tmp):
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+
+    write_atomic(out_dir / "calibration.csv", write_csv)
     cov = coverage(rows)
     R = meta["replicates"]
     lines = [f"# Calibration of the 90 % interval ({R} replicates)", "",
@@ -130,8 +134,9 @@ def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
               "| truth | " + " | ".join(f"{getattr(SET1, n):g}" for n in NAMES) + " |"]
     for kind in ("output", "equation"):
         lines.append(f"| {kind} | " + " | ".join(f"{med[kind, n][0]:.4f} ({med[kind, n][1]:.4f})" for n in NAMES) + " |")
-    (out_dir / "calibration.md").write_text("\n".join(lines) + "\n")
-    (out_dir / "calibration.json").write_text(json.dumps({"coverage": cov, **meta}, indent=2) + "\n")
+    write_atomic(out_dir / "calibration.md", lambda t: t.write_text("\n".join(lines) + "\n"))
+    summary = json.dumps({"coverage": cov, **meta}, indent=2) + "\n"
+    write_atomic(out_dir / "calibration.json", lambda t: t.write_text(summary))
 
     import matplotlib
     matplotlib.use("Agg")
@@ -150,7 +155,7 @@ def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
     axes[1, 0].set_ylabel("replicate (sorted)")
     fig.suptitle("90 % intervals over replicates (red: truth not covered)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(fig_dir / "calibration.png", dpi=110)
+    write_atomic(fig_dir / "calibration.png", lambda t: fig.savefig(t, dpi=110, format="png"))
     plt.close(fig)
 
 
