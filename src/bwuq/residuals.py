@@ -125,8 +125,8 @@ class Residual:
     ``v_rel``: regularisation width of eq. (16) relative to each test's force amplitude.
     ``L``: points of the time grid per period (default: the records' resampling).
     ``tol``: shooting tolerance of the output residual's periodic steady state (error of z
-    ~ tol relative; at 1e-12 the residual is within 5e-13 of the NumPy oracle, and a late
-    LM step needs one pass for most tests).
+    ~ tol relative; at 1e-12 the residual is within 5e-13 of the NumPy oracle, and after a
+    late LM step 12 of the benchmark's 20 tests need one shooting pass, the others two).
     """
 
     def __init__(self, exp: Experiment, kind: str = "output", weights_scheme: str = "unit",
