@@ -15,12 +15,29 @@ import multiprocessing
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from pathlib import Path
 
 from .errors import BwuqError
 from .records import write_atomic
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+@contextmanager
+def single_threaded_children():
+    """Processes started inside get one BLAS / numba thread each (the environment they
+    inherit): the processes already fill the cores."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class StudyError(BwuqError):
@@ -85,20 +102,12 @@ def run_replicates(fn, jobs: list[dict], store, workers: int | None = None, sche
             for job in todo:
                 done(job["key"], _call(fn, job))
         else:
-            saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-            os.environ.update({k: "1" for k in _THREAD_VARS})  # inherited by the workers
-            try:
+            with single_threaded_children():
                 ctx = multiprocessing.get_context("spawn")
                 with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx) as pool:
                     futures = {pool.submit(_call, fn, job): job["key"] for job in todo}
                     for fut in as_completed(futures):
                         done(futures[fut], fut.result())
-            finally:
-                for k, v in saved.items():
-                    if v is None:
-                        os.environ.pop(k, None)
-                    else:
-                        os.environ[k] = v
     finally:
         bar.close()
     return [results[k] for k in keys]

@@ -13,7 +13,6 @@ import dataclasses
 import json
 import math
 import multiprocessing
-import os
 import sys
 from pathlib import Path
 
@@ -21,10 +20,10 @@ import numpy as np
 
 from .errors import ModelError
 from .posterior import LogPosterior, to_params_array
+from .runner import single_threaded_children
 
 TAU_MULTIPLE = 50
 RHAT_MAX = 1.01
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 FLUSH_EVERY = 100  # steps kept in memory between writes of chain.h5
@@ -105,10 +104,7 @@ class _Vectorised:
         if workers <= 1:
             return
         ctx = multiprocessing.get_context("spawn")
-        # one BLAS thread per process: the processes already fill the cores
-        saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-        os.environ.update({k: "1" for k in _THREAD_VARS})
-        try:
+        with single_threaded_children():
             for _ in range(workers - 1):
                 mine, theirs = ctx.Pipe()
                 proc = ctx.Process(target=_worker, args=(theirs, logpost), daemon=True)
@@ -116,12 +112,6 @@ class _Vectorised:
                 theirs.close()
                 self.conns.append(mine)
                 self.procs.append(proc)
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
 
     def __call__(self, thetas):
         if not self.conns:
