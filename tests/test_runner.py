@@ -115,3 +115,21 @@ def test_study_command_unknown_study_exits_2(capsys):
     assert cli.main(["study", "no-such-study"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no-such-study.py: no such study" in err[0]
+
+
+def failing(job):
+    Path(job["marks"], job["key"]).touch()  # this replicate was started
+    if job["key"] == "r000":
+        raise ValueError("replicate r000 failed")
+    time.sleep(0.5)
+    return {"key": job["key"]}
+
+
+def test_a_failing_replicate_stops_the_study(tmp_path):
+    marks = tmp_path / "started"
+    marks.mkdir()
+    with pytest.raises(ValueError, match="r000 failed"):
+        run_replicates(failing, jobs(12, marks=str(marks)), tmp_path / "store", workers=2, progress=False)
+    assert len(list(marks.iterdir())) < 12  # the queued replicates were cancelled, not run
+    with pytest.raises(StudyError, match="not a file name"):
+        run_replicates(replicate, [{"key": "../x", "seed": 1}], tmp_path / "store", progress=False)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import re
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -80,6 +81,9 @@ def run_replicates(fn, jobs: list[dict], store, workers: int | None = None, sche
     keys = [job["key"] for job in jobs]
     if len(set(keys)) != len(keys):
         raise StudyError("replicate keys are not unique")
+    bad = [k for k in keys if not re.fullmatch(r"[A-Za-z0-9._+-]+", str(k))]
+    if bad:
+        raise StudyError(f"replicate key {bad[0]!r} is not a file name (letters, digits, . _ + -)")
     store = Path(store)
     store.mkdir(parents=True, exist_ok=True)
     results = {k: stored(store, k) for k in keys}
@@ -106,8 +110,13 @@ def run_replicates(fn, jobs: list[dict], store, workers: int | None = None, sche
                 ctx = multiprocessing.get_context("spawn")
                 with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx) as pool:
                     futures = {pool.submit(_call, fn, job): job["key"] for job in todo}
-                    for fut in as_completed(futures):
-                        done(futures[fut], fut.result())
+                    try:
+                        for fut in as_completed(futures):
+                            done(futures[fut], fut.result())
+                    except BaseException:  # a failed replicate or Ctrl-C: do not start the rest
+                        for fut in futures:
+                            fut.cancel()
+                        raise
     finally:
         bar.close()
     return [results[k] for k in keys]
