@@ -14,6 +14,7 @@ Run: ``bwuq study calibration --replicates 100 --seed 0 --workers 2`` (or
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import sys
@@ -88,8 +89,8 @@ def run(replicates=100, seed=0, steps=2500, walkers=32, workers=2, progress=True
     """All replicates' rows; finished replicates are kept in ``store`` (default: a temporary
     folder) and not computed again when the study is rerun."""
     js = jobs(replicates, seed, steps, walkers, kinds)
-    with tempfile.TemporaryDirectory() as tmp:
-        results = run_replicates(replicate, js, store or tmp, workers=workers, scheduler=scheduler,
+    with (contextlib.nullcontext(store) if store else tempfile.TemporaryDirectory()) as where:
+        results = run_replicates(replicate, js, where, workers=workers, scheduler=scheduler,
                                  progress=progress, desc="calibration")
     return [row for r in results for row in r["rows"]]
 

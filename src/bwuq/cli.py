@@ -170,9 +170,6 @@ def cmd_sample(args) -> int:
     priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous))
     logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
                            priors=priors)
-    if args.walkers < 2 * logpost.ndim:
-        raise BwuqError(f"--walkers must be at least twice the number of sampled coordinates "
-                        f"({logpost.ndim}: {', '.join(logpost.all_names)}); got {args.walkers}")
     lm_q = to_coordinates(fit.params, args.formula, args.viscous)
     se = np.array([fit.standard_errors.get(n, np.nan) for n in ("b", "alpha", "beta", "gamma", "n")]
                   + ([fit.standard_errors["c"]] if args.viscous else []))

@@ -173,7 +173,7 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
 
     if settings.nwalkers < 2 * logpost.ndim or settings.nwalkers % 2:
         raise ModelError(f"{settings.nwalkers} walkers: the ensemble needs an even number, at least twice "
-                         f"the {logpost.ndim} sampled coordinates")
+                         f"the {logpost.ndim} sampled coordinates ({', '.join(logpost.all_names)})")
     from threadpoolctl import threadpool_limits
     from tqdm import tqdm
 
@@ -225,7 +225,7 @@ def converged(backend) -> bool:
     :func:`draws`), the two figures the diagnostics warn about."""
     import arviz as az
 
-    discard, chain, _, tau = draws(backend)
+    _, chain, _, tau = draws(backend)
     if not (np.all(np.isfinite(tau)) and backend.iteration >= TAU_MULTIPLE * tau.max()):
         return False
     return all(float(az.rhat(chain[:, :, i])) <= RHAT_MAX for i in range(chain.shape[2]))
