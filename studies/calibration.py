@@ -79,12 +79,12 @@ def replicate(job) -> dict:
     return {"key": job["key"], "rows": rows}
 
 
-def jobs(replicates=100, seed=0, steps=2500, walkers=32, kinds=("output", "equation")) -> list[dict]:
+def jobs(replicates=100, seed=0, steps=1500, walkers=32, kinds=("output", "equation")) -> list[dict]:
     return [{"key": f"{seed}-{i:03d}-{steps}-{walkers}-{'+'.join(kinds)}", "seed": seed, "index": i,
              "steps": steps, "walkers": walkers, "kinds": list(kinds)} for i in range(replicates)]
 
 
-def run(replicates=100, seed=0, steps=2500, walkers=32, workers=2, progress=True,
+def run(replicates=100, seed=0, steps=1500, walkers=32, workers=2, progress=True,
         kinds=("output", "equation"), store=None, scheduler=None) -> list[dict]:
     """All replicates' rows; finished replicates are kept in ``store`` (default: a temporary
     folder) and not computed again when the study is rerun."""
@@ -164,7 +164,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="bwuq study calibration", description=__doc__.splitlines()[0])
     ap.add_argument("--replicates", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=2500)
+    ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--walkers", type=int, default=32)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address ('local': a LocalCluster)")

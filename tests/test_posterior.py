@@ -129,6 +129,18 @@ def test_same_seed_identical_posterior_and_outputs(noisy, tmp_path):
     assert any("autocorrelation" in w for w in s["diagnostics"]["warnings"])
 
 
+def test_too_short_a_chain_gives_nulls_and_warnings(noisy, tmp_path, capfd):
+    """10 steps: no autocorrelation time can be estimated; summary.json is still valid JSON."""
+    iso, _ = noisy
+    assert cli.main(sample_args(iso, tmp_path / "s", steps=10)) == 0
+    s = json.loads((tmp_path / "s" / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(c))
+    d = s["diagnostics"]
+    assert d["steps"] == 10 and d["steps_per_tau"] is None
+    assert all(v is None for v in d["autocorr_time"].values())
+    assert any("too short" in w for w in d["warnings"])
+    assert "too short" in capfd.readouterr().err
+
+
 def test_killed_run_resumes_to_the_same_chain(noisy, tmp_path):
     import arviz as az
     iso, _ = noisy

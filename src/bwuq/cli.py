@@ -201,14 +201,17 @@ def cmd_sample(args) -> int:
 
 
 def format_summary(summary) -> str:
+    def f(v, spec):  # null: a diagnostic the chain is too short to estimate
+        return "-" if v is None else format(v, spec)
+
     rows = [f"{'parameter':<10}{'mean':>12}{'sd':>11}{'median':>12}{'90% HDI':>26}{'R-hat':>8}{'ESS':>8}"]
     for k, v in summary["parameters"].items():
         lo, hi = v["hdi_90"]
         rows.append(f"{k:<10}{v['mean']:>12.5g}{v['sd']:>11.3g}{v['median']:>12.5g}"
-                    f"{f'[{lo:.4g}, {hi:.4g}]':>26}{v['r_hat']:>8.3f}{v['ess_bulk']:>8.0f}")
+                    f"{f'[{lo:.4g}, {hi:.4g}]':>26}{f(v['r_hat'], '.3f'):>8}{f(v['ess_bulk'], '.0f'):>8}")
     d = summary["diagnostics"]
-    rows.append(f"{d['steps']} steps x {d['walkers']} walkers ({d['steps_per_tau']:.0f} autocorrelation times), "
-                f"acceptance {d['acceptance_fraction']['mean']:.2f}, max R-hat {d['r_hat_max']:.3f}")
+    rows.append(f"{d['steps']} steps x {d['walkers']} walkers ({f(d['steps_per_tau'], '.0f')} autocorrelation "
+                f"times), acceptance {d['acceptance_fraction']['mean']:.2f}, max R-hat {f(d['r_hat_max'], '.3f')}")
     return "\n".join(rows)
 
 

@@ -4,7 +4,8 @@ The chain is stored as it grows in an HDF5 backend (``chain.h5``, resumable); at
 ``posterior.nc`` (an ArviZ DataTree) and ``summary.json`` are written atomically.
 Walkers start in a ball around the LM optimum scaled by its standard errors; the default
 length runs in chunks until the chain is 50 integrated autocorrelation times long and
-R-hat over the walkers is <= 1.01.
+R-hat over the walkers is <= 1.01. The proposal is a mixture of emcee's differential-
+evolution moves (:data:`MOVES`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,17 @@ from .runner import single_threaded_children
 
 TAU_MULTIPLE = 50
 RHAT_MAX = 1.01
+
+
+# Proposal: differential evolution (80 %) and its snooker variant (20 %). On the demo
+# isolator the integrated autocorrelation time is 19 steps against 57 with emcee's default
+# stretch move (32 walkers, 3,000 vs 8,500 steps to R-hat 1.01; see benchmarks/README.md).
+MOVES = (("DEMove", 0.8), ("DESnookerMove", 0.2))
+
+
+def moves():
+    import emcee
+    return [(getattr(emcee.moves, name)(), weight) for name, weight in MOVES]
 
 
 FLUSH_EVERY = 100  # steps kept in memory between writes of chain.h5
@@ -199,7 +211,8 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
     # 135 s without this limit, 84 s with it)
     limits = threadpool_limits(limits=1)
     try:
-        sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True)
+        sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True,
+                                        moves=moves())
         total = settings.steps if settings.steps is not None else settings.max_steps
         bar = tqdm(total=total, initial=backend.iteration, desc="sampling", unit="step",
                    disable=not settings.progress, file=sys.stderr,
@@ -236,7 +249,8 @@ def autocorr_time(backend) -> np.ndarray:
     import emcee
     chain = backend.get_chain()
     discard = chain.shape[0] // 5  # the start is not yet in the typical set
-    return emcee.autocorr.integrated_time(chain[discard:], tol=0, quiet=True)
+    with np.errstate(invalid="ignore", divide="ignore"):  # too short a chain: NaN, handled by callers
+        return emcee.autocorr.integrated_time(chain[discard:], tol=0, quiet=True)
 
 
 def draws(backend):
@@ -314,24 +328,43 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
     tau = autocorr_time(backend)
     n = backend.iteration
     acc = backend.accepted / max(n, 1)
-    r_max = max(v["r_hat"] for v in params.values())
+    r_all = np.array([v["r_hat"] for v in params.values()], dtype=float)
+    r_max = float(np.max(r_all)) if np.all(np.isfinite(r_all)) else math.nan
     warn = []
-    if n < TAU_MULTIPLE * np.nanmax(tau):
+    tau_max = float(np.max(tau)) if np.all(np.isfinite(tau)) else math.nan
+    if not math.isfinite(tau_max):
+        warn.append(f"chain of {n} steps is too short to estimate its autocorrelation time (null in "
+                    f"summary.json): run longer")
+    elif n < TAU_MULTIPLE * tau_max:
         warn.append(f"chain of {n} steps is shorter than {TAU_MULTIPLE} autocorrelation times "
-                    f"({TAU_MULTIPLE} x {np.nanmax(tau):.1f} = {TAU_MULTIPLE * np.nanmax(tau):.0f})")
-    if r_max > RHAT_MAX:
+                    f"({TAU_MULTIPLE} x {tau_max:.1f} = {TAU_MULTIPLE * tau_max:.0f})")
+    if not math.isfinite(r_max):
+        warn.append("R-hat cannot be estimated from this chain (null in summary.json): run longer")
+    elif r_max > RHAT_MAX:
         warn.append(f"R-hat {r_max:.3f} > {RHAT_MAX}: the walkers disagree, run longer")
     diag = {"steps": int(n), "walkers": settings.nwalkers, "discard": int(dt["constant_data"]["discard"]),
             "acceptance_fraction": {"mean": float(acc.mean()), "min": float(acc.min())},
             "autocorr_time": {name: float(t) for name, t in zip(logpost.all_names, tau)},
-            "steps_per_tau": float(n / np.nanmax(tau)), "r_hat_max": float(r_max),
+            "steps_per_tau": n / tau_max, "r_hat_max": float(r_max),
             "ess_bulk_min": float(min(v["ess_bulk"] for v in params.values())),
-            "ess_tail_min": float(min(v["ess_tail"] for v in params.values())), "warnings": warn}
+            "ess_tail_min": float(min(v["ess_tail"] for v in params.values())), "warnings": warn,
+            "moves": {name: weight for name, weight in MOVES}}
     zq = {"mean": float(zm.mean()), "sd": float(zm.std(ddof=1)), "median": float(np.median(zm)),
           "hdi_90": shortest_interval(zm, 0.9), "finite_fraction": float(zm.size / max(np.size(post["z_m"]), 1))}
-    return {"parameters": params,
-            "correlation": {"names": list(logpost.names), "matrix": corr.tolist()},
-            "derived": {"z_m": zq}, "diagnostics": diag, "settings": extra}
+    return _json_safe({"parameters": params,
+                       "correlation": {"names": list(logpost.names), "matrix": corr.tolist()},
+                       "derived": {"z_m": zq}, "diagnostics": diag, "settings": extra})
+
+
+def _json_safe(obj):
+    """Non-finite floats (a diagnostic a short chain cannot estimate) become None (JSON null)."""
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def shortest_interval(v, prob=0.9) -> list[float]:
