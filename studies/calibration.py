@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
 import json
 import sys
 import tempfile
@@ -27,12 +26,9 @@ import numpy as np
 from bwuq import sampling
 from bwuq.identify import identify
 from bwuq.model import SET1
-from bwuq.posterior import LogPosterior
-from bwuq.records import write_atomic
-from bwuq.residuals import Experiment
+from bwuq.records import write_atomic, write_table
 from bwuq.runner import run_replicates
-from bwuq.signals import prepare_test
-from bwuq.simulate import sine_test
+from bwuq.simulate import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("b", "alpha", "beta", "gamma", "n")
@@ -41,15 +37,10 @@ FREQUENCY = 1.0 / (2 * np.pi)  # omega = 1
 EPS, PERIODS, N, L = 0.05, 8, 15, 256
 
 
-def experiment(seed: int) -> Experiment:
+def experiment(seed):
     """Set 1 under displacement control with fresh noise (one stream per test)."""
-    streams = np.random.SeedSequence(seed).spawn(len(AMPLITUDES))
-    tests = []
-    for A, ss in zip(AMPLITUDES, streams):
-        t, x, F = sine_test(SET1, "displacement", A, FREQUENCY, n_periods=PERIODS, samples_per_period=L,
-                            eps=EPS, noise="additive", rng=np.random.default_rng(ss))
-        tests.append(prepare_test(t, x, F, frequency=FREQUENCY, N=N, L=L, file=f"A{A:g}"))
-    return Experiment.from_tests(tests, "displacement", 0.0, L=L)
+    return sine_experiment(SET1, "displacement", [(A, FREQUENCY) for A in AMPLITUDES], n_periods=PERIODS, eps=EPS,
+                           noise="additive", seed=seed, N=N, L=L)
 
 
 def replicate(job) -> dict:
@@ -62,13 +53,7 @@ def replicate(job) -> dict:
         # walkers start at the LM optimum of the same residual (pipeline for the output one)
         fit = identify(exp, residual="pipeline" if kind == "output" else "equation")
         lm = fit.params.to_array()[:5]
-        se = np.array([fit.standard_errors[k] for k in NAMES])
-        logpost = LogPosterior(exp, fit.params, kind=kind)
-        st = sampling.Settings(nwalkers=walkers, steps=steps, seed=index, progress=False)
-        with tempfile.TemporaryDirectory() as tmp:
-            backend = sampling.run(logpost, lm, se, tmp, st)
-            discard, chain, _, tau = sampling.draws(backend)
-            flat = chain.reshape(-1, chain.shape[-1])
+        flat, tau = sampling.posterior_draws(exp, fit, kind, walkers, steps, seed=index)
         for i, name in enumerate(NAMES):
             lo, hi = sampling.shortest_interval(flat[:, i], 0.9)
             truth = getattr(SET1, name)
@@ -107,13 +92,7 @@ def coverage(rows) -> dict:
 def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     fig_dir.mkdir(parents=True, exist_ok=True)
-    def write_csv(tmp):
-        with open(tmp, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-
-    write_atomic(out_dir / "calibration.csv", write_csv)
+    write_table(out_dir / "calibration.csv", rows)
     cov = coverage(rows)
     R = meta["replicates"]
     lines = [f"# Calibration of the 90 % interval ({R} replicates)", "",

@@ -145,7 +145,6 @@ def cmd_sample(args) -> int:
     """LM estimate, then emcee on the same compiled residual; posterior.nc + summary.json."""
     from .identify import identify
     from .posterior import LogPosterior, PriorError, coordinate_names, default_priors, priors_from_manifest
-    from .posterior import to_coordinates
     from . import sampling
     from .records import write_atomic
 
@@ -170,13 +169,7 @@ def cmd_sample(args) -> int:
     priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous))
     logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
                            priors=priors)
-    lm_q = to_coordinates(fit.params, args.formula, args.viscous)
-    se = np.array([fit.standard_errors.get(n, np.nan) for n in ("b", "alpha", "beta", "gamma", "n")]
-                  + ([fit.standard_errors["c"]] if args.viscous else []))
-    if args.formula == 2:  # relative errors carried over to beta1, gamma1
-        se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(lm_q[2])
-        se[3] = se[3] / max(abs(fit.params.gamma), 1e-300) * abs(lm_q[3])
-    se = np.where(np.isfinite(se), se, 1e-3 * np.abs(lm_q))
+    lm_q, se = sampling.lm_start(fit, args.formula, args.viscous)
     st = sampling.Settings(nwalkers=args.walkers, steps=args.steps, max_steps=args.max_steps, seed=args.seed,
                            workers=args.workers, progress=not args.quiet)
     settings = {"manifest": str(Path(args.manifest)), "isolator": manifest.name, "residual": args.residual,

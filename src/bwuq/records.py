@@ -15,6 +15,7 @@ ignored), comma-separated; lines starting with # are ignored anywhere.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import math
@@ -195,6 +196,17 @@ def write_atomic(path, write) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def write_table(path, rows: list[dict]) -> Path:
+    """Rows (dicts) as CSV, atomically; the columns are the union of the rows' keys, in
+    first-seen order (missing cells empty)."""
+    def write(tmp):
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
+            w.writeheader()
+            w.writerows(rows)
+    return write_atomic(path, write)
 
 
 def _toml_str(s: str) -> str:

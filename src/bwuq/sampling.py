@@ -164,6 +164,37 @@ class Settings:
     progress: bool = True
 
 
+def lm_start(fit, formula: int = 1, viscous: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The LM optimum in the sampled coordinates and its standard errors (relative errors
+    carried over to beta1, gamma1 for formula 2; 1e-3 relative where the SE is not finite)."""
+    from .posterior import to_coordinates
+
+    q = to_coordinates(fit.params, formula, viscous)
+    se = np.array([fit.standard_errors.get(n, np.nan) for n in ("b", "alpha", "beta", "gamma", "n")]
+                  + ([fit.standard_errors.get("c", np.nan)] if viscous else []), dtype=float)
+    if formula == 2:
+        se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(q[2])
+        se[3] = se[3] / max(abs(fit.params.gamma), 1e-300) * abs(q[3])
+    return q, np.where(np.isfinite(se), se, 1e-3 * np.abs(q))
+
+
+def posterior_draws(exp, fit, kind: str = "output", nwalkers: int | None = None, steps: int = 1500,
+                    seed: int = 0, formula: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """A fixed-length run without files kept, for studies: (draws (n, ndim) of the
+    formula's coordinates after the discard, autocorrelation times). Default priors;
+    ``nwalkers`` defaults to max(16, 2 x the sampled coordinates)."""
+    import tempfile
+
+    logpost = LogPosterior(exp, fit.params, kind=kind, formula=formula)
+    nwalkers = nwalkers or max(16, 2 * logpost.ndim)
+    q, se = lm_start(fit, formula)
+    st = Settings(nwalkers=nwalkers, steps=steps, seed=seed, progress=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        backend = run(logpost, q, se, tmp, st)
+        _, chain, _, tau = draws(backend)
+    return chain.reshape(-1, chain.shape[-1]), tau
+
+
 def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
     """Walkers around the LM optimum: coordinates + 0.5 SE N(0, 1), scales + 0.05 N(0, 1)."""
     rng = np.random.default_rng([seed, 1])

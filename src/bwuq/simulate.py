@@ -218,3 +218,23 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
             "samples_per_period": samples_per_period if fs is None else None, "fs": fs, "tests": meta}
     write_atomic(Path(folder) / "generator.json", lambda p: p.write_text(json.dumps(info, indent=2) + "\n"))
     return manifest
+
+
+def sine_experiment(params: BoucWen, control: str, tests, *, n_periods: int = 8, eps: float = 0.0,
+                    noise: str = "additive", seed=0, N: int = 15, L: int = 256, fs: float | None = None,
+                    mass: float = 0.0):
+    """An in-memory :class:`bwuq.residuals.Experiment` of single-sine tests, one per
+    ``(amplitude, frequency)`` pair in ``tests`` (the paper's section 3.2 and 4 setups), each
+    with its own noise stream spawned from ``seed``, sampled at ``fs`` (default L samples
+    per period) and reduced to N harmonics over L samples per period."""
+    from .residuals import Experiment
+    from .signals import prepare_test
+
+    tests = [(float(A), float(f)) for A, f in tests]
+    streams = np.random.SeedSequence(seed).spawn(len(tests))
+    out = []
+    for (A, f), ss in zip(tests, streams):
+        t, x, F = sine_test(params, control, A, f, mass=mass, n_periods=n_periods, samples_per_period=L, fs=fs,
+                            eps=eps, noise=noise, rng=np.random.default_rng(ss))
+        out.append(prepare_test(t, x, F, frequency=f, N=N, L=L, file=f"A{A:g}-f{f:g}"))
+    return Experiment.from_tests(out, control, mass, L=L)

@@ -1,0 +1,90 @@
+"""The studies of studies/: each end to end at a reduced size on the local pool and on a
+dask LocalCluster (same numbers), a killed study resumed, and the committed tables."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bwuq import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+OUTPUT = ROOT / "studies" / "output"
+sys.path.insert(0, str(ROOT / "studies"))
+
+# reduced sizes: R = 3 replicates, short chains; the committed outputs are the full runs
+REDUCED = {
+    "noise": ["--replicates", "3", "--steps", "60", "--eps", "0.05"],
+    "weights": ["--replicates", "3"],
+    "sensitivity": ["--replicates", "3", "--steps", "60"],
+    "redundancy": ["--replicates", "3", "--steps", "60"],
+}
+
+
+def _table(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def _run(name, out, extra=()):
+    return cli.main(["study", name, *REDUCED[name], "--seed", "4", "--workers", "2", "--out", str(out / "out"),
+                     "--figures", str(out / "fig"), *extra])
+
+
+@pytest.fixture(scope="module")
+def pool_runs(tmp_path_factory):
+    """Every study once on the local pool (shared by the tests below)."""
+    base = tmp_path_factory.mktemp("pool")
+    for name in REDUCED:
+        assert _run(name, base / name) == 0
+    return base
+
+
+@pytest.mark.parametrize("name", list(REDUCED))
+def test_study_on_dask_gives_the_local_pool_numbers(name, pool_runs, tmp_path):
+    pytest.importorskip("distributed", reason="the dask extra (pip install 'bwuq[dask]') is not installed")
+    assert _run(name, tmp_path, ("--scheduler", "local")) == 0
+    a, b = _table(pool_runs / name / "out" / f"{name}.csv"), _table(tmp_path / "out" / f"{name}.csv")
+    assert len(a) > 0 and a == b
+    for png in (pool_runs / name / "fig").glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_noise_study_reduced_table(pool_runs):
+    """Every cell, method and parameter has R = 3 replicates; displacement control at
+    eps = 0.05 with 8 periods identifies every parameter of set 1 within 5 %."""
+    import noise
+    rows = _table(pool_runs / "noise" / "out" / "noise.csv")
+    assert len(rows) == 2 * 2 * 1 * 2 * len(noise.METHODS) * 5
+    assert all(int(r["replicates"]) == 3 for r in rows)
+    for r in rows:
+        if (r["set"], r["control"], r["periods"]) == ("1", "displacement", "8") and r["method"] != "lm-equation":
+            assert abs(float(r["mean"]) - float(r["truth"])) <= 0.05 * abs(float(r["truth"])), r
+    md = (pool_runs / "noise" / "out" / "noise.md").read_text()
+    assert "Wall time" in md and "Table 2" in md
+    assert json.loads((pool_runs / "noise" / "out" / "noise.json").read_text())["replicates"] == 3
+
+
+def test_killed_noise_study_resumes_to_the_same_table(pool_runs, tmp_path):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "bwuq.cli", "study", "noise", *REDUCED["noise"], "--seed", "4", "--workers", "2",
+           "--out", str(out), "--figures", str(tmp_path / "fig")]
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    store = out / ".store" / "noise"
+    t0 = time.time()
+    while time.time() - t0 < 120 and len(list(store.glob("*.json"))) < 4:
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGTERM)  # the study and its pool, as a batch system kills a job
+    proc.wait(timeout=30)
+    n_done = len(list(store.glob("*.json")))
+    assert 4 <= n_done < 24, n_done
+    assert not (out / "noise.csv").exists()
+    assert _run("noise", tmp_path) == 0
+    assert _table(out / "noise.csv") == _table(pool_runs / "noise" / "out" / "noise.csv")
+    assert json.loads((out / "noise.json").read_text())["stored"] == n_done
