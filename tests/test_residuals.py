@@ -280,3 +280,25 @@ def test_output_residual_small_at_truth(name):
     lev8 = np.linalg.norm(Residual(exp, "output", substeps=8)(p)) / y
     assert lev2 <= TRUTH_BOUND[name]
     assert lev8 <= lev2 / 2
+
+
+@pytest.mark.parametrize("kind,name", [("equation", "disp-mass-c"), ("equation", "force-mass-set2"),
+                                       ("output", "force-mass-set2"), ("output", "force-mass-heavy")])
+def test_fft_projection_equals_the_matrix_one(kind, name, monkeypatch):
+    """Many harmonics (multisine records) take the harmonic vectors by FFT, test by test:
+    forced here on a small case, it gives the matrix projection's r and J."""
+    exp = experiment(name)
+    p = perturbed(name, "up")
+    r0, J0 = Residual(exp, kind).both(p)
+    monkeypatch.setattr(residuals, "FFT_ABOVE", 0)
+    R = Residual(exp, kind)
+    assert R.fft
+    r1, J1 = R.both(p)
+    np.testing.assert_allclose(r1, r0, rtol=0, atol=1e-12 * np.abs(r0).max())
+    np.testing.assert_allclose(J1, J0, rtol=0, atol=1e-10 * np.abs(J0).max())
+
+
+def test_fft_projection_refuses_modes_it_does_not_cover(monkeypatch):
+    monkeypatch.setattr(residuals, "FFT_ABOVE", 0)
+    with pytest.raises(ModelError, match="force control with mass"):
+        Residual(experiment("disp-set1"), "output")

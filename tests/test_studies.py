@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from bwuq import cli
@@ -88,3 +89,44 @@ def test_killed_noise_study_resumes_to_the_same_table(pool_runs, tmp_path):
     assert _run("noise", tmp_path) == 0
     assert _table(out / "noise.csv") == _table(pool_runs / "noise" / "out" / "noise.csv")
     assert json.loads((out / "noise.json").read_text())["stored"] == n_done
+
+
+def _committed(name):
+    path = OUTPUT / f"{name}.csv"
+    assert path.exists(), f"{path} is committed output: run `bwuq study {name}` to produce it"
+    return _table(path)
+
+
+def _score(rows, **cell):
+    """Mean over the five parameters of RMSE / |truth| in one cell of the noise table."""
+    rr = [r for r in rows if all(r[k] == str(v) for k, v in cell.items())]
+    assert len(rr) == 5, cell
+    return float(np.mean([float(r["rmse"]) / abs(float(r["truth"])) for r in rr]))
+
+
+def test_committed_noise_table_shows_the_papers_findings():
+    """R = 100 per cell; displacement control beats force control, 8 periods beat 1
+    (both LM residuals, every set and noise level), and the eps = 0.10 / 8 periods /
+    displacement cell reports bias and coverage of both residuals."""
+    import noise
+    rows = _committed("noise")
+    assert len(rows) == 2 * 2 * 3 * 2 * len(noise.METHODS) * 5
+    assert all(r["replicates"] == "100" for r in rows)
+    for m in ("lm-equation", "lm-output"):
+        for s in (1, 2):
+            for e in ("0.01", "0.05", "0.1"):
+                for p in (1, 8):
+                    d = _score(rows, method=m, set=s, control="displacement", eps=e, periods=p)
+                    f = _score(rows, method=m, set=s, control="force", eps=e, periods=p)
+                    assert d < f, (m, s, e, p, d, f)
+                for c in ("force", "displacement"):
+                    assert (_score(rows, method=m, set=s, control=c, eps=e, periods=8)
+                            < _score(rows, method=m, set=s, control=c, eps=e, periods=1)), (m, s, c, e)
+    focus = [r for r in rows if (r["control"], r["periods"], r["eps"]) == ("displacement", "8", "0.1")]
+    for m in ("lm-equation", "lm-output", "posterior"):
+        rr = [r for r in focus if r["method"] == m]
+        assert len(rr) == 10 and all(np.isfinite(float(r["bias"])) and 0 <= float(r["coverage"]) <= 1 for r in rr)
+    md = (OUTPUT / "noise.md").read_text()
+    assert "eps = 0.10: bias and coverage" in md and "Wall time" in md
+    meta = json.loads((OUTPUT / "noise.json").read_text())
+    assert meta["replicates"] == 100 and meta["seconds"] > 0

@@ -239,13 +239,14 @@ def cmd_study(args) -> int:
     d = studies_dir()
     if d is None:
         raise StudyError("no studies/ folder here or beside the package (run from the bwuq repository)")
-    path = d / f"{args.name}.py"
+    module_name = args.name.replace("-", "_")  # bwuq study boucwen-benchmark: boucwen_benchmark.py
+    path = d / f"{module_name}.py"
     if not path.exists():
-        names = sorted(p.stem for p in d.glob("*.py") if not p.stem.startswith("_"))
+        names = sorted(p.stem.replace("_", "-") for p in d.glob("*.py") if not p.stem.startswith("_"))
         raise StudyError(f"{path}: no such study (available: {', '.join(names)})")
     if str(d) not in sys.path:
         sys.path.insert(0, str(d))  # the study's replicates are imported by name in the workers
-    module = importlib.import_module(args.name)
+    module = importlib.import_module(module_name)
     return int(module.main(args.args) or 0)
 
 

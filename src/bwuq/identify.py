@@ -175,6 +175,29 @@ def default_starts(exp: Experiment) -> list[BoucWen]:
     return [BoucWen(g[0] * K, g[1] * K, g[2] / X, g[3] / X, g[4]) for g in PAPER_STARTS]
 
 
+def linear_start(exp: Experiment, viscous: bool = False) -> BoucWen:
+    """A start from the linear model m xddot + c xdot + k x = F fitted to every excited
+    harmonic (|input| >= 5 % of its largest) of every test by least squares: b = alpha =
+    k / 2, a hysteretic term at 1e-3 of alpha (beta = gamma = 5e-4 / X), n = 1, and c
+    when ``viscous``. For multisine and other dynamic tests with mass, where the equation
+    residual (third derivatives of noisy records) cannot find the basin.
+    """
+    N = exp.N
+    w = exp.omega[:, None] * np.arange(1, N + 1)[None, :]
+    X = exp.x[:, 1 : N + 1] - 1j * exp.x[:, N + 1 :]
+    F = exp.F[:, 1 : N + 1] - 1j * exp.F[:, N + 1 :]
+    U = X if exp.control == "displacement" else F
+    band = np.abs(U) >= 0.05 * np.abs(U).max(axis=1, keepdims=True)
+    A = np.column_stack([X[band]] + ([1j * w[band] * X[band]] if viscous else []))
+    rhs = F[band] + exp.mass * w[band] ** 2 * X[band]
+    sol = np.linalg.lstsq(np.vstack([A.real, A.imag]), np.concatenate([rhs.real, rhs.imag]), rcond=None)[0]
+    k = float(sol[0])
+    if not k > 0:
+        raise ModelError(f"the linear fit gives a stiffness k = {k:.4g} <= 0: no linear start")
+    _, Xs = data_scales(exp)
+    return BoucWen(k / 2, k / 2, 5e-4 / Xs, 5e-4 / Xs, 1.0, c=float(sol[1]) if viscous else 0.0)
+
+
 def classify(params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
     """Flag a start that ran away: non-finite cost, b -> +inf with alpha -> -inf (or alpha -> 0:
     the hysteretic part lost), n at a bound (outside [0.05, 20]). K is the data's stiffness scale."""

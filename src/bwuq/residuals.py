@@ -20,9 +20,13 @@ import numpy as np
 
 from . import kernels
 from .errors import ModelError
-from .signals import half_steps, projection_matrix, synthesize
+from .signals import half_steps, harmonics, projection_matrix, synthesize
 
 RESIDUALS = ("equation", "output")
+# Above this many entries of the projection matrix (2N+1) x L (64 MB), harmonic vectors are
+# taken by FFT, test by test (O(L log L), for multisine records with thousands of harmonics)
+# instead of by the matrix product inside the kernels (faster for the paper's N <= 63).
+FFT_ABOVE = 2 ** 23
 WEIGHTS = ("unit", "sqrt-amplitude", "amplitude", "noise")
 
 
@@ -139,7 +143,11 @@ class Residual:
         self.sqrtw = np.sqrt(self.w)
         L, N = (exp.L if L is None else int(L)), exp.N
         self.L = L
-        self.P = projection_matrix(N, L)
+        self.fft = (2 * N + 1) * L > FFT_ABOVE
+        if self.fft and kind == "output" and not (exp.control == "force" and exp.mass > 0.0):
+            raise ModelError(f"{2 * N + 1} x {L} harmonic projection: the output residual with this many "
+                             f"harmonics is implemented for force control with mass only")
+        self.P = np.empty((0, L)) if self.fft else projection_matrix(N, L)
         self.size = exp.M * (2 * N + 1)
         om = exp.omega[:, None]
         syn = lambda h, d, LL=L: synthesize(h, LL, omega=om, deriv=d)
@@ -189,6 +197,8 @@ class Residual:
         exp = self.exp
         r = np.empty(self.size)
         J = np.empty((self.size if jac else 0, kernels.NP))
+        if self.fft:
+            return self._compute_fft(p, jac, r, J)
         if self.kind == "equation":
             kernels.equation_residual(p, exp.mass, *self._sig, self.v, self.P, self.sqrtw, r, J)
             return r, J
@@ -218,6 +228,39 @@ class Residual:
             ok = bool(np.all(self.status >= 0))
         if not ok:
             self.state[...] = 0.0  # restart the shooting from rest next time
+            r[:] = np.nan
+            J[:] = np.nan
+        return r, J
+
+    def _compute_fft(self, p, jac, r, J):
+        """The same residuals test by test, harmonic vectors by FFT (many harmonics)."""
+        exp, N, L = self.exp, self.exp.N, self.L
+        K = 2 * N + 1
+        G = np.empty((L if jac else 0, kernels.NP))
+        ok = True
+        for j in range(exp.M):
+            rows = slice(j * K, (j + 1) * K)
+            if self.kind == "equation":
+                D = np.empty(L)
+                kernels.determining_function(p, exp.mass, *(a[j] for a in self._sig), self.v[j], D, G)
+                r[rows] = self.sqrtw[j] * harmonics(D, N)
+                sign = 1.0
+            else:
+                Y = np.empty((L + 1, 3))
+                S = np.empty((L + 1, 27))
+                if self._anchor is not None:
+                    self.state[j] = self._anchor[1][j]
+                self.status[j] = kernels.mass_periodic(p, exp.mass, self.in_half[j], self.dt[j], self.substeps,
+                                                       self.state[j], self.tol, 50, Y, S)
+                ok &= self.status[j] >= 0
+                r[rows] = self.sqrtw[j] * (exp.x[j] - harmonics(Y[:L, 0], N))
+                if jac:
+                    G[:] = S[:L, 9:15]
+                sign = -1.0
+            if jac:
+                J[rows] = sign * self.sqrtw[j] * harmonics(G.T, N).T
+        if not ok:
+            self.state[...] = 0.0
             r[:] = np.nan
             J[:] = np.nan
         return r, J

@@ -126,7 +126,9 @@ def resample_periods(t, y, frequency: float, L: int, max_periods: int | None = N
         raise ValueError(f"frequency not positive ({frequency})")
     T = 1.0 / frequency
     duration = t[-1] - t[0]
-    P = int(math.floor(duration / T + 1e-9))
+    # a period's last resampling instant is T / L before its end: n samples at L per
+    # period hold n / L periods although they span only (n - 1) / L of them
+    P = int(math.floor((duration + T / L) / T + 1e-9))
     if P < 1:
         raise ValueError(f"less than one whole period (duration {duration:.6g} s, period {T:.6g} s)")
     first = 0 if max_periods is None else max(0, P - int(max_periods))

@@ -1,0 +1,48 @@
+"""The Bouc-Wen benchmark of ../shared/data (skipped where that folder is absent)."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "studies"))
+import boucwen_benchmark as bench  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not (bench.DATA / "train.h5").exists(),
+                                reason=f"benchmark data not found at {bench.DATA} (../shared is absent)")
+
+
+@pytest.fixture(scope="module")
+def identified():
+    exp = bench.training_experiment()
+    fit, seconds = bench.identify_benchmark(exp)
+    return exp, fit, seconds
+
+
+def test_training_record_reduced_to_four_steady_periods(identified):
+    exp, _, _ = identified
+    assert exp.M == 1 and int(exp.n_periods[0]) == 4 and exp.N == bench.N and exp.mass == 2.0
+    # period-to-period noise of the displacement harmonics, as the data's README says (~1e-5 m RMS)
+    assert exp.x_var[0].max() > 0
+
+
+def test_parameters_within_one_percent_of_the_true_model(identified):
+    _, fit, _ = identified
+    got = fit.params.as_dict(viscous=True)
+    for name in ("b", "alpha", "beta", "gamma", "n"):
+        assert abs(got[name] / getattr(bench.TRUTH, name) - 1) <= 0.01, (name, got[name])
+    assert abs(got["c"] / bench.TRUTH.c - 1) <= 0.02, got["c"]
+    assert fit.converged
+
+
+def test_validation_rms_errors(identified):
+    _, fit, _ = identified
+    val = bench.validate(fit.params)
+    errs = {k: bench.rms(x - y) for k, (_, y, x) in val.items()}
+    assert errs["multisine"] <= 5e-7, errs
+    assert errs["sinesweep"] <= 1e-5, errs
+    assert errs["multisine"] < min(bench.PUBLISHED.values())
+    _, y, _ = val["multisine"]
+    assert np.ptp(y) > 1e-3  # a real signal, not an empty comparison
