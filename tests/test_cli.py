@@ -228,3 +228,48 @@ def test_identify_harmonics_exceed_samples(valid_folder, tmp_path, capsys):
     assert err.endswith("\n") and len(err.splitlines()) == 1, repr(err)
     assert "harmonics" in err
     assert not js.exists()
+
+
+def _sweep_csv(path, uniform=True):
+    import numpy as np
+    t = np.arange(3000) / 500.0
+    if not uniform:
+        t[1500:] += 0.3e-3
+    u = 1.5 * np.sin(2 * np.pi * (1.0 + 0.5 * t) * t)
+    path.write_text("time,force\n" + "\n".join(f"{a:.17g},{b:.17g}" for a, b in zip(t, u)) + "\n")
+    return t, u
+
+
+def test_simulate_input_writes_the_transient_response(tmp_path, capsys):
+    """bwuq simulate --input: the response from rest, as simulate.transient computes it
+    (itself checked against scipy in test_simulate.py), written as a CSV record."""
+    import numpy as np
+    from bwuq.model import BoucWen
+    from bwuq.records import read_record
+    from bwuq.simulate import transient
+    t, u = _sweep_csv(tmp_path / "in.csv")
+    out = tmp_path / "out.csv"
+    assert main(["simulate", "--input", str(tmp_path / "in.csv"), "--control", "force", "--mass", "0.5",
+                 "--params", "0.1,1,0.5,0.5,1.5,0.05", "--substeps", "4", "--out", str(out)]) == 0
+    tt, x, F = read_record(out)
+    x_ref, _, _ = transient(BoucWen(0.1, 1, 0.5, 0.5, 1.5, c=0.05), "force", t, u, mass=0.5, substeps=4)
+    np.testing.assert_array_equal(tt, t)
+    np.testing.assert_array_equal(F, u)
+    np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-15 * np.abs(x_ref).max())
+    assert np.ptp(x) > 0.5
+
+
+@pytest.mark.parametrize("case", ["missing-column", "non-uniform", "exists"])
+def test_simulate_input_bad_input_exits_2(case, tmp_path, capsys):
+    _sweep_csv(tmp_path / "in.csv", uniform=case != "non-uniform")
+    out = tmp_path / "out.csv"
+    if case == "exists":
+        out.write_text("keep me\n")
+    control = "displacement" if case == "missing-column" else "force"
+    capsys.readouterr()
+    code = main(["simulate", "--input", str(tmp_path / "in.csv"), "--control", control, "--mass", "0.5",
+                 "--preset", "set1", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "Traceback" not in err[0]
+    assert ("out.csv" if case == "exists" else "in.csv") in err[0]
+    assert (out.read_text() == "keep me\n") if case == "exists" else not out.exists()

@@ -207,3 +207,22 @@ def test_bad_settings(tmp_path):
         load_isolator(write_one(tmp_path, *signals()), N=40, L=64)
     with pytest.raises(ValueError):
         write_isolator(tmp_path, "a", 0.0, "velocity", [])
+
+
+def test_period_in_samples_instead_of_a_frequency(tmp_path):
+    """period_samples = 80 at 400 Hz: the period is 0.2 s, whatever the record's shape."""
+    t, x, F = signals(f=5.0, fs=400.0, periods=6.0)
+    x = x + 0.004 * np.sin(2 * np.pi * 15.0 * t + 0.3)  # multi-harmonic: the sine fit is not used
+    write_isolator(tmp_path, "a", 0.0, "displacement", [("t.csv", None, t, x, F)])
+    path = tmp_path / "isolator.toml"
+    path.write_text(path.read_text().replace('file = "t.csv"', 'file = "t.csv"\nperiod_samples = 80'))
+    m, data = load_isolator(tmp_path, N=5, L=64)
+    assert m.tests[0].period_samples == 80.0 and m.tests[0].frequency is None
+    assert data[0].frequency == pytest.approx(5.0, rel=1e-12) and data[0].n_periods == 6
+
+
+@pytest.mark.parametrize("extra,match", [("period_samples = 0", "period_samples is not a positive number"),
+                                         ('period_samples = "many"', "period_samples is not a positive number"),
+                                         ("period_samples = 80\nfrequency = 5.0", "not both")])
+def test_period_samples_problems(tmp_path, extra, match):
+    raises(manifest(tmp_path, tests=f'[[tests]]\nfile = "t.csv"\n{extra}\n'), match)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BwuqError, RecordError
+from .errors import BwuqError, ModelError, RecordError
 
 DEFAULT_HARMONICS = 15
 DEFAULT_SAMPLES = 256
@@ -60,6 +60,8 @@ def write_json(path, data) -> None:
 def cmd_simulate(args) -> int:
     from .model import BoucWen
     from .simulate import synthetic_isolator
+    if args.input:
+        return simulate_input(args)
     out = Path(args.out)
     if (out / "isolator.toml").exists() and not args.force:
         raise RecordError(out / "isolator.toml", "already exists (use --force to overwrite)")
@@ -75,6 +77,33 @@ def cmd_simulate(args) -> int:
                                   fs=args.fs, eps=args.eps, noise=args.noise, seed=args.seed, name=args.name,
                                   write_frequency=not args.no_frequency)
     print(f"wrote {len(args.amplitudes) * len(freqs)} tests to {manifest}")
+    return 0
+
+
+def simulate_input(args) -> int:
+    """``bwuq simulate --input FILE``: the response from rest to a recorded input signal."""
+    from .model import BoucWen
+    from .records import read_record, write_table
+    from .simulate import transient
+    out = Path(args.out)
+    if out.is_dir():
+        raise RecordError(out, "is a folder: with --input, --out names the CSV file to write")
+    if out.exists() and not args.force:
+        raise RecordError(out, "already exists (use --force to overwrite)")
+    if args.params is not None and len(args.params) not in (5, 6):
+        raise BwuqError("--params takes 5 or 6 numbers: b,alpha,beta,gamma,n[,c]")
+    params = BoucWen.from_array(args.params) if args.params is not None else _preset(args.preset)
+    check_writable(out)
+    t, u = read_record(args.input, ("time", args.control))
+    if t.size < 6 or np.ptp(np.diff(t)) > 1e-6 * np.mean(np.diff(t)):
+        raise RecordError(args.input, "time must be uniformly spaced (and hold at least 6 samples)")
+    try:
+        x, F, z = transient(params, args.control, t, u, mass=args.mass, substeps=args.substeps)
+    except ModelError as e:
+        raise RecordError(args.input, str(e)) from None
+    write_table(out, [{"time": a, "displacement": b, "force": c, "z": d} for a, b, c, d in zip(t, x, F, z)])
+    print(f"wrote the {args.control}-controlled response to {args.input} ({t.size} samples, "
+          f"{args.substeps} RK4 steps per sample, from rest) to {out}")
     return 0
 
 
@@ -285,7 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("simulate", help="write a synthetic isolator folder (manifest + CSV records)")
-    s.add_argument("--out", required=True, help="folder to write")
+    s.add_argument("--out", required=True, help="folder to write (with --input: the CSV file)")
+    s.add_argument("--input", default=None, help="CSV of an input signal (time and displacement, or time and "
+                                                 "force with --control force): write the response from rest")
+    s.add_argument("--substeps", type=int, default=8, help="with --input: RK4 steps per sample (default 8)")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--preset", choices=PRESETS, default="set1", help="parameter set (default set1)")
     g.add_argument("--params", type=_floats, help="b,alpha,beta,gamma,n[,c]")

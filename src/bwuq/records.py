@@ -41,6 +41,7 @@ class TestSpec:
 
     file: Path
     frequency: float | None
+    period_samples: float | None = None  # the period in samples (multisine records), instead of a frequency
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,18 +99,26 @@ def load_manifest(path) -> Manifest:
             if freq <= 0:
                 raise RecordError(path, f"test {i} ({file}): frequency not positive ({freq!r})")
             freq = float(freq)
+        ps = entry.get("period_samples")
+        if ps is not None:
+            if not _number(ps) or not math.isfinite(ps) or ps <= 0:
+                raise RecordError(path, f"test {i} ({file}): period_samples is not a positive number ({ps!r})")
+            if freq is not None:
+                raise RecordError(path, f"test {i} ({file}): give frequency or period_samples, not both")
+            ps = float(ps)
         csv = path.parent / file
         if not csv.is_file():
             raise RecordError(csv, f"test file missing (listed in {path})")
-        tests.append(TestSpec(csv, freq))
+        tests.append(TestSpec(csv, freq, ps))
     priors = raw.get("priors", {})
     if not isinstance(priors, dict):
         raise RecordError(path, "priors is not a table")
     return Manifest(path, name, float(mass), control, tuple(tests), priors)
 
 
-def read_record(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t, x, F) float arrays of one CSV record; RecordError if malformed."""
+def read_record(path, columns=COLUMNS) -> tuple[np.ndarray, ...]:
+    """Float arrays of one CSV record, the named ``columns`` (default: t, x, F; the first
+    must be time); RecordError if malformed."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8-sig")  # a BOM (as spreadsheets write) is not data
@@ -118,7 +127,7 @@ def read_record(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     except (OSError, UnicodeDecodeError) as e:
         raise RecordError(path, f"unreadable: {e}") from None
     header = None
-    cols: list[list[float]] = [[], [], []]
+    cols: list[list[float]] = [[] for _ in columns]
     lines: list[int] = []  # file line number of each data row
     for lineno, line in enumerate(text.splitlines(), 1):
         s = line.strip()
@@ -127,18 +136,18 @@ def read_record(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         fields = [f.strip() for f in s.split(",")]
         if header is None:
             names = [f.strip("\"'").lower() for f in fields]
-            for c in COLUMNS:
+            for c in columns:
                 if c not in names:
                     raise RecordError(path, f"missing column '{c}'")
                 if names.count(c) > 1:
                     raise RecordError(path, f"duplicate column '{c}'")
-            header = [names.index(c) for c in COLUMNS]
+            header = [names.index(c) for c in columns]
             width = len(names)
             continue
         if len(fields) != width:
             raise RecordError(path, f"unequal column lengths: line {lineno} has {len(fields)} fields, "
                                     f"the header {width}")
-        for col, j, c in zip(cols, header, COLUMNS):
+        for col, j, c in zip(cols, header, columns):
             try:
                 col.append(float(fields[j]))
             except ValueError:
@@ -148,17 +157,18 @@ def read_record(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise RecordError(path, "no header line")
     if not lines:
         raise RecordError(path, "no data rows")
-    t, x, F = (np.array(c, dtype=float) for c in cols)
-    for a, c in zip((t, x, F), COLUMNS):
+    arrays = tuple(np.array(c, dtype=float) for c in cols)
+    for a, c in zip(arrays, columns):
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
             raise RecordError(path, f"NaN or infinite value in column '{c}' (line {lines[bad[0]]})")
+    t = arrays[0]
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         i = bad[0] + 1
         raise RecordError(path, f"time not strictly increasing at line {lines[i]} "
                                 f"(t = {float(t[i]):.17g} after {float(t[i - 1]):.17g})")
-    return t, x, F
+    return arrays
 
 
 def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None) -> tuple[Manifest, list[TestData]]:
@@ -169,8 +179,11 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None) ->
     data = []
     for spec in manifest.tests:
         t, x, F = read_record(spec.file)
+        frequency = spec.frequency
+        if spec.period_samples is not None:  # the sampling rate from the time column
+            frequency = (t.size - 1) / (t[-1] - t[0]) / spec.period_samples
         try:
-            data.append(prepare_test(t, x, F, frequency=spec.frequency, N=N, L=L,
+            data.append(prepare_test(t, x, F, frequency=frequency, N=N, L=L,
                                      file=str(spec.file), max_periods=max_periods))
         except ValueError as e:
             raise RecordError(spec.file, str(e)) from None
