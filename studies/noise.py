@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from bwuq import sampling
+from bwuq.errors import ModelError
 from bwuq.identify import IdentificationError, identify
 from bwuq.model import SET1, SET2
 from bwuq.records import write_atomic, write_table
@@ -98,16 +99,23 @@ def replicate(job) -> dict:
         except IdentificationError as e:
             rows += _failed(method, truth, {**base, "seconds": time.perf_counter() - t0}, f"failed: {e}"[:200])
     t0 = time.perf_counter()
-    start = fits.get("lm-output") or fits.get("lm-equation")
-    if start is None:
-        rows += _failed("posterior", truth, {**base, "seconds": 0.0}, "no LM start")
-    else:
-        post_seed = int(np.random.SeedSequence(cell).generate_state(1)[0])
-        flat, tau = sampling.posterior_draws(exp, start, "output", job["walkers"], job["steps"], post_seed)
+    post_seed = int(np.random.SeedSequence(cell).generate_state(1)[0])
+    why = "no LM estimate"
+    for method in ("lm-output", "lm-equation"):  # the walkers start at the first that has a steady state
+        if method not in fits:
+            continue
+        try:
+            flat, tau = sampling.posterior_draws(exp, fits[method], "output", job["walkers"], job["steps"], post_seed)
+        except ModelError as e:  # e.g. no periodic steady state at that estimate
+            why = f"failed from {method}: {e}"[:200]
+            continue
         hdi = np.array([sampling.shortest_interval(flat[:, i], 0.9) for i in range(5)])
         rows += _rows("posterior", np.median(flat[:, :5], axis=0), hdi[:, 0], hdi[:, 1], truth,
-                      {**base, "seconds": time.perf_counter() - t0, "status": "ok",
+                      {**base, "seconds": time.perf_counter() - t0, "status": "ok", "start": method,
                        "tau_max": float(np.max(tau)), "steps": job["steps"], "walkers": job["walkers"]})
+        break
+    else:
+        rows += _failed("posterior", truth, {**base, "seconds": time.perf_counter() - t0}, why)
     return {"key": job["key"], "rows": rows}
 
 

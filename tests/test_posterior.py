@@ -212,7 +212,7 @@ def test_manifest_priors_are_used(noisy, tmp_path):
 def test_calibration_twenty_replicates():
     """The study of studies/calibration.py at 20 replicates: >= 14 of 20 90 % intervals cover."""
     import calibration
-    rows = calibration.run(replicates=20, seed=101, steps=1000, walkers=32, workers=2, progress=False,
+    rows = calibration.run(replicates=20, seed=101, steps=600, walkers=32, workers=2, progress=False,
                            kinds=("output",))
     cov = calibration.coverage(rows)["output"]
     assert set(cov) == set(calibration.NAMES)

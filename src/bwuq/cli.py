@@ -151,8 +151,9 @@ def run_identify(manifest_path, args):
     data = fit.to_json()
     data["settings"].update({"manifest": str(Path(manifest_path)), "isolator": manifest.name,
                              "files": list(exp.files), "seconds": round(time.perf_counter() - t0, 3)})
-    data["tests"] = [{"file": f, "frequency": float(om / (2 * np.pi)), "amplitude": float(a), "periods": int(p)}
-                     for f, om, a, p in zip(exp.files, exp.omega, exp.amplitude, exp.n_periods)]
+    data["tests"] = [{"file": f, "frequency": float(om / (2 * np.pi)), "amplitude": float(a), "periods": int(p),
+                      "selection": sel}
+                     for f, om, a, p, sel in zip(exp.files, exp.omega, exp.amplitude, exp.n_periods, exp.selection)]
     return manifest, fit, data
 
 
@@ -165,6 +166,80 @@ def cmd_identify(args) -> int:
     if args.json:
         write_json(args.json, data)
         print(f"wrote {args.json}")
+    return 0
+
+
+def _runs(dropped) -> list[str]:
+    """[(0, r), (1, r), (2, r), (7, s)] -> ["periods 0-2: r", "period 7: s"]."""
+    out, i = [], 0
+    while i < len(dropped):
+        j = i
+        while j + 1 < len(dropped) and dropped[j + 1][0] == dropped[j][0] + 1 and dropped[j + 1][1] == dropped[i][1]:
+            j += 1
+        a, b = dropped[i][0], dropped[j][0]
+        out.append(f"periods {a}-{b}: {dropped[i][1]}" if b > a else f"period {a}: {dropped[i][1]}")
+        i = j + 1
+    return out
+
+
+def cmd_inspect(args) -> int:
+    """Per test: frequency, the periods kept and why others were dropped, amplitude,
+    offset, periodicity, noise and SNR per harmonic; with --out, inspect.json and a figure
+    per record. identify and sample use the same selection (signals.select_periods)."""
+    import warnings
+
+    from .records import json_safe, load_manifest, read_record
+    from .report import _atomic_bytes, _png, fig_record
+    from .signals import prepare_test
+    manifest = load_manifest(args.manifest)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        check_writable(out / "inspect.json")
+    N, L = args.harmonics, int(args.samples_per_period)
+    rows = []
+    print(f"{manifest.name}: {len(manifest.tests)} tests, {manifest.control} control")
+    print(f"{'file':<22}{'f (Hz)':>11}{'periods':>10}{'amplitude':>11}{'offset':>11}{'periodicity':>12}"
+          f"{'SNR h1 (dB)':>12}  dropped")
+    for spec in manifest.tests:
+        t, x, F = read_record(spec.file)
+        freq = spec.frequency
+        if spec.period_samples is not None:
+            freq = (t.size - 1) / (t[-1] - t[0]) / spec.period_samples
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                td = prepare_test(t, x, F, frequency=freq, N=N, L=L, file=str(spec.file))
+        except ValueError as e:
+            raise RecordError(spec.file, str(e)) from None
+        yh, yv = (td.F, td.F_var) if manifest.control == "displacement" else (td.x, td.x_var)
+        k = np.arange(1, N + 1)
+        amp = np.hypot(yh[k], yh[N + k])
+        noise = np.sqrt(yv[k] + yv[N + k]) if td.noise_known else np.full(N, np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            snr = 20 * np.log10(amp / noise)
+        status = "not periodic: left out" if td.periodicity < 0.8 else "ok"
+        row = {"file": str(spec.file), "frequency": td.frequency, "frequency_given": td.frequency_given,
+               "periods_total": td.periods_total, "periods_kept": td.n_periods,
+               "dropped": [list(d) for d in td.dropped], "amplitude": td.amplitude, "force_amplitude": td.force_amplitude,
+               "offset": {"displacement": td.x[0] / 2, "force": td.F[0] / 2}, "periodicity": td.periodicity,
+               "samples_per_period": td.samples_per_period_raw, "status": status,
+               "output_harmonic_amplitude": amp.tolist(), "noise_per_harmonic": noise.tolist(),
+               "snr_db_per_harmonic": snr.tolist()}
+        rows.append(row)
+        drop = "; ".join(_runs(td.dropped))
+        print(f"{Path(spec.file).name:<22}{td.frequency:>11.6g}{f'{td.n_periods}/{td.periods_total}':>10}"
+              f"{td.amplitude:>11.4g}{td.x[0] / 2:>11.3g}{td.periodicity:>12.4f}{snr[0]:>12.1f}  "
+              f"{drop or '-'}{'' if status == 'ok' else '  (' + status + ')'}")
+        if out is not None:
+            import matplotlib
+            matplotlib.use("Agg")
+            fig = fig_record(t, x, F, td.frequency, np.array(td.deviation), td.dropped,
+                             title=f"{Path(spec.file).name}: {td.n_periods} of {td.periods_total} periods kept")
+            _atomic_bytes(out / f"{Path(spec.file).stem}.png", _png(fig))
+    if out is not None:
+        write_json(out / "inspect.json", json_safe({"isolator": manifest.name, "manifest": str(manifest.path),
+                                                      "harmonics": N, "samples_per_period": L, "tests": rows}))
+        print(f"wrote {out / 'inspect.json'} and a figure per record")
     return 0
 
 
@@ -206,7 +281,8 @@ def cmd_sample(args) -> int:
                 "walkers": st.nwalkers, "steps": st.steps, "max_steps": st.max_steps, "seed": st.seed,
                 "workers": st.workers, "priors": {k: str(v) for k, v in priors.items()},
                 "noise": {"known_tests": int(logpost.known.sum()), "sampled_scales": list(logpost.scale_names)},
-                "lm": fit.params.as_dict(viscous=args.viscous), "files": list(exp.files)}
+                "lm": fit.params.as_dict(viscous=args.viscous), "files": list(exp.files),
+                "selection": list(exp.selection)}
     backend = sampling.run(logpost, lm_q, se, out, st, resume=args.resume)
     dt = sampling.build_datatree(logpost, backend, st, settings)
     summary = sampling.summarize(dt, logpost, backend, st, settings)
@@ -313,6 +389,12 @@ def build_parser() -> argparse.ArgumentParser:
                                  "from periodic vibration tests.")
     sub = ap.add_subparsers(dest="command", required=True)
 
+    s = sub.add_parser("inspect", help="per test: the periods kept and why, amplitude, offset, noise, SNR")
+    s.add_argument("manifest")
+    s.add_argument("--out", default=None, help="folder for inspect.json and a figure per record")
+    s.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
+    s.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)
+    s.set_defaults(func=cmd_inspect)
     s = sub.add_parser("simulate", help="write a synthetic isolator folder (manifest + CSV records)")
     s.add_argument("--out", required=True, help="folder to write (with --input: the CSV file)")
     s.add_argument("--input", default=None, help="CSV of an input signal (time and displacement, or time and "
@@ -393,10 +475,20 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
+    import warnings
+
+    from .errors import RecordWarning
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", RecordWarning)
+            warnings.showwarning = _show_warning  # one line each, as the errors
+            return args.func(args)
     except (BwuqError, OSError) as e:
         msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.filename}: {e.strerror}"
         print(f"bwuq {args.command}: error: {msg}", file=sys.stderr)

@@ -16,3 +16,7 @@ class RecordError(BwuqError, ValueError):
 
 class ModelError(BwuqError, ValueError):
     """Parameters or settings that do not define a valid Bouc-Wen model or identification."""
+
+
+class RecordWarning(UserWarning):
+    """A record that is usable only in part, or not at all (left out): the CLI prints it."""

@@ -21,12 +21,13 @@ import json
 import math
 import os
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .errors import RecordError
-from .signals import TestData, prepare_test
+from .errors import RecordError, RecordWarning
+from .signals import APERIODIC, TestData, prepare_test
 
 MANIFEST = "isolator.toml"
 CONTROLS = ("displacement", "force")
@@ -183,10 +184,22 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None) ->
         if spec.period_samples is not None:  # the sampling rate from the time column
             frequency = (t.size - 1) / (t[-1] - t[0]) / spec.period_samples
         try:
-            data.append(prepare_test(t, x, F, frequency=frequency, N=N, L=L,
-                                     file=str(spec.file), max_periods=max_periods))
+            td = prepare_test(t, x, F, frequency=frequency, N=N, L=L, file=str(spec.file), max_periods=max_periods)
         except ValueError as e:
             raise RecordError(spec.file, str(e)) from None
+        if td.periodicity < 1.0 - APERIODIC:
+            warnings.warn(RecordWarning(
+                f"{spec.file}: not periodic enough to identify from (its periods differ from one another by "
+                f"{100 * (1 - td.periodicity):.0f} % in the median; a sweep or chirp?): left out"), stacklevel=2)
+            continue
+        if td.dropped:
+            starts = sum(why == "start-up transient" for _, why in td.dropped)
+            warnings.warn(RecordWarning(
+                f"{spec.file}: {len(td.dropped)} of {td.periods_total} periods dropped ({starts} start-up transient, "
+                f"{len(td.dropped) - starts} non-stationary); see bwuq inspect"), stacklevel=2)
+        data.append(td)
+    if not data:
+        raise RecordError(manifest.path, "no test is periodic enough to identify from")
     return manifest, data
 
 
@@ -209,6 +222,18 @@ def write_atomic(path, write) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def json_safe(obj):
+    """Non-finite floats (a diagnostic a short chain cannot estimate, an unknown noise
+    level) become None, JSON's null; dicts, lists and tuples are walked."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def write_table(path, rows: list[dict]) -> Path:

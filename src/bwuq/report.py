@@ -411,6 +411,39 @@ def fig_first_harmonic(amplitude, frequency, a_meas, b_meas, a_sim, b_sim, force
     return fig
 
 
+def fig_record(t, x, F, frequency, deviation, dropped, title=""):
+    """A raw record, displacement over force, with each whole period shaded: kept (green)
+    or dropped (red, with the reason); beneath, each period's deviation from the steady ones."""
+    import matplotlib.pyplot as plt
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(11, 6.2), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1]})
+    a1.plot(t, x, lw=0.6, color="C0")
+    a2.plot(t, F, lw=0.6, color="C1")
+    T = 1.0 / frequency
+    why = dict(dropped)
+    mid = []
+    for i in range(len(deviation)):
+        t0 = t[0] + i * T
+        mid.append(t0 + T / 2)
+        for ax in (a1, a2):
+            ax.axvspan(t0, t0 + T, color="C3" if i in why else "C2", alpha=0.12, lw=0)
+    dev = np.maximum(np.asarray(deviation, dtype=float), 1e-16)
+    a3.semilogy(mid, dev, "-", color="0.5", lw=0.8)
+    for reason, marker in (("start-up transient", "v"), ("non-stationary", "x")):
+        idx = [i for i, r in dropped if r == reason]
+        if idx:
+            a3.semilogy(np.take(mid, idx), dev[idx], marker, color="C3", ms=5, ls="none", label=f"dropped: {reason}")
+    kept = [i for i in range(len(dev)) if i not in why]
+    a3.semilogy(np.take(mid, kept), dev[kept], "o", color="C2", ms=3, ls="none", label="kept")
+    a3.legend(fontsize=7, loc="upper right")
+    a1.set_ylabel("displacement")
+    a2.set_ylabel("force")
+    a3.set_ylabel("deviation")
+    a3.set_xlabel("time")
+    a1.set_title(title or "record: kept periods green, dropped red", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 def fig_diagnostics(lp, n, discard=0, max_points=500):
     """Traces per walker of lp and n, arrays (chains, draws); the walkers' median in black."""
     import matplotlib.pyplot as plt

@@ -50,6 +50,7 @@ class Experiment:
     n_periods: np.ndarray
     L: int = 256
     files: tuple = ()
+    selection: tuple = ()  # per test: the periods kept and why others were dropped (signals.select_periods)
 
     def __post_init__(self):
         if self.control not in ("displacement", "force"):
@@ -80,6 +81,8 @@ class Experiment:
             x=get("x"), F=get("F"), x_var=get("x_var"), F_var=get("F_var"),
             amplitude=get("amplitude"), force_amplitude=get("force_amplitude"),
             n_periods=get("n_periods").astype(int), L=L, files=tuple(t.file for t in tests),
+            selection=tuple({"file": t.file, "periods_total": t.periods_total, "periods_kept": t.n_periods,
+                             "dropped": [list(d) for d in t.dropped], "periodicity": t.periodicity} for t in tests),
         )
 
     def output(self) -> tuple[np.ndarray, np.ndarray]:

@@ -21,6 +21,7 @@ import numpy as np
 
 from .errors import ModelError
 from .posterior import LogPosterior, to_params_array
+from .records import json_safe
 from .runner import single_threaded_children
 
 TAU_MULTIPLE = 50
@@ -382,20 +383,9 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
             "moves": {name: weight for name, weight in MOVES}}
     zq = {"mean": float(zm.mean()), "sd": float(zm.std(ddof=1)), "median": float(np.median(zm)),
           "hdi_90": shortest_interval(zm, 0.9), "finite_fraction": float(zm.size / max(np.size(post["z_m"]), 1))}
-    return _json_safe({"parameters": params,
+    return json_safe({"parameters": params,
                        "correlation": {"names": list(logpost.names), "matrix": corr.tolist()},
                        "derived": {"z_m": zq}, "diagnostics": diag, "settings": extra})
-
-
-def _json_safe(obj):
-    """Non-finite floats (a diagnostic a short chain cannot estimate) become None (JSON null)."""
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def shortest_interval(v, prob=0.9) -> list[float]:

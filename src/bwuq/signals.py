@@ -157,6 +157,46 @@ class TestData:
     amplitude: float  # half peak-to-peak of the mean displacement period
     force_amplitude: float
     samples_per_period_raw: float  # fs / f
+    periods_total: int = 0  # whole periods in the record (before selection)
+    dropped: tuple = ()  # (period index, reason) of the periods left out, see select_periods
+    deviation: tuple = ()  # per period: distance of its harmonics from the steady ones (relative)
+    periodicity: float = 1.0  # 1 - median deviation of the kept periods
+
+
+TRANSIENT_MIN = 0.02  # a period whose harmonics differ from the steady ones by more is not steady
+APERIODIC = 0.2  # median deviation above which a record is not periodic enough to identify from
+
+
+def select_periods(hx, hF) -> tuple[np.ndarray, list[tuple[int, str]], np.ndarray]:
+    """Which whole periods of a record are in the steady state.
+
+    ``hx``, ``hF``: per-period harmonic vectors (P, 2N+1). Each period's deviation is the
+    distance of its (x, F) harmonics from their median over the later half of the record,
+    relative to the latter's size. A period deviates when that exceeds max(TRANSIENT_MIN,
+    5 x the median deviation) (the noise sets the latter). Deviating periods at the start
+    are the start-up transient; others are dropped as non-stationary (amplitude drift, a
+    glitch). Returns (keep mask, [(index, reason)], deviations).
+    """
+    h = np.concatenate([hx, hF], axis=1)
+    P = h.shape[0]
+    scale = np.concatenate([np.full(hx.shape[1], np.abs(hx).max()), np.full(hF.shape[1], np.abs(hF).max())])
+    h = h / np.where(scale > 0, scale, 1.0)
+    ref = np.median(h[P // 2 :], axis=0)
+    dev = np.linalg.norm(h - ref, axis=1) / max(float(np.linalg.norm(ref)), 1e-300)
+    if P < 3:
+        return np.ones(P, dtype=bool), [], dev
+    limit = max(TRANSIENT_MIN, 5.0 * float(np.median(dev[P // 2 :])))
+    keep = dev <= limit
+    dropped = []
+    start = True
+    for i in range(P):
+        if keep[i]:
+            start = False
+        else:
+            dropped.append((i, "start-up transient" if start else "non-stationary"))
+    if not keep.any():  # nothing steady: keep all, the caller warns
+        return np.ones(P, dtype=bool), [], dev
+    return keep, dropped, dev
 
 
 def _constant(y: np.ndarray) -> bool:
@@ -194,6 +234,9 @@ def prepare_test(t, x, F, frequency: float | None = None, N: int = 10, L: int = 
         raise ValueError(f"fewer than 2*N+2 = {2 * N + 2} samples per period ({spp:.4g}; too coarse for N = {N} harmonics)")
     hx = harmonics(resample_periods(t, x, frequency, L, max_periods), N)
     hF = harmonics(resample_periods(t, F, frequency, L, max_periods), N)
+    total = hx.shape[0]
+    keep, dropped, dev = select_periods(hx, hF)
+    hx, hF = hx[keep], hF[keep]
     P = hx.shape[0]
 
     def stats(h):
@@ -208,5 +251,6 @@ def prepare_test(t, x, F, frequency: float | None = None, N: int = 10, L: int = 
         file=str(file), frequency=float(frequency), frequency_given=given, n_periods=P,
         x=mx, F=mF, x_var=vx, F_var=vF, noise_known=P >= 2,
         amplitude=float(np.ptp(synthesize(mx, L))) / 2, force_amplitude=float(np.ptp(synthesize(mF, L))) / 2,
-        samples_per_period_raw=float(spp),
+        samples_per_period_raw=float(spp), periods_total=int(total), dropped=tuple(dropped),
+        deviation=tuple(float(d) for d in dev), periodicity=float(1.0 - np.median(dev[keep])),
     )
