@@ -13,7 +13,6 @@ Run: ``bwuq study calibration --replicates 100 --seed 0 --workers 2`` (or
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import sys
@@ -27,7 +26,7 @@ from bwuq import sampling
 from bwuq.identify import identify
 from bwuq.model import SET1
 from bwuq.records import write_atomic, write_table
-from bwuq.runner import run_replicates
+from bwuq.runner import run_replicates, study_parser
 from bwuq.simulate import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -140,15 +139,7 @@ def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="bwuq study calibration", description=__doc__.splitlines()[0])
-    ap.add_argument("--replicates", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=1500)
-    ap.add_argument("--walkers", type=int, default=32)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address ('local': a LocalCluster)")
-    ap.add_argument("--out", default=str(ROOT / "studies" / "output"))
-    ap.add_argument("--figures", default=str(ROOT / "figures"))
+    ap = study_parser("calibration", __doc__, ROOT, replicates=100, steps=1500, walkers=32)
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     store = Path(a.out) / ".store" / "calibration"  # finished replicates: a rerun skips them

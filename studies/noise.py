@@ -19,7 +19,6 @@ and figures/noise_rmse.png).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -33,7 +32,7 @@ from bwuq.errors import ModelError
 from bwuq.identify import IdentificationError, identify
 from bwuq.model import SET1, SET2
 from bwuq.records import write_atomic, write_table
-from bwuq.runner import run_replicates
+from bwuq.runner import run_study, study_parser
 from bwuq.simulate import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -254,28 +253,15 @@ def _floats(text):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="bwuq study noise", description=__doc__.splitlines()[0])
-    ap.add_argument("--replicates", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=800, help="posterior steps per replicate")
-    ap.add_argument("--walkers", type=int, default=16)
-    ap.add_argument("--workers", type=int, default=2)
+    ap = study_parser("noise", __doc__, ROOT, replicates=100, steps=800, walkers=16)
     ap.add_argument("--eps", type=_floats, default=EPS, help="comma-separated noise levels (default 0.01,0.05,0.1)")
     ap.add_argument("--periods", type=lambda t: tuple(int(v) for v in t.split(",")), default=PERIODS)
-    ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address ('local': a LocalCluster)")
-    ap.add_argument("--out", default=str(ROOT / "studies" / "output"))
-    ap.add_argument("--figures", default=str(ROOT / "figures"))
     a = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    store = Path(a.out) / ".store" / "noise"  # finished replicates: a rerun skips them
     js = jobs(a.replicates, a.seed, a.steps, a.walkers, cells(eps=a.eps, periods=a.periods))
-    stored = sum((store / f"{j['key']}.json").exists() for j in js)
-    results = run_replicates(replicate, js, store, workers=a.workers, scheduler=a.scheduler, desc="noise")
+    results, meta = run_study("noise", replicate, js, a)
     rows = [row for r in results for row in r["rows"]]
-    meta = {"replicates": a.replicates, "seed": a.seed, "steps": a.steps, "walkers": a.walkers,
-            "workers": a.workers, "scheduler": a.scheduler, "eps": list(a.eps), "periods": list(a.periods),
-            "seconds": time.perf_counter() - t0, "computed": len(js) - stored, "stored": stored,
-            "replicate_seconds": sum(r["seconds"] for r in rows if r["parameter"] == "b")}
+    meta.update({"eps": list(a.eps), "periods": list(a.periods),
+                 "replicate_seconds": sum(r["seconds"] for r in rows if r["parameter"] == "b")})
     write(rows, Path(a.out), Path(a.figures), meta)
     print((Path(a.out) / "noise.md").read_text())
     return 0

@@ -14,10 +14,8 @@ studies/output/redundancy.{csv,md,json} and figures/redundancy.png).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +25,7 @@ from bwuq.identify import identify
 from bwuq.model import SET1, SET2
 from bwuq.records import write_atomic, write_table
 from bwuq.report import hdr_levels
-from bwuq.runner import run_replicates
+from bwuq.runner import run_study, study_parser
 from bwuq.simulate import sine_experiment, steady_state
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,22 +159,10 @@ def figure(results, path: Path) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="bwuq study redundancy", description=__doc__.splitlines()[0])
-    ap.add_argument("--replicates", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=1500)
-    ap.add_argument("--walkers", type=int, default=16)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address ('local': a LocalCluster)")
-    ap.add_argument("--out", default=str(ROOT / "studies" / "output"))
-    ap.add_argument("--figures", default=str(ROOT / "figures"))
+    ap = study_parser("redundancy", __doc__, ROOT, replicates=10, steps=1500, walkers=16)
     a = ap.parse_args(argv)
-    t0 = time.perf_counter()
     out, figs = Path(a.out), Path(a.figures)
-    results = run_replicates(replicate, jobs(a.replicates, a.seed, a.steps, a.walkers), out / ".store" / "redundancy",
-                             workers=a.workers, scheduler=a.scheduler, desc="redundancy")
-    meta = {"replicates": a.replicates, "seed": a.seed, "steps": a.steps, "walkers": a.walkers, "workers": a.workers,
-            "scheduler": a.scheduler, "seconds": time.perf_counter() - t0}
+    results, meta = run_study("redundancy", replicate, jobs(a.replicates, a.seed, a.steps, a.walkers), a)
     rows = table(results)
     write_table(out / "redundancy.csv", rows)
     write_atomic(out / "redundancy.md", lambda t: t.write_text(markdown(rows, meta)))

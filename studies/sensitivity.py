@@ -17,7 +17,6 @@ studies/output/sensitivity.{csv,md,json} and figures/sensitivity.png).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -31,7 +30,7 @@ from bwuq.identify import Parameterization, identify
 from bwuq.model import WIRE_CABLE
 from bwuq.records import write_atomic, write_table
 from bwuq.residuals import Residual
-from bwuq.runner import run_replicates
+from bwuq.runner import run_study, study_parser
 from bwuq.simulate import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -212,23 +211,11 @@ def figure(results, path: Path) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="bwuq study sensitivity", description=__doc__.splitlines()[0])
-    ap.add_argument("--replicates", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=1500, help="posterior steps per replicate and formula")
-    ap.add_argument("--walkers", type=int, default=16)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address ('local': a LocalCluster)")
-    ap.add_argument("--out", default=str(ROOT / "studies" / "output"))
-    ap.add_argument("--figures", default=str(ROOT / "figures"))
+    ap = study_parser("sensitivity", __doc__, ROOT, replicates=20, steps=1500, walkers=16)
     a = ap.parse_args(argv)
-    t0 = time.perf_counter()
     out, figs = Path(a.out), Path(a.figures)
-    results = run_replicates(replicate, jobs(a.replicates, a.seed, a.steps, a.walkers), out / ".store" / "sensitivity",
-                             workers=a.workers, scheduler=a.scheduler, desc="sensitivity")
+    results, meta = run_study("sensitivity", replicate, jobs(a.replicates, a.seed, a.steps, a.walkers), a)
     results = [{**r, "posterior": {str(k): v for k, v in r["posterior"].items()}} for r in results]
-    meta = {"replicates": a.replicates, "seed": a.seed, "steps": a.steps, "walkers": a.walkers, "workers": a.workers,
-            "scheduler": a.scheduler, "seconds": time.perf_counter() - t0}
     summary = summarize(results)
     write_table(out / "sensitivity.csv", summary)
     write_table(out / "sensitivity_curves.csv", [row for r in results for row in r["rows"]])

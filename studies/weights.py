@@ -16,7 +16,6 @@ and figures/weights.png).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -30,7 +29,7 @@ from bwuq.identify import identify
 from bwuq.model import WIRE_CABLE, BoucWen
 from bwuq.records import write_atomic, write_table
 from bwuq.report import first_harmonic
-from bwuq.runner import run_replicates
+from bwuq.runner import run_study, study_parser
 from bwuq.signals import harmonics
 from bwuq.simulate import sine_experiment, steady_state
 
@@ -213,21 +212,11 @@ def figure(rows, stats, path: Path) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="bwuq study weights", description=__doc__.splitlines()[0])
-    ap.add_argument("--replicates", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address ('local': a LocalCluster)")
-    ap.add_argument("--out", default=str(ROOT / "studies" / "output"))
-    ap.add_argument("--figures", default=str(ROOT / "figures"))
+    ap = study_parser("weights", __doc__, ROOT, replicates=100)
     a = ap.parse_args(argv)
-    t0 = time.perf_counter()
     out, figs = Path(a.out), Path(a.figures)
-    results = run_replicates(replicate, jobs(a.replicates, a.seed), out / ".store" / "weights", workers=a.workers,
-                             scheduler=a.scheduler, desc="weights")
+    results, meta = run_study("weights", replicate, jobs(a.replicates, a.seed), a)
     rows = [row for r in results for row in r["rows"]]
-    meta = {"replicates": a.replicates, "seed": a.seed, "workers": a.workers, "scheduler": a.scheduler,
-            "seconds": time.perf_counter() - t0}
     out.mkdir(parents=True, exist_ok=True)
     figs.mkdir(parents=True, exist_ok=True)
     stats = statistics(rows)

@@ -114,7 +114,7 @@ def test_study_command_unknown_study_exits_2(capsys):
     from bwuq import cli
     assert cli.main(["study", "no-such-study"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no-such-study.py: no such study" in err[0]
+    assert len(err) == 1 and "no study named 'no-such-study'" in err[0] and "noise" in err[0]
 
 
 def failing(job):

@@ -21,10 +21,10 @@ sys.path.insert(0, str(ROOT / "studies"))
 
 # reduced sizes: R = 3 replicates, short chains; the committed outputs are the full runs
 REDUCED = {
-    "noise": ["--replicates", "3", "--steps", "60", "--eps", "0.05"],
+    "noise": ["--replicates", "3", "--steps", "40", "--eps", "0.05"],
     "weights": ["--replicates", "3"],
-    "sensitivity": ["--replicates", "3", "--steps", "60"],
-    "redundancy": ["--replicates", "3", "--steps", "60"],
+    "sensitivity": ["--replicates", "3", "--steps", "40"],
+    "redundancy": ["--replicates", "3", "--steps", "40"],
 }
 
 

@@ -348,7 +348,7 @@ def cmd_study(args) -> int:
     path = d / f"{module_name}.py"
     if not path.exists():
         names = sorted(p.stem.replace("_", "-") for p in d.glob("*.py") if not p.stem.startswith("_"))
-        raise StudyError(f"{path}: no such study (available: {', '.join(names)})")
+        raise StudyError(f"{d}: no study named {args.name!r} (available: {', '.join(names)})")
     if str(d) not in sys.path:
         sys.path.insert(0, str(d))  # the study's replicates are imported by name in the workers
     module = importlib.import_module(module_name)

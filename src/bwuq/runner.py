@@ -41,6 +41,42 @@ def single_threaded_children():
                 os.environ[k] = v
 
 
+def study_parser(name: str, doc: str, root, replicates: int, steps: int | None = None,
+                 walkers: int | None = None):
+    """The options every study takes: --replicates, --seed, --workers, --scheduler, --out
+    (tables; default ROOT/studies/output), --figures (default ROOT/figures), and for the
+    studies that sample a posterior --steps and --walkers."""
+    import argparse
+    from pathlib import Path as _Path
+    ap = argparse.ArgumentParser(prog=f"bwuq study {name}", description=doc.strip().splitlines()[0])
+    ap.add_argument("--replicates", type=int, default=replicates)
+    ap.add_argument("--seed", type=int, default=0)
+    if steps is not None:
+        ap.add_argument("--steps", type=int, default=steps, help="posterior steps per replicate")
+        ap.add_argument("--walkers", type=int, default=walkers)
+    ap.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address ('local': a LocalCluster)")
+    ap.add_argument("--out", default=str(_Path(root) / "studies" / "output"), help="folder of the tables")
+    ap.add_argument("--figures", default=str(_Path(root) / "figures"), help="folder of the figures")
+    return ap
+
+
+def run_study(name: str, fn, jobs: list[dict], args, progress: bool = True) -> tuple[list[dict], dict]:
+    """A study's replicates with the options of :func:`study_parser` (store
+    ``OUT/.store/NAME``): (results, meta), meta holding the settings, the wall time of this
+    run and how many replicates it computed and found stored."""
+    import time
+    t0 = time.perf_counter()
+    store = Path(args.out) / ".store" / name
+    stored_before = sum((store / f"{j['key']}.json").exists() for j in jobs)
+    results = run_replicates(fn, jobs, store, workers=args.workers, scheduler=args.scheduler, progress=progress,
+                             desc=name)
+    meta = {"replicates": args.replicates, "seed": args.seed, "workers": args.workers, "scheduler": args.scheduler,
+            **{k: getattr(args, k) for k in ("steps", "walkers") if hasattr(args, k)},
+            "seconds": time.perf_counter() - t0, "computed": len(jobs) - stored_before, "stored": stored_before}
+    return results, meta
+
+
 class StudyError(BwuqError):
     """A study cannot run: a bad job list, a store that does not match, no scheduler."""
 
