@@ -139,6 +139,13 @@ def format_fit(fit, name="", truth=None) -> str:
     return (f"{name}\n" if name else "") + "\n".join(lines)
 
 
+def _starts(args, exp):
+    """--start paper: the paper's four guesses scaled to the data (identify's default);
+    --start linear: one start from a linear fit (multisine and other dynamic tests)."""
+    from .identify import linear_start
+    return [linear_start(exp, viscous=args.viscous)] if getattr(args, "start", "paper") == "linear" else None
+
+
 def run_identify(manifest_path, args):
     from .identify import identify
     if args.harmonics < 1 or args.samples_per_period <= 2 * args.harmonics:
@@ -147,10 +154,11 @@ def run_identify(manifest_path, args):
     t0 = time.perf_counter()
     manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period)
     fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
-                   constraint=args.constraint, viscous=args.viscous)
+                   constraint=args.constraint, viscous=args.viscous, starts=_starts(args, exp))
     data = fit.to_json()
     data["settings"].update({"manifest": str(Path(manifest_path)), "isolator": manifest.name,
-                             "files": list(exp.files), "seconds": round(time.perf_counter() - t0, 3)})
+                             "files": list(exp.files), "seconds": round(time.perf_counter() - t0, 3),
+                             "start": getattr(args, "start", "paper")})
     data["tests"] = [{"file": f, "frequency": float(om / (2 * np.pi)), "amplitude": float(a), "periods": int(p),
                       "selection": sel}
                      for f, om, a, p, sel in zip(exp.files, exp.omega, exp.amplitude, exp.n_periods, exp.selection)]
@@ -269,7 +277,10 @@ def cmd_sample(args) -> int:
         raise RecordError(out, "exists and is not a folder")
     check_writable(out / "summary.json")
     # walkers start at the LM optimum of the sampled residual (the pipeline ends on the output one)
-    fit = identify(exp, residual="pipeline" if args.residual == "output" else "equation", viscous=args.viscous)
+    residual = "pipeline" if args.residual == "output" else "equation"
+    if args.start == "linear":  # the linear start is meant for the sampled residual itself
+        residual = args.residual
+    fit = identify(exp, residual=residual, viscous=args.viscous, starts=_starts(args, exp))
     priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous))
     logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
                            priors=priors)
@@ -278,7 +289,7 @@ def cmd_sample(args) -> int:
                            workers=args.workers, progress=not args.quiet)
     settings = {"manifest": str(Path(args.manifest)), "isolator": manifest.name, "residual": args.residual,
                 "formula": args.formula, "viscous": args.viscous, "harmonics": exp.N, "samples_per_period": exp.L,
-                "walkers": st.nwalkers, "steps": st.steps, "max_steps": st.max_steps, "seed": st.seed,
+                "walkers": st.nwalkers, "steps": st.steps, "start": args.start, "max_steps": st.max_steps, "seed": st.seed,
                 "workers": st.workers, "priors": {k: str(v) for k, v in priors.items()},
                 "noise": {"known_tests": int(logpost.known.sum()), "sampled_scales": list(logpost.scale_names)},
                 "lm": fit.params.as_dict(viscous=args.viscous), "files": list(exp.files),
@@ -432,6 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--constraint", choices=("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma"),
                    default="none")
     i.add_argument("--viscous", action="store_true", help="identify a viscous term c too")
+    i.add_argument("--start", choices=("paper", "linear"), default="paper",
+                   help="paper: the paper's four guesses scaled to the data; linear: one start from a linear "
+                        "fit m x'' + c x' + k x = F (multisine tests with mass; use with --residual output)")
     i.set_defaults(func=cmd_identify)
 
     sp = sub.add_parser("sample", help="sample the posterior with emcee (after the LM estimate)")
@@ -440,6 +454,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--residual", choices=("output", "equation"), default="output")
     sp.add_argument("--formula", type=int, choices=(1, 2), default=1)
     sp.add_argument("--viscous", action="store_true")
+    sp.add_argument("--start", choices=("paper", "linear"), default="paper", help="the LM starts, as for identify")
     sp.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
     sp.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)
     sp.add_argument("--walkers", type=int, default=32)
