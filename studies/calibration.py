@@ -26,7 +26,7 @@ from bwuq import sampling
 from bwuq.identify import identify
 from bwuq.model import SET1
 from bwuq.records import write_atomic, write_table
-from bwuq.runner import run_replicates, study_parser
+from bwuq.runner import run_replicates, run_study, study_parser
 from bwuq.simulate import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -97,7 +97,7 @@ def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
     lines = [f"# Calibration of the 90 % interval ({R} replicates)", "",
              f"Set 1, displacement control A = 2, 4, 6, eps = {EPS} additive (eq. 20), {PERIODS} periods, "
              f"N = {N}, {meta['walkers']} walkers x {meta['steps']} steps, seed {meta['seed']}; "
-             f"wall time {meta['seconds']:.0f} s on {meta['workers']} processes.", "",
+             f"wall time {meta['wall_seconds']:.0f} s on {meta['workers']} processes.", "",
              "Replicates (of %d) whose 90 %% highest-density interval covers the truth "
              "(target for the output residual: 82-97):" % R, "",
              "| residual | " + " | ".join(NAMES) + " |", "|---|" + "---:|" * len(NAMES)]
@@ -141,11 +141,8 @@ def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
 def main(argv=None):
     ap = study_parser("calibration", __doc__, ROOT, replicates=100, steps=1500, walkers=32)
     a = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    store = Path(a.out) / ".store" / "calibration"  # finished replicates: a rerun skips them
-    rows = run(a.replicates, a.seed, a.steps, a.walkers, a.workers, store=store, scheduler=a.scheduler)
-    meta = {"replicates": a.replicates, "seed": a.seed, "steps": a.steps, "walkers": a.walkers,
-            "workers": a.workers, "seconds": time.perf_counter() - t0}
+    results, meta = run_study("calibration", replicate, jobs(a.replicates, a.seed, a.steps, a.walkers), a)
+    rows = [row for r in results for row in r["rows"]]
     write(rows, Path(a.out), Path(a.figures), meta)
     print((Path(a.out) / "calibration.md").read_text())
     return 0

@@ -168,11 +168,12 @@ def markdown(stats, meta) -> str:
     R = meta["replicates"]
     L_ = [f"# Noise study: {R} replicates per cell", "",
           f"Seed {meta['seed']}; posterior {meta['walkers']} walkers x {meta['steps']} steps (output residual); "
-          f"N = {N}, {L} samples per period, w = 1. **Wall time {meta['seconds']:.0f} s** on {meta['workers']} "
-          f"processes ({meta['computed']} replicates computed in this run, {meta['stored']} read from the store; "
-          f"{meta['replicate_seconds']:.0f} s of replicate compute in all).", "",
+          f"N = {N}, {L} samples per period, w = 1. **Wall time {meta['wall_seconds']:.0f} s** on {meta['workers']} "
+          f"processes, over {len(meta['runs'])} run(s) ({', '.join(f'{r["computed"]} replicates in {r["seconds"]:.0f} s' for r in meta['runs'])}); "
+          f"{meta['replicate_seconds']:.0f} s of replicate compute in all.", "",
           "Each cell: mean ± sd over the replicates, then the coverage of the 90 % interval (LM: estimate ± 1.645 SE; "
-          "posterior: highest-density). `paper` is the paper's single noise realisation (equation residual, LM).", ""]
+          "posterior: highest-density); a replicate whose identification failed counts as not covering. `paper` is the "
+          "paper's single noise realisation (equation residual, LM).", ""]
     for s in sorted({r["set"] for r in stats}):
         for c in ("force", "displacement"):
             if not any(r["set"] == s and r["control"] == c for r in stats):

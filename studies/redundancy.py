@@ -84,9 +84,9 @@ def markdown(rows, meta) -> str:
     L_ = [f"# beta-gamma redundancy (Fig. 1): {meta['replicates']} replicates per set", "",
           f"Displacement control A = 2, 4, 6, eps = {EPS} additive, {PERIODS} periods, N = {N}; posterior "
           f"{meta['walkers']} walkers x {meta['steps']} steps (output residual); seed {meta['seed']}. Wall time "
-          f"{meta['seconds']:.0f} s on {meta['workers']} processes.", "",
-          "Means over replicates. `sd` are posterior standard deviations; beta + gamma is pinned far better than "
-          "beta or gamma alone (the ridge of constant z_m).", "",
+          f"{meta['wall_seconds']:.0f} s on {meta['workers']} processes.", "",
+          "Means over replicates; `sd` are posterior standard deviations. The strong negative correlation is the "
+          "ridge of constant z_m = [alpha / (beta + gamma)]^(1/n) of Fig. 1.", "",
           "| set | beta (true) | gamma (true) | corr(beta, gamma) | sd beta | sd gamma | sd beta+gamma | z_m median "
           "| 90 % covers beta / gamma / z_m |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for s in (1, 2):

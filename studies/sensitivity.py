@@ -152,7 +152,7 @@ def markdown(summary, meta) -> str:
           f"Synthetic wire-cable isolator (Table 5, w = A^-1/2 truth), displacement control A = "
           f"{', '.join(f'{a:g}' for a in AMPLITUDES)}, {PERIODS} periods, {100 * EPS:g} % additive force noise, "
           f"N = {N}; objective of eq. (18) with the equation residual, w = 1; seed {meta['seed']}; posterior "
-          f"{meta['walkers']} walkers x {meta['steps']} steps (output residual). Wall time {meta['seconds']:.0f} s "
+          f"{meta['walkers']} walkers x {meta['steps']} steps (output residual). Wall time {meta['wall_seconds']:.0f} s "
           f"on {meta['workers']} processes.", "",
           "dg/dy_i along each coordinate with the others at the truth: where it crosses zero (the minimum along "
           "that axis; mean ± sd over replicates), how often it changes sign, and the fraction of replicates in "
@@ -189,7 +189,12 @@ def figure(results, path: Path) -> None:
             ax.plot(y, med, color=f"C{a}", label="median")
             ax.axhline(0.0, color="k", lw=0.6)
             ax.axvline(truth(formula)[i], color="C2", ls="--", lw=1, label="truth")
-            ax.set_yscale("symlog", linthresh=max(np.nanmax(np.abs(med)) * 1e-3, 1e-12))
+            top = max(np.nanmax(np.abs(med)), 1e-9)
+            k0, k1 = int(np.ceil(np.log10(top * 1e-3))), int(np.ceil(np.log10(top)))
+            ax.set_yscale("symlog", linthresh=10.0 ** k0)
+            decades = [10.0 ** k for k in range(k0, k1 + 1, max(1, (k1 - k0 + 1) // 3))]
+            ax.set_yticks([-d for d in decades[::-1]] + [0.0] + decades)  # no ticks inside the linear band
+            ax.minorticks_off()
             ax.set_xlabel(name)
             ax.set_title(f"formula {formula}: dg/d{name}", fontsize=9)
             ax.tick_params(labelsize=7)

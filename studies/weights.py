@@ -130,7 +130,7 @@ def markdown(stats, meta) -> str:
           f"Synthetic wire-cable isolator, Table 5 (w = A^-1/2) as truth; {len(AMPLITUDES) * len(FREQUENCIES)} tests "
           f"(A = {', '.join(f'{a:g}' for a in AMPLITUDES)} at {', '.join(f'{f:g}' for f in FREQUENCIES)} Hz), "
           f"{PERIODS} periods at {FS:g} Hz, {100 * EPS:g} % additive force noise, N = {N}; seed {meta['seed']}. "
-          f"Wall time {meta['seconds']:.0f} s on {meta['workers']} processes.", "",
+          f"Wall time {meta['wall_seconds']:.0f} s on {meta['workers']} processes.", "",
           "## Parameters: mean ± sd over replicates (paper: Table 5, one real isolator)", "",
           "| residual | weights | " + " | ".join(NAMES) + " |", "|---|---|" + "---:|" * len(NAMES),
           "| truth | | " + " | ".join(f"{getattr(WIRE_CABLE, n):g}" for n in NAMES) + " |"]
@@ -191,6 +191,8 @@ def figure(rows, stats, path: Path) -> None:
                 ax.errorbar(AMPLITUDES, m, yerr=sd, marker="o", ms=3, capsize=2, color=f"C{s + 2}", label=LABEL[scheme])
             ax.axhline(0.0, color="k", lw=0.8)
             ax.set_xscale("log")
+            ax.set_xticks(AMPLITUDES, [f"{a:g}" for a in AMPLITUDES])
+            ax.minorticks_off()
             ax.set_xlabel("amplitude A")
             ax.set_title(f"{comp} error (%), {residual} residual", fontsize=9)
             ax.tick_params(labelsize=7)
@@ -202,6 +204,8 @@ def figure(rows, stats, path: Path) -> None:
     ax.plot(A, h[:, 0], color="k", label="a1 (truth)")
     ax.plot(A, h[:, 1], color="0.5", label="b1 (truth)")
     ax.set_xscale("log")
+    ax.set_xticks(AMPLITUDES, [f"{a:g}" for a in AMPLITUDES])
+    ax.minorticks_off()
     ax.set_xlabel("amplitude A")
     ax.set_title("first-harmonic components of r", fontsize=9)
     ax.legend(fontsize=7)

@@ -63,17 +63,27 @@ def study_parser(name: str, doc: str, root, replicates: int, steps: int | None =
 
 def run_study(name: str, fn, jobs: list[dict], args, progress: bool = True) -> tuple[list[dict], dict]:
     """A study's replicates with the options of :func:`study_parser` (store
-    ``OUT/.store/NAME``): (results, meta), meta holding the settings, the wall time of this
-    run and how many replicates it computed and found stored."""
+    ``OUT/.store/NAME``): (results, meta). meta holds the settings, this run's wall time,
+    how many replicates it computed and found stored, and ``wall_seconds``: the wall time
+    of every run that computed replicates (a ledger kept in the store), so a study killed
+    and resumed reports its whole cost."""
     import time
     t0 = time.perf_counter()
     store = Path(args.out) / ".store" / name
     stored_before = sum((store / f"{j['key']}.json").exists() for j in jobs)
     results = run_replicates(fn, jobs, store, workers=args.workers, scheduler=args.scheduler, progress=progress,
                              desc=name)
+    seconds = time.perf_counter() - t0
+    ledger_path = store / "_runs.json"
+    ledger = json.loads(ledger_path.read_text()) if ledger_path.exists() else []
+    if len(jobs) > stored_before:
+        ledger.append({"seconds": round(seconds, 1), "computed": len(jobs) - stored_before,
+                       "workers": args.workers, "scheduler": args.scheduler})
+        write_atomic(ledger_path, lambda p: p.write_text(json.dumps(ledger, indent=1) + "\n"))
     meta = {"replicates": args.replicates, "seed": args.seed, "workers": args.workers, "scheduler": args.scheduler,
             **{k: getattr(args, k) for k in ("steps", "walkers") if hasattr(args, k)},
-            "seconds": time.perf_counter() - t0, "computed": len(jobs) - stored_before, "stored": stored_before}
+            "seconds": seconds, "computed": len(jobs) - stored_before, "stored": stored_before,
+            "wall_seconds": sum(r["seconds"] for r in ledger), "runs": ledger}
     return results, meta
 
 
