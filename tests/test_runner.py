@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bwuq.runner import StudyError, run_replicates
+from bwuq.runner import StudyError, run_replicates, run_study, study_parser
 
 
 def replicate(job):
@@ -44,6 +44,22 @@ def test_stored_replicates_are_not_computed_again(tmp_path):
     allr = run_replicates(replicate, more, tmp_path, workers=2, progress=False)
     assert allr[:3] == first
     assert len(allr) == 5
+
+
+def test_study_wall_time_sums_every_run_that_computed(tmp_path):
+    """A study stopped and resumed reports the wall time of both runs; a rerun that
+    finds every replicate stored adds nothing."""
+    args = study_parser("toy", "Toy study.", tmp_path, replicates=3).parse_args(
+        ["--out", str(tmp_path), "--workers", "1"])
+    _, m1 = run_study("toy", replicate, jobs(2, sleep=0.2), args, progress=False)
+    _, m2 = run_study("toy", replicate, jobs(4, sleep=0.2), args, progress=False)
+    _, m3 = run_study("toy", replicate, jobs(4, refuse=True), args, progress=False)
+    assert [r["computed"] for r in m2["runs"]] == [2, 2]
+    assert (m2["computed"], m2["stored"]) == (2, 2)
+    assert m2["wall_seconds"] == pytest.approx(sum(r["seconds"] for r in m2["runs"]))
+    assert m2["wall_seconds"] >= 0.7  # four replicates of 0.2 s, one process
+    assert m3["runs"] == m2["runs"] and m3["wall_seconds"] == m2["wall_seconds"]
+    assert (m3["computed"], m3["stored"]) == (0, 4)
 
 
 def test_duplicate_keys_are_refused(tmp_path):
