@@ -207,18 +207,36 @@ def test_prepare_test_problems():
         prepare_test(t, x, x, frequency=-1.0, N=4)
 
 
-@pytest.mark.parametrize("spp", [100, 410])
-def test_frequency_estimate_near_the_cramer_rao_bound(spp):
-    """10 periods of a sine at 30 dB SNR: the estimate's RMS relative error is within 2x
-    the Cramer-Rao bound sqrt(12 s^2 / (A^2 (2 pi)^2 n^3)) fs / f (measured 1.4-1.6x). The
-    bound itself is 1.9e-5 at 410 samples per period: 1e-5 needs ~4000 per period."""
+def _sine_frequency_errors(spp, records, snr_db=30.0, periods=10, f=5.0):
+    """Relative errors of the frequency estimate on noisy 10-period sines, and the
+    Cramer-Rao bound of a real sinusoid of unknown amplitude, phase and frequency (Kay,
+    Fundamentals of Statistical Signal Processing I, eq. 3.41: var(f / fs) >= 12 / ((2 pi)^2
+    eta n (n^2 - 1)), eta = A^2 / (2 s^2))."""
     from bwuq.signals import estimate_frequency
     rng = np.random.default_rng(spp)
-    f, n = 5.0, 10 * spp
+    n = periods * spp
     fs = f * spp
     t = np.arange(n) / fs
-    sig = np.sqrt(0.5) / 10 ** (30 / 20)
-    errs = [estimate_frequency(t, np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) + sig * rng.standard_normal(n))
-            / f - 1 for _ in range(20)]
-    crb = np.sqrt(12 * sig ** 2 / ((2 * np.pi) ** 2 * n ** 3)) * fs / f
-    assert np.sqrt(np.mean(np.square(errs))) <= 2.0 * crb
+    sig = np.sqrt(0.5) / 10 ** (snr_db / 20)  # A = 1: eta = 0.5 / sig^2
+    errs = np.array([estimate_frequency(t, np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+                                        + sig * rng.standard_normal(n)) / f - 1 for _ in range(records)])
+    eta = 0.5 / sig ** 2
+    crb = np.sqrt(12 / ((2 * np.pi) ** 2 * eta * n * (n ** 2 - 1))) * fs / f
+    return errs, crb
+
+
+@pytest.mark.parametrize("spp", [100, 410])
+def test_frequency_estimate_attains_the_cramer_rao_bound(spp):
+    """10 periods at 30 dB SNR: the RMS relative error is that of an efficient estimator
+    (measured 0.97x and 1.08x the bound over 200 records). The bound is 2.7e-5 at 410
+    samples per period and falls as spp^-1/2: 1e-5 needs about 3,000 samples per period."""
+    errs, crb = _sine_frequency_errors(spp, 40)
+    assert abs(errs.mean()) <= 0.5 * crb  # unbiased
+    assert np.sqrt(np.mean(np.square(errs))) <= 1.35 * crb
+
+
+def test_frequency_estimate_within_1e5_where_the_bound_allows():
+    """10 periods at 30 dB SNR sampled at 8,000 per period (bound 6.2e-6): RMS error <= 1e-5."""
+    errs, crb = _sine_frequency_errors(8000, 10)
+    assert crb < 1e-5
+    assert np.sqrt(np.mean(np.square(errs))) <= 1e-5
