@@ -210,7 +210,7 @@ def test_prepare_test_problems():
 def _sine_frequency_errors(spp, records, snr_db=30.0, periods=10, f=5.0):
     """Relative errors of the frequency estimate on noisy 10-period sines, and the
     Cramer-Rao bound of a real sinusoid of unknown amplitude, phase and frequency (Kay,
-    Fundamentals of Statistical Signal Processing I, eq. 3.41: var(f / fs) >= 12 / ((2 pi)^2
+    Fundamentals of Statistical Signal Processing I, ch. 3: var(f / fs) >= 12 / ((2 pi)^2
     eta n (n^2 - 1)), eta = A^2 / (2 s^2))."""
     from bwuq.signals import estimate_frequency
     rng = np.random.default_rng(spp)
