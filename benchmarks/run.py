@@ -57,14 +57,18 @@ def best_of(fn, repeat=7, min_time=0.2):
 
 
 def count_calls(fn):
-    """Residual evaluations per kind made by fn: {kind: (residual-only calls, Jacobian calls)}."""
+    """Residual evaluations per kind made by fn: {kind: (residual-only calls, Jacobian calls,
+    seconds spent in them)}."""
     counts = {}
     orig = Residual._compute
 
     def counted(self, p, jac):
-        n_r, n_j = counts.get(self.kind, (0, 0))
-        counts[self.kind] = (n_r + (not jac or self.kind == "output"), n_j + bool(jac))
-        return orig(self, p, jac)
+        t0 = time.perf_counter()
+        out = orig(self, p, jac)
+        n_r, n_j, sec = counts.get(self.kind, (0, 0, 0.0))
+        counts[self.kind] = (n_r + (not jac or self.kind == "output"), n_j + bool(jac),
+                             sec + time.perf_counter() - t0)
+        return out
 
     Residual._compute = counted
     try:
@@ -129,9 +133,14 @@ def main():
             # the same LM with the NumPy residual and a 2-point finite-difference Jacobian would
             # take minutes: estimated from the compiled run's calls x the measured reference time
             calls = count_calls(lambda: identify(exp, residual=kind))
-            est = sum(n_r * t_ref[k] + n_j * 6 * t_ref[k] for k, (n_r, n_j) in calls.items())
+            est = sum(n_r * t_ref[k] + n_j * 6 * t_ref[k] for k, (n_r, n_j, _) in calls.items())
+            if kind == "pipeline":  # the evaluations LM really makes, early steps from far included
+                n_r, n_j, sec = calls["output"]
+                pipeline_eval = ("output residual + Jacobian, mean over the pipeline's LM evaluations", sec / n_r,
+                                 "NumPy reference residual (no Jacobian)", t_out_ref, None)
             base = ("same, NumPy residual + FD Jacobian (estimated: calls x time)", est)
         rows.append((f"four-start identification, {kind}", t, base[0], base[1], 0.5))
+    rows.insert(4, pipeline_eval)
 
     # second process: interpreter start, imports, loading the records, first compiled call (cache)
     snippet = ("import time; t0 = time.perf_counter(); import numpy as np; "

@@ -192,7 +192,7 @@ def test_equation_jacobian_finite_differences(name, pert):
 def test_output_jacobian_finite_differences(name, pert):
     exp = experiment(name)
     p = perturbed(name, pert)
-    # steady state to 1e-14 (default 1e-12): the residual's error over the step is the FD's noise
+    # steady state to 1e-14 (default 1e-11): the residual's error over the step is the FD's noise
     R = Residual(exp, "output", tol=1e-14)
     J = R.jacobian(p)
     assert J.shape == (R.size, 6)

@@ -132,12 +132,14 @@ class Residual:
     ``v_rel``: regularisation width of eq. (16) relative to each test's force amplitude.
     ``L``: points of the time grid per period (default: the records' resampling).
     ``tol``: shooting tolerance of the output residual's periodic steady state (error of z
-    ~ tol relative; at 1e-12 the residual is within 5e-13 of the NumPy oracle, and after a
-    late LM step 12 of the benchmark's 20 tests need one shooting pass, the others two).
+    ~ tol relative, four decades below the RK4 discretisation error at substeps = 2, ~1e-7;
+    a Newton step below sqrt(tol) is finished by the linear correction, so after a late LM
+    step every one of the benchmark's 20 tests needs a single shooting pass, where 8 of
+    them need two at tol = 1e-12).
     """
 
     def __init__(self, exp: Experiment, kind: str = "output", weights_scheme: str = "unit",
-                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-12, L: int | None = None):
+                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None):
         if kind not in RESIDUALS:
             raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
         self.exp, self.kind, self.weights_scheme = exp, kind, weights_scheme
