@@ -51,7 +51,7 @@ def test_study_wall_time_sums_every_run_that_computed(tmp_path):
     finds every replicate stored adds nothing."""
     args = study_parser("toy", "Toy study.", tmp_path, replicates=3).parse_args(
         ["--out", str(tmp_path), "--workers", "1"])
-    _, m1 = run_study("toy", replicate, jobs(2, sleep=0.2), args, progress=False)
+    run_study("toy", replicate, jobs(2, sleep=0.2), args, progress=False)
     _, m2 = run_study("toy", replicate, jobs(4, sleep=0.2), args, progress=False)
     _, m3 = run_study("toy", replicate, jobs(4, refuse=True), args, progress=False)
     assert [r["computed"] for r in m2["runs"]] == [2, 2]

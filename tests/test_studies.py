@@ -79,16 +79,23 @@ def test_killed_noise_study_resumes_to_the_same_table(pool_runs, tmp_path):
     proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     store = out / ".store" / "noise"
     t0 = time.time()
-    while time.time() - t0 < 120 and len(list(store.glob("*.json"))) < 4:
+    def replicates_stored():
+        return len([p for p in store.glob("*.json") if p.name != "_runs.json"])
+
+    while time.time() - t0 < 120 and replicates_stored() < 4:
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGTERM)  # the study and its pool, as a batch system kills a job
     proc.wait(timeout=30)
-    n_done = len(list(store.glob("*.json")))
+    n_done = replicates_stored()
     assert 4 <= n_done < 24, n_done
     assert not (out / "noise.csv").exists()
     assert _run("noise", tmp_path) == 0
     assert _table(out / "noise.csv") == _table(pool_runs / "noise" / "out" / "noise.csv")
-    assert json.loads((out / "noise.json").read_text())["stored"] == n_done
+    meta = json.loads((out / "noise.json").read_text())
+    assert meta["stored"] == n_done
+    # the killed run is in the ledger too: the wall time covers both runs
+    assert [(r["computed"], r.get("interrupted", False)) for r in meta["runs"]] == [(n_done, True), (24 - n_done, False)]
+    assert meta["wall_seconds"] == pytest.approx(sum(r["seconds"] for r in meta["runs"]))
 
 
 def _committed(name):

@@ -132,7 +132,7 @@ class Residual:
     ``v_rel``: regularisation width of eq. (16) relative to each test's force amplitude.
     ``L``: points of the time grid per period (default: the records' resampling).
     ``tol``: shooting tolerance of the output residual's periodic steady state (error of z
-    ~ tol relative, four decades below the RK4 discretisation error at substeps = 2, ~1e-7;
+    ~ tol relative, far below the RK4 discretisation error at substeps = 2, 1e-8 to 1e-5;
     a Newton step below sqrt(tol) is finished by the linear correction, so after a late LM
     step every one of the benchmark's 20 tests needs a single shooting pass, where 8 of
     them need two at tol = 1e-12).

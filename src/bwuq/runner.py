@@ -65,24 +65,43 @@ def run_study(name: str, fn, jobs: list[dict], args, progress: bool = True) -> t
     """A study's replicates with the options of :func:`study_parser` (store
     ``OUT/.store/NAME``): (results, meta). meta holds the settings, this run's wall time,
     how many replicates it computed and found stored, and ``wall_seconds``: the wall time
-    of every run that computed replicates (a ledger kept in the store), so a study killed
-    and resumed reports its whole cost."""
+    of every run that computed replicates (a ledger kept in the store, written also when a
+    run fails or is stopped by SIGTERM or Ctrl-C), so a study killed and resumed reports
+    its whole cost."""
+    import signal
+    import threading
     import time
     t0 = time.perf_counter()
     store = Path(args.out) / ".store" / name
-    stored_before = sum((store / f"{j['key']}.json").exists() for j in jobs)
-    results = run_replicates(fn, jobs, store, workers=args.workers, scheduler=args.scheduler, progress=progress,
-                             desc=name)
-    seconds = time.perf_counter() - t0
     ledger_path = store / "_runs.json"
-    ledger = json.loads(ledger_path.read_text()) if ledger_path.exists() else []
-    if len(jobs) > stored_before:
-        ledger.append({"seconds": round(seconds, 1), "computed": len(jobs) - stored_before,
-                       "workers": args.workers, "scheduler": args.scheduler})
-        write_atomic(ledger_path, lambda p: p.write_text(json.dumps(ledger, indent=1) + "\n"))
+
+    def n_stored():
+        return sum((store / f"{j['key']}.json").exists() for j in jobs)
+
+    def on_term(signum, frame):  # SIGTERM ends the run through the finally below
+        raise SystemExit(128 + signum)
+
+    stored_before = n_stored()
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, on_term) if main else None
+    finished = False
+    try:
+        results = run_replicates(fn, jobs, store, workers=args.workers, scheduler=args.scheduler,
+                                 progress=progress, desc=name)
+        finished = True
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
+        seconds = time.perf_counter() - t0
+        computed = n_stored() - stored_before
+        ledger = json.loads(ledger_path.read_text()) if ledger_path.exists() else []
+        if computed > 0:
+            ledger.append({"seconds": round(seconds, 1), "computed": computed, "workers": args.workers,
+                           "scheduler": args.scheduler, **({} if finished else {"interrupted": True})})
+            write_atomic(ledger_path, lambda p: p.write_text(json.dumps(ledger, indent=1) + "\n"))
     meta = {"replicates": args.replicates, "seed": args.seed, "workers": args.workers, "scheduler": args.scheduler,
             **{k: getattr(args, k) for k in ("steps", "walkers") if hasattr(args, k)},
-            "seconds": seconds, "computed": len(jobs) - stored_before, "stored": stored_before,
+            "seconds": seconds, "computed": computed, "stored": stored_before,
             "wall_seconds": sum(r["seconds"] for r in ledger), "runs": ledger}
     return results, meta
 
