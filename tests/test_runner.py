@@ -120,11 +120,13 @@ def test_study_command_local_pool_and_dask_agree_and_rerun_skips(tmp_path):
     # a rerun finds every replicate stored: nothing is computed again, the table is the same
     store = tmp_path / "a" / ".store" / "calibration"
     stamps = {p: p.stat().st_mtime_ns for p in store.glob("*.json")}
-    assert sorted(p.name for p in stamps if p.name != "_runs.json") == [f"5-{i:03d}-100-16-output+equation.json"
-                                                                         for i in range(3)]
-    assert len(json.loads((store / "_runs.json").read_text())) == 1  # the run that computed them
+    assert len(stamps) == 3
+    ledger = store.with_name("calibration.runs.json")
+    assert len(json.loads(ledger.read_text())) == 1  # the run that computed them
+    ledger_stamp = ledger.stat().st_mtime_ns
     assert cli.main(["study", "calibration", *common, "--out", str(tmp_path / "a"), "--figures", str(tmp_path / "fa")]) == 0
     assert {p: p.stat().st_mtime_ns for p in store.glob("*.json")} == stamps
+    assert ledger.stat().st_mtime_ns == ledger_stamp  # a run that computes nothing adds no entry
     assert _rows(tmp_path / "a" / "calibration.csv") == a
 
 

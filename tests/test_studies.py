@@ -79,14 +79,11 @@ def test_killed_noise_study_resumes_to_the_same_table(pool_runs, tmp_path):
     proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     store = out / ".store" / "noise"
     t0 = time.time()
-    def replicates_stored():
-        return len([p for p in store.glob("*.json") if p.name != "_runs.json"])
-
-    while time.time() - t0 < 120 and replicates_stored() < 4:
+    while time.time() - t0 < 120 and len(list(store.glob("*.json"))) < 4:
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGTERM)  # the study and its pool, as a batch system kills a job
     proc.wait(timeout=30)
-    n_done = replicates_stored()
+    n_done = len(list(store.glob("*.json")))
     assert 4 <= n_done < 24, n_done
     assert not (out / "noise.csv").exists()
     assert _run("noise", tmp_path) == 0

@@ -65,7 +65,7 @@ def run_study(name: str, fn, jobs: list[dict], args, progress: bool = True) -> t
     """A study's replicates with the options of :func:`study_parser` (store
     ``OUT/.store/NAME``): (results, meta). meta holds the settings, this run's wall time,
     how many replicates it computed and found stored, and ``wall_seconds``: the wall time
-    of every run that computed replicates (a ledger kept in the store, written also when a
+    of every run that computed replicates (a ledger ``OUT/.store/NAME.runs.json``, written also when a
     run fails or is stopped by SIGTERM or Ctrl-C), so a study killed and resumed reports
     its whole cost."""
     import signal
@@ -73,7 +73,7 @@ def run_study(name: str, fn, jobs: list[dict], args, progress: bool = True) -> t
     import time
     t0 = time.perf_counter()
     store = Path(args.out) / ".store" / name
-    ledger_path = store / "_runs.json"
+    ledger_path = store.with_name(f"{name}.runs.json")  # beside the store: never mistaken for a replicate
 
     def n_stored():
         return sum((store / f"{j['key']}.json").exists() for j in jobs)
