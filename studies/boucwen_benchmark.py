@@ -29,7 +29,8 @@ from bwuq.identify import identify, linear_start
 from bwuq.model import BoucWen
 from bwuq.records import write_atomic, write_table
 from bwuq.residuals import Experiment
-from bwuq.signals import harmonics, prepare_test
+from bwuq.conditioning import prepare_test
+from bwuq.signals import harmonics
 from bwuq.simulate import steady_state, transient
 
 ROOT = Path(__file__).resolve().parents[1]

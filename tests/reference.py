@@ -5,7 +5,7 @@ described in :mod:`bwuq.kernels`), independently of the compiled kernels: no num
 no import of ``bwuq.kernels``. Only the input signals are synthesised with
 :func:`bwuq.signals.synthesize` (tested on its own in ``test_signals.py``).
 
-Parameter vector ``p = (b, alpha, beta, gamma, n, c)``.
+Parameter vector ``p = (b, alpha, beta, gamma, n, c, F0)``: ``r = F0 + b x + c xdot + z``.
 """
 
 from __future__ import annotations
@@ -66,8 +66,8 @@ def reg_sign(z, v):
 
 
 def determining_function(p, m, x, xd, xdd, xddd, F, Fd, v):
-    b, alpha, beta, gamma, n, c = p
-    z = F - b * x - c * xd - m * xdd
+    b, alpha, beta, gamma, n, c, F0 = p
+    z = F - F0 - b * x - c * xd - m * xdd
     sx = np.sign(xd)
     S = reg_sign(z, v)
     return Fd - m * xddd - c * xdd - xd * (b + alpha - (beta * sx * S + gamma) * np.abs(z) ** n)
@@ -153,8 +153,8 @@ def scalar_fixed_point(rhs, u_half, dt, s):
 # ---------------------------------------------------------------------------
 
 def simulate_displacement(p, m, hx, omega, s, L):
-    """F_sim at the L instants: m xdd + b x + c xd + z, z periodic RK4 solution."""
-    b, alpha, beta, gamma, n, c = (float(a) for a in p)
+    """F_sim at the L instants: m xdd + F0 + b x + c xd + z, z periodic RK4 solution."""
+    b, alpha, beta, gamma, n, c, F0 = (float(a) for a in p)
     T = 2 * np.pi / omega
     dt = T / (s * L)
     xd_half = _half_grid(hx, omega, 1, s, L)
@@ -165,12 +165,12 @@ def simulate_displacement(p, m, hx, omega, s, L):
     z0 = scalar_fixed_point(rhs, xd_half, dt, s)
     z = scalar_period(rhs, xd_half, dt, s, z0)[:L]
     x, xd, xdd = (synthesize(hx, L, omega=omega, deriv=d) for d in range(3))
-    return m * xdd + b * x + c * xd + z
+    return m * xdd + F0 + b * x + c * xd + z
 
 
 def simulate_force_qs(p, hF, omega, s, L):
-    """x_sim = (F - z)/b with z' = Fd h/(b + h), periodic RK4 solution."""
-    b, alpha, beta, gamma, n, c = (float(a) for a in p)
+    """x_sim = (F - F0 - z)/b with z' = Fd h/(b + h), periodic RK4 solution."""
+    b, alpha, beta, gamma, n, c, F0 = (float(a) for a in p)
     T = 2 * np.pi / omega
     dt = T / (s * L)
     Fd_half = _half_grid(hF, omega, 1, s, L)
@@ -182,15 +182,15 @@ def simulate_force_qs(p, hF, omega, s, L):
     z0 = scalar_fixed_point(rhs, Fd_half, dt, s)
     z = scalar_period(rhs, Fd_half, dt, s, z0)[:L]
     F = synthesize(hF, L, omega=omega)
-    return (F - z) / b
+    return (F - F0 - z) / b
 
 
 def mass_period(p, m, F_half, dt, s, y0):
-    """One period of x' = v, v' = (F - b x - c v - z)/m, z' = v h by RK4; states at L+1 instants."""
-    b, alpha, beta, gamma, n, c = (float(a) for a in p)
+    """One period of x' = v, v' = (F - F0 - b x - c v - z)/m, z' = v h by RK4; states at L+1 instants."""
+    b, alpha, beta, gamma, n, c, F0 = (float(a) for a in p)
 
     def rhs(x, v, z, F):
-        return v, (F - b * x - c * v - z) / m, v * _h(z, _sgn(v), alpha, beta, gamma, n)
+        return v, (F - F0 - b * x - c * v - z) / m, v * _h(z, _sgn(v), alpha, beta, gamma, n)
 
     nsteps = (len(F_half) - 1) // 2
     x, v, z = (float(a) for a in y0)

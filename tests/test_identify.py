@@ -34,8 +34,10 @@ def test_noise_free_every_start_recovers_truth(tmp_path, truth, control, kind):
     N, L = SETTINGS[kind]
     exp = quasi_static(tmp_path, truth, control, N, L)
     fit = identify(exp, residual=kind)
-    assert len(fit.starts) == 4
+    assert [s.start["origin"] for s in fit.starts] == ["paper"] * 4 + ["loop geometry"]
     for s in fit.starts:
+        if s.start["origin"] == "loop geometry" and s.status == "runaway":
+            continue  # quasi-static force control: the loops' start can leave b + h > 0 (flagged, never returned)
         assert s.status == "converged", s
         assert rel_err(s.params, truth).max() < 1e-4, (s.start, s.params)
     assert fit.converged and rel_err(fit.params, truth).max() < 1e-4
@@ -62,7 +64,8 @@ def test_default_pipeline_twenty_noisy_tests(tmp_path):
     assert not any(float(t.samples_per_period_raw).is_integer() for t in tests)
     exp = Experiment.from_tests(tests, m.control, m.mass, L=256)
     fit = identify(exp)
-    assert [s.start["stage"] for s in fit.starts] == ["equation"] * 4 + ["output"]
+    assert [s.start["stage"] for s in fit.starts] == ["equation"] * 5 + ["output"] * 2
+    assert [s.start["index"] for s in fit.starts][-2:] == ["refine", "refine-loop"]
     e = rel_err(fit.params, truth)
     assert e[0] < 0.01 and e[1] < 0.01 and e[4] < 0.05, fit.params
     # the reported standard errors are of the size of the actual error (not 100x off)
@@ -114,7 +117,9 @@ def test_runaway_is_flagged_and_never_returned(tmp_path):
     K = float(np.median(exp.force_amplitude / exp.amplitude))
     # the limit the paper's start {1,1,1,1,1} reached unstaged (NOTES.md): b -> +inf, alpha -> -inf
     assert classify(BoucWen(2.5e4, -2.5e4, 0.0, 0.0, 1.66), 1.2, exp, True) == "runaway"
-    assert classify(BoucWen(0.1, 1.0, 0.5, 0.5, 30.0), 0.1, exp, True) == "runaway"
+    assert classify(BoucWen(0.1, 1.0, 0.5, 0.5, 60.0), 0.1, exp, True) == "runaway"
+    # a friction-like exponent is legitimate (issue 10): n = 20 is not a runaway
+    assert classify(BoucWen(0.1, 1.0, 0.5, 0.5, 20.0), 0.1, exp, True) == "converged"
     assert classify(SET1, np.nan, exp, True) == "failed"
     assert classify(SET1, 1e-12, exp, True) == "converged"
     assert classify(BoucWen(0.03, 1e-130, 0.77, -0.88, 1.0), 1.6, exp, True) == "runaway"

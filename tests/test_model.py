@@ -254,11 +254,13 @@ def test_frozen_and_float_coercion():
 
 
 def test_array_round_trip():
-    p = BoucWen(6.674, 38.017, 8.78, 1.423, 0.594, c=0.125)
+    p = BoucWen(6.674, 38.017, 8.78, 1.423, 0.594, c=0.125, F0=-2.5)
     a = p.to_array()
-    assert a.shape == (6,)
-    assert np.array_equal(a, [6.674, 38.017, 8.78, 1.423, 0.594, 0.125])
+    assert a.shape == (7,)
+    assert np.array_equal(a, [6.674, 38.017, 8.78, 1.423, 0.594, 0.125, -2.5])
     assert BoucWen.from_array(a) == p
+    assert BoucWen.from_array(np.r_[a, 99.0]) == p  # nuisance entries past F0 are not parameters
+    assert BoucWen.from_array(a[:6]).F0 == 0.0
     assert BoucWen.from_array(a[:5]) == BoucWen(*a[:5])
     assert BoucWen.from_array(a[:5]).c == 0.0
     assert BoucWen.from_array(SET1.to_array()) == SET1
@@ -267,6 +269,8 @@ def test_array_round_trip():
 def test_as_dict():
     p = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5)
     assert list(p.as_dict()) == list(NAMES)
+    assert list(BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, F0=1.0).as_dict()) == list(NAMES) + ["F0"]
+    assert list(p.as_dict(viscous=True, offset=True)) == list(NAMES) + ["c", "F0"]
     assert p.as_dict() == dict(b=0.1, alpha=1.0, beta=0.5, gamma=0.5, n=1.5)
     d = p.as_dict(viscous=True)
     assert list(d) == list(NAMES) + ["c"] and d["c"] == 0.0

@@ -6,7 +6,7 @@ import pytest
 from bwuq.identify import identify
 from bwuq.model import BoucWen
 from bwuq.residuals import Experiment
-from bwuq.signals import prepare_test, select_periods
+from bwuq.conditioning import prepare_test, select_periods
 from bwuq.simulate import add_noise, sine_test, transient
 
 TRUTH = BoucWen(2.0, 15.0, 4.0, 1.0, 0.8)  # not one of the paper's sets
@@ -43,11 +43,11 @@ def fits():
 def test_start_up_periods_are_dropped_and_named(fits):
     raw, _, _ = fits
     for td in raw:
-        starts = [i for i, why in td.dropped if why == "start-up transient"]
-        # 2 s of rest = 10 periods, then a 2-period ramp: the first 11-12 periods are not steady
-        assert starts == list(range(len(starts))) and 11 <= len(starts) <= 12, td.dropped
+        # 2 s of rest = 10 periods, then a 2-period ramp: the first 12 periods are not steady
+        assert td.dropped == tuple((i, "at rest") for i in range(10)) + ((10, "ramp-up"), (11, "ramp-up"))
         assert td.n_periods == td.periods_total - len(td.dropped) >= 18
         assert td.periodicity > 0.98
+        assert not td.detrended and td.trend_range < 1e-6  # a constant offset is no trend
 
 
 def test_offset_is_kept_as_a_dc_term(fits):
@@ -69,6 +69,8 @@ def test_a_glitch_in_the_steady_part_is_non_stationary():
     h[6] *= 1.3
     keep, dropped, dev = select_periods(h, h)
     assert dropped == [(6, "non-stationary")] and keep.sum() == 9 and dev[6] > 0.2
+    h[0] *= 1.3  # the first period: a start-up transient
+    assert select_periods(h, h)[1] == [(0, "start-up transient"), (6, "non-stationary")]
 
 
 @pytest.fixture(scope="module")
@@ -96,11 +98,11 @@ def test_identify_warns_about_the_chirp_and_uses_the_others(rig_folder, tmp_path
     assert main(["identify", str(rig_folder), "--json", str(out), "--harmonics", "10"]) == 0
     err = capsys.readouterr().err
     assert "chirp.csv: not periodic enough" in err and "Traceback" not in err
-    assert "t1.csv: 12 of 31 periods dropped (12 start-up transient" in err
+    assert "t1.csv: 12 of 31 periods dropped (10 at rest, 2 ramp-up)" in err
     data = json.loads(out.read_text())
     assert [t["file"].rsplit("/", 1)[1] for t in data["tests"]] == ["t1.csv", "t2.csv"]
     sel = data["tests"][0]["selection"]
-    assert sel["periods_total"] == 31 and sel["periods_kept"] == 19 and sel["dropped"][0] == [0, "start-up transient"]
+    assert sel["periods_total"] == 31 and sel["periods_kept"] == 19 and sel["dropped"][0] == [0, "at rest"]
     assert data["parameters"]["alpha"] == pytest.approx(TRUTH.alpha, rel=0.02)
 
 
@@ -110,7 +112,7 @@ def test_inspect_reports_the_dropped_periods(rig_folder, tmp_path, capsys):
     capsys.readouterr()
     assert main(["inspect", str(rig_folder), "--out", str(tmp_path / "insp"), "--harmonics", "10"]) == 0
     text = capsys.readouterr().out
-    assert "19/31" in text and "periods 0-11: start-up transient" in text and "not periodic: left out" in text
+    assert "19/31" in text and "periods 0-9: at rest; periods 10-11: ramp-up" in text and "not periodic: left out" in text
     rep = json.loads((tmp_path / "insp" / "inspect.json").read_text())
     t1 = rep["tests"][0]
     assert t1["periods_kept"] == 19 and t1["offset"]["displacement"] == pytest.approx(0.3 * 0.6, rel=1e-2)

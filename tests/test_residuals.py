@@ -38,8 +38,8 @@ CASES = {
 QS = {name for name, (_, ctl, _, _, m) in CASES.items() if ctl == "force" and m == 0.0}
 
 PERTURBATIONS = {
-    "up": np.array([1.2, 0.85, 1.15, 0.9, 1.1, 1.25]),
-    "down": np.array([0.8, 1.1, 0.9, 1.3, 0.85, 0.7]),
+    "up": np.array([1.2, 0.85, 1.15, 0.9, 1.1, 1.25, 1.0]),
+    "down": np.array([0.8, 1.1, 0.9, 1.3, 0.85, 0.7, 1.0]),
 }
 
 
@@ -67,6 +67,7 @@ def perturbed(name, pert) -> np.ndarray:
     p = truth(name) * PERTURBATIONS[pert]
     if name not in QS:
         p[5] += 0.01  # a viscous term also where the truth has none
+    p[6] += 0.02  # and a force offset
     return p
 
 
@@ -93,7 +94,7 @@ def central_fd(f, p, cols, rel=1e-6):
 
 
 def fd_cols(name):
-    return range(5) if name in QS else range(6)  # c must stay 0 in quasi-static force control
+    return [0, 1, 2, 3, 4, 6] if name in QS else range(7)  # c must stay 0 in quasi-static force control
 
 
 # ---------------------------------------------------------------------------
@@ -160,7 +161,7 @@ def test_equation_regularised_signum(name):
     r_ref = ref.equation_residual(p, exp, v_rel=0.05)
     assert rel_err(r, r_ref) <= 1e-10
     assert rel_err(r, Residual(exp, "equation")(p)) > 1e-6  # the band changes r
-    cols = range(6)
+    cols = range(7)
     scale = np.abs(J).max()
     # measured: <= 2.3e-10 of max|J| (6-30 grid points per test lie in the band)
     assert np.abs(J - central_fd(R, p, cols)).max() <= 1e-9 * scale
@@ -178,7 +179,7 @@ def test_equation_jacobian_finite_differences(name, pert):
     p = perturbed(name, pert)
     R = Residual(exp, "equation")
     J = R.jacobian(p)
-    assert J.shape == (R.size, 6)
+    assert J.shape == (R.size, 7)
     scale = np.abs(J).max()
     cols = fd_cols(name)
     # measured over these cases: max|J - J_fd| <= 1.4e-9 max|J| (FD of kernel and oracle alike)
@@ -195,7 +196,7 @@ def test_output_jacobian_finite_differences(name, pert):
     # steady state to 1e-14 (default 1e-11): the residual's error over the step is the FD's noise
     R = Residual(exp, "output", tol=1e-14)
     J = R.jacobian(p)
-    assert J.shape == (R.size, 6)
+    assert J.shape == (R.size, 7)
     assert np.all(np.isfinite(J))
     cols = fd_cols(name)
     # measured with step 1e-6 |p_a|: max|J - J_fd| <= 1.6e-7 max|J|; worst are quasi-static

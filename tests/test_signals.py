@@ -1,15 +1,8 @@
 import numpy as np
 import pytest
 
-from bwuq.signals import (
-    TestData,
-    estimate_frequency,
-    harmonics,
-    prepare_test,
-    projection_matrix,
-    resample_periods,
-    synthesize,
-)
+from bwuq.conditioning import TestData, prepare_test
+from bwuq.signals import estimate_frequency, harmonics, projection_matrix, resample_periods, synthesize
 
 
 def dft_reference(f, N):

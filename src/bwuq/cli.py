@@ -198,7 +198,7 @@ def cmd_inspect(args) -> int:
 
     from .records import json_safe, load_manifest, read_record
     from .report import _atomic_bytes, _png, fig_record
-    from .signals import prepare_test
+    from .conditioning import prepare_test
     manifest = load_manifest(args.manifest)
     out = Path(args.out) if args.out else None
     if out is not None:

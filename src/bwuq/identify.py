@@ -14,8 +14,9 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .errors import ModelError
-from .model import CONSTRAINTS, NAMES, BoucWen
+from .model import ALL_NAMES, CONSTRAINTS, N_RANGE, NAMES, BoucWen
 from .residuals import Experiment, Residual
+from .signals import synthesize
 
 # The paper's four starting guesses (b, alpha, beta, gamma, n), before scaling to the data.
 PAPER_STARTS = ((0.1, 0.1, 0.1, 0.1, 1.0), (1.0, 1.0, 1.0, 1.0, 1.0),
@@ -25,18 +26,22 @@ PENALTY = 1e30  # residual entries where the model has no steady state
 
 @dataclasses.dataclass(frozen=True)
 class Parameterization:
-    """Map from the free vector theta to p = (b, alpha, beta, gamma, n, c).
+    """Map from the free vector theta to p = (b, alpha, beta, gamma, n, c, F0).
 
     Formula 1: slots (b, alpha, beta, gamma, n); formula 2: (b, alpha, beta1, gamma1, n)
     with beta = beta1 alpha^(1-n), gamma = gamma1 alpha^(1-n) (eqs. 24-25). Constraints
     act on the formula's own (beta, gamma) slots: ``beta>gamma`` uses beta = gamma + d^2,
     ``beta<gamma`` gamma = beta + d^2, ``beta=gamma`` one shared value, ``no-gamma``
-    (Ozdemir's model) gamma = 0. ``viscous`` appends c.
+    (Ozdemir's model) gamma = 0. ``viscous`` appends c, ``offset`` the force offset F0,
+    ``extra`` nuisance parameters passed through unchanged (the time-domain residual's
+    z(0) of each test), after p.
     """
 
     formula: int = 1
     constraint: str = "none"
     viscous: bool = False
+    offset: bool = False
+    extra: int = 0
 
     def __post_init__(self):
         if self.formula not in (1, 2):
@@ -49,7 +54,13 @@ class Parameterization:
         bn, gn = ("beta", "gamma") if self.formula == 1 else ("beta1", "gamma1")
         slots = {"none": (bn, gn), "beta>gamma": ("d", gn), "beta<gamma": (bn, "d"),
                  "beta=gamma": (bn,), "no-gamma": (bn,)}[self.constraint]
-        return ("b", "alpha") + slots + ("n",) + (("c",) if self.viscous else ())
+        return (("b", "alpha") + slots + ("n",) + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
+                + tuple(f"z0[{j}]" for j in range(self.extra)))
+
+    @property
+    def reported(self) -> tuple[str, ...]:
+        """The model parameters this parameterisation identifies, in the order of ALL_NAMES."""
+        return NAMES + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
 
     def _slots(self, th):
         """(beta', gamma') of the formula and d(beta', gamma')/d(slot values)."""
@@ -65,20 +76,25 @@ class Parameterization:
         return th[2], 0.0, np.array([[1.0], [0.0]])
 
     def to_p(self, theta):
-        """p and dp/dtheta (6 x k)."""
+        """p and dp/dtheta ((7 + extra) x k)."""
         th = np.asarray(theta, dtype=float)
         k = th.size
+        nuisance = th[k - self.extra :] if self.extra else np.empty(0)
         ns = 2 if self.constraint in ("none", "beta>gamma", "beta<gamma") else 1
         # alpha and n enter as logarithms: LM cannot step them through zero
         b, alpha, n = th[0], np.exp(th[1]), np.exp(th[2 + ns])
         c = th[3 + ns] if self.viscous else 0.0
+        F0 = th[3 + ns + self.viscous] if self.offset else 0.0
         bs, gs, dslot = self._slots(th)
-        T = np.zeros((6, k))
+        T = np.zeros((len(ALL_NAMES) + self.extra, k))
+        T[len(ALL_NAMES) :, k - self.extra :] = np.eye(self.extra)
         T[0, 0] = 1.0
         T[1, 1] = alpha
         T[4, 2 + ns] = n
         if self.viscous:
             T[5, 3 + ns] = 1.0
+        if self.offset:
+            T[6, 3 + ns + self.viscous] = 1.0
         if self.formula == 1:
             beta, gamma = bs, gs
             T[2:4, 2 : 2 + ns] = dslot
@@ -89,7 +105,7 @@ class Parameterization:
             T[2:4, 2 : 2 + ns] = f * dslot
             T[2, 1], T[3, 1] = bs * (1 - n) * f, gs * (1 - n) * f
             T[2, 2 + ns], T[3, 2 + ns] = -bs * f * la * n, -gs * f * la * n
-        return np.array([b, alpha, beta, gamma, n, c]), T
+        return np.concatenate([[b, alpha, beta, gamma, n, c, F0], nuisance]), T
 
     def from_params(self, params: BoucWen) -> np.ndarray:
         """theta for given parameters (projected onto the constraint where needed)."""
@@ -102,7 +118,8 @@ class Parameterization:
                  "beta=gamma": [0.5 * (bs + gs)], "no-gamma": [bs]}[self.constraint]
         if params.alpha <= 0:
             raise ModelError(f"a start needs alpha > 0 (got {params.alpha})")
-        th = [params.b, np.log(params.alpha), *slots, np.log(params.n)] + ([params.c] if self.viscous else [])
+        th = ([params.b, np.log(params.alpha), *slots, np.log(params.n)] + ([params.c] if self.viscous else [])
+              + ([params.F0] if self.offset else []) + [0.0] * self.extra)
         return np.array(th, dtype=float)
 
     def params(self, theta) -> BoucWen:
@@ -135,7 +152,7 @@ class Fit:
 
     def to_json(self) -> dict:
         keys = self.names
-        p = self.params.as_dict(viscous="c" in keys)
+        p = {k: getattr(self.params, k) for k in keys}
         corr = [[None if not np.isfinite(v) else float(v) for v in row] for row in self.correlation]
         return {
             "parameters": p,
@@ -145,7 +162,7 @@ class Fit:
             "converged": bool(self.converged),
             "starts": [{"start": {k: v for k, v in s.start.items() if k not in ("stage", "index")},
                         "stage": s.start.get("stage"), "index": s.start.get("index"),
-                        "parameters": None if s.params is None else s.params.as_dict(viscous="c" in keys),
+                        "parameters": None if s.params is None else {k: getattr(s.params, k) for k in keys},
                         "cost": _num(s.cost), "status": s.status} for s in self.starts],
             "settings": self.settings,
         }
@@ -166,13 +183,80 @@ def data_scales(exp: Experiment) -> tuple[float, float]:
     return K, float(np.median(exp.amplitude))
 
 
-def default_starts(exp: Experiment) -> list[BoucWen]:
+def paper_starts(exp: Experiment) -> list[BoucWen]:
     """The paper's four guesses scaled to the data: b, alpha by K, beta, gamma by 1/X.
 
     For unit force and displacement amplitudes they are the paper's values.
     """
     K, X = data_scales(exp)
     return [BoucWen(g[0] * K, g[1] * K, g[2] / X, g[3] / X, g[4]) for g in PAPER_STARTS]
+
+
+def default_starts(exp: Experiment) -> list[BoucWen]:
+    """The paper's four scaled guesses and the start from the loops' geometry (last)."""
+    return paper_starts(exp) + [loop_start(exp)]
+
+
+def _branches(x, v, F, grid):
+    """F on the loading (v > 0) and unloading (v < 0) branch, interpolated at ``grid``."""
+    out = []
+    for sign in (1.0, -1.0):
+        m = sign * v > 0
+        o = np.argsort(x[m])
+        out.append(np.interp(grid, x[m][o], F[m][o]))
+    return out
+
+
+def loop_geometry(exp: Experiment) -> dict:
+    """Characteristic strength, post-yield and elastic slopes of the measured loops.
+
+    Per test, on one period rebuilt from the harmonics, over the central half of the
+    stroke: the mean of the two branches is F0 + Kd x (Kd the post-yield slope, F0 the
+    offset: the viscous parts cancel), half their gap is Qd + c |v| (Qd the characteristic
+    strength, regressed on the speed over every test). Elastic slope: Qd over the travel
+    from a reversal to where the loading branch crosses its mean (z = 0 for a rectangle).
+    Returns medians over the tests: {"Kd", "F0", "Qd", "c", "Ke"}.
+    """
+    Kd, F0, gaps, speeds, travel = [], [], [], [], []
+    for j in range(exp.M):
+        om, L = float(exp.omega[j]), exp.L
+        x, v, F = synthesize(exp.x[j], L, om), synthesize(exp.x[j], L, om, 1), synthesize(exp.F[j], L, om)
+        lo_x, hi_x = float(x.min()), float(x.max())
+        grid = 0.5 * (lo_x + hi_x) + 0.5 * (hi_x - lo_x) * np.linspace(-0.5, 0.5, 21)
+        up, down = _branches(x, v, F, grid)
+        slope, icpt = np.polyfit(grid, 0.5 * (up + down), 1)
+        Kd.append(slope)
+        F0.append(icpt)
+        m = v > 0
+        o = np.argsort(x[m])
+        gaps.append(0.5 * (up - down))
+        speeds.append(np.interp(grid, x[m][o], np.abs(v[m][o])))
+        xs = x[m][o]
+        z = F[m][o] - (icpt + slope * xs)
+        cross = np.flatnonzero(z >= 0)
+        travel.append(xs[cross[0]] - lo_x if cross.size else 0.5 * (hi_x - lo_x))
+    c, Qd = np.polyfit(np.concatenate(speeds), np.concatenate(gaps), 1)
+    if not Qd > 0:  # no rectangle to speak of: the gap is all hysteresis
+        c, Qd = 0.0, float(np.median([g.mean() for g in gaps]))
+    Ke = Qd / max(float(np.median(travel)), 1e-12 * float(np.median(exp.amplitude)))
+    return {"Kd": float(np.median(Kd)), "F0": float(np.median(F0)), "Qd": float(Qd), "c": float(c), "Ke": float(Ke)}
+
+
+def loop_start(exp: Experiment, n: float = 2.0) -> BoucWen:
+    """A start from the loops' geometry (:func:`loop_geometry`), for stiff, friction-like
+    devices whose loops are nearly rectangular: b = Kd, z_m = Qd, alpha = Ke - Kd (at least
+    Qd over the amplitude), beta = gamma = alpha / (2 z_m^n) (eq. 6), c, F0."""
+    g = loop_geometry(exp)
+    X = float(np.median(exp.amplitude))
+    zm = g["Qd"] if g["Qd"] > 0 else float(np.median(exp.force_amplitude))
+    alpha = max(g["Ke"] - g["Kd"], zm / X)
+    bg = alpha / (2.0 * zm ** n)
+    return BoucWen(g["Kd"], alpha, bg, bg, n, c=max(g["c"], 0.0), F0=g["F0"])
+
+
+def data_offset(exp: Experiment) -> float:
+    """A start for F0: the mean measured force under displacement control, else 0."""
+    return float(np.mean(exp.F[:, 0]) / 2) if exp.control == "displacement" else 0.0
 
 
 def linear_start(exp: Experiment, viscous: bool = False) -> BoucWen:
@@ -200,12 +284,13 @@ def linear_start(exp: Experiment, viscous: bool = False) -> BoucWen:
 
 def classify(params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
     """Flag a start that ran away: non-finite cost, b -> +inf with alpha -> -inf (or alpha -> 0:
-    the hysteretic part lost), n at a bound (outside [0.05, 20]). K is the data's stiffness scale."""
+    the hysteretic part lost), n outside N_RANGE (friction-like loops legitimately reach
+    n = 20). K is the data's stiffness scale."""
     if not np.isfinite(cost) or params is None:
         return "failed"
     K, _ = data_scales(exp)
     if (abs(params.b) > 1e3 * K or abs(params.alpha) > 1e3 * K or params.alpha < 1e-6 * K
-            or not (0.05 <= params.n <= 20.0) or cost >= 0.5 * PENALTY):
+            or not (N_RANGE[0] <= params.n <= N_RANGE[1]) or cost >= 0.5 * PENALTY):
         return "runaway"
     return "converged" if ok else "not-converged"
 
@@ -242,13 +327,13 @@ def _lm(res: Residual, par: Parameterization, theta0, max_nfev, free=None):
 
 
 def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict, max_nfev=2000,
-              staged=True) -> StartResult:
+              staged=True, theta0=None) -> StartResult:
     """LM from one start. ``staged``: first with n held at its start value, then all free.
 
     Holding n first keeps LM out of the spurious minima (small n, gamma < 0) that some
     starts otherwise reach; the second stage is plain LM on every parameter.
     """
-    theta0 = par.from_params(start)
+    theta0 = par.from_params(start) if theta0 is None else np.asarray(theta0, dtype=float)
     nfev = 0
     try:
         if staged:
@@ -279,9 +364,13 @@ def uncertainty(res: Residual, par: Parameterization, theta) -> tuple[dict, np.n
     J = Jp @ T
     m, k = J.shape
     s2 = float(r @ r) / max(m - k, 1)
-    cov_t = s2 * np.linalg.pinv(J.T @ J)
-    keys = NAMES + (("c",) if par.viscous else ())
-    idx = [("b", "alpha", "beta", "gamma", "n", "c").index(n) for n in keys]
+    # columns scaled to unit norm first: theta's entries differ by many orders (beta ~ z_m^-n)
+    scale = np.linalg.norm(J, axis=0)
+    scale[~(scale > 0)] = 1.0
+    Js = J / scale
+    cov_t = s2 * np.linalg.pinv(Js.T @ Js) / np.outer(scale, scale)
+    keys = par.reported
+    idx = [ALL_NAMES.index(n) for n in keys]
     cov = (T @ cov_t @ T.T)[np.ix_(idx, idx)]
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(all="ignore"):
@@ -290,43 +379,156 @@ def uncertainty(res: Residual, par: Parameterization, theta) -> tuple[dict, np.n
     return dict(zip(keys, sd)), corr
 
 
+RESIDUALS = ("pipeline", "equation", "output", "time")
+REFINE_SUBSTEPS_MAX = 64  # the discretisation check doubles the RK4 substeps up to this
+DISCRETISATION_TOL = 0.01  # ... while doubling them moves the residual by more than this part of it,
+DISCRETISATION_FLOOR = 1e-4  # or of this part of the measured output, whichever is larger
+
+
+def _output_norm(res) -> float:
+    """Norm of the measured output in the residual's weighting (what r is compared with)."""
+    if res.kind == "time":
+        return float(np.sqrt(sum(res.w[j] * np.sum(res.measured[res.test_rows(j)] ** 2) for j in range(res.exp.M))))
+    y, _ = res.exp.output()
+    return float(np.sqrt(np.sum(res.w[:, None] * y ** 2)))
+
+
+def make_residual(exp, kind: str, weights: str = "unit", substeps: int = 2, fit_z0: bool = False):
+    """The residual of one kind: :class:`bwuq.residuals.Residual` (equation, output) or
+    :class:`bwuq.timedomain.TimeResidual` (time)."""
+    if kind == "time":
+        from .timedomain import TimeResidual
+        return TimeResidual(exp, weights, substeps=substeps, fit_z0=fit_z0)
+    return Residual(exp, kind, weights, substeps=substeps)
+
+
+def _label(i, start, origin, stage):
+    return {"stage": stage, "index": i, "origin": origin, **start.as_dict()}
+
+
+def _prepare_starts(exp, starts, offset):
+    """(origin, params) of each start: the defaults (paper's four, then the loop geometry),
+    F0 from the data where a start has none and the model has an offset."""
+    if starts is None:
+        pairs = [("paper", s) for s in paper_starts(exp)] + [("loop geometry", loop_start(exp))]
+    else:
+        pairs = [("given", s) for s in starts]
+    if not offset:
+        return [(o, dataclasses.replace(s, F0=0.0)) for o, s in pairs]
+    F0 = data_offset(exp)
+    return [(o, s if s.F0 != 0.0 else dataclasses.replace(s, F0=F0)) for o, s in pairs]
+
+
+def _usable(results):
+    return [s for s in results if s.status == "converged"] or [s for s in results if s.status == "not-converged"]
+
+
+def _needs_check(exp, kind) -> bool:
+    """Fixed-step RK4 residuals: the periodic output residual, and the time-domain one with
+    mass (under displacement control the time-domain residual controls its own error)."""
+    return kind == "output" or (kind == "time" and exp.control == "force")
+
+
+def check_discretisation(res, par, result, max_nfev, rebuild):
+    """Refine the RK4 substeps until doubling them moves the residual at the optimum by
+    at most DISCRETISATION_TOL of its norm, or of DISCRETISATION_FLOOR x the output's for a
+    near-perfect fit (stiff, friction-like loops need many more than the default 2),
+    re-running LM from the optimum at each refinement. ``rebuild(s)``
+    makes the residual with s substeps. Returns (result, residual, [(substeps, change)])."""
+    history = []
+    y = _output_norm(res)
+    while result.params is not None and res.substeps < REFINE_SUBSTEPS_MAX:
+        p = par.to_p(result.theta)[0]
+        r = res(p)
+        finer = rebuild(2 * res.substeps)
+        change = float(np.linalg.norm(finer(p) - r) / max(np.linalg.norm(r), DISCRETISATION_FLOOR * y, 1e-300))
+        history.append((res.substeps, change))
+        if np.isfinite(change) and change <= DISCRETISATION_TOL:
+            break
+        res = finer
+        again = run_start(res, par, result.params, {**result.start, "substeps": res.substeps}, max_nfev,
+                          staged=False, theta0=result.theta)
+        if again.status not in ("converged", "not-converged"):
+            break
+        result = again
+    return result, res, history
+
+
+def _first_stage(exp, kind, weights, par, pairs, substeps, max_nfev, N_equation):
+    """LM from every start on the first residual: the equation residual (pipeline, and the
+    time-domain residual when some tests are periodic: on those) or the asked one."""
+    if kind in ("pipeline", "time"):
+        periodic = exp.periodic_tests()
+        if kind == "time" and periodic.size == 0:
+            return make_residual(exp, "time", weights, substeps), []
+        exp1 = exp if periodic.size == exp.M else exp.subset(periodic)
+        stage = "equation"
+    else:
+        exp1, stage = exp, kind
+    if N_equation is not None and stage == "equation":
+        exp1 = exp1.truncated(N_equation)
+    res1 = make_residual(exp1, stage, weights, substeps)
+    base = dataclasses.replace(par, extra=0)
+    return res1, [run_start(res1, base, s, _label(i, s, o, stage), max_nfev) for i, (o, s) in enumerate(pairs)]
+
+
 def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit", formula: int = 1,
              constraint: str = "none", viscous: bool = False, starts=None, substeps: int = 2,
-             max_nfev: int = 2000, N_equation: int | None = None) -> Fit:
+             max_nfev: int = 2000, N_equation: int | None = None, offset: bool = False,
+             fit_z0: bool = False) -> Fit:
     """Identify the Bouc-Wen parameters of one experiment.
 
-    ``residual``: ``"equation"`` or ``"output"`` from every start, or ``"pipeline"`` (the
+    ``residual``: ``"equation"`` or ``"output"`` from every start; ``"pipeline"`` (the
     default): the equation residual from every start, then output-residual refinement
-    from the best of them. Starts that run away are reported but never returned.
+    from the best of them and from the loop-geometry start, the better kept; ``"time"``:
+    the same with the time-domain residual over the whole records as the refinement (the
+    equation stage on the periodic tests; with none, every start on the time-domain
+    residual). A fixed-step RK4 residual's substeps are then refined until the answer no
+    longer depends on them (:func:`check_discretisation`). ``fit_z0``: z(0) of each test as
+    a nuisance parameter of the time-domain residual. Starts that run away are reported
+    but never returned.
     """
-    if residual not in ("pipeline", "equation", "output"):
-        raise ModelError(f"unknown residual {residual!r}; choose from pipeline, equation, output")
-    par = Parameterization(formula, constraint, viscous)
-    starts = default_starts(exp) if starts is None else list(starts)
-    first = "equation" if residual == "pipeline" else residual
-    exp1 = exp if (N_equation is None or first != "equation") else exp.truncated(N_equation)
-    res1 = Residual(exp1, first, weights, substeps=substeps)
-    results = [run_start(res1, par, s, {"stage": first, "index": i, **s.as_dict()}, max_nfev)
-               for i, s in enumerate(starts)]
-    final_res = res1
-    good = [s for s in results if s.status == "converged"] or [s for s in results if s.status == "not-converged"]
-    if residual == "pipeline" and good:
-        best = min(good, key=lambda s: s.cost)
-        res2 = Residual(exp, "output", weights, substeps=substeps)
-        ref = run_start(res2, par, best.params, {"stage": "output", "index": "refine", **best.params.as_dict()}, max_nfev)
-        results.append(ref)
-        final_res = res2
-        good = [s for s in [ref] if s.status in ("converged", "not-converged")]
+    if residual not in RESIDUALS:
+        raise ModelError(f"unknown residual {residual!r}; choose from {', '.join(RESIDUALS)}")
+    if fit_z0 and residual != "time":
+        raise ModelError("z(0) is a parameter of the time-domain residual only (residual time)")
+    par = Parameterization(formula, constraint, viscous, offset, exp.M if fit_z0 else 0)
+    pairs = _prepare_starts(exp, starts, offset)
+    res, results = _first_stage(exp, residual, weights, par, pairs, substeps, max_nfev, N_equation)
+    final_kind, good = res.kind, _usable(results)
+    if residual in ("pipeline", "time"):
+        final_kind = "output" if residual == "pipeline" else "time"
+        res = make_residual(exp, final_kind, weights, substeps, fit_z0)
+        if good:
+            seeds = [("refine", min(good, key=lambda s: s.cost).params)]
+            seeds += [("refine-loop", s) for o, s in pairs if o == "loop geometry"]
+        else:  # nothing to refine (no periodic test, or every start ran away): every start directly
+            seeds = [(i, s) for i, (_, s) in enumerate(pairs)]
+        refined = [run_start(res, par, s, _label(name, s, "refine", final_kind), max_nfev) for name, s in seeds]
+        results += refined
+        good = _usable(refined)
+    history = []
+    if good and _needs_check(exp, final_kind):
+        best0 = min(good, key=lambda s: s.cost)
+        best, res, history = check_discretisation(
+            res, par, best0, max_nfev, lambda s: make_residual(exp, final_kind, weights, s, fit_z0))
+        if best is not best0:
+            results.append(best)
+        good = [best]
     settings = {"residual": residual, "weights": weights, "formula": formula, "constraint": constraint,
-                "viscous": viscous, "harmonics": exp.N, "samples_per_period": exp.L, "substeps": substeps,
-                "harmonics_equation": exp1.N, "control": exp.control, "mass": exp.mass, "tests": exp.M}
+                "viscous": viscous, "offset": offset, "fit_z0": fit_z0, "harmonics": exp.N,
+                "samples_per_period": exp.L, "substeps": res.substeps,
+                "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
+                "harmonics_equation": N_equation or exp.N, "control": exp.control, "mass": exp.mass,
+                "tests": exp.M}
     if not good:
         raise IdentificationError("no start converged: " + "; ".join(f"{s.start.get('index')}: {s.status}" for s in results),
                                   results)
     best = min(good, key=lambda s: s.cost)
-    se, corr = uncertainty(final_res, par, best.theta)
-    names = NAMES + (("c",) if viscous else ())
-    return Fit(best.params, se, corr, names, best.cost, best.status == "converged", tuple(results), settings)
+    se, corr = uncertainty(res, par, best.theta)
+    if fit_z0:
+        settings["z0"] = [float(v) for v in par.to_p(best.theta)[0][len(ALL_NAMES):]]
+    return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings)
 
 
 class IdentificationError(ModelError):

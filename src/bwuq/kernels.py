@@ -1,7 +1,8 @@
 """Compiled kernels: pure functions over arrays, nothing else in the package reaches inside.
 
-Parameter vector ``p = (b, alpha, beta, gamma, n, c)`` (eq. 3 plus viscous c); the
-Jacobian columns follow the same order. Time signals of one test are sampled on one
+Parameter vector ``p = (b, alpha, beta, gamma, n, c, F0)`` (eq. 3 plus viscous c and
+force offset F0, ``r = F0 + b x + c xdot + z``); the Jacobian columns follow the same
+order. Time signals of one test are sampled on one
 period at ``L`` points; harmonic vectors use the layout of eqs. (8)-(9) and are obtained
 by the projection matrix ``P`` (shape ``(2N+1, L)``) built in :mod:`bwuq.signals`.
 
@@ -16,7 +17,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-NP = 6  # b, alpha, beta, gamma, n, c
+NP = 7  # b, alpha, beta, gamma, n, c, F0
 TINY = 1e-300
 
 # Compilation: no ZeroDivisionError checks (a branch that keeps loops from vectorising)
@@ -125,15 +126,15 @@ def reg_sign(z, v):
 def determining_function(p, m, x, xd, xdd, xddd, F, Fd, v, D, G):
     """D(t) of eq. (11) on one period and, if ``G.shape[0]``, its derivatives dD/dp.
 
-    ``z = F - b x - c xdot - m xddot`` and
+    ``z = F - F0 - b x - c xdot - m xddot`` and
     ``D = Fdot - m xdddot - c xddot - xdot [b + alpha - (beta sgn(xdot) S(z) + gamma) |z|^n]``.
-    ``G`` has shape ``(L, 6)`` (columns b, alpha, beta, gamma, n, c) or ``(0, 6)``.
+    ``G`` has shape ``(L, 7)`` (columns b, alpha, beta, gamma, n, c, F0) or ``(0, 7)``.
     """
-    b, alpha, beta, gamma, n, c = p[0], p[1], p[2], p[3], p[4], p[5]
+    b, alpha, beta, gamma, n, c, F0 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     L = x.shape[0]
     jac = G.shape[0] > 0
     for i in range(L):
-        z = F[i] - b * x[i] - c * xd[i] - m * xdd[i]
+        z = F[i] - F0 - b * x[i] - c * xd[i] - m * xdd[i]
         sx = 1.0 if xd[i] > 0 else (-1.0 if xd[i] < 0 else 0.0)
         S, dS = reg_sign(z, v)
         zn, lz, az = _powlog(z, n)
@@ -150,6 +151,7 @@ def determining_function(p, m, x, xd, xdd, xddd, F, Fd, v, D, G):
             G[i, 3] = xd[i] * zn
             G[i, 4] = xd[i] * q * zn * lz
             G[i, 5] = -xdd[i] + xd[i] * hz * xd[i]          # dz/dc = -xdot
+            G[i, 6] = xd[i] * hz                            # dz/dF0 = -1
 
 
 @njit(**_JIT)
@@ -157,7 +159,7 @@ def equation_residual(p, m, x, xd, xdd, xddd, F, Fd, v, P, sqrtw, r, J):
     """Weighted harmonic vectors of D(t) for M tests, eqs. (12), (18).
 
     Signals are ``(M, L)``; ``v`` is ``(M,)``; ``r`` is ``(M K,)`` with K = 2N+1; ``J`` is
-    ``(M K, 6)`` or ``(0, 6)`` to skip the Jacobian.
+    ``(M K, 7)`` or ``(0, 7)`` to skip the Jacobian.
     """
     M, L = x.shape
     K = P.shape[0]
@@ -442,7 +444,7 @@ def _project_rows(P, Y, yh, sqrtw, r):
 
 @njit(**_JIT)
 def _project_jac(P, G, w, J, row0):
-    """J[row0 + k, :] = -w (P G)_k for one test's time-domain derivatives G (L, 6)."""
+    """J[row0 + k, :] = -w (P G)_k for one test's time-domain derivatives G (L, 7)."""
     PG = P @ G
     K = P.shape[0]
     for kk in range(K):
@@ -457,8 +459,9 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
     ``x, xd, xdd``: (M, L) input at the sample instants; ``u``: (2 s L + 1, M) xdot dt on
     the half-step grid; ``Fh``: (M, K) measured force harmonics; ``z0``: (M,) start
     guesses, updated in place; ``dz0dp`` see :func:`scalar_periodic`.
-    F = m xddot + b x + c xdot + z; dF/db = x, dF/dc = xdot. ``pp`` (6, M) parameters per
-    row (see :func:`scalar_pass`). The Jacobian ``J`` is skipped when it has no rows.
+    F = m xddot + F0 + b x + c xdot + z; dF/db = x, dF/dc = xdot, dF/dF0 = 1. ``pp`` (7, M)
+    parameters per row (see :func:`scalar_pass`). The Jacobian ``J`` is skipped when it has
+    no rows.
     """
     M, L = x.shape
     jac = J.shape[0] > 0
@@ -469,7 +472,7 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
     Ft = np.empty((L, M))
     for i in range(L):
         for j in range(M):
-            Ft[i, j] = m * xdd[j, i] + pp[0, j] * x[j, i] + pp[5, j] * xd[j, i] + Z[i, j]
+            Ft[i, j] = m * xdd[j, i] + pp[6, j] + pp[0, j] * x[j, i] + pp[5, j] * xd[j, i] + Z[i, j]
     _project_rows(P, Ft, Fh, sqrtw, r)
     if jac:
         K = P.shape[0]
@@ -482,6 +485,7 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
                 G[i, 3] = S[i, 4, j]
                 G[i, 4] = S[i, 5, j]
                 G[i, 5] = xd[j, i]
+                G[i, 6] = 1.0
             _project_jac(P, G, sqrtw[j], J, j * K)
     return ok
 
@@ -490,8 +494,8 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
 def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, dz0dp):
     """Measured displacement harmonics minus simulated, quasi-static force control.
 
-    x = (F - z) / b; ``F``: (M, L) input force at the sample instants, ``u``: Fdot dt on
-    the half-step grid (2 s L + 1, M).
+    x = (F - F0 - z) / b; ``F``: (M, L) input force at the sample instants, ``u``: Fdot dt
+    on the half-step grid (2 s L + 1, M).
     """
     M, L = F.shape
     jac = J.shape[0] > 0
@@ -502,7 +506,7 @@ def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, d
     xt = np.empty((L, M))
     for i in range(L):
         for j in range(M):
-            xt[i, j] = (F[j, i] - Z[i, j]) / pp[0, j]
+            xt[i, j] = (F[j, i] - pp[6, j] - Z[i, j]) / pp[0, j]
     _project_rows(P, xt, xh, sqrtw, r)
     if jac:
         K = P.shape[0]
@@ -513,21 +517,29 @@ def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, d
                 G[i, 0] = -xt[i, j] / b - S[i, 1, j] / b
                 for a in range(4):
                     G[i, 1 + a] = -S[i, 2 + a, j] / b
+                G[i, 6] = -1.0 / b
             _project_jac(P, G, sqrtw[j], J, j * K)
     return ok
 
 
 # --- force control with mass: state (x, v, z), eq. (7) ------------------------------
+#
+# The integrated vector is y = (x, v, z, Phi (3x3 row-major), S (3xNP row-major)): Phi =
+# d state / d y0, S = d state / dp. MASS_NY numbers in all, MASS_NS of them recorded.
+
+MASS_NS = 9 + 3 * NP  # Phi and S
+MASS_NY = 3 + MASS_NS
+
 
 @njit(inline="always", **_JIT)
 def _mass_rhs(y, F, p, m, sens, f, dh):
-    """y = (x, v, z, Phi (3x3, row-major), S (3x6, row-major)); f = dy/dt."""
+    """f = dy/dt for y = (x, v, z, Phi, S), m xddot + F0 + b x + c xdot + z = F (eq. 7)."""
     b, c = p[0], p[5]
     x, v, z = y[0], y[1], y[2]
     sx = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
     h = _law(z, sx, p[1], p[2], p[3], p[4], dh)
     f[0] = v
-    f[1] = (F - b * x - c * v - z) / m
+    f[1] = (F - p[6] - b * x - c * v - z) / m
     f[2] = v * h
     if not sens:
         return
@@ -545,18 +557,19 @@ def _mass_rhs(y, F, p, m, sens, f, dh):
         f[3 + col] = p1
         f[6 + col] = a10 * p0 + a11 * p1 + a12 * p2
         f[9 + col] = a21 * p1 + a22 * p2
-    # S' = A S + B, columns b, alpha, beta, gamma, n, c
-    for col in range(6):
+    # S' = A S + B, columns b, alpha, beta, gamma, n, c, F0
+    for col in range(NP):
         s0 = y[12 + col]
-        s1 = y[18 + col]
-        s2 = y[24 + col]
+        s1 = y[12 + NP + col]
+        s2 = y[12 + 2 * NP + col]
         f[12 + col] = s1
-        f[18 + col] = a10 * s0 + a11 * s1 + a12 * s2
-        f[24 + col] = a21 * s1 + a22 * s2
-    f[18 + 0] += -x / m
-    f[18 + 5] += -v / m
+        f[12 + NP + col] = a10 * s0 + a11 * s1 + a12 * s2
+        f[12 + 2 * NP + col] = a21 * s1 + a22 * s2
+    f[12 + NP + 0] += -x / m
+    f[12 + NP + 5] += -v / m
+    f[12 + NP + 6] += -1.0 / m
     for a in range(4):
-        f[24 + 1 + a] += v * dh[1 + a]
+        f[12 + 2 * NP + 1 + a] += v * dh[1 + a]
 
 
 @njit(**_JIT)
@@ -564,24 +577,24 @@ def mass_pass(p, m, F_half, dt, s, y0, sens, Y, S):
     """Integrate (x, v, z) from ``y0`` with RK4 step ``dt`` (force control with mass).
 
     Records every ``s``-th step: ``Y[k]`` = (x, v, z) and, when ``sens``, ``S[k]`` =
-    27 numbers: Phi = d state/d y0 (3x3 row-major) then d state/dp (3x6 row-major).
+    MASS_NS numbers: Phi = d state/d y0 (3x3 row-major) then d state/dp (3 x NP row-major).
     """
     nsteps = (F_half.shape[0] - 1) // 2
-    nv = 30 if sens else 3
-    y = np.zeros(30)
+    nv = MASS_NY if sens else 3
+    y = np.zeros(MASS_NY)
     y[0] = y0[0]
     y[1] = y0[1]
     y[2] = y0[2]
     y[3] = 1.0
     y[7] = 1.0
     y[11] = 1.0
-    k1 = np.empty(30); k2 = np.empty(30); k3 = np.empty(30); k4 = np.empty(30)
-    yt = np.empty(30)
+    k1 = np.empty(MASS_NY); k2 = np.empty(MASS_NY); k3 = np.empty(MASS_NY); k4 = np.empty(MASS_NY)
+    yt = np.empty(MASS_NY)
     dh = np.empty(5)
     for a in range(3):
         Y[0, a] = y[a]
     if sens:
-        for a in range(27):
+        for a in range(MASS_NS):
             S[0, a] = y[3 + a]
     for q in range(nsteps):
         _mass_rhs(y, F_half[2 * q], p, m, sens, k1, dh)
@@ -601,7 +614,7 @@ def mass_pass(p, m, F_half, dt, s, y0, sens, Y, S):
             for a in range(3):
                 Y[i, a] = y[a]
             if sens:
-                for a in range(27):
+                for a in range(MASS_NS):
                     S[i, a] = y[3 + a]
 
 
@@ -610,7 +623,7 @@ def mass_periodic(p, m, F_half, dt, s, y0, tol, maxit, Y, S):
     """Periodic steady state of (x, v, z) by Newton shooting, force control with mass.
 
     On return ``Y`` is the periodic state at the L+1 instants and ``S[:, 9:]`` the
-    steady-state d state/dp (3x6 row-major). Returns iterations, or -1.
+    steady-state d state/dp (3 x NP row-major). Returns iterations, or -1.
     """
     L = Y.shape[0] - 1
     A = np.empty((3, 3))
@@ -637,10 +650,10 @@ def mass_periodic(p, m, F_half, dt, s, y0, tol, maxit, Y, S):
                 small = False
         if small:
             # fixed-point shift and steady-state parameter sensitivities
-            B = np.empty((3, 6))
+            B = np.empty((3, NP))
             for a in range(3):
-                for k in range(6):
-                    B[a, k] = -S[L, 9 + 6 * a + k]
+                for k in range(NP):
+                    B[a, k] = -S[L, 9 + NP * a + k]
             dy0dp = np.linalg.solve(A, B)
             for i in range(L + 1):
                 Phi = S[i, :9].reshape((3, 3))
@@ -648,8 +661,8 @@ def mass_periodic(p, m, F_half, dt, s, y0, tol, maxit, Y, S):
                 corr = Phi @ dy0dp
                 for a in range(3):
                     Y[i, a] += sh[a]
-                    for k in range(6):
-                        S[i, 9 + 6 * a + k] += corr[a, k]
+                    for k in range(NP):
+                        S[i, 9 + NP * a + k] += corr[a, k]
             for a in range(3):
                 y0[a] += d[a]
             return it + 1
@@ -669,7 +682,7 @@ def output_residual_mass(p, m, F_half, dt, s, xh, P, sqrtw, y0, tol, r, J, statu
     K, L = P.shape
     jac = J.shape[0] > 0
     Y = np.empty((L + 1, 3))
-    S = np.empty((L + 1, 27))
+    S = np.empty((L + 1, MASS_NS))
     xt = np.empty(L)
     G = np.empty((L, NP))
     for j in range(M):
@@ -690,3 +703,233 @@ def output_residual_mass(p, m, F_half, dt, s, xh, P, sqrtw, y0, tol, r, J, statu
             for k in range(K):
                 for a in range(NP):
                     J[j * K + k, a] = -w * PG[k, a]
+
+
+# ---------------------------------------------------------------------------
+# Time-domain residual: z along the measured displacement path, from rest
+# ---------------------------------------------------------------------------
+#
+# Under displacement control z depends on the path of x alone (the law is rate
+# independent), and along a monotone stretch only on its end points: the path is the
+# samples plus every turning point between them. Between two nodes, dz/dx = g(z) =
+# alpha - (beta sx sgn z + gamma) |z|^n, sx the sign of the stretch. Friction-like loops
+# make this stiff: near z_m, dg/dz = -n alpha / z_m per unit of travel, far beyond what an
+# explicit step over one node can take. Each node interval is covered by steps of two
+# kinds, each kept only where its local error is below ``ztol``:
+#
+# * RK4 (order 4) where lam h <= 1/2 at the start (lam = |dg/dz|): the smooth parts, one
+#   step per node; error estimate (lam h)^5 / 120 |g| / lam with lam, g the larger of
+#   their values at the first and last stage;
+# * elsewhere the exponential Rosenbrock-Euler step z + h phi1(h J) g (J = dg/dz; order 2,
+#   exact for a linear law, stable for any h): the saturated plateau, where g ~ 0 however
+#   stiff; error estimate h^3 |g''| g^2 / 6 at the start and the end.
+#
+# A step whose estimate is too large is halved. The sensitivities (z0, alpha, beta, gamma,
+# n) are the derivatives of the steps taken.
+
+MAX_SUBSTEPS = 4096  # per node interval: floors the step where |z|^n is singular (n < 1 at z = 0)
+
+
+@njit(inline="always", **_JIT)
+def _path_g(z, sx, alpha, beta, gamma, n, d):
+    """g = dz/dx and its derivatives for a step of sign sx, into ``d``:
+    d[0] g, d[1] g_z, d[2] g_zz, d[3:7] g_(alpha, beta, gamma, n), d[7:11] g_z(alpha..n)."""
+    a = abs(z)
+    if a < TINY:
+        a = TINY
+    la = np.log(a)
+    zn = np.exp(n * la)
+    sz = 1.0 if z > 0 else -1.0
+    q = beta * sx * sz + gamma
+    z1 = zn / a  # |z|^(n-1)
+    d[0] = alpha - q * zn
+    d[1] = -n * q * z1 * sz
+    d[2] = -n * (n - 1.0) * q * z1 / a
+    d[3] = 1.0
+    d[4] = -sx * sz * zn
+    d[5] = -zn
+    d[6] = -q * zn * la
+    d[7] = 0.0
+    d[8] = -n * sx * z1
+    d[9] = -n * z1 * sz
+    d[10] = -q * z1 * sz * (1.0 + n * la)
+
+
+@njit(inline="always", **_JIT)
+def _phi1(w):
+    """(e^w - 1) / w and its derivative, accurate near w = 0."""
+    if abs(w) < 1e-4:
+        return 1.0 + w / 2.0 + w * w / 6.0, 0.5 + w / 3.0
+    e = np.exp(w)
+    f = (e - 1.0) / w
+    return f, (e - f) / w
+
+
+@njit(inline="always", **_JIT)
+def _rk4_step(z, y, dd, sx, p, sens, k, d, zy):
+    """One RK4 step of dz/dx = g over dd (signed) into zy = (z, y); ``d`` holds _path_g at z."""
+    for st in range(4):
+        c = 0.0 if st == 0 else (0.5 if st < 3 else 1.0)
+        zs = z if st == 0 else z + c * dd * k[st - 1, 0]
+        if st > 0:
+            _path_g(zs, sx, p[1], p[2], p[3], p[4], d)
+        k[st, 0] = d[0]
+        if sens:
+            for a in range(5):
+                ya = y[a] if st == 0 else y[a] + c * dd * k[st - 1, 1 + a]
+                k[st, 1 + a] = d[1] * ya + (d[2 + a] if a > 0 else 0.0)
+    zy[0] = z + dd * (k[0, 0] + 2.0 * (k[1, 0] + k[2, 0]) + k[3, 0]) / 6.0
+    if sens:
+        for a in range(5):
+            zy[1 + a] = y[a] + dd * (k[0, 1 + a] + 2.0 * (k[1, 1 + a] + k[2, 1 + a]) + k[3, 1 + a]) / 6.0
+
+
+@njit(inline="always", **_JIT)
+def _ere_step(z, y, dd, sens, d, zy):
+    """One exponential Rosenbrock-Euler step z + dd g phi1(dd J) into zy, ``d`` holding
+    _path_g at z."""
+    g, J, G = d[0], d[1], d[2]
+    f, df = _phi1(dd * J)
+    if sens:
+        for a in range(5):
+            dg = J * y[a] + (d[2 + a] if a > 0 else 0.0)
+            dJ = G * y[a] + (d[6 + a] if a > 0 else 0.0)
+            zy[1 + a] = y[a] + dd * (dg * f + g * df * dd * dJ)
+    zy[0] = z + dd * g * f
+
+
+@njit(inline="always", **_JIT)
+def _step_kind(g, lam, G, h, ztol):
+    """0 if an RK4 step of length h is within ztol (lam^4 h^5 |g| / 120, and lam h <= 1/2),
+    1 if a Rosenbrock-Euler step is (h^3 |g''| g^2 / 6), -1 if neither."""
+    w = lam * h
+    if w <= 0.5 and w * w * w * w * h * abs(g) <= 120.0 * ztol:
+        return 0
+    if h * h * h * abs(G) * g * g <= 6.0 * ztol:
+        return 1
+    return -1
+
+
+@njit(inline="always", **_JIT)
+def _step_sizes(g, lam, G, ztol):
+    """Longest RK4 and Rosenbrock-Euler steps whose estimated local errors stay within ztol."""
+    g = max(abs(g), 1e-300)
+    lam = max(lam, 1e-300)
+    h_rk = min(np.exp(0.2 * np.log(120.0 * ztol / (lam ** 4 * g))), 0.5 / lam)
+    h_ere = np.exp(np.log(6.0 * ztol / (max(abs(G), 1e-300) * g * g)) / 3.0)
+    return h_rk, h_ere
+
+
+@njit(**_JIT)
+def path_z(p, X, at, z0, ztol, Z, S):
+    """z along the path nodes X from z(0) = z0 (at X[0]), local error <= ztol per step.
+
+    Each step's length and kind (RK4 if it allows the longer step, else Rosenbrock-Euler)
+    follow from the error estimates at its start and at its Euler-predicted end, so z is a
+    continuous function of p. Records at the nodes ``at[i]`` (increasing, at[0] = 0: the
+    samples) ``Z[i]`` and, if ``S.shape[0]``, ``S[i, :]`` = dz/d(z0, alpha, beta, gamma, n).
+    Returns the number of steps taken, -1 if z became non-finite.
+    """
+    sens = S.shape[0] > 0
+    z = z0
+    y = np.zeros(5)  # dz/dz0, dz/dalpha, dz/dbeta, dz/dgamma, dz/dn
+    y[0] = 1.0
+    k = np.empty((4, 6))
+    d = np.empty(11)
+    d0 = np.empty(11)
+    zy = np.zeros(6)
+    Z[0] = z
+    if sens:
+        for a in range(5):
+            S[0, a] = y[a]
+    steps = 0
+    i = 1
+    for q in range(X.shape[0] - 1):
+        dx = X[q + 1] - X[q]
+        if dx != 0.0:
+            sx = 1.0 if dx > 0 else -1.0
+            left = abs(dx)
+            hmin = left / MAX_SUBSTEPS
+            while left > 0.0:
+                _path_g(z, sx, p[1], p[2], p[3], p[4], d)
+                g0, J0, G0 = d[0], d[1], d[2]
+                h = left
+                kind = _step_kind(g0, abs(J0), G0, h, ztol)
+                if kind < 0:
+                    h_rk, h_ere = _step_sizes(g0, abs(J0), G0, ztol)
+                    h = max(min(left, max(h_rk, h_ere)), hmin)
+                    kind = 0 if h_rk >= h_ere else 1
+                # the step's predicted end may be stiffer (the approach to z_m): check it too
+                for a in range(11):
+                    d0[a] = d[a]
+                f, _ = _phi1(sx * h * J0)
+                _path_g(z + sx * h * g0 * f, sx, p[1], p[2], p[3], p[4], d)
+                g1, lam1, G1 = max(abs(g0), abs(d[0])), max(abs(J0), abs(d[1])), max(abs(G0), abs(d[2]))
+                kind = _step_kind(g1, lam1, G1, h, ztol)
+                if kind < 0:
+                    h_rk, h_ere = _step_sizes(g1, lam1, G1, ztol)
+                    h = max(min(h, max(h_rk, h_ere)), hmin)
+                    kind = 0 if h_rk >= h_ere else 1
+                if left - h <= 1e-9 * abs(dx):
+                    h = left
+                for a in range(11):
+                    d[a] = d0[a]
+                if kind == 0:
+                    _rk4_step(z, y, sx * h, sx, p, sens, k, d, zy)
+                else:
+                    _ere_step(z, y, sx * h, sens, d, zy)
+                z = zy[0]
+                if sens:
+                    for a in range(5):
+                        y[a] = zy[1 + a]
+                left = left - h if h < left else 0.0
+                steps += 1
+                if not np.isfinite(z):
+                    return -1
+        while i < at.shape[0] and at[i] == q + 1:
+            Z[i] = z
+            if sens:
+                for a in range(5):
+                    S[i, a] = y[a]
+            i += 1
+    return steps
+
+
+@njit(**_JIT)
+def time_residual_disp(p, m, X, node0, at, x, xd, xdd, Fm, start, sqrtw, z0, ztol, r, J, zcol, ok):
+    """Measured force minus the force simulated from rest along each record, displacement control.
+
+    Records are concatenated: test j owns samples ``start[j]:start[j+1]`` of ``x, xd, xdd``
+    (the displacement and its derivatives at the samples), ``Fm`` (the measured force) and
+    ``at`` (each sample's node, counted from the test's first), and path nodes
+    ``node0[j]:node0[j+1]`` of ``X``. F = m xddot + F0 + b x + c xdot + z with z(0) =
+    ``z0[j]``, z by :func:`path_z` to a local error ``ztol[j]``. ``r`` (n,) is sqrt(w_j)
+    (Fm - F); ``J`` (n, NP + extra) or (0, ...) gets -sqrt(w_j) dF/dp and, when ``zcol[j]
+    >= 0``, the z(0) sensitivity in column ``zcol[j]``. ``ok[j]`` is set False where z became
+    non-finite (that test's rows are NaN).
+    """
+    M = start.shape[0] - 1
+    jac = J.shape[0] > 0
+    for j in range(M):
+        a, e = start[j], start[j + 1]
+        nj = e - a
+        Z = np.empty(nj)
+        S = np.empty((nj if jac else 0, 5))
+        ok[j] = path_z(p, X[node0[j] : node0[j + 1]], at[a:e], z0[j], ztol[j], Z, S) >= 0
+        w = sqrtw[j]
+        for i in range(nj):
+            k = a + i
+            F = m * xdd[k] + p[6] + p[0] * x[k] + p[5] * xd[k] + Z[i]
+            r[k] = w * (Fm[k] - F) if ok[j] else np.nan
+            if jac:
+                for col in range(NP, J.shape[1]):
+                    J[k, col] = 0.0
+                J[k, 0] = -w * x[k]
+                J[k, 1] = -w * S[i, 1]
+                J[k, 2] = -w * S[i, 2]
+                J[k, 3] = -w * S[i, 3]
+                J[k, 4] = -w * S[i, 4]
+                J[k, 5] = -w * xd[k]
+                J[k, 6] = -w
+                if zcol[j] >= 0:
+                    J[k, zcol[j]] = -w * S[i, 0]

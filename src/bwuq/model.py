@@ -1,8 +1,8 @@
 """The Bouc-Wen model: parameters, conversions and constrained variants.
 
-Restoring force (paper eq. 3, with an optional viscous term)::
+Restoring force (paper eq. 3, with an optional viscous term c and force offset F0)::
 
-    r = b x + c xdot + z
+    r = F0 + b x + c xdot + z
     zdot = alpha xdot - beta |xdot| z |z|^(n-1) - gamma xdot |z|^n
 """
 
@@ -16,12 +16,14 @@ import numpy as np
 from .errors import ModelError
 
 NAMES = ("b", "alpha", "beta", "gamma", "n")
+ALL_NAMES = NAMES + ("c", "F0")  # the order of the kernels' parameter vector p
+N_RANGE = (0.05, 50.0)  # exponents outside are runaways (identify) and outside the default prior
 CONSTRAINTS = ("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma")
 
 
 @dataclasses.dataclass(frozen=True)
 class BoucWen:
-    """Five Bouc-Wen parameters (eq. 3) and an optional viscous coefficient c."""
+    """Five Bouc-Wen parameters (eq. 3), an optional viscous coefficient c and force offset F0."""
 
     b: float
     alpha: float
@@ -29,6 +31,7 @@ class BoucWen:
     gamma: float
     n: float
     c: float = 0.0
+    F0: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -39,17 +42,20 @@ class BoucWen:
         if self.n <= 0:
             raise ModelError(f"exponent n = {self.n} must be positive")
 
-    # --- array form used by the kernels: (b, alpha, beta, gamma, n, c)
+    # --- array form used by the kernels: (b, alpha, beta, gamma, n, c, F0)
     def to_array(self) -> np.ndarray:
-        return np.array([self.b, self.alpha, self.beta, self.gamma, self.n, self.c])
+        return np.array([getattr(self, k) for k in ALL_NAMES])
 
     @classmethod
     def from_array(cls, p) -> "BoucWen":
-        p = [float(v) for v in p]
-        return cls(*p[:5], c=p[5] if len(p) > 5 else 0.0)
+        """From (b, alpha, beta, gamma, n[, c[, F0]]); entries past F0 (nuisance) are ignored."""
+        p = [float(v) for v in p[: len(ALL_NAMES)]]
+        return cls(*p[:5], c=p[5] if len(p) > 5 else 0.0, F0=p[6] if len(p) > 6 else 0.0)
 
-    def as_dict(self, viscous: bool | None = None) -> dict:
+    def as_dict(self, viscous: bool | None = None, offset: bool | None = None) -> dict:
+        """The parameters by name; c and F0 when asked for (default: when non-zero)."""
         keys = NAMES + (("c",) if (self.c != 0.0 if viscous is None else viscous) else ())
+        keys += ("F0",) if (self.F0 != 0.0 if offset is None else offset) else ()
         return {k: getattr(self, k) for k in keys}
 
     @property
@@ -62,12 +68,12 @@ class BoucWen:
 
     # --- eq. (1)-(2): six-parameter form
     @classmethod
-    def from_six(cls, mu, K, alpha_bar, beta_bar, gamma_bar, n, c=0.0) -> "BoucWen":
+    def from_six(cls, mu, K, alpha_bar, beta_bar, gamma_bar, n, c=0.0, F0=0.0) -> "BoucWen":
         """Map (mu, K, alpha_bar, beta_bar, gamma_bar, n) of eq. (1) to eq. (3) by eq. (2)."""
         s = (1.0 - mu) * K
         if s <= 0:
             raise ModelError(f"(1 - mu) K = {s} must be positive")
-        return cls(mu * K, alpha_bar * s, beta_bar * s ** (1 - n), gamma_bar * s ** (1 - n), n, c)
+        return cls(mu * K, alpha_bar * s, beta_bar * s ** (1 - n), gamma_bar * s ** (1 - n), n, c, F0)
 
     # --- eqs. (24)-(25): formula 2, r = b x + alpha z1
     def to_formula2(self) -> tuple[float, float, float, float, float]:
@@ -78,11 +84,11 @@ class BoucWen:
         return (self.b, self.alpha, self.beta * s, self.gamma * s, self.n)
 
     @classmethod
-    def from_formula2(cls, b, alpha, beta1, gamma1, n, c=0.0) -> "BoucWen":
+    def from_formula2(cls, b, alpha, beta1, gamma1, n, c=0.0, F0=0.0) -> "BoucWen":
         if alpha <= 0:
             raise ModelError("formula 2 needs alpha > 0")
         s = alpha ** (1.0 - n)
-        return cls(b, alpha, beta1 * s, gamma1 * s, n, c)
+        return cls(b, alpha, beta1 * s, gamma1 * s, n, c, F0)
 
     def satisfies(self, constraint: str) -> bool:
         check = {

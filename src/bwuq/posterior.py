@@ -22,11 +22,10 @@ import numpy as np
 
 from .errors import ModelError
 from .identify import data_scales
-from .model import BoucWen
+from .model import N_RANGE, BoucWen
 from .residuals import Experiment, Residual
 
 PRIOR_KINDS = ("uniform", "normal", "lognormal")
-N_RANGE = (0.05, 6.0)
 
 
 class PriorError(ModelError):
@@ -107,7 +106,7 @@ def to_params_array(q, formula: int, viscous: bool) -> np.ndarray:
     if formula == 2:
         f = alpha ** (1.0 - n) if alpha > 0 else math.nan
         beta, gamma = beta * f, gamma * f
-    return np.array([b, alpha, beta, gamma, n, q[5] if viscous else 0.0])
+    return np.array([b, alpha, beta, gamma, n, q[5] if viscous else 0.0, 0.0])
 
 
 def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool = False) -> dict[str, Prior]:

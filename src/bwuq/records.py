@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RecordError, RecordWarning
-from .signals import APERIODIC, TestData, prepare_test
+from .conditioning import TestData, prepare_test
 
 MANIFEST = "isolator.toml"
 CONTROLS = ("displacement", "force")
@@ -172,8 +172,14 @@ def read_record(path, columns=COLUMNS) -> tuple[np.ndarray, ...]:
     return arrays
 
 
-def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None) -> tuple[Manifest, list[TestData]]:
-    """Manifest and the TestData of each of its tests (signals.prepare_test)."""
+def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
+                  keep_aperiodic: bool = False) -> tuple[Manifest, list[TestData]]:
+    """Manifest and the TestData of each of its tests (conditioning.prepare_test).
+
+    A record not periodic enough for the harmonic residuals is left out with a warning,
+    or, with ``keep_aperiodic`` (the time-domain residual, which needs no periodicity),
+    kept and flagged (``TestData.periodic``).
+    """
     if L <= 2 * N:
         raise ValueError(f"need L > 2N samples per period (L = {L}, N = {N})")
     manifest = load_manifest(path)
@@ -187,20 +193,33 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None) ->
             td = prepare_test(t, x, F, frequency=frequency, N=N, L=L, file=str(spec.file), max_periods=max_periods)
         except ValueError as e:
             raise RecordError(spec.file, str(e)) from None
-        if td.periodicity < 1.0 - APERIODIC:
+        if not td.periodic:
+            what = ("used by the time-domain residual only" if keep_aperiodic else
+                    "left out (the time-domain residual, --residual time, can use it)")
             warnings.warn(RecordWarning(
-                f"{spec.file}: not periodic enough to identify from (its periods differ from one another by "
-                f"{100 * (1 - td.periodicity):.0f} % in the median; a sweep or chirp?): left out"), stacklevel=2)
-            continue
-        if td.dropped:
-            starts = sum(why == "start-up transient" for _, why in td.dropped)
-            warnings.warn(RecordWarning(
-                f"{spec.file}: {len(td.dropped)} of {td.periods_total} periods dropped ({starts} start-up transient, "
-                f"{len(td.dropped) - starts} non-stationary); see bwuq inspect"), stacklevel=2)
+                f"{spec.file}: not periodic enough for the harmonic residuals (its periods differ from one another "
+                f"by {100 * (1 - td.periodicity):.0f} % in the median; a sweep or chirp?): {what}"), stacklevel=2)
+            if not keep_aperiodic:
+                continue
+        note = conditioning_note(td)
+        if note:
+            warnings.warn(RecordWarning(f"{spec.file}: {note}; see bwuq inspect"), stacklevel=2)
         data.append(td)
     if not data:
         raise RecordError(manifest.path, "no test is periodic enough to identify from")
     return manifest, data
+
+
+def conditioning_note(td: TestData) -> str:
+    """One line on what the conditioning did to a record ('' when it kept it whole)."""
+    parts = []
+    if td.dropped:
+        counts = td.summary()["dropped_by_reason"]
+        why = ", ".join(f"{k} {r}" for r, k in counts.items() if k)
+        parts.append(f"{len(td.dropped)} of {td.periods_total} periods dropped ({why})")
+    if td.detrended:
+        parts.append(f"a displacement trend of range {td.trend_range:.3g} removed")
+    return "; ".join(parts)
 
 
 def write_atomic(path, write) -> Path:

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ModelError, RecordError
+from .model import ALL_NAMES
 from .records import write_atomic
 
 FIGURES = (
@@ -131,7 +132,7 @@ def sensitivity_curves(exp, lm: dict, n_grid):
     no steady state was found.
     """
     from .residuals import Residual
-    b, a, be, ga, n0, c = (lm.get(k, 0.0) for k in ("b", "alpha", "beta", "gamma", "n", "c"))
+    b, a, be, ga, n0, c, F0 = (lm.get(k, 0.0) for k in ALL_NAMES)
     f0 = a ** (n0 - 1.0)
     out = []
     for formula in (1, 2):
@@ -139,10 +140,10 @@ def sensitivity_curves(exp, lm: dict, n_grid):
         g = []
         for n in n_grid:
             if formula == 1:
-                p = np.array([b, a, be, ga, n, c])
+                p = np.array([b, a, be, ga, n, c, F0])
             else:
                 f = f0 * a ** (1.0 - n)
-                p = np.array([b, a, be * f, ga * f, n, c])
+                p = np.array([b, a, be * f, ga * f, n, c, F0])
             try:
                 r = res(p)
                 g.append(float(r @ r))
@@ -160,7 +161,7 @@ def measured_loop(exp, j: int, L: int):
 
 
 def simulate_draws(exp, P: np.ndarray, tests, L: int, substeps: int | None = None):
-    """Steady states of parameter rows P (D, 6) at the measured inputs of ``tests``.
+    """Steady states of parameter rows P (D, 7) at the measured inputs of ``tests``.
 
     Returns (x, F), each (D, len(tests), L), NaN where no steady state was found. The input
     is the measured displacement (displacement control) or force (force control).
@@ -615,7 +616,7 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     chains, ndraw = np.asarray(post["n"]).shape
     n_total = chains * ndraw
     idx = select_draws(n_total, max_draws, seed)
-    pcols = [flat[k] if k in flat else np.zeros(n_total) for k in ("b", "alpha", "beta", "gamma", "n", "c")]
+    pcols = [flat[k] if k in flat else np.zeros(n_total) for k in ALL_NAMES]
     P_all = np.column_stack(pcols)
     P = P_all[idx]
     discard = int(np.asarray(dt["constant_data"]["discard"]))
@@ -711,7 +712,7 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
               rows))
 
     B.append(("h2", "Levenberg-Marquardt estimate"))
-    pn = [k for k in ("b", "alpha", "beta", "gamma", "n", "c") if k in ident["parameters"]]
+    pn = [k for k in ALL_NAMES if k in ident["parameters"]]
     rows = []
     for s in ident.get("starts", []):
         par = s.get("parameters")

@@ -8,8 +8,8 @@ Two kinds share one harmonic layout (eqs. 8-9, ``K = 2N + 1`` numbers per test):
   state driven by the measured input (force for displacement control, displacement
   for force control); Jacobian by sensitivity equations.
 
-Both return ``r`` of length ``M K`` and ``J = dr/dp`` of shape ``(M K, 6)`` over
-``p = (b, alpha, beta, gamma, n, c)``; the objective is ``g = r.r`` (eq. 18).
+Both return ``r`` of length ``M K`` and ``J = dr/dp`` of shape ``(M K, 7)`` over
+``p = (b, alpha, beta, gamma, n, c, F0)``; the objective is ``g = r.r`` (eq. 18).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 
 from . import kernels
 from .errors import ModelError
+from .model import ALL_NAMES
 from .signals import half_steps, harmonics, projection_matrix, synthesize
 
 RESIDUALS = ("equation", "output")
@@ -50,7 +51,10 @@ class Experiment:
     n_periods: np.ndarray
     L: int = 256
     files: tuple = ()
-    selection: tuple = ()  # per test: the periods kept and why others were dropped (signals.select_periods)
+    selection: tuple = ()  # per test: the conditioning (conditioning.TestData.summary)
+    records: tuple = ()  # per test: the raw (t, x, F) as read (the time-domain residual's data)
+    noise_sd: np.ndarray | None = None  # (M, 2): per-sample noise of (x, F) from period to period, NaN unknown
+    periodic: np.ndarray | None = None  # (M,) bool: periodic enough for the harmonic residuals (None: all)
 
     def __post_init__(self):
         if self.control not in ("displacement", "force"):
@@ -74,16 +78,38 @@ class Experiment:
 
     @classmethod
     def from_tests(cls, tests, control, mass, L=256) -> "Experiment":
-        """Stack :class:`bwuq.signals.TestData` records."""
+        """Stack :class:`bwuq.conditioning.TestData` records."""
         get = lambda name: np.array([getattr(t, name) for t in tests], dtype=float)
         return cls(
             control=control, mass=float(mass), omega=2 * np.pi * get("frequency"),
             x=get("x"), F=get("F"), x_var=get("x_var"), F_var=get("F_var"),
             amplitude=get("amplitude"), force_amplitude=get("force_amplitude"),
             n_periods=get("n_periods").astype(int), L=L, files=tuple(t.file for t in tests),
-            selection=tuple({"file": t.file, "periods_total": t.periods_total, "periods_kept": t.n_periods,
-                             "dropped": [list(d) for d in t.dropped], "periodicity": t.periodicity} for t in tests),
+            selection=tuple(t.summary() for t in tests), records=tuple(t.record for t in tests),
+            noise_sd=np.array([t.noise_sd for t in tests], dtype=float).reshape(len(tests), 2),
+            periodic=np.array([t.periodic for t in tests], dtype=bool),
         )
+
+    def subset(self, tests) -> "Experiment":
+        """The experiment restricted to the tests with these indices (in this order)."""
+        idx = np.asarray(list(tests), dtype=int)
+        pick = lambda seq: tuple(seq[i] for i in idx) if seq else seq
+        arr = lambda a: None if a is None else a[idx]
+        return dataclasses.replace(
+            self, omega=self.omega[idx], x=self.x[idx], F=self.F[idx], x_var=self.x_var[idx], F_var=self.F_var[idx],
+            amplitude=self.amplitude[idx], force_amplitude=self.force_amplitude[idx], n_periods=self.n_periods[idx],
+            files=pick(self.files), selection=pick(self.selection), records=pick(self.records),
+            noise_sd=arr(self.noise_sd), periodic=arr(self.periodic))
+
+    def periodic_tests(self) -> np.ndarray:
+        """Indices of the tests the harmonic residuals can use."""
+        return np.arange(self.M) if self.periodic is None else np.flatnonzero(self.periodic)
+
+    def output_noise_sd(self) -> np.ndarray:
+        """(M,) per-sample noise of the output signal (force, or displacement), NaN unknown."""
+        if self.noise_sd is None:
+            return np.full(self.M, np.nan)
+        return self.noise_sd[:, 1 if self.control == "displacement" else 0]
 
     def output(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured output harmonics and their variances (force, or displacement)."""
@@ -188,7 +214,7 @@ class Residual:
     def _eval(self, p, jac):
         p = np.asarray(p, dtype=float)
         if p.shape != (kernels.NP,):
-            raise ModelError(f"parameter vector must have {kernels.NP} entries (b, alpha, beta, gamma, n, c)")
+            raise ModelError(f"parameter vector must have {kernels.NP} entries ({', '.join(ALL_NAMES)})")
         key = p.tobytes()
         if self._cache is not None and self._cache[0] == key and (self._cache[2] is not None or not jac):
             return self._cache[1].copy(), (None if self._cache[2] is None else self._cache[2].copy())
@@ -252,7 +278,7 @@ class Residual:
                 sign = 1.0
             else:
                 Y = np.empty((L + 1, 3))
-                S = np.empty((L + 1, 27))
+                S = np.empty((L + 1, kernels.MASS_NS))
                 if self._anchor is not None:
                     self.state[j] = self._anchor[1][j]
                 self.status[j] = kernels.mass_periodic(p, exp.mass, self.in_half[j], self.dt[j], self.substeps,
@@ -260,7 +286,7 @@ class Residual:
                 ok &= self.status[j] >= 0
                 r[rows] = self.sqrtw[j] * (exp.x[j] - harmonics(Y[:L, 0], N))
                 if jac:
-                    G[:] = S[:L, 9:15]
+                    G[:] = S[:L, 9 : 9 + kernels.NP]
                 sign = -1.0
             if jac:
                 J[rows] = sign * self.sqrtw[j] * harmonics(G.T, N).T
@@ -290,7 +316,7 @@ class Residual:
         self._cache = None
 
     def batch(self, ps) -> np.ndarray:
-        """Residuals of many parameter vectors ``ps`` (W, 6) at once: (W, M K), NaN rows where
+        """Residuals of many parameter vectors ``ps`` (W, 7) at once: (W, M K), NaN rows where
         no steady state was found. The output residual integrates all W x M tests in one
         vectorised pass (a sampler's walkers); otherwise this loops over ``ps``.
         """

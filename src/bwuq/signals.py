@@ -1,4 +1,4 @@
-"""Harmonic layout (paper eqs. 8-9) and preprocessing of periodic test records.
+"""Harmonic layout (paper eqs. 8-9), frequency estimate and resampling of periodic records.
 
 A periodic signal truncated at order N is the vector of length 2N+1::
 
@@ -11,18 +11,16 @@ and, from one period sampled at t_i = i T / L (i = 0..L-1)::
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
 from scipy.optimize import minimize_scalar
 
-_MAX_FIT_HARMONICS = 10  # harmonics in the least-squares frequency refinement
-_GOOD_FIT = 0.9  # R^2 below which prepare_test also tries the force for the frequency
+MAX_FIT_HARMONICS = 10  # harmonics in the least-squares frequency refinement
 
 
-def _check_order(N: int, L: int) -> None:
+def check_order(N: int, L: int) -> None:
     if N < 0 or L <= 2 * N:
         raise ValueError(f"need L > 2N samples per period (L = {L}, N = {N})")
 
@@ -31,7 +29,7 @@ def harmonics(samples, N: int) -> np.ndarray:
     """Harmonic vectors (..., 2N+1) of one-period samples (..., L)."""
     samples = np.asarray(samples, dtype=float)
     L = samples.shape[-1]
-    _check_order(N, L)
+    check_order(N, L)
     X = np.fft.rfft(samples, axis=-1) * (2.0 / L)
     return np.concatenate([X[..., :1].real, X[..., 1 : N + 1].real, -X[..., 1 : N + 1].imag], axis=-1)
 
@@ -44,7 +42,7 @@ def synthesize(h, L: int, omega: float = 1.0, deriv: int = 0) -> np.ndarray:
     if deriv not in (0, 1, 2, 3):
         raise ValueError(f"deriv must be 0, 1, 2 or 3 (got {deriv})")
     N = (h.shape[-1] - 1) // 2
-    _check_order(N, L)
+    check_order(N, L)
     X = np.zeros(h.shape[:-1] + (L // 2 + 1,), dtype=complex)
     if deriv == 0:
         X[..., 0] = h[..., 0]
@@ -65,7 +63,7 @@ def projection_matrix(N: int, L: int) -> np.ndarray:
     return np.ascontiguousarray(harmonics(np.eye(L), N).T)
 
 
-def _fit_frequency(t, y) -> tuple[float, float]:
+def fit_frequency(t, y) -> tuple[float, float]:
     """(frequency in Hz, R^2 of the periodic fit): Hann-windowed FFT peak refined by least squares."""
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -92,7 +90,7 @@ def _fit_frequency(t, y) -> tuple[float, float]:
     if fc <= 0:
         raise ValueError("no periodic component found")
     # refine: variable-projection least squares of a truncated Fourier series, f in fc +- 0.6 bin
-    K = max(1, min(_MAX_FIT_HARMONICS, int(0.45 / (fc * dt))))
+    K = max(1, min(MAX_FIT_HARMONICS, int(0.45 / (fc * dt))))
     tc = t - 0.5 * (t[0] + t[-1])
     k = np.arange(1, K + 1)
 
@@ -112,7 +110,7 @@ def _fit_frequency(t, y) -> tuple[float, float]:
 
 def estimate_frequency(t, y) -> float:
     """Fundamental frequency in Hz of a periodic record y(t)."""
-    return _fit_frequency(t, y)[0]
+    return fit_frequency(t, y)[0]
 
 
 def resample_periods(t, y, frequency: float, L: int, max_periods: int | None = None) -> np.ndarray:
@@ -137,120 +135,3 @@ def resample_periods(t, y, frequency: float, L: int, max_periods: int | None = N
     tau = t[0] + (first * L + np.arange((P - first) * L)) * (T / L)
     spline = make_interp_spline(t, y, k=5)
     return spline(tau).reshape(P - first, L)
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class TestData:
-    """One periodic test reduced to period-averaged harmonic vectors and their noise."""
-
-    __test__ = False  # not a pytest test class
-
-    file: str
-    frequency: float  # Hz
-    frequency_given: bool
-    n_periods: int
-    x: np.ndarray  # (2N+1) mean displacement harmonics
-    F: np.ndarray  # (2N+1) mean force harmonics
-    x_var: np.ndarray  # (2N+1) variance of the mean (zeros if n_periods == 1)
-    F_var: np.ndarray
-    noise_known: bool  # n_periods >= 2
-    amplitude: float  # half peak-to-peak of the mean displacement period
-    force_amplitude: float
-    samples_per_period_raw: float  # fs / f
-    periods_total: int = 0  # whole periods in the record (before selection)
-    dropped: tuple = ()  # (period index, reason) of the periods left out, see select_periods
-    deviation: tuple = ()  # per period: distance of its harmonics from the steady ones (relative)
-    periodicity: float = 1.0  # 1 - median deviation of the kept periods
-
-
-TRANSIENT_MIN = 0.02  # a period whose harmonics differ from the steady ones by more is not steady
-APERIODIC = 0.2  # median deviation above which a record is not periodic enough to identify from
-
-
-def select_periods(hx, hF) -> tuple[np.ndarray, list[tuple[int, str]], np.ndarray]:
-    """Which whole periods of a record are in the steady state.
-
-    ``hx``, ``hF``: per-period harmonic vectors (P, 2N+1). Each period's deviation is the
-    distance of its (x, F) harmonics from their median over the later half of the record,
-    relative to the latter's size. A period deviates when that exceeds max(TRANSIENT_MIN,
-    5 x the median deviation) (the noise sets the latter). Deviating periods at the start
-    are the start-up transient; others are dropped as non-stationary (amplitude drift, a
-    glitch). Returns (keep mask, [(index, reason)], deviations).
-    """
-    h = np.concatenate([hx, hF], axis=1)
-    P = h.shape[0]
-    scale = np.concatenate([np.full(hx.shape[1], np.abs(hx).max()), np.full(hF.shape[1], np.abs(hF).max())])
-    h = h / np.where(scale > 0, scale, 1.0)
-    ref = np.median(h[P // 2 :], axis=0)
-    dev = np.linalg.norm(h - ref, axis=1) / max(float(np.linalg.norm(ref)), 1e-300)
-    if P < 3:
-        return np.ones(P, dtype=bool), [], dev
-    limit = max(TRANSIENT_MIN, 5.0 * float(np.median(dev[P // 2 :])))
-    keep = dev <= limit
-    dropped = []
-    start = True
-    for i in range(P):
-        if keep[i]:
-            start = False
-        else:
-            dropped.append((i, "start-up transient" if start else "non-stationary"))
-    if not keep.any():  # nothing steady: keep all, the caller warns
-        return np.ones(P, dtype=bool), [], dev
-    return keep, dropped, dev
-
-
-def _constant(y: np.ndarray) -> bool:
-    return not np.ptp(y) > 1e-12 * np.max(np.abs(y))
-
-
-def prepare_test(t, x, F, frequency: float | None = None, N: int = 10, L: int = 256,
-                 file: str = "", max_periods: int | None = None) -> TestData:
-    """Reduce a record (t, x, F) to a TestData; ValueError with a short problem if unusable."""
-    t, x, F = (np.asarray(a, dtype=float).ravel() for a in (t, x, F))
-    if not (t.size == x.size == F.size):
-        raise ValueError("unequal column lengths")
-    _check_order(N, L)
-    if t.size < 8:
-        raise ValueError(f"too few samples ({t.size}; need at least 8)")
-    for name, y in (("displacement", x), ("force", F)):
-        if _constant(y):
-            raise ValueError(f"zero amplitude ({name} constant)")
-    given = frequency is not None
-    if given:
-        frequency = float(frequency)
-        if not (frequency > 0 and math.isfinite(frequency)):
-            raise ValueError(f"frequency not positive ({frequency})")
-    else:
-        frequency, r2 = _fit_frequency(t, x)
-        if r2 < _GOOD_FIT:  # displacement barely periodic (tiny or noisy): try the force
-            fF, r2F = _fit_frequency(t, F)
-            if r2F > r2:
-                frequency = fF
-    duration = t[-1] - t[0]
-    if duration * frequency < 1 - 1e-9:
-        raise ValueError(f"less than one whole period (duration {duration:.6g} s, period {1 / frequency:.6g} s)")
-    spp = (t.size - 1) / duration / frequency
-    if spp < 2 * N + 2:
-        raise ValueError(f"fewer than 2*N+2 = {2 * N + 2} samples per period ({spp:.4g}; too coarse for N = {N} harmonics)")
-    hx = harmonics(resample_periods(t, x, frequency, L, max_periods), N)
-    hF = harmonics(resample_periods(t, F, frequency, L, max_periods), N)
-    total = hx.shape[0]
-    keep, dropped, dev = select_periods(hx, hF)
-    hx, hF = hx[keep], hF[keep]
-    P = hx.shape[0]
-
-    def stats(h):
-        mean = h.mean(axis=0)
-        var = h.var(axis=0, ddof=1) / P if P >= 2 else np.zeros_like(mean)
-        mean.setflags(write=False)
-        var.setflags(write=False)
-        return mean, var
-
-    (mx, vx), (mF, vF) = stats(hx), stats(hF)
-    return TestData(
-        file=str(file), frequency=float(frequency), frequency_given=given, n_periods=P,
-        x=mx, F=mF, x_var=vx, F_var=vF, noise_known=P >= 2,
-        amplitude=float(np.ptp(synthesize(mx, L))) / 2, force_amplitude=float(np.ptp(synthesize(mF, L))) / 2,
-        samples_per_period_raw=float(spp), periods_total=int(total), dropped=tuple(dropped),
-        deviation=tuple(float(d) for d in dev), periodicity=float(1.0 - np.median(dev[keep])),
-    )

@@ -77,13 +77,13 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
             x = synthesize(h_in, L, omega)
             xd = synthesize(h_in, L, omega, 1)
             xdd = synthesize(h_in, L, omega, 2)
-            F = mass * xdd + params.b * x + params.c * xd + z
+            F = mass * xdd + params.F0 + params.b * x + params.c * xd + z
         else:
             F = synthesize(h_in, L, omega)
-            x = (F - z) / params.b
+            x = (F - params.F0 - z) / params.b
     else:
         Y = np.empty((L + 1, 3))
-        S = np.empty((L + 1, 27))
+        S = np.empty((L + 1, kernels.MASS_NS))
         y0 = np.zeros(3)
         Fh = half(0)
         it = kernels.mass_periodic(p, mass, Fh, dt, s, y0, tol, 200, Y, S)
@@ -125,10 +125,10 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
         if bad[0]:
             raise ModelError("force control: b + h <= 0 met, the displacement is not unique")
         if mode == 0:
-            return u, mass * spl(t, 2) + params.b * u + params.c * spl(t, 1) + Z, Z
-        return (u - Z) / params.b, u, Z
+            return u, mass * spl(t, 2) + params.F0 + params.b * u + params.c * spl(t, 1) + Z, Z
+        return (u - params.F0 - Z) / params.b, u, Z
     Y = np.empty((n, 3))
-    kernels.mass_pass(p, mass, spl(tau), dt, s, np.zeros(3), False, Y, np.empty((0, 27)))
+    kernels.mass_pass(p, mass, spl(tau), dt, s, np.zeros(3), False, Y, np.empty((0, kernels.MASS_NS)))
     return Y[:, 0], u, Y[:, 2]
 
 
@@ -228,7 +228,7 @@ def sine_experiment(params: BoucWen, control: str, tests, *, n_periods: int = 8,
     with its own noise stream spawned from ``seed``, sampled at ``fs`` (default L samples
     per period) and reduced to N harmonics over L samples per period."""
     from .residuals import Experiment
-    from .signals import prepare_test
+    from .conditioning import prepare_test
 
     tests = [(float(A), float(f)) for A, f in tests]
     streams = np.random.SeedSequence(seed).spawn(len(tests))

@@ -1,0 +1,167 @@
+"""Time-domain output residual: the response simulated from rest along each whole record.
+
+The harmonic residuals need periodic records; this one does not. Each record's
+prescribed signal (the displacement, or the force under force control with mass) drives
+the model from rest, z(0) = 0 or a sampled/fitted z(0) per test, through start-up, ramps,
+drift and whatever else the record holds (earthquake and random excitation, sweeps,
+decaying tests), and the measured output is compared sample by sample::
+
+    r_ji = sqrt(w_j) (y_ji - y_sim(t_ji; p))
+
+Displacement control integrates z along the displacement path (:func:`bwuq.kernels.path_z`:
+the samples and the turning points between them, RK4 or exponential Rosenbrock-Euler steps
+in x to a local error ``ZTOL`` of the force range); force control with mass integrates
+eq. (7) by RK4 in time (:func:`bwuq.kernels.mass_pass`, ``substeps`` steps per sample). Jacobians by forward
+sensitivities. Parameter vector: p = (b, alpha, beta, gamma, n, c, F0) then, with
+``fit_z0``, one z(0) per test.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import PPoly, make_interp_spline
+
+from . import kernels
+from .errors import ModelError
+from .residuals import weights
+
+ZTOL = 1e-7  # local error of z per integration step, relative to the record's force range
+
+
+def uniform_time(t, name="record") -> float:
+    """The sampling interval of a uniformly sampled record; ModelError otherwise."""
+    t = np.asarray(t, dtype=float)
+    dts = np.diff(t)
+    if t.size < 6 or not np.all(dts > 0) or np.ptp(dts) > 1e-6 * dts.mean():
+        raise ModelError(f"{name}: the time-domain residual needs uniformly spaced time and at least 6 samples")
+    return float(dts.mean())
+
+
+def displacement_path(t, x):
+    """(nodes, at, xdot, xddot) of a displacement record: the samples with every turning
+    point of the quintic spline through them inserted (the law is rate independent, so a
+    monotone stretch needs only its end points), the node of each sample, and the
+    spline's first and second derivatives at the samples."""
+    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+    uniform_time(t)
+    spl = make_interp_spline(t, x, k=5)
+    turns = PPoly.from_spline(spl.derivative()).roots(extrapolate=False)
+    turns = np.unique(turns[np.isfinite(turns) & (turns > t[0]) & (turns < t[-1])])
+    turns = turns[~np.isin(turns, t)]
+    times = np.concatenate([t, turns])
+    order = np.argsort(times, kind="stable")
+    nodes = np.concatenate([x, spl(turns)])[order]
+    at = np.argsort(order, kind="stable")[: t.size]
+    return np.ascontiguousarray(nodes), at.astype(np.int64), spl(t, 1), spl(t, 2)
+
+
+def force_half_steps(t, F, substeps: int):
+    """(F on the half-step grid of ``substeps`` RK4 steps per sample interval, step dt)."""
+    dt = uniform_time(t) / substeps
+    spl = make_interp_spline(t, F, k=5)
+    return spl(t[0] + np.arange((t.size - 1) * 2 * substeps + 1) * (dt / 2)), dt
+
+
+class TimeResidual:
+    """r(p) and J(p) of the time-domain output residual over all records of ``exp``."""
+
+    kind = "time"
+
+    def __init__(self, exp, weights_scheme: str = "unit", substeps: int = 2, fit_z0: bool = False):
+        if not exp.records:
+            raise ModelError("the time-domain residual needs the raw records (load them from a manifest)")
+        if exp.control == "force" and exp.mass == 0.0:
+            raise ModelError("the time-domain residual covers displacement control and force control with mass; "
+                             "this experiment is quasi-static force control (mass 0)")
+        self.exp, self.weights_scheme, self.substeps = exp, weights_scheme, int(substeps)
+        self.w = weights(exp, weights_scheme)
+        self.sqrtw = np.sqrt(self.w)
+        self.extra = exp.M if fit_z0 else 0
+        lengths = [rec[0].size for rec in exp.records]
+        self.start = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+        self.size = int(self.start[-1])
+        self.zcol = (kernels.NP + np.arange(exp.M) if fit_z0 else np.full(exp.M, -1)).astype(np.int64)
+        self.ok = np.ones(exp.M, dtype=np.bool_)
+        if exp.control == "displacement":
+            parts = [displacement_path(t, x) for t, x, _ in exp.records]
+            self.X = np.ascontiguousarray(np.concatenate([p[0] for p in parts]))
+            self.node0 = np.concatenate([[0], np.cumsum([p[0].size for p in parts])]).astype(np.int64)
+            self.at = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
+            self.x = np.ascontiguousarray(np.concatenate([rec[1] for rec in exp.records]))
+            self.xd, self.xdd = (np.ascontiguousarray(np.concatenate([p[i] for p in parts])) for i in (2, 3))
+            self.measured = np.ascontiguousarray(np.concatenate([F for _, _, F in exp.records]))
+            # local error of z per step: ZTOL of each record's force range
+            self.ztol = np.array([ZTOL * max(np.ptp(F), 1e-300) for _, _, F in exp.records])
+        else:
+            self._half = [force_half_steps(t, F, self.substeps) for t, _, F in exp.records]
+            self.measured = np.concatenate([x for _, x, _ in exp.records])
+        self._cache = None
+
+    @property
+    def n_params(self) -> int:
+        return kernels.NP + self.extra
+
+    def _split(self, p):
+        p = np.asarray(p, dtype=float)
+        if p.shape != (self.n_params,):
+            raise ModelError(f"parameter vector must have {self.n_params} entries (7 model parameters"
+                             + (f" and z(0) of each of the {self.exp.M} tests)" if self.extra else ")"))
+        z0 = p[kernels.NP:] if self.extra else np.zeros(self.exp.M)
+        return np.ascontiguousarray(p[: kernels.NP]), np.ascontiguousarray(z0)
+
+    def _compute(self, p, jac):
+        q, z0 = self._split(p)
+        r = np.empty(self.size)
+        J = np.empty((self.size if jac else 0, self.n_params))
+        if self.exp.control == "displacement":
+            kernels.time_residual_disp(q, self.exp.mass, self.X, self.node0, self.at, self.x, self.xd, self.xdd,
+                                       self.measured, self.start, self.sqrtw, z0, self.ztol, r, J, self.zcol, self.ok)
+        else:
+            self._mass(q, z0, r, J, jac)
+        return r, J
+
+    def _mass(self, q, z0, r, J, jac):
+        m = self.exp.mass
+        for j, (t, x, _) in enumerate(self.exp.records):
+            a, e = self.start[j], self.start[j + 1]
+            F_half, dt = self._half[j]
+            Y = np.empty((e - a, 3))
+            S = np.empty((e - a if jac else 0, kernels.MASS_NS))
+            kernels.mass_pass(q, m, F_half, dt, self.substeps, np.array([x[0], 0.0, z0[j]]), jac, Y, S)
+            w = self.sqrtw[j]
+            self.ok[j] = bool(np.all(np.isfinite(Y[:, 0])))
+            r[a:e] = w * (self.measured[a:e] - Y[:, 0]) if self.ok[j] else np.nan
+            if jac:
+                J[a:e] = 0.0
+                J[a:e, : kernels.NP] = -w * S[:, 9 : 9 + kernels.NP]
+                if self.extra:
+                    J[a:e, kernels.NP + j] = -w * S[:, 2]
+
+    def _eval(self, p, jac):
+        key = np.asarray(p, dtype=float).tobytes()
+        if self._cache is not None and self._cache[0] == key and (self._cache[2] is not None or not jac):
+            return self._cache[1].copy(), (None if self._cache[2] is None else self._cache[2].copy())
+        r, J = self._compute(p, jac)
+        self._cache = (key, r, J if jac else None)
+        return r.copy(), (J.copy() if jac else None)
+
+    def __call__(self, p) -> np.ndarray:
+        return self._eval(p, False)[0]
+
+    def jacobian(self, p) -> np.ndarray:
+        return self._eval(p, True)[1]
+
+    def both(self, p):
+        return self._eval(p, True)
+
+    def batch(self, ps) -> np.ndarray:
+        """Residuals of many parameter vectors (W, n_params): (W, size), NaN rows where a
+        simulation failed."""
+        ps = np.atleast_2d(np.asarray(ps, dtype=float))
+        return np.array([self(p) for p in ps])
+
+    def anchor(self, p) -> None:
+        """Nothing to anchor: every evaluation starts from rest (a function of p alone)."""
+
+    def test_rows(self, j) -> slice:
+        return slice(int(self.start[j]), int(self.start[j + 1]))
