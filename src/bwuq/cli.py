@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .choices import RESIDUALS, SAMPLED_RESIDUALS
 from .errors import BwuqError, ModelError, RecordError
 
 DEFAULT_HARMONICS = 15
@@ -109,12 +110,25 @@ def simulate_input(args) -> int:
 
 # --------------------------------------------------------------------------- identify
 
-def load_experiment(manifest_path, harmonics=DEFAULT_HARMONICS, samples=DEFAULT_SAMPLES):
-    """Manifest -> (Manifest, Experiment) in the harmonic layout."""
+def load_experiment(manifest_path, harmonics=DEFAULT_HARMONICS, samples=DEFAULT_SAMPLES, keep_aperiodic=False):
+    """Manifest -> (Manifest, Experiment) in the harmonic layout (aperiodic records kept for
+    the time-domain residual with ``keep_aperiodic``)."""
     from .records import load_isolator
     from .residuals import Experiment
-    manifest, tests = load_isolator(manifest_path, N=harmonics, L=samples)
+    manifest, tests = load_isolator(manifest_path, N=harmonics, L=samples, keep_aperiodic=keep_aperiodic)
     return manifest, Experiment.from_tests(tests, manifest.control, manifest.mass, L=samples)
+
+
+def resolve_offset(args, exp) -> tuple[bool, str]:
+    """--offset / --no-offset, or auto (default): (whether F0 is in the model, why)."""
+    from .identify import OFFSET_MIN, needs_offset
+    if args.offset is not None:
+        return bool(args.offset), "asked for" if args.offset else "left out as asked"
+    on = needs_offset(exp)
+    med = float(np.median(np.abs(exp.F[:, 0] / 2) / exp.force_amplitude))
+    why = (f"auto: the mean force is {100 * med:.1f} % of the force amplitude (median over the tests; an offset "
+           f"above {100 * OFFSET_MIN:g} %)") if exp.control == "displacement" else "auto: force control"
+    return on, why
 
 
 def format_fit(fit, name="", truth=None) -> str:
@@ -136,7 +150,25 @@ def format_fit(fit, name="", truth=None) -> str:
             row += f"{truth.get(k, 0.0):>13.6g}"
         lines.append(row)
     lines.append(f"z_m = {fit.params.z_m:.6g} (eq. 6); cost = {fit.cost:.6g}; converged = {fit.converged}")
+    lines += adequacy_lines(fit.adequacy)
     return (f"{name}\n" if name else "") + "\n".join(lines)
+
+
+def adequacy_lines(a: dict) -> list[str]:
+    """The lack-of-fit statistic and the force-harmonic NRMSE, one line each."""
+    out = []
+    if a.get("chi2_per_dof") is not None:
+        verdict = ("REJECTED: the model does not fit the records down to their noise" if a["rejected"]
+                   else "consistent with the measured noise")
+        out.append(f"lack of fit ({a['residual']} residual, measured noise): chi2/dof = {a['chi2_per_dof']:.4g} "
+                   f"over {a['dof']:.0f} dof, p = {a['p_value']:.3g}: {verdict}")
+    elif a:
+        out.append(f"lack of fit: the noise is not measured (fewer than 2 periods): no chi-square")
+    h = a.get("harmonic_nrmse")
+    if h:
+        out.append(f"force-harmonic NRMSE, harmonics {h['band'][0]}-{h['band'][1]}: {h['pooled']:.4f} pooled over "
+                   f"the tests ({min(h['tests']):.3f} to {max(h['tests']):.3f} per test)")
+    return out
 
 
 def _starts(args, exp):
@@ -146,19 +178,26 @@ def _starts(args, exp):
     return [linear_start(exp, viscous=args.viscous)] if getattr(args, "start", "paper") == "linear" else None
 
 
-def run_identify(manifest_path, args):
-    from .identify import identify
+def check_order_args(args):
     if args.harmonics < 1 or args.samples_per_period <= 2 * args.harmonics:
         raise BwuqError(f"--samples-per-period ({args.samples_per_period}) must exceed 2 x --harmonics "
                         f"({args.harmonics}), and --harmonics must be >= 1")
+
+
+def run_identify(manifest_path, args):
+    from .identify import identify
+    check_order_args(args)
     t0 = time.perf_counter()
-    manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period)
+    time_kind = getattr(args, "residual", "pipeline") == "time"
+    manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period, keep_aperiodic=time_kind)
+    offset, why = resolve_offset(args, exp)
     fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
-                   constraint=args.constraint, viscous=args.viscous, starts=_starts(args, exp))
+                   constraint=args.constraint, viscous=args.viscous, starts=_starts(args, exp), offset=offset,
+                   fit_z0=getattr(args, "z0", "rest") == "fit")
     data = fit.to_json()
     data["settings"].update({"manifest": str(Path(manifest_path)), "isolator": manifest.name,
                              "files": list(exp.files), "seconds": round(time.perf_counter() - t0, 3),
-                             "start": getattr(args, "start", "paper")})
+                             "start": getattr(args, "start", "paper"), "offset_reason": why})
     data["tests"] = [{"file": f, "frequency": float(om / (2 * np.pi)), "amplitude": float(a), "periods": int(p),
                       "selection": sel}
                      for f, om, a, p, sel in zip(exp.files, exp.omega, exp.amplitude, exp.n_periods, exp.selection)]
@@ -170,7 +209,12 @@ def cmd_identify(args) -> int:
         check_writable(args.json)
     manifest, fit, data = run_identify(args.manifest, args)
     print(format_fit(fit, f"{manifest.name}: {len(data['tests'])} tests, {manifest.control} control, "
-                          f"N = {args.harmonics}, weights {args.weights}, residual {args.residual}"))
+                          f"N = {args.harmonics}, weights {args.weights}, residual {args.residual}, "
+                          f"offset {'F0' if 'F0' in fit.names else 'none'} ({data['settings']['offset_reason']})"))
+    if fit.adequacy.get("rejected"):
+        print("warning: the model is rejected by its lack of fit (chi2/dof = "
+              f"{fit.adequacy['chi2_per_dof']:.3g}): the standard errors assume a model that fits; "
+              "the posterior's discrepancy term (bwuq sample) widens the intervals", file=sys.stderr)
     if args.json:
         write_json(args.json, data)
         print(f"wrote {args.json}")
@@ -197,7 +241,7 @@ def cmd_inspect(args) -> int:
     import warnings
 
     from .records import json_safe, load_manifest, read_record
-    from .report import _atomic_bytes, _png, fig_record
+    from .report import fig_record, png_bytes, write_bytes
     from .conditioning import prepare_test
     manifest = load_manifest(args.manifest)
     out = Path(args.out) if args.out else None
@@ -243,7 +287,7 @@ def cmd_inspect(args) -> int:
             matplotlib.use("Agg")
             fig = fig_record(t, x, F, td.frequency, np.array(td.deviation), td.dropped,
                              title=f"{Path(spec.file).name}: {td.n_periods} of {td.periods_total} periods kept")
-            _atomic_bytes(out / f"{Path(spec.file).stem}.png", _png(fig))
+            write_bytes(out / f"{Path(spec.file).stem}.png", png_bytes(fig))
     if out is not None:
         write_json(out / "inspect.json", json_safe({"isolator": manifest.name, "manifest": str(manifest.path),
                                                       "harmonics": N, "samples_per_period": L, "tests": rows}))
@@ -253,22 +297,36 @@ def cmd_inspect(args) -> int:
 
 # --------------------------------------------------------------------------- sample
 
+def _sample_fit(args, exp, offset):
+    """The LM optimum the walkers start from, on the sampled residual (the pipeline ends on
+    the output one; the time-domain residual refines the equation stage itself)."""
+    from .identify import identify
+    residual = {"output": "pipeline", "equation": "equation", "time": "time"}[args.residual]
+    if args.start == "linear" and args.residual != "time":  # the linear start is meant for the sampled residual
+        residual = args.residual
+    return identify(exp, residual=residual, viscous=args.viscous, starts=_starts(args, exp), offset=offset,
+                    fit_z0=args.z0 == "fit")
+
+
 def cmd_sample(args) -> int:
     """LM estimate, then emcee on the same compiled residual; posterior.nc + summary.json."""
-    from .identify import identify
     from .posterior import LogPosterior, PriorError, coordinate_names, default_priors, priors_from_manifest
     from . import sampling
     from .records import write_atomic
 
     out = Path(args.out)
-    if args.harmonics < 1 or args.samples_per_period <= 2 * args.harmonics:
-        raise BwuqError(f"--samples-per-period ({args.samples_per_period}) must exceed 2 x --harmonics "
-                        f"({args.harmonics}), and --harmonics must be >= 1")
-    if args.walkers < 2 * (5 + args.viscous) or args.walkers % 2:
-        raise BwuqError(f"--walkers must be even and at least twice the number of parameters (got {args.walkers})")
-    manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period)
+    check_order_args(args)
+    if args.z0 == "fit" and args.residual != "time":
+        raise BwuqError("--z0 fit needs --residual time (z(0) is the time-domain residual's nuisance parameter)")
+    manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period,
+                                    keep_aperiodic=args.residual == "time")
+    offset, why = resolve_offset(args, exp)
+    nz = exp.M if args.z0 == "fit" else 0
+    names = coordinate_names(args.formula, args.viscous, offset) + tuple(f"z0[{j}]" for j in range(nz))
+    if args.walkers < 2 * len(names) or args.walkers % 2:
+        raise BwuqError(f"--walkers must be even and at least twice the {len(names)} model coordinates "
+                        f"({', '.join(names)}; got {args.walkers})")
     # the priors are read before anything is computed or written
-    names = coordinate_names(args.formula, args.viscous)
     try:
         priors_from_manifest(manifest.priors, dict.fromkeys(names))  # the entries only, no defaults yet
     except PriorError as e:
@@ -276,37 +334,52 @@ def cmd_sample(args) -> int:
     if out.exists() and not out.is_dir():
         raise RecordError(out, "exists and is not a folder")
     check_writable(out / "summary.json")
-    # walkers start at the LM optimum of the sampled residual (the pipeline ends on the output one)
-    residual = "pipeline" if args.residual == "output" else "equation"
-    if args.start == "linear":  # the linear start is meant for the sampled residual itself
-        residual = args.residual
-    fit = identify(exp, residual=residual, viscous=args.viscous, starts=_starts(args, exp))
-    priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous))
+    fit = _sample_fit(args, exp, offset)
+    priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous,
+                                                                  offset, nz))
     logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
-                           priors=priors)
-    lm_q, se = sampling.lm_start(fit, args.formula, args.viscous)
+                           priors=priors, offset=offset, discrepancy=args.discrepancy == "on",
+                           z0=fit.settings.get("z0"), substeps=fit.settings["substeps"])
+    lm_q, se = sampling.lm_start(fit, logpost.coords)
     st = sampling.Settings(nwalkers=args.walkers, steps=args.steps, max_steps=args.max_steps, seed=args.seed,
                            workers=args.workers, progress=not args.quiet)
     settings = {"manifest": str(Path(args.manifest)), "isolator": manifest.name, "residual": args.residual,
-                "formula": args.formula, "viscous": args.viscous, "harmonics": exp.N, "samples_per_period": exp.L,
+                "formula": args.formula, "viscous": args.viscous, "offset": offset, "offset_reason": why,
+                "discrepancy": args.discrepancy, "z0": args.z0, "harmonics": exp.N, "samples_per_period": exp.L,
+                "substeps": fit.settings["substeps"], "control": exp.control, "mass": exp.mass,
                 "walkers": st.nwalkers, "steps": st.steps, "start": args.start, "max_steps": st.max_steps, "seed": st.seed,
                 "workers": st.workers, "priors": {k: str(v) for k, v in priors.items()},
                 "noise": {"known_tests": int(logpost.known.sum()), "sampled_scales": list(logpost.scale_names)},
-                "lm": fit.params.as_dict(viscous=args.viscous), "files": list(exp.files),
+                "lm": fit.params.as_dict(viscous=args.viscous, offset=offset), "files": list(exp.files),
                 "selection": list(exp.selection)}
     backend = sampling.run(logpost, lm_q, se, out, st, resume=args.resume)
     dt = sampling.build_datatree(logpost, backend, st, settings)
     summary = sampling.summarize(dt, logpost, backend, st, settings)
+    summary["lack_of_fit"] = fit.to_json()["lack_of_fit"]
+    summary["diagnostics"]["warnings"] += fit_warnings(fit, args.discrepancy == "on")
     write_atomic(out / "posterior.nc", lambda p: dt.to_netcdf(p, engine="h5netcdf"))
     lm_json = fit.to_json()
     lm_json["settings"].update({"manifest": str(Path(args.manifest)), "isolator": manifest.name, "files": list(exp.files)})
     write_json(out / "identify.json", lm_json)
     write_json(out / "summary.json", summary)
     print(format_summary(summary))
+    for line in adequacy_lines(fit.adequacy):
+        print(line)
     for w in summary["diagnostics"]["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
     print(f"wrote {out / 'posterior.nc'} and {out / 'summary.json'}")
     return 0
+
+
+def fit_warnings(fit, discrepancy: bool) -> list[str]:
+    """A warning when the lack of fit rejects the model, saying what the intervals then mean."""
+    a = fit.adequacy
+    if not a.get("rejected"):
+        return []
+    what = ("the discrepancy term (delta) widens the intervals to cover it" if discrepancy else
+            "without the discrepancy term (--discrepancy off) the intervals are too narrow")
+    return [f"the model does not fit the records down to their noise: chi2/dof = {a['chi2_per_dof']:.3g} "
+            f"(p = {a['p_value']:.2g}) at the LM estimate; {what}"]
 
 
 def format_summary(summary) -> str:
@@ -322,6 +395,68 @@ def format_summary(summary) -> str:
     rows.append(f"{d['steps']} steps x {d['walkers']} walkers ({f(d['steps_per_tau'], '.0f')} autocorrelation "
                 f"times), acceptance {d['acceptance_fraction']['mean']:.2f}, max R-hat {f(d['r_hat_max'], '.3f')}")
     return "\n".join(rows)
+
+
+# --------------------------------------------------------------------------- predict
+
+def _predict_paths(args):
+    """Validate SOURCE, --input and --out before anything is computed or written."""
+    src, rec, out = Path(args.source), Path(args.input), Path(args.out)
+    if args.draws < 1:
+        raise BwuqError(f"--draws must be at least 1 (got {args.draws})")
+    if out.suffix.lower() != ".csv":
+        raise RecordError(out, "--out names the CSV file to write (PRED.csv; the figure goes beside it)")
+    if out.is_dir():
+        raise RecordError(out, "is a folder: --out names the CSV file to write")
+    figure = out.with_suffix(".png")
+    for p in (out, figure):
+        for other in (src, rec):
+            if p.resolve() == other.resolve():
+                raise RecordError(p, "is an input of this command: refusing to write over it")
+    check_writable(out)
+    return src, rec, out, figure
+
+
+def cmd_predict(args) -> int:
+    """The response along a record from rest, from an identify JSON or a sample folder."""
+    from .predict import load_source, predict
+    from .records import read_record
+    from .report import png_bytes, write_bytes
+    src_path, rec, out, figure = _predict_paths(args)
+    src = load_source(src_path, draws=args.draws, seed=args.seed)
+    prescribed = "displacement" if src.control == "displacement" else "force"
+    output = "force" if src.control == "displacement" else "displacement"
+    header = record_columns(rec)
+    if prescribed not in header:
+        raise RecordError(rec, f"no '{prescribed}' column: the model was identified under {src.control} control, "
+                               f"which prescribes the {prescribed} (a record of the other control mode?)")
+    cols = ("time", prescribed) + ((output,) if output in header else ())
+    data = read_record(rec, cols)
+    t, u = data[0], data[1]
+    try:
+        pred = predict(src, t, u, measured=data[2] if len(data) > 2 else None, seed=args.seed)
+    except ModelError as e:
+        raise RecordError(rec, str(e)) from None
+    import matplotlib
+    matplotlib.use("Agg")
+    pred.to_csv(out)
+    write_bytes(figure, png_bytes(pred.plot(title=f"{rec.name} from {src_path.name}")))
+    what = "the LM estimate" if src.kind == "identify" else f"{pred.draws} posterior draws"
+    print(f"predicted the {output} along {rec} ({t.size} samples, from rest) with {what}"
+          + (f"; {pred.failed} draws failed" if pred.failed else ""))
+    if pred.measured is not None:
+        line = f"NRMSE rms(pred - {output}) / std({output}) = {pred.nrmse():.4f}"
+        if pred.lower is not None:
+            line += f"; 90 % band holds {100 * pred.coverage():.1f} % of the measured samples"
+        print(line)
+    print(f"wrote {out} and {figure}")
+    return 0
+
+
+def record_columns(path) -> list[str]:
+    """The column names of a record's header line (lowercase); RecordError if unreadable."""
+    from .records import read_header
+    return read_header(path)
 
 
 # --------------------------------------------------------------------------- report
@@ -377,7 +512,8 @@ def cmd_demo(args) -> int:
                                   name="WR-112 (synthetic, Table 5 truth)")
     print(f"built-in example: {manifest} (20 tests, 5-50 Hz, 2 % force noise, seed {args.seed})")
     ns = argparse.Namespace(harmonics=DEFAULT_HARMONICS, samples_per_period=DEFAULT_SAMPLES, residual="pipeline",
-                            weights="sqrt-amplitude", formula=1, constraint="none", viscous=False)
+                            weights="sqrt-amplitude", formula=1, constraint="none", viscous=False, offset=None,
+                            z0="rest")
     m, fit, data = run_identify(manifest, ns)
     data["settings"]["seed"] = args.seed
     print(format_fit(fit, f"{m.name}: identification, weights A^-1/2", truth=WIRE_CABLE.as_dict()))
@@ -394,6 +530,17 @@ def cmd_demo(args) -> int:
 
 
 # --------------------------------------------------------------------------- parser
+
+def add_model_options(p) -> None:
+    """--offset / --no-offset (default auto) and --z0 rest|fit, shared by identify and sample."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--offset", dest="offset", action="store_const", const=True, default=None,
+                   help="a force offset F0 in the model, r = F0 + b x + c xdot + z (default: auto, when the mean "
+                        "force shows one under displacement control)")
+    g.add_argument("--no-offset", dest="offset", action="store_const", const=False, help="no force offset")
+    p.add_argument("--z0", choices=("rest", "fit"), default="rest",
+                   help="time-domain residual: z(0) = 0 (rest, default) or a nuisance parameter per test (fit)")
+
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="bwuq", description="Bouc-Wen identification of hysteretic isolators "
@@ -433,8 +580,9 @@ def build_parser() -> argparse.ArgumentParser:
     i = sub.add_parser("identify", help="identify the Bouc-Wen parameters from an isolator manifest")
     i.add_argument("manifest", help="isolator.toml (or its folder)")
     i.add_argument("--json", help="write the results to this JSON file")
-    i.add_argument("--residual", choices=("pipeline", "equation", "output"), default="pipeline",
-                   help="pipeline (default): equation residual from the starts, then output refinement")
+    i.add_argument("--residual", choices=RESIDUALS, default="pipeline",
+                   help="pipeline (default): equation residual from the starts, then output refinement; time: "
+                        "the response from rest along the whole records (no periodicity needed)")
     i.add_argument("--weights", choices=("unit", "sqrt-amplitude", "amplitude", "noise"), default="unit")
     i.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS, help=f"N (default {DEFAULT_HARMONICS})")
     i.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES,
@@ -443,6 +591,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--constraint", choices=("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma"),
                    default="none")
     i.add_argument("--viscous", action="store_true", help="identify a viscous term c too")
+    add_model_options(i)
     i.add_argument("--start", choices=("paper", "linear"), default="paper",
                    help="paper: the paper's four guesses scaled to the data; linear: one start from a linear "
                         "fit m x'' + c x' + k x = F (multisine tests with mass; use with --residual output)")
@@ -451,9 +600,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("sample", help="sample the posterior with emcee (after the LM estimate)")
     sp.add_argument("manifest", help="isolator.toml (or its folder)")
     sp.add_argument("--out", required=True, help="output folder (posterior.nc, summary.json, chain.h5)")
-    sp.add_argument("--residual", choices=("output", "equation"), default="output")
+    sp.add_argument("--residual", choices=SAMPLED_RESIDUALS, default="output")
     sp.add_argument("--formula", type=int, choices=(1, 2), default=1)
     sp.add_argument("--viscous", action="store_true")
+    add_model_options(sp)
+    sp.add_argument("--discrepancy", choices=("on", "off"), default="on",
+                    help="sample a relative model discrepancy delta beside the noise (default on)")
     sp.add_argument("--start", choices=("paper", "linear"), default="paper", help="the LM starts, as for identify")
     sp.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
     sp.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)
@@ -479,6 +631,16 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--draws", type=int, default=200, help="posterior draws for the predictive figures")
     rp.add_argument("--seed", type=int, default=0, help="seed of the draw subset")
     rp.set_defaults(func=cmd_report)
+
+    pr = sub.add_parser("predict", help="predict the response to another record (from rest), with a 90 % band "
+                                        "from a posterior")
+    pr.add_argument("source", help="an identify JSON (bwuq identify --json) or a bwuq sample folder")
+    pr.add_argument("--input", required=True, help="CSV record: time and the prescribed signal (and the measured "
+                                                    "output, to score the prediction)")
+    pr.add_argument("--out", required=True, help="PRED.csv to write (the figure goes to PRED.png)")
+    pr.add_argument("--draws", type=int, default=200, help="posterior draws (default 200)")
+    pr.add_argument("--seed", type=int, default=0, help="seed of the draw subset and the band's noise")
+    pr.set_defaults(func=cmd_predict)
 
     d = sub.add_parser("demo", help="the main job on the built-in synthetic wire-cable isolator")
     d.add_argument("--out", default="demo-output")

@@ -13,8 +13,8 @@ each recorded in it (``bwuq inspect`` shows them):
    ``ramp-down`` (``at rest`` below ``REST_LEVEL``), however many there are;
 3. **trend**: the displacement's slow trend, a smooth curve through the means of the
    plateau periods (:func:`period_trend`), is subtracted when its range exceeds
-   ``DRIFT_MIN`` of the amplitude; the mean level stays (an offset is a DC term, not a
-   trend);
+   ``DRIFT_MIN`` of the amplitude, and so is the force's (the drift reaches it through b x
+   and c xdot); the mean levels stay (an offset is a DC term, not a trend);
 4. **steadiness**: among the others, each period's distance from the median harmonic
    shape (displacement and force, DC terms excluded) decides: above
    max(``TRANSIENT_MIN``, 5 x the median distance) it is a ``start-up transient`` when it
@@ -167,9 +167,9 @@ def _constant(y: np.ndarray) -> bool:
     return not np.ptp(y) > 1e-12 * np.max(np.abs(y))
 
 
-def _frequency(t, x, F) -> float:
-    """The displacement's frequency, sought again with its trend removed and in the force
-    when the fit is poor (a drifting, tiny or noisy displacement)."""
+def _rough_frequency(t, x, F) -> float:
+    """The displacement's frequency over the whole record, sought again with a rough trend
+    removed and in the force when the fit is poor (a drifting, tiny or noisy displacement)."""
     f, r2 = fit_frequency(t, x)
     if r2 >= GOOD_FIT:
         return f
@@ -180,6 +180,39 @@ def _frequency(t, x, F) -> float:
         if r2d > best_r2:
             return fd
     return best
+
+
+def plateau_span(t, x, frequency: float) -> tuple[float, float]:
+    """(start, end) of the steady-amplitude part of a record: the whole periods that
+    :func:`envelope_drops` keeps, with the frequency at hand."""
+    T = 1.0 / frequency
+    P = int(math.floor((t[-1] - t[0]) / T + 1e-9))
+    if P < 3:
+        return float(t[0]), float(t[-1])
+    xd = x - moving_period_mean(t, x, T)
+    edges = t[0] + T * np.arange(P + 1)
+    env = np.array([np.ptp(xd[(t >= a) & (t < a + T)]) / 2 if np.any((t >= a) & (t < a + T)) else 0.0
+                    for a in edges[:-1]])
+    kept = [i for i in range(P) if i not in envelope_drops(env)]
+    return float(edges[kept[0]]), float(edges[kept[-1] + 1])
+
+
+def _frequency(t, x, F) -> float:
+    """The frequency: a rough estimate over the whole record, then refined twice by the
+    least-squares fit over the amplitude plateau alone, a straight trend removed there
+    (ramps and rest bias a fit of constant amplitude)."""
+    f = _rough_frequency(t, x, F)
+    for _ in range(2):
+        a, b = plateau_span(t, x, f)
+        m = (t >= a) & (t <= b)
+        if (b - a) * f < 2 or m.sum() < 16 or m.all():
+            break
+        xs = x[m] - np.polyval(np.polyfit(t[m], x[m], 1), t[m])
+        f2, r2 = fit_frequency(t[m], xs)
+        if not r2 > 0.5:
+            break
+        f = f2
+    return f
 
 
 def _stats(h):
@@ -238,9 +271,12 @@ def prepare_test(t, x, F, frequency: float | None = None, N: int = 10, L: int = 
     trend = period_trend(tau[cand].mean(axis=1), hx[cand, 0] / 2)(tau)
     trend_range = float(np.ptp(trend[cand]))
     detrended = trend_range > DRIFT_MIN * float(np.median(env[cand]))
-    if detrended:
-        Px = Px - trend + trend[cand].mean()  # the trend's variation goes, its mean level stays
+    if detrended:  # the trends' variations go, their mean levels stay; the force's follows (b x, c xdot)
+        Px = Px - trend + trend[cand].mean()
         hx = harmonics(Px, N)
+        ftrend = period_trend(tau[cand].mean(axis=1), hF[cand, 0] / 2)(tau)
+        PF = PF - ftrend + ftrend[cand].mean()
+        hF = harmonics(PF, N)
     keep, dropped, dev = select_periods(hx, hF, cand)
     dropped = sorted(list(edge.items()) + dropped)
     Px, PF = Px[keep], PF[keep]

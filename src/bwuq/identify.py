@@ -13,7 +13,10 @@ import warnings
 import numpy as np
 from scipy.optimize import least_squares
 
+from .adequacy import fit_adequacy
+from .choices import RESIDUALS
 from .errors import ModelError
+from .records import json_safe
 from .model import ALL_NAMES, CONSTRAINTS, N_RANGE, NAMES, BoucWen
 from .residuals import Experiment, Residual
 from .signals import synthesize
@@ -149,6 +152,7 @@ class Fit:
     converged: bool
     starts: tuple[StartResult, ...]
     settings: dict
+    adequacy: dict = dataclasses.field(default_factory=dict)  # adequacy.fit_adequacy: lack of fit, NRMSE
 
     def to_json(self) -> dict:
         keys = self.names
@@ -164,6 +168,7 @@ class Fit:
                         "stage": s.start.get("stage"), "index": s.start.get("index"),
                         "parameters": None if s.params is None else {k: getattr(s.params, k) for k in keys},
                         "cost": _num(s.cost), "status": s.status} for s in self.starts],
+            "lack_of_fit": json_safe(self.adequacy),
             "settings": self.settings,
         }
 
@@ -379,7 +384,6 @@ def uncertainty(res: Residual, par: Parameterization, theta) -> tuple[dict, np.n
     return dict(zip(keys, sd)), corr
 
 
-RESIDUALS = ("pipeline", "equation", "output", "time")
 REFINE_SUBSTEPS_MAX = 64  # the discretisation check doubles the RK4 substeps up to this
 DISCRETISATION_TOL = 0.01  # ... while doubling them moves the residual by more than this part of it,
 DISCRETISATION_FLOOR = 1e-4  # or of this part of the measured output, whichever is larger
@@ -421,6 +425,17 @@ def _prepare_starts(exp, starts, offset):
 
 def _usable(results):
     return [s for s in results if s.status == "converged"] or [s for s in results if s.status == "not-converged"]
+
+
+def stiff_substeps(exp, params: BoucWen) -> int:
+    """RK4 substeps per sample interval that keep a start's steepest decay rate in RK4's
+    accurate range: lam dx <= 1 with lam = n alpha / z_m (the rate near saturation, eq. 6)
+    and dx the largest displacement step, 2 pi A / (L s). A power of two, 1 to 64."""
+    zm = params.z_m
+    if not (np.isfinite(zm) and zm > 0 and params.alpha > 0):
+        return 1
+    need = params.n * params.alpha / zm * 2 * np.pi * float(np.max(exp.amplitude)) / exp.L
+    return int(2 ** np.clip(np.ceil(np.log2(max(need, 1.0))), 0, 6))
 
 
 def _needs_check(exp, kind) -> bool:
@@ -498,15 +513,21 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     final_kind, good = res.kind, _usable(results)
     if residual in ("pipeline", "time"):
         final_kind = "output" if residual == "pipeline" else "time"
-        res = make_residual(exp, final_kind, weights, substeps, fit_z0)
         if good:
             seeds = [("refine", min(good, key=lambda s: s.cost).params)]
             seeds += [("refine-loop", s) for o, s in pairs if o == "loop geometry"]
         else:  # nothing to refine (no periodic test, or every start ran away): every start directly
             seeds = [(i, s) for i, (_, s) in enumerate(pairs)]
-        refined = [run_start(res, par, s, _label(name, s, "refine", final_kind), max_nfev) for name, s in seeds]
-        results += refined
-        good = _usable(refined)
+        refined = []
+        for name, s in seeds:
+            sub = max(substeps, stiff_substeps(exp, s)) if _needs_check(exp, final_kind) else substeps
+            res = make_residual(exp, final_kind, weights, sub, fit_z0)
+            refined.append((run_start(res, par, s, _label(name, s, "refine", final_kind), max_nfev), res))
+        results += [r for r, _ in refined]
+        # the lowest cost, converged or not: LM may crawl along a ridge to the end of its budget
+        good = [min((r for r in refined if r[0].status in ("converged", "not-converged")), key=lambda t: t[0].cost,
+                    default=(None, None))]
+        good, res = ([good[0][0]], good[0][1]) if good[0][0] is not None else ([], res)
     history = []
     if good and _needs_check(exp, final_kind):
         best0 = min(good, key=lambda s: s.cost)
@@ -526,9 +547,26 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
                                   results)
     best = min(good, key=lambda s: s.cost)
     se, corr = uncertainty(res, par, best.theta)
+    z0 = par.to_p(best.theta)[0][len(ALL_NAMES):] if fit_z0 else None
     if fit_z0:
-        settings["z0"] = [float(v) for v in par.to_p(best.theta)[0][len(ALL_NAMES):]]
-    return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings)
+        settings["z0"] = [float(v) for v in z0]
+    check = res.substeps if final_kind != "time" else max(res.substeps, 16)
+    adequacy = fit_adequacy(exp, final_kind, best.params, len(par.names), check, z0)
+    return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings,
+               adequacy)
+
+
+OFFSET_MIN = 0.02  # --offset auto: a mean force above this part of the force amplitude is an offset
+
+
+def needs_offset(exp: Experiment) -> bool:
+    """Whether the records show a force offset (``--offset`` auto): under displacement
+    control, the median over the tests of |mean force| / force amplitude exceeds OFFSET_MIN
+    (a load cell's zero, an asymmetric friction force); under force control never (the
+    prescribed force's mean is the test's own)."""
+    if exp.control != "displacement":
+        return False
+    return bool(np.median(np.abs(exp.F[:, 0] / 2) / exp.force_amplitude) > OFFSET_MIN)
 
 
 class IdentificationError(ModelError):

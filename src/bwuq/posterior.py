@@ -21,6 +21,7 @@ import re
 import numpy as np
 
 from .errors import ModelError
+from .adequacy import noise_model
 from .identify import data_scales
 from .model import N_RANGE, BoucWen
 from .residuals import Experiment, Residual
@@ -90,44 +91,83 @@ def parse_prior(text) -> Prior:
     return Prior(m.group(1), a, b)
 
 
-def coordinate_names(formula: int = 1, viscous: bool = False) -> tuple[str, ...]:
-    bg = ("beta", "gamma") if formula == 1 else ("beta1", "gamma1")
-    return ("b", "alpha", *bg, "n") + (("c",) if viscous else ())
+@dataclasses.dataclass(frozen=True)
+class Coordinates:
+    """The sampled model coordinates: the formula's (b, alpha, beta, gamma, n or, formula 2,
+    b, alpha, beta1, gamma1, n; eqs. 24-25), c with a viscous term, F0 with an offset, and
+    z(0) of each test (the time-domain residual's nuisance) with ``z0`` > 0."""
+
+    formula: int = 1
+    viscous: bool = False
+    offset: bool = False
+    z0: int = 0
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        bg = ("beta", "gamma") if self.formula == 1 else ("beta1", "gamma1")
+        return (("b", "alpha", *bg, "n") + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
+                + tuple(f"z0[{j}]" for j in range(self.z0)))
+
+    def from_params(self, params: BoucWen, z0=None) -> np.ndarray:
+        q = list(params.to_formula2()) if self.formula == 2 else [params.b, params.alpha, params.beta, params.gamma,
+                                                                   params.n]
+        q += ([params.c] if self.viscous else []) + ([params.F0] if self.offset else [])
+        q += list(np.zeros(self.z0) if z0 is None else z0)
+        return np.array(q, dtype=float)
+
+    def to_p(self, q) -> np.ndarray:
+        """Coordinates -> p = (b, alpha, beta, gamma, n, c, F0[, z0...]) (eqs. 24-25 for formula 2)."""
+        b, alpha, beta, gamma, n = q[0], q[1], q[2], q[3], q[4]
+        if self.formula == 2:
+            f = alpha ** (1.0 - n) if alpha > 0 else math.nan
+            beta, gamma = beta * f, gamma * f
+        i = 5
+        c = q[i] if self.viscous else 0.0
+        i += self.viscous
+        F0 = q[i] if self.offset else 0.0
+        i += self.offset
+        return np.concatenate([[b, alpha, beta, gamma, n, c, F0], np.asarray(q[i : i + self.z0], dtype=float)])
 
 
-def to_coordinates(params: BoucWen, formula: int, viscous: bool) -> np.ndarray:
-    q = list(params.to_formula2()) if formula == 2 else [params.b, params.alpha, params.beta, params.gamma, params.n]
-    return np.array(q + ([params.c] if viscous else []), dtype=float)
+def coordinate_names(formula: int = 1, viscous: bool = False, offset: bool = False) -> tuple[str, ...]:
+    return Coordinates(formula, viscous, offset).names
 
 
-def to_params_array(q, formula: int, viscous: bool) -> np.ndarray:
-    """Sampled coordinates -> p = (b, alpha, beta, gamma, n, c) (eqs. 24-25 for formula 2)."""
-    b, alpha, beta, gamma, n = q[0], q[1], q[2], q[3], q[4]
-    if formula == 2:
-        f = alpha ** (1.0 - n) if alpha > 0 else math.nan
-        beta, gamma = beta * f, gamma * f
-    return np.array([b, alpha, beta, gamma, n, q[5] if viscous else 0.0, 0.0])
+def to_coordinates(params: BoucWen, formula: int, viscous: bool, offset: bool = False) -> np.ndarray:
+    return Coordinates(formula, viscous, offset).from_params(params)
 
 
-def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool = False) -> dict[str, Prior]:
-    """Bounded uniform defaults scaled to the data (K stiffness, see identify.data_scales):
+def to_params_array(q, formula: int, viscous: bool, offset: bool = False) -> np.ndarray:
+    """Sampled coordinates -> p = (b, alpha, beta, gamma, n, c, F0) (eqs. 24-25 for formula 2)."""
+    return Coordinates(formula, viscous, offset).to_p(q)
+
+
+def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool = False,
+                   offset: bool = False, z0: int = 0) -> dict[str, Prior]:
+    """Defaults scaled to the data (K stiffness, see identify.data_scales), following the physics:
 
     b ~ U(-10 K, 10 K), alpha ~ U(0, 100 K), beta, gamma (or beta1, gamma1) ~ U(-B, B) with
     B = 100 (|beta_LM| + |gamma_LM|) or 100 K / F when that is zero (F the median force
-    amplitude), n ~ U(0.05, 6), c ~ U(-10 K / w, 10 K / w) with w the median test frequency.
+    amplitude), n ~ U(N_RANGE), c ~ U(0, 10 K / w) (a dashpot dissipates: c >= 0) with w the
+    median test frequency, F0 ~ N(0, F) (an offset is centred on none), z0 ~ N(0, F).
     """
     K, _ = data_scales(exp)
     q = to_coordinates(lm, formula, False)
+    F = float(np.median(exp.force_amplitude))
     B = 100.0 * (abs(q[2]) + abs(q[3]))
     if not B > 0:
-        B = 100.0 * K / float(np.median(exp.force_amplitude))
+        B = 100.0 * K / F
     names = coordinate_names(formula, viscous)
     pri = {names[0]: Prior("uniform", -10 * K, 10 * K), names[1]: Prior("uniform", 0.0, 100 * K),
            names[2]: Prior("uniform", -B, B), names[3]: Prior("uniform", -B, B),
            names[4]: Prior("uniform", *N_RANGE)}
     if viscous:
         w = float(np.median(exp.omega))
-        pri["c"] = Prior("uniform", -10 * K / w, 10 * K / w)
+        pri["c"] = Prior("uniform", 0.0, 10 * K / w)
+    if offset:
+        pri["F0"] = Prior("normal", 0.0, F)
+    for j in range(z0):
+        pri[f"z0[{j}]"] = Prior("normal", 0.0, F)
     return pri
 
 
@@ -144,52 +184,79 @@ def priors_from_manifest(table: dict, defaults: dict[str, Prior]) -> dict[str, P
     return out
 
 
+DISCREPANCY_BOUNDS = (1e-6, 1.0)  # log-uniform prior of the relative model discrepancy delta
+SCALE_DECADES = 3.0  # log-uniform prior of an unknown noise scale: 1e-3..1e3 x the LM residual level
+
+
 class LogPosterior:
     """log p(theta | records) for emcee: picklable, and a function of theta alone.
 
-    ``theta`` = the formula's coordinates then ``log s_j`` for each test whose noise
-    scale is sampled. The residual is anchored at the LM optimum (see Residual.anchor).
+    ``theta`` = the model coordinates (:class:`Coordinates`), then ``log_delta`` (with
+    ``discrepancy``), then ``log s_j`` for each test whose noise scale is sampled. Test j's
+    residual entries (harmonic components k, or samples of the time-domain residual) are
+    ``r ~ N(0, c_k v_j)``, ``v_j = s_j^2 + delta^2 d_j``: s_j^2 the measured noise variance
+    (or sampled), delta the relative model discrepancy (sampled, log-uniform over
+    DISCREPANCY_BOUNDS) and d_j = Y_j^2 / (N + 1/2) for the harmonic residuals (a
+    discrepancy of r.m.s. delta Y_j spread over the 2N + 1 components, Y_j the output
+    amplitude), Y_j^2 per sample for the time-domain one. The residual is anchored at the
+    LM optimum (see Residual.anchor).
     """
 
     def __init__(self, exp: Experiment, lm: BoucWen, kind: str = "output", formula: int = 1,
-                 viscous: bool = False, priors: dict[str, Prior] | None = None, substeps: int = 2):
-        self.exp, self.kind, self.formula, self.viscous = exp, kind, formula, viscous
-        self.names = coordinate_names(formula, viscous)
-        self.priors = priors or default_priors(exp, lm, formula, viscous)
-        # r to ~1e-10 relative (shooting tolerance): far below any noise, and fewer Newton passes
-        self.residual = Residual(exp, kind, "unit", substeps=substeps, tol=1e-10)
-        self.K = 2 * exp.N + 1
-        self.c = np.ones(self.K)
-        self.c[0] = 2.0
-        p_lm = lm.to_array()
+                 viscous: bool = False, priors: dict[str, Prior] | None = None, substeps: int = 2,
+                 offset: bool = False, discrepancy: bool = False, z0=None):
+        from .identify import make_residual
+
+        self.exp, self.kind, self.discrepancy = exp, kind, bool(discrepancy)
+        nz = 0 if z0 is None else exp.M
+        self.coords = Coordinates(formula, viscous, offset, nz)
+        self.formula, self.viscous, self.offset = formula, viscous, offset
+        self.names = self.coords.names
+        self.priors = priors or default_priors(exp, lm, formula, viscous, offset, nz)
+        self.residual = make_residual(exp, kind, "unit", substeps, fit_z0=nz > 0)
+        if kind != "time":
+            self.residual.tol = 1e-10  # r to ~1e-10 relative: far below any noise, and fewer Newton passes
+        self.lm_theta = self.coords.from_params(lm, z0)
+        p_lm = self.coords.to_p(self.lm_theta)
         self.residual.anchor(p_lm)
-        r_lm = self.residual(p_lm).reshape(exp.M, self.K)
-        rms_lm = np.sqrt(np.mean(r_lm ** 2 / self.c, axis=1))
-        if kind == "output":
-            _, var = exp.output()
-            known = exp.n_periods >= 2
-            s2 = np.mean(var / self.c, axis=1)
-            known &= s2 > 0
-        else:
-            known = np.zeros(exp.M, dtype=bool)
-            s2 = np.zeros(exp.M)
-        self.known = known
-        self.s2 = np.where(known, s2, 1.0)
-        self.unknown = np.flatnonzero(~known)
-        # log-uniform prior of the unknown scales: 1e-3 to 1e3 times the LM residual level
+        noise = noise_model(exp, kind, self.residual)
+        self.noise = noise
+        self.rows, self.c, self.d = noise.rows, noise.c, noise.d
+        self.known, self.s2 = noise.known, noise.s2
+        self.unknown = np.flatnonzero(~noise.known)
+        r2_lm = noise.r2(self.residual(p_lm))[0]
+        rms_lm = np.sqrt(r2_lm / self.rows)
         floor = 1e-12 * max(float(np.max(np.abs(exp.output()[0]))), 1e-300)
         centre = np.log(np.maximum(rms_lm[self.unknown], floor))
-        self.log_s_bounds = np.stack([centre - np.log(1e3), centre + np.log(1e3)], axis=1)
+        ln10 = np.log(10.0)
+        self.log_s_bounds = np.stack([centre - SCALE_DECADES * ln10, centre + SCALE_DECADES * ln10], axis=1)
         self.scale_names = tuple(f"log_s[{j}]" for j in self.unknown)
         self.log_s_lm = centre
+        self.delta_lm = self._delta_start(r2_lm)
+
+    def _delta_start(self, r2_lm) -> float:
+        """The relative discrepancy that explains the LM misfit beyond the noise (a floor of 1e-3)."""
+        known = self.known
+        excess = (r2_lm[known] / self.rows[known] - self.s2[known]) / self.d[known]
+        d = float(np.sqrt(max(np.mean(excess), 0.0))) if known.any() else 0.0
+        return float(np.clip(d, 1e-3, 0.5 * DISCREPANCY_BOUNDS[1]))
+
+    @property
+    def extra_names(self) -> tuple[str, ...]:
+        return (("log_delta",) if self.discrepancy else ()) + self.scale_names
 
     @property
     def ndim(self) -> int:
-        return len(self.names) + self.unknown.size
+        return len(self.names) + len(self.extra_names)
 
     @property
     def all_names(self) -> tuple[str, ...]:
-        return self.names + self.scale_names
+        return self.names + self.extra_names
+
+    def initial_extra(self) -> np.ndarray:
+        """Where the walkers start in the extra coordinates: log_delta at the LM misfit, log s_j
+        at the LM residual level."""
+        return np.r_[[np.log(self.delta_lm)] if self.discrepancy else [], self.log_s_lm]
 
     def log_prior(self, theta) -> float:
         k = len(self.names)
@@ -198,11 +265,30 @@ class LogPosterior:
             lp += self.priors[name].logpdf(float(v))
             if lp == -math.inf:
                 return lp
+        i = k
+        if self.discrepancy:
+            lo, hi = (math.log(b) for b in DISCREPANCY_BOUNDS)
+            if not lo <= theta[i] <= hi:
+                return -math.inf
+            i += 1
         if self.unknown.size:
-            ls = theta[k:]
+            ls = theta[i:]
             if np.any(ls < self.log_s_bounds[:, 0]) or np.any(ls > self.log_s_bounds[:, 1]):
                 return -math.inf
         return lp
+
+    def variances(self, thetas) -> np.ndarray:
+        """(W, M) variance per residual entry v_j = s_j^2 + delta^2 d_j of each row of thetas."""
+        thetas = np.atleast_2d(thetas)
+        k = len(self.names)
+        v = np.broadcast_to(self.s2, (thetas.shape[0], self.exp.M)).copy()
+        i = k
+        if self.discrepancy:
+            v += np.exp(2 * thetas[:, i])[:, None] * self.d[None, :]
+            i += 1
+        if self.unknown.size:
+            v[:, self.unknown] = np.exp(2 * thetas[:, i:]) + (v[:, self.unknown] - 1.0)
+        return v
 
     def __call__(self, theta) -> float:
         return float(self.batch(np.asarray(theta, dtype=float)[None, :])[0])
@@ -212,19 +298,13 @@ class LogPosterior:
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         k = len(self.names)
         out = np.array([self.log_prior(t) for t in thetas])
-        ps = np.array([to_params_array(t[:k], self.formula, self.viscous) for t in thetas])
+        ps = np.array([self.coords.to_p(t[:k]) for t in thetas])
         ok = np.isfinite(out) & np.all(np.isfinite(ps), axis=1) & (ps[:, 4] > 0)
-        if not np.any(ok):
-            return np.full(len(thetas), -math.inf)
-        r = self.residual.batch(ps[ok]).reshape(-1, self.exp.M, self.K)
-        r2 = (r ** 2 / self.c).sum(axis=2)  # (W_ok, M)
-        s2 = np.broadcast_to(self.s2, r2.shape).copy()
-        log_norm = np.zeros(r2.shape[0])
-        if self.unknown.size:
-            ls = thetas[ok][:, k:]
-            s2[:, self.unknown] = np.exp(2 * ls)
-            log_norm = -self.K * ls.sum(axis=1)
-        ll = log_norm - 0.5 * (r2 / s2).sum(axis=1)
         res = np.full(len(thetas), -math.inf)
+        if not np.any(ok):
+            return res
+        r2 = self.noise.r2(self.residual.batch(ps[ok]))  # (W_ok, M)
+        v = self.variances(thetas[ok])
+        ll = -0.5 * (r2 / v).sum(axis=1) - 0.5 * (self.rows * np.log(v)).sum(axis=1)
         res[ok] = np.where(np.isfinite(ll), out[ok] + ll, -math.inf)
         return res

@@ -117,6 +117,22 @@ def load_manifest(path) -> Manifest:
     return Manifest(path, name, float(mass), control, tuple(tests), priors)
 
 
+def read_header(path) -> list[str]:
+    """The column names of a CSV record's header line, lowercase; RecordError if there is none."""
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            for line in fh:
+                s = line.strip()
+                if s and not s.startswith("#"):
+                    return [f.strip().strip("\"'").lower() for f in s.split(",")]
+    except FileNotFoundError:
+        raise RecordError(path, "record missing") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise RecordError(path, f"unreadable: {e}") from None
+    raise RecordError(path, "no header line")
+
+
 def read_record(path, columns=COLUMNS) -> tuple[np.ndarray, ...]:
     """Float arrays of one CSV record, the named ``columns`` (default: t, x, F; the first
     must be time); RecordError if malformed."""

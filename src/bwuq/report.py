@@ -49,11 +49,13 @@ _PNG = b"\x89PNG\r\n\x1a\n"
 
 # --------------------------------------------------------------------------- helpers
 
-def _atomic_bytes(path: Path, data: bytes) -> None:
+def write_bytes(path: Path, data: bytes) -> None:
+    """Bytes to a file, atomically (records.write_atomic)."""
     write_atomic(path, lambda p: p.write_bytes(data))
 
 
-def _png(fig) -> bytes:
+def png_bytes(fig) -> bytes:
+    """A matplotlib figure as PNG bytes (the figure is closed)."""
     import matplotlib.pyplot as plt
     buf = io.BytesIO()
     try:
@@ -628,16 +630,16 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     samples = np.column_stack([flat[k] for k in names])
     lm_q = to_coordinates(lm, names)
     tr_q = to_coordinates(truth, names) if truth else None
-    images["corner.png"] = _png(fig_corner(samples, names, lm_q, tr_q))
+    images["corner.png"] = png_bytes(fig_corner(samples, names, lm_q, tr_q))
 
     # 2. beta-gamma
-    images["beta_gamma.png"] = _png(fig_beta_gamma(flat["beta"], flat["gamma"], (lm["beta"], lm["gamma"]),
+    images["beta_gamma.png"] = png_bytes(fig_beta_gamma(flat["beta"], flat["gamma"], (lm["beta"], lm["gamma"]),
                                                    (truth["beta"], truth["gamma"]) if truth else None))
 
     # 3. n sensitivity
     n_grid = np.linspace(0.6, 1.4, 41) * lm["n"]
     g1, g2 = sensitivity_curves(exp, lm, n_grid)
-    images["n_sensitivity.png"] = _png(fig_n_sensitivity(flat["n"], n_grid, g1, g2, lm["n"],
+    images["n_sensitivity.png"] = png_bytes(fig_n_sensitivity(flat["n"], n_grid, g1, g2, lm["n"],
                                                          summary["parameters"]["n"]["hdi_90"],
                                                          truth["n"] if truth else None))
 
@@ -653,7 +655,7 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     freq = exp.omega / (2 * np.pi)
     meas = [measured_loop(exp, j, L) for j in loop_tests]
     titles = [f"{files[j]}: A = {exp.amplitude[j]:.3g}, f = {freq[j]:.3g} Hz" for j in loop_tests]
-    images["loops.png"] = _png(fig_loops(meas, SX, SF, exp.control, titles, force_label))
+    images["loops.png"] = png_bytes(fig_loops(meas, SX, SF, exp.control, titles, force_label))
 
     from .signals import harmonics
     a_meas, b_meas = first_harmonic(exp.x, exp.F)
@@ -665,17 +667,17 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
         hx, hF = harmonics(src[0], 1), harmonics(src[1], 1)
         a, b = first_harmonic(hx, hF)
         a_sim[:, tests], b_sim[:, tests] = a, b
-    images["first_harmonic.png"] = _png(fig_first_harmonic(exp.amplitude, freq, a_meas, b_meas, a_sim, b_sim,
+    images["first_harmonic.png"] = png_bytes(fig_first_harmonic(exp.amplitude, freq, a_meas, b_meas, a_sim, b_sim,
                                                            force_label.split()[-1]))
     failed_loops = int(np.sum(~np.all(np.isfinite(SF), axis=2)))
 
     # 6. diagnostics
     lp = np.asarray(dt["sample_stats"].to_dataset()["lp"])
-    images["diagnostics.png"] = _png(fig_diagnostics(lp, np.asarray(post["n"]), discard))
+    images["diagnostics.png"] = png_bytes(fig_diagnostics(lp, np.asarray(post["n"]), discard))
 
     fig_dir = out_dir / "figures"
     for name, data in images.items():
-        _atomic_bytes(fig_dir / name, data)
+        write_bytes(fig_dir / name, data)
 
     # ------------------------------------------------------------------ content
     title = f"Bouc-Wen identification report: {manifest.name}"
@@ -794,6 +796,6 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     html_text = _render_html(title, B, images)
     md_text = _render_md(title, B)
     html_path, md_path = out_dir / "report.html", out_dir / "report.md"
-    _atomic_bytes(html_path, html_text.encode("utf-8"))
-    _atomic_bytes(md_path, md_text.encode("utf-8"))
+    write_bytes(html_path, html_text.encode("utf-8"))
+    write_bytes(md_path, md_text.encode("utf-8"))
     return html_path, md_path

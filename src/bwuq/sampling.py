@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ModelError
-from .posterior import LogPosterior, to_params_array
+from .adequacy import output_amplitude
+from .posterior import LogPosterior
 from .records import json_safe
 from .runner import single_threaded_children
 
@@ -165,30 +166,30 @@ class Settings:
     progress: bool = True
 
 
-def lm_start(fit, formula: int = 1, viscous: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """The LM optimum in the sampled coordinates and its standard errors (relative errors
-    carried over to beta1, gamma1 for formula 2; 1e-3 relative where the SE is not finite)."""
-    from .posterior import to_coordinates
-
-    q = to_coordinates(fit.params, formula, viscous)
-    se = np.array([fit.standard_errors.get(n, np.nan) for n in ("b", "alpha", "beta", "gamma", "n")]
-                  + ([fit.standard_errors.get("c", np.nan)] if viscous else []), dtype=float)
-    if formula == 2:
+def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
+    """The LM optimum in the sampled coordinates (:class:`bwuq.posterior.Coordinates`) and
+    its standard errors (relative errors carried over to beta1, gamma1 for formula 2; 1e-3
+    relative where the SE is not finite; z(0) from the fit's settings)."""
+    z0 = fit.settings.get("z0") if coords.z0 else None
+    q = coords.from_params(fit.params, z0)
+    names = ("b", "alpha", "beta", "gamma", "n") + (("c",) if coords.viscous else ()) + (("F0",) if coords.offset else ())
+    se = np.array([fit.standard_errors.get(n, np.nan) for n in names] + [np.nan] * coords.z0, dtype=float)
+    if coords.formula == 2:
         se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(q[2])
         se[3] = se[3] / max(abs(fit.params.gamma), 1e-300) * abs(q[3])
-    return q, np.where(np.isfinite(se), se, 1e-3 * np.abs(q))
+    return q, np.where(np.isfinite(se), se, 1e-3 * np.abs(q) + 1e-3 * float(np.median(np.abs(q[:2]))))
 
 
 def posterior_draws(exp, fit, kind: str = "output", nwalkers: int | None = None, steps: int = 1500,
-                    seed: int = 0, formula: int = 1) -> tuple[np.ndarray, np.ndarray]:
+                    seed: int = 0, formula: int = 1, discrepancy: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """A fixed-length run without files kept, for studies: (draws (n, ndim) of the
     formula's coordinates after the discard, autocorrelation times). Default priors;
     ``nwalkers`` defaults to max(16, 2 x the sampled coordinates)."""
     import tempfile
 
-    logpost = LogPosterior(exp, fit.params, kind=kind, formula=formula)
+    logpost = LogPosterior(exp, fit.params, kind=kind, formula=formula, discrepancy=discrepancy)
     nwalkers = nwalkers or max(16, 2 * logpost.ndim)
-    q, se = lm_start(fit, formula)
+    q, se = lm_start(fit, logpost.coords)
     st = Settings(nwalkers=nwalkers, steps=steps, seed=seed, progress=False)
     with tempfile.TemporaryDirectory() as tmp:
         backend = run(logpost, q, se, tmp, st)
@@ -197,7 +198,8 @@ def posterior_draws(exp, fit, kind: str = "output", nwalkers: int | None = None,
 
 
 def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
-    """Walkers around the LM optimum: coordinates + 0.5 SE N(0, 1), scales + 0.05 N(0, 1)."""
+    """Walkers around the LM optimum: coordinates + 0.5 SE N(0, 1), log_delta + 0.5 N(0, 1),
+    noise scales + 0.05 N(0, 1)."""
     rng = np.random.default_rng([seed, 1])
     k = len(lm_coords)
     se = np.maximum(np.abs(lm_se), 1e-4 * np.abs(lm_coords) + 1e-12)
@@ -206,8 +208,10 @@ def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
     for i, name in enumerate(logpost.names):
         pr = logpost.priors[name]
         p0[:, i] = [pr.clip(v) for v in p0[:, i]]
-    if logpost.unknown.size:
-        p0[:, k:] = logpost.log_s_lm + 0.05 * rng.standard_normal((nwalkers, logpost.unknown.size))
+    extra = logpost.initial_extra()
+    if extra.size:
+        spread = np.r_[[0.5] if logpost.discrepancy else [], np.full(logpost.unknown.size, 0.05)]
+        p0[:, k:] = extra + spread * rng.standard_normal((nwalkers, extra.size))
     return p0
 
 
@@ -303,7 +307,7 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     post = {name: chain[:, :, i] for i, name in enumerate(logpost.all_names)}
     k = len(logpost.names)
     flat = chain[:, :, :k].reshape(-1, k)
-    p = np.array([to_params_array(q, logpost.formula, logpost.viscous) for q in flat])
+    p = np.array([logpost.coords.to_p(q) for q in flat])
     shape = chain.shape[:2]
     if logpost.formula == 2:
         post["beta"] = p[:, 2].reshape(shape)
@@ -312,6 +316,8 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
         s = p[:, 2] + p[:, 3]
         zm = np.where((s > 0) & (p[:, 1] > 0), (p[:, 1] / s) ** (1.0 / p[:, 4]), np.inf)
     post["z_m"] = zm.reshape(shape)
+    if logpost.discrepancy:
+        post["delta"] = np.exp(post["log_delta"])
     accepted = backend.accepted / max(backend.iteration, 1)
     data = {
         "posterior": post,
@@ -322,11 +328,14 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
             "n_periods": exp.n_periods, "seed": np.array(settings.seed), "discard": np.array(discard),
             "steps": np.array(backend.iteration), "nwalkers": np.array(settings.nwalkers),
             "tau": tau, "known_noise": logpost.known.astype(int), "noise_s2": logpost.s2,
+            "output_amplitude": output_amplitude(exp), "discrepancy_scale": logpost.d,
+            "noise_sample_sd": exp.output_noise_sd(),
         },
     }
     dims = {"x": ["test", "harmonic"], "F": ["test", "harmonic"], "x_var": ["test", "harmonic"],
             "F_var": ["test", "harmonic"], "omega": ["test"], "amplitude": ["test"],
             "force_amplitude": ["test"], "n_periods": ["test"], "known_noise": ["test"], "noise_s2": ["test"],
+            "output_amplitude": ["test"], "discrepancy_scale": ["test"], "noise_sample_sd": ["test"],
             "tau": ["coordinate"]}
     coords = {"test": list(exp.files) if exp.files else list(range(exp.M)),
               "coordinate": list(logpost.all_names)}
@@ -339,7 +348,8 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
     """The summary.json dictionary, with diagnostics and warnings."""
     import arviz as az
     post = dt["posterior"]
-    names = [n for n in logpost.names] + (["beta", "gamma"] if logpost.formula == 2 else [])
+    names = ([n for n in logpost.names] + (["beta", "gamma"] if logpost.formula == 2 else [])
+             + (["delta"] if logpost.discrepancy else []))
     rhat = az.rhat(dt)
     ess_b = az.ess(dt, method="bulk")
     ess_t = az.ess(dt, method="tail")

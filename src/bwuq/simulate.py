@@ -182,15 +182,91 @@ def sine_test(params: BoucWen, control: str, amplitude: float, frequency: float,
     return t, add_noise(x, eps, noise, rng, 0.5 * np.ptp(ss.x)), Fin
 
 
+@dataclasses.dataclass(frozen=True)
+class Rig:
+    """What a rig does to a sine test (all off by default): ``rest`` seconds at rest first,
+    ``ramp_periods`` periods of amplitude ramp (smoothstep) in and out around the steady
+    ones, a displacement mean drifting linearly by ``drift`` x the amplitude over the
+    record, a force offset ``offset`` (force units), a load cell ringing at reversals
+    (``ringing``: its amplitude relative to the force amplitude, at ``ring_frequency`` x the
+    test frequency, decaying within a tenth of a period)."""
+
+    rest: float = 0.0
+    ramp_periods: float = 0.0
+    drift: float = 0.0
+    offset: float = 0.0
+    ringing: float = 0.0
+    ring_frequency: float = 12.0
+
+    @property
+    def active(self) -> bool:
+        return any((self.rest, self.ramp_periods, self.drift, self.offset, self.ringing))
+
+
+FINE = 8  # rig_test: simulation grid per sample interval
+
+
+def _smoothstep(s):
+    s = np.clip(s, 0.0, 1.0)
+    return s * s * (3 - 2 * s)
+
+
+def rig_test(params: BoucWen, control: str, amplitude: float, frequency: float, rig: Rig, *,
+             mass: float = 0.0, n_periods: int = 4, fs: float = 100.0, eps: float = 0.0,
+             noise: str = "additive", rng=None, substeps: int = 64):
+    """A raw record as a rig writes it (see :class:`Rig`): the response from rest to the
+    ramped, drifting input, simulated by fixed-step RK4 with ``substeps`` steps per sample
+    (:func:`transient` on a grid FINE times finer than the samples; an integrator other than
+    the time-domain residual's), then the
+    offset, the ringing and the noise (eqs. 19-22, on the output; its amplitude that of the
+    steady part). Returns ``(t, x, F)``."""
+    if amplitude <= 0 or frequency <= 0 or fs <= 0:
+        raise ModelError("amplitude, frequency and sampling rate must be positive")
+    rng = np.random.default_rng(rng)
+    T = 1.0 / frequency
+    total = rig.rest + (2 * rig.ramp_periods + n_periods) * T
+    fine = FINE  # the response is simulated on a grid FINE times finer, then sampled
+    tf = np.arange(int(np.floor(total * fs + 1e-9)) * fine + 1) / (fs * fine)
+    tau = tf - rig.rest
+    ramp = rig.ramp_periods * T
+    env = (np.ones_like(tf) if ramp == 0 else
+           _smoothstep(tau / ramp) * _smoothstep((total - rig.rest - tau) / ramp)) * (tau >= 0)
+    u = amplitude * env * np.sin(2 * np.pi * frequency * tau) + rig.drift * amplitude * tf / max(tf[-1], 1e-300)
+    x, F, _ = transient(params, control, tf, u, mass=mass, substeps=max(1, substeps // fine))
+    t, x, F, tau = tf[::fine], x[::fine], F[::fine], tau[::fine]
+    steady = (tau >= ramp) & (tau <= ramp + n_periods * T)
+    if control == "displacement":
+        F = F + rig.offset + _ringing(t, x, rig, frequency, np.ptp(F[steady]) / 2)
+        return t, x, add_noise(F, eps, noise, rng, 0.5 * np.ptp(F[steady]))
+    return t, add_noise(x, eps, noise, rng, 0.5 * np.ptp(x[steady])), F + rig.offset
+
+
+def _ringing(t, x, rig: Rig, frequency: float, force_amplitude: float) -> np.ndarray:
+    """Decaying oscillations started at every reversal of x."""
+    if rig.ringing == 0.0:
+        return np.zeros_like(t)
+    v = np.gradient(x, t)
+    turns = t[1:][np.sign(v[1:]) != np.sign(v[:-1])]
+    out = np.zeros_like(t)
+    w, decay = 2 * np.pi * rig.ring_frequency * frequency, 10.0 * frequency * 2.3
+    for t0 in turns:
+        m = t >= t0
+        out[m] += rig.ringing * force_amplitude * np.exp(-decay * (t[m] - t0)) * np.sin(w * (t[m] - t0))
+    return out
+
+
 def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, frequencies, *, mass: float = 0.0,
                        n_periods: int = 8, samples_per_period: float = 256.0, fs: float | None = None,
                        eps: float = 0.0, noise: str = "additive", seed: int = 0, name: str = "synthetic",
-                       write_frequency: bool = True):
+                       write_frequency: bool = True, rig: Rig | None = None):
     """Write a synthetic isolator folder (manifest + one CSV per test) and ``generator.json``.
 
     One test per (frequency, amplitude) pair, frequencies outer. Each test draws its noise
     from its own stream spawned from ``seed``, so a test's record does not depend on how many
-    tests precede it. ``generator.json`` records the truth, the noise and the seed.
+    tests precede it. With an active ``rig`` the records are raw ones (:func:`rig_test`,
+    sampled at ``fs``, default samples_per_period x frequency); otherwise periodic steady
+    states (:func:`sine_test`). ``generator.json`` records the truth, the rig, the noise and
+    the seed.
     """
     import json
     from pathlib import Path
@@ -205,9 +281,13 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
     k = 0
     for f in frequencies:
         for A in amplitudes:
-            t, x, F = sine_test(params, control, A, f, mass=mass, n_periods=n_periods, fs=fs,
-                                samples_per_period=samples_per_period, eps=eps, noise=noise,
-                                rng=np.random.default_rng(streams[k]))
+            gen = np.random.default_rng(streams[k])
+            if rig is not None and rig.active:
+                t, x, F = rig_test(params, control, A, f, rig, mass=mass, n_periods=n_periods,
+                                   fs=fs or samples_per_period * f, eps=eps, noise=noise, rng=gen)
+            else:
+                t, x, F = sine_test(params, control, A, f, mass=mass, n_periods=n_periods, fs=fs,
+                                    samples_per_period=samples_per_period, eps=eps, noise=noise, rng=gen)
             fname = f"t{k + 1:02d}.csv"
             tests.append((fname, f if write_frequency else None, t, x, F))
             meta.append({"file": fname, "frequency": f, "amplitude": A})
@@ -215,6 +295,7 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
     manifest = write_isolator(folder, name, mass, control, tests)
     info = {"truth": params.as_dict(viscous=params.c != 0.0), "control": control, "mass": mass,
             "noise": noise, "eps": eps, "seed": seed, "n_periods": n_periods,
+            "rig": dataclasses.asdict(rig) if rig is not None else None,
             "samples_per_period": samples_per_period if fs is None else None, "fs": fs, "tests": meta}
     write_atomic(Path(folder) / "generator.json", lambda p: p.write_text(json.dumps(info, indent=2) + "\n"))
     return manifest

@@ -1,0 +1,136 @@
+"""Model adequacy: the measured noise, lack of fit and force-harmonic errors of a fit.
+
+When the model cannot fit the records down to their noise, the numbers say so: the
+chi-square per degree of freedom under the measured noise (per test and overall), and
+the posterior then needs its model-discrepancy term (:mod:`bwuq.posterior`). Plain NumPy
+functions of residual vectors; :func:`fit_adequacy` evaluates them at a fit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+REJECT_P = 0.01  # a model whose chi-square has a p-value below this is rejected (warned about)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class NoiseModel:
+    """How a residual's entries are distributed under the measured noise, per test j:
+    ``rows[j]`` entries, each ~ N(0, c_i s2[j]) where ``known[j]`` (s2 = 1 placeholder
+    otherwise); ``d[j]`` the scale of a relative model discrepancy (see posterior)."""
+
+    rows: np.ndarray
+    c: np.ndarray
+    s2: np.ndarray
+    known: np.ndarray
+    d: np.ndarray
+
+    @property
+    def starts(self) -> np.ndarray:
+        return np.concatenate([[0], np.cumsum(self.rows)]).astype(int)[:-1]
+
+    def r2(self, r) -> np.ndarray:
+        """(W, M): the sum over each test's entries of r^2 / c, for rows of r (W, size)."""
+        r = np.atleast_2d(r)
+        return np.add.reduceat(r ** 2 / self.c, self.starts, axis=1)
+
+
+def output_amplitude(exp) -> np.ndarray:
+    """(M,) amplitude of each test's output signal: the force, or the displacement."""
+    return exp.force_amplitude if exp.control == "displacement" else exp.amplitude
+
+
+def noise_model(exp, kind: str, residual=None) -> NoiseModel:
+    """The measured noise of each test for a residual kind.
+
+    Harmonic residuals (K = 2N + 1 components, the DC one with c = 2 since it is twice the
+    mean): the output residual knows the period-to-period variance of the output
+    harmonics (>= 2 periods), pooled over components; the equation residual never (its
+    noise is not the records'). Time-domain residual (one entry per sample, ``residual``
+    gives the record lengths): the per-sample noise of the output from period to period.
+    Discrepancy scale: Y_j^2 / (N + 1/2) per component, Y_j^2 per sample (Y the output
+    amplitude), so that delta is an r.m.s. relative to Y in both.
+    """
+    Y2 = output_amplitude(exp) ** 2
+    if kind == "time":
+        rows = np.diff(residual.start).astype(float)
+        c = np.ones(int(rows.sum()))
+        s2 = exp.output_noise_sd() ** 2
+        known = np.isfinite(s2) & (s2 > 0)
+        d = Y2
+    else:
+        K = 2 * exp.N + 1
+        rows = np.full(exp.M, float(K))
+        c = np.tile(np.r_[2.0, np.ones(K - 1)], exp.M)
+        if kind == "output":
+            _, var = exp.output()
+            s2 = np.mean(var / c[:K], axis=1)
+            known = (exp.n_periods >= 2) & (s2 > 0)
+        else:
+            s2, known = np.zeros(exp.M), np.zeros(exp.M, dtype=bool)
+        d = Y2 / (exp.N + 0.5)
+    return NoiseModel(rows, c, np.where(known, s2, 1.0), known, d)
+
+
+def lack_of_fit(r, noise: NoiseModel, n_params: int) -> dict:
+    """Chi-square of the residual r (unweighted) under the measured noise, per test and
+    overall (the tests whose noise is known), with its p-value; ``rejected`` when p <
+    REJECT_P. Degrees of freedom: the entries less the fitted parameters (shared over the
+    tests in proportion to their entries)."""
+    from scipy.stats import chi2 as chi2_dist
+
+    r2 = noise.r2(r)[0]
+    chi = r2 / noise.s2
+    known = noise.known
+    tests = []
+    share = noise.rows / noise.rows.sum()
+    for j in range(noise.rows.size):
+        dof = noise.rows[j] - n_params * share[j]
+        tests.append({"chi2": float(chi[j]) if known[j] else None, "dof": float(dof),
+                      "chi2_per_dof": float(chi[j] / dof) if known[j] else None})
+    if not known.any():
+        return {"chi2": None, "dof": None, "chi2_per_dof": None, "p_value": None, "rejected": None, "tests": tests}
+    total = float(chi[known].sum())
+    dof = float(noise.rows[known].sum() - n_params * share[known].sum())
+    p = float(chi2_dist.sf(total, dof)) if dof > 0 else math.nan
+    return {"chi2": total, "dof": dof, "chi2_per_dof": total / dof if dof > 0 else None, "p_value": p,
+            "rejected": bool(p < REJECT_P), "tests": tests}
+
+
+def harmonic_nrmse(exp, r, band=(1, 7)) -> dict:
+    """Force-harmonic NRMSE over the harmonics ``band`` (inclusive): the norm of the residual
+    harmonics over the norm of the measured ones, pooled over the tests and per test. By
+    Parseval this is rms(simulated - measured) / std(measured) of the periodic signals
+    band-limited to those harmonics. ``r`` is the unweighted output residual (M (2N+1),)."""
+    N = exp.N
+    lo, hi = band
+    hi = min(hi, N)
+    idx = np.r_[lo : hi + 1, N + lo : N + hi + 1]
+    y, _ = exp.output()
+    R = np.asarray(r, dtype=float).reshape(exp.M, 2 * N + 1)[:, idx]
+    Y = y[:, idx]
+    per = np.sqrt((R ** 2).sum(axis=1) / (Y ** 2).sum(axis=1))
+    return {"band": [lo, hi], "pooled": float(np.sqrt((R ** 2).sum() / (Y ** 2).sum())),
+            "tests": [float(v) for v in per]}
+
+
+def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=None) -> dict:
+    """Lack of fit of the LM estimate under the measured noise, on its own residual kind
+    (the pipeline's output residual), unweighted; plus the force-harmonic NRMSE over
+    harmonics 1-7 on the output residual when the tests are periodic."""
+    from .identify import make_residual
+
+    kind = "output" if kind == "pipeline" else kind
+    res = make_residual(exp, kind, "unit", substeps, fit_z0=z0 is not None)
+    p = params.to_array() if z0 is None else np.r_[params.to_array(), z0]
+    noise = noise_model(exp, kind, res)
+    out = {"residual": kind, **lack_of_fit(res(p), noise, n_params)}
+    periodic = exp.periodic_tests()
+    if periodic.size:
+        ep = exp if periodic.size == exp.M else exp.subset(periodic)
+        rr = make_residual(ep, "output", "unit", substeps)(params.to_array())
+        out["harmonic_nrmse"] = harmonic_nrmse(ep, rr)
+    return out

@@ -1,0 +1,245 @@
+"""Predict a device's response to another record, from an identification or a posterior.
+
+The record's prescribed signal (the displacement, or the force under force control with
+mass) drives the model from rest along the whole record (:func:`simulate_record`). From
+an identify JSON the prediction is the LM estimate's; from a ``bwuq sample`` folder it is
+the median over posterior draws, with a 90 % predictive band: each draw's response plus
+Gaussian noise of variance s^2 + delta^2 Y^2 (s the records' per-sample noise pooled over
+the fitted tests, delta the draw's relative model discrepancy, Y the predicted output
+amplitude), the band the 5 and 95 % quantiles of that mixture at every sample.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import kernels
+from .errors import ModelError, RecordError
+from .model import ALL_NAMES, BoucWen
+from .timedomain import ZTOL, displacement_path, force_half_steps
+
+BAND = (0.05, 0.95)
+
+
+@dataclasses.dataclass(frozen=True)
+class Source:
+    """What a prediction needs from a fit: parameter rows (D, 7), relative discrepancies
+    (D,) or None, the pooled per-sample noise, the control mode and mass."""
+
+    path: str
+    kind: str  # "identify" or "posterior"
+    params: np.ndarray
+    delta: np.ndarray | None
+    noise_sd: float
+    control: str
+    mass: float
+    units: dict
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise RecordError(path, f"not readable as JSON ({e})") from None
+    if not isinstance(data, dict):
+        raise RecordError(path, "not a bwuq JSON object")
+    return data
+
+
+def _identify_source(path: Path) -> Source:
+    data = _read_json(path)
+    st = data.get("settings")
+    par = data.get("parameters")
+    if not isinstance(st, dict) or not isinstance(par, dict) or "control" not in st:
+        raise RecordError(path, "not a bwuq identify JSON (no parameters and settings with the control mode)")
+    try:
+        p = BoucWen(**{k: float(par[k]) for k in ALL_NAMES if k in par}).to_array()
+        mass = float(st.get("mass", 0.0))
+    except (TypeError, ValueError, KeyError) as e:
+        raise RecordError(path, f"unusable parameters ({e})") from None
+    return Source(str(path), "identify", p[None, :], None, math.nan, str(st["control"]), mass, {})
+
+
+def _posterior_source(folder: Path, draws: int, seed: int) -> Source:
+    import arviz as az
+    nc, summ = folder / "posterior.nc", folder / "summary.json"
+    if not nc.is_file() or not summ.is_file():
+        raise RecordError(folder, "not a bwuq sample folder (posterior.nc and summary.json missing)")
+    st = _read_json(summ).get("settings", {})
+    try:
+        dt = az.from_netcdf(str(nc))
+        post = dt["posterior"].to_dataset()
+        cd = dt["constant_data"].to_dataset()
+        flat = {k: np.asarray(post[k]).reshape(-1) for k in post.data_vars}
+        n = flat["n"].size
+        cols = [flat[k] if k in flat else np.zeros(n) for k in ALL_NAMES]
+        noise = np.asarray(cd["noise_sample_sd"], dtype=float) if "noise_sample_sd" in cd else np.full(1, np.nan)
+    except (OSError, KeyError, ValueError) as e:
+        raise RecordError(nc, f"not a bwuq posterior ({e})") from None
+    rng = np.random.default_rng(seed)
+    idx = np.sort(rng.choice(n, size=min(int(draws), n), replace=False))
+    P = np.column_stack(cols)[idx]
+    delta = flat["delta"][idx] if "delta" in flat else None
+    fin = noise[np.isfinite(noise)]
+    return Source(str(folder), "posterior", P, delta, float(np.sqrt(np.mean(fin ** 2))) if fin.size else 0.0,
+                  str(st.get("control", "displacement")), float(st.get("mass", 0.0)), {})
+
+
+def load_source(path, draws: int = 200, seed: int = 0) -> Source:
+    """An identify JSON or a ``bwuq sample`` folder; RecordError otherwise."""
+    path = Path(path)
+    if path.is_dir():
+        src = _posterior_source(path, draws, seed)
+    elif path.is_file():
+        src = _identify_source(path)
+    else:
+        raise RecordError(path, "no such file or folder (expected an identify JSON or a bwuq sample folder)")
+    if src.control == "force" and src.mass == 0.0:
+        raise RecordError(path, "quasi-static force control (mass 0): predict covers displacement control and "
+                                "force control with mass")
+    return src
+
+
+def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8):
+    """The output along a record from rest for each parameter row of p (D, 7): the force
+    under displacement control (z along the displacement path by kernels.path_z, to a
+    local error ZTOL of the z range), the displacement under force control with mass (RK4,
+    ``substeps`` per sample). NaN rows where a simulation failed."""
+    P = np.atleast_2d(np.asarray(p, dtype=float))
+    t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
+    out = np.full((P.shape[0], t.size), np.nan)
+    if control == "displacement":
+        nodes, at, xd, xdd = displacement_path(t, u)
+        Z = np.empty(t.size)
+        for d, q in enumerate(P):
+            zm = BoucWen.from_array(q).z_m if q[4] > 0 else math.inf
+            z_range = 2 * min(abs(q[1]) * float(np.ptp(u)), zm)
+            if kernels.path_z(q, nodes, at, 0.0, ZTOL * max(z_range, 1e-300), Z, np.empty((0, 5))) >= 0:
+                out[d] = mass * xdd + q[6] + q[0] * u + q[5] * xd + Z
+        return out
+    F_half, dt = force_half_steps(t, u, substeps)
+    Y = np.empty((t.size, 3))
+    for d, q in enumerate(P):
+        kernels.mass_pass(q, mass, F_half, dt, substeps, np.zeros(3), False, Y, np.empty((0, kernels.MASS_NS)))
+        if np.all(np.isfinite(Y[:, 0])):
+            out[d] = Y[:, 0]
+    return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Prediction:
+    """A predicted response along a record: ``t``, the prescribed signal, the prediction
+    (LM, or the median over draws), the 90 % band (from a posterior), and the measured
+    output when the record has one."""
+
+    t: np.ndarray
+    prescribed: np.ndarray
+    predicted: np.ndarray
+    lower: np.ndarray | None
+    upper: np.ndarray | None
+    measured: np.ndarray | None
+    control: str
+    draws: int
+    failed: int  # draws whose simulation failed
+
+    @property
+    def output_name(self) -> str:
+        return "force" if self.control == "displacement" else "displacement"
+
+    @property
+    def input_name(self) -> str:
+        return "displacement" if self.control == "displacement" else "force"
+
+    def nrmse(self) -> float:
+        """rms(predicted - measured) / std(measured)."""
+        if self.measured is None:
+            return math.nan
+        return float(np.sqrt(np.mean((self.predicted - self.measured) ** 2)) / np.std(self.measured))
+
+    def coverage(self) -> float:
+        """The fraction of the measured samples inside the band."""
+        if self.measured is None or self.lower is None:
+            return math.nan
+        return float(np.mean((self.measured >= self.lower) & (self.measured <= self.upper)))
+
+    def columns(self) -> dict:
+        cols = {"time": self.t, self.input_name: self.prescribed, f"{self.output_name}_predicted": self.predicted}
+        if self.lower is not None:
+            cols[f"{self.output_name}_lower"] = self.lower
+            cols[f"{self.output_name}_upper"] = self.upper
+        if self.measured is not None:
+            cols[self.output_name] = self.measured
+        return cols
+
+    def to_csv(self, path) -> Path:
+        from .records import write_atomic
+        cols = self.columns()
+        data = np.column_stack(list(cols.values()))
+        return write_atomic(path, lambda p: np.savetxt(p, data, fmt="%.10g", delimiter=",", header=",".join(cols),
+                                                       comments=""))
+
+    def plot(self, title: str = "", units: dict | None = None):
+        """The prediction and band over time above, the loop (output against input) below."""
+        import matplotlib.pyplot as plt
+        units = units or {}
+        lab = lambda name: f"{name} ({units[name]})" if name in units else f"{name} (units not given)"
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(11, 7.5), gridspec_kw={"height_ratios": [1, 1.2]})
+        if self.lower is not None:
+            a1.fill_between(self.t, self.lower, self.upper, color="C0", alpha=0.3, lw=0, label="90 % predictive band")
+        if self.measured is not None:
+            a1.plot(self.t, self.measured, color="k", lw=0.6, label="measured")
+            a2.plot(self.prescribed, self.measured, color="k", lw=0.5, label="measured")
+        a1.plot(self.t, self.predicted, color="C3", lw=0.8, label="predicted" if self.lower is None else "posterior median")
+        a2.plot(self.prescribed, self.predicted, color="C3", lw=0.8, label="predicted")
+        a1.set_xlabel(lab("time"))
+        a1.set_ylabel(lab(self.output_name))
+        a2.set_xlabel(lab(self.input_name))
+        a2.set_ylabel(lab(self.output_name))
+        for ax in (a1, a2):
+            ax.legend(fontsize=8, loc="upper right")
+        scores = []
+        if self.measured is not None:
+            scores.append(f"NRMSE {self.nrmse():.3f}")
+        if self.lower is not None and self.measured is not None:
+            scores.append(f"band coverage {100 * self.coverage():.1f} %")
+        a1.set_title((title + ("; " if title and scores else "") + ", ".join(scores)), fontsize=10)
+        fig.tight_layout()
+        return fig
+
+
+def mixture_quantile(means, sd, q: float, iterations: int = 60) -> np.ndarray:
+    """Per column of ``means`` (D, n): the q-quantile of the equal mixture over the rows of
+    N(means[d], sd[d]^2), by bisection (a smooth band where sampled noise would be ragged)."""
+    from scipy.special import ndtr
+    sd = np.maximum(np.asarray(sd, dtype=float), 1e-300)[:, None]
+    lo = (means - 8 * sd).min(axis=0)
+    hi = (means + 8 * sd).max(axis=0)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        below = ndtr((mid[None, :] - means) / sd).mean(axis=0) < q
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def predict(source: Source, t, signal, measured=None, seed: int = 0) -> Prediction:
+    """The response to a record's prescribed ``signal`` at times ``t`` (uniformly spaced)."""
+    sims = simulate_record(source.params, source.control, t, signal, source.mass)
+    good = np.all(np.isfinite(sims), axis=1)
+    if not good.any():
+        raise ModelError("no draw could be simulated along this record")
+    sims_ok = sims[good]
+    median = np.median(sims_ok, axis=0)
+    lower = upper = None
+    if source.kind == "posterior":
+        Y = 0.5 * float(np.ptp(median))
+        delta = source.delta[good] if source.delta is not None else np.zeros(good.sum())
+        sd = np.sqrt(source.noise_sd ** 2 + (delta * Y) ** 2)
+        lower, upper = (mixture_quantile(sims_ok, sd, q) for q in BAND)
+    return Prediction(np.asarray(t, dtype=float), np.asarray(signal, dtype=float), median, lower, upper,
+                      None if measured is None else np.asarray(measured, dtype=float), source.control,
+                      int(good.sum()), int((~good).sum()))
