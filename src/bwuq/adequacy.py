@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 REJECT_P = 0.01  # a model whose chi-square has a p-value below this is rejected (warned about)
+NOISE_FLOOR = 1e-6  # a measured noise below this part of the output amplitude is numerics (simulated data)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -27,6 +28,7 @@ class NoiseModel:
     s2: np.ndarray
     known: np.ndarray
     d: np.ndarray
+    nu: np.ndarray  # degrees of freedom of each measured s2 (periods less one, times the components pooled)
 
     @property
     def starts(self) -> np.ndarray:
@@ -52,9 +54,11 @@ def noise_model(exp, kind: str, residual=None) -> NoiseModel:
     noise is not the records'). Time-domain residual (one entry per sample, ``residual``
     gives the record lengths): the per-sample noise of the output from period to period.
     Discrepancy scale: Y_j^2 / (N + 1/2) per component, Y_j^2 per sample (Y the output
-    amplitude), so that delta is an r.m.s. relative to Y in both.
+    amplitude), so that delta is an r.m.s. relative to Y in both. A noise below NOISE_FLOOR
+    of Y is not known (noise-free simulated records: their scatter is rounding).
     """
     Y2 = output_amplitude(exp) ** 2
+    nu = np.maximum(exp.n_periods - 1, 0) * 2.0 * exp.N
     if kind == "time":
         rows = np.diff(residual.start).astype(float)
         c = np.ones(int(rows.sum()))
@@ -72,32 +76,37 @@ def noise_model(exp, kind: str, residual=None) -> NoiseModel:
         else:
             s2, known = np.zeros(exp.M), np.zeros(exp.M, dtype=bool)
         d = Y2 / (exp.N + 0.5)
-    return NoiseModel(rows, c, np.where(known, s2, 1.0), known, d)
+    known = known & (np.sqrt(np.where(known, s2, 0.0)) > NOISE_FLOOR * np.sqrt(Y2))
+    return NoiseModel(rows, c, np.where(known, s2, 1.0), known, d, np.where(known, nu, 0.0))
 
 
 def lack_of_fit(r, noise: NoiseModel, n_params: int) -> dict:
     """Chi-square of the residual r (unweighted) under the measured noise, per test and
-    overall (the tests whose noise is known), with its p-value; ``rejected`` when p <
-    REJECT_P. Degrees of freedom: the entries less the fitted parameters (shared over the
-    tests in proportion to their entries)."""
-    from scipy.stats import chi2 as chi2_dist
+    overall (the tests whose noise is known). Degrees of freedom: the entries less the
+    fitted parameters (shared over the tests in proportion to their entries). The noise is
+    itself estimated (from a few periods, ``noise.nu`` degrees of freedom), so the test is
+    the F test of chi2/dof against F(dof, nu), not a chi-square test; ``rejected`` when its
+    p-value is below REJECT_P."""
+    from scipy.stats import f as f_dist
 
-    r2 = noise.r2(r)[0]
-    chi = r2 / noise.s2
+    chi = noise.r2(r)[0] / noise.s2
     known = noise.known
-    tests = []
     share = noise.rows / noise.rows.sum()
-    for j in range(noise.rows.size):
-        dof = noise.rows[j] - n_params * share[j]
-        tests.append({"chi2": float(chi[j]) if known[j] else None, "dof": float(dof),
-                      "chi2_per_dof": float(chi[j] / dof) if known[j] else None})
+    dofs = noise.rows - n_params * share
+
+    def p_value(ratio, dof, nu):
+        return float(f_dist.sf(ratio, dof, nu)) if dof > 0 and nu > 0 else math.nan
+
+    tests = [{"chi2": float(chi[j]) if known[j] else None, "dof": float(dofs[j]),
+              "chi2_per_dof": float(chi[j] / dofs[j]) if known[j] else None,
+              "p_value": p_value(chi[j] / dofs[j], dofs[j], noise.nu[j]) if known[j] else None}
+             for j in range(noise.rows.size)]
     if not known.any():
         return {"chi2": None, "dof": None, "chi2_per_dof": None, "p_value": None, "rejected": None, "tests": tests}
-    total = float(chi[known].sum())
-    dof = float(noise.rows[known].sum() - n_params * share[known].sum())
-    p = float(chi2_dist.sf(total, dof)) if dof > 0 else math.nan
-    return {"chi2": total, "dof": dof, "chi2_per_dof": total / dof if dof > 0 else None, "p_value": p,
-            "rejected": bool(p < REJECT_P), "tests": tests}
+    total, dof, nu = float(chi[known].sum()), float(dofs[known].sum()), float(noise.nu[known].sum())
+    p = p_value(total / dof, dof, nu) if dof > 0 else math.nan
+    return {"chi2": total, "dof": dof, "noise_dof": nu, "chi2_per_dof": total / dof if dof > 0 else None,
+            "p_value": p, "rejected": bool(p < REJECT_P), "tests": tests}
 
 
 def harmonic_nrmse(exp, r, band=(1, 7)) -> dict:

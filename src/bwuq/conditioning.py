@@ -14,7 +14,9 @@ each recorded in it (``bwuq inspect`` shows them):
 3. **trend**: the displacement's slow trend, a smooth curve through the means of the
    plateau periods (:func:`period_trend`), is subtracted when its range exceeds
    ``DRIFT_MIN`` of the amplitude, and so is the force's (the drift reaches it through b x
-   and c xdot); the mean levels stay (an offset is a DC term, not a trend);
+   and c xdot); the mean levels stay (an offset is a DC term, not a trend). The trend's mean
+   slope is kept as ``drift_velocity``: the output residual adds it to the velocity that
+   drives z, whose path a drift opens (z's steady state stays periodic);
 4. **steadiness**: among the others, each period's distance from the median harmonic
    shape (displacement and force, DC terms excluded) decides: above
    max(``TRANSIENT_MIN``, 5 x the median distance) it is a ``start-up transient`` when it
@@ -67,6 +69,7 @@ class TestData:
     trend_range: float = 0.0  # range of the displacement trend over the kept periods
     detrended: bool = False  # whether that trend was subtracted (trend_range > DRIFT_MIN amplitude)
     noise_sd: tuple = (math.nan, math.nan)  # per-sample (displacement, force) noise, from period to period
+    drift_velocity: float = 0.0  # mean slope of the displacement trend removed (the z dynamics keep it)
     record: tuple = ()  # the raw (t, x, F) as read, for the time-domain residual
 
     @property
@@ -80,6 +83,7 @@ class TestData:
                 "periods_total": self.periods_total, "periods_kept": self.n_periods,
                 "dropped": [list(d) for d in self.dropped], "dropped_by_reason": counts,
                 "periodicity": self.periodicity, "trend_range": self.trend_range, "detrended": self.detrended,
+                "drift_velocity": self.drift_velocity,
                 "samples_per_period": self.samples_per_period_raw,
                 "noise_sd": {"displacement": self.noise_sd[0], "force": self.noise_sd[1]}}
 
@@ -224,11 +228,14 @@ def _stats(h):
     return mean, var
 
 
-def _noise_sd(periods) -> float:
-    """Per-sample noise: the spread between periods at each phase, pooled (NaN for one period)."""
-    if periods.shape[0] < 2:
+def _noise_sd(h, spp: float) -> float:
+    """Per-sample noise of a record from the period-to-period scatter of its harmonics h
+    (P, 2N+1): white noise of variance s^2 on spp samples per period gives each cosine and
+    sine component a variance 2 s^2 / spp per period (resampled values would understate s:
+    interpolation averages neighbouring samples). NaN for one period."""
+    if h.shape[0] < 2:
         return math.nan
-    return float(np.sqrt(np.mean(periods.var(axis=0, ddof=1))))
+    return float(np.sqrt(0.5 * spp * np.mean(h[:, 1:].var(axis=0, ddof=1))))
 
 
 def _check_record(t, x, F, N, L, frequency):
@@ -271,7 +278,10 @@ def prepare_test(t, x, F, frequency: float | None = None, N: int = 10, L: int = 
     trend = period_trend(tau[cand].mean(axis=1), hx[cand, 0] / 2)(tau)
     trend_range = float(np.ptp(trend[cand]))
     detrended = trend_range > DRIFT_MIN * float(np.median(env[cand]))
+    drift_velocity = 0.0
     if detrended:  # the trends' variations go, their mean levels stay; the force's follows (b x, c xdot)
+        centres = tau[cand].mean(axis=1)
+        drift_velocity = float(np.polyfit(centres, trend[cand].mean(axis=1), 1)[0])
         Px = Px - trend + trend[cand].mean()
         hx = harmonics(Px, N)
         ftrend = period_trend(tau[cand].mean(axis=1), hF[cand, 0] / 2)(tau)
@@ -291,5 +301,6 @@ def prepare_test(t, x, F, frequency: float | None = None, N: int = 10, L: int = 
         samples_per_period_raw=float(spp), periods_total=int(env.size), dropped=tuple(dropped),
         deviation=tuple(float(d) for d in dev), periodicity=float(1.0 - np.median(dev[keep])),
         envelope=tuple(float(e) for e in env), trend_range=trend_range, detrended=bool(detrended),
-        noise_sd=(_noise_sd(Px), _noise_sd(PF)), record=record,
+        noise_sd=(_noise_sd(hx[keep], spp), _noise_sd(hF[keep], spp)), record=record,
+        drift_velocity=drift_velocity,
     )

@@ -55,6 +55,7 @@ class Experiment:
     records: tuple = ()  # per test: the raw (t, x, F) as read (the time-domain residual's data)
     noise_sd: np.ndarray | None = None  # (M, 2): per-sample noise of (x, F) from period to period, NaN unknown
     periodic: np.ndarray | None = None  # (M,) bool: periodic enough for the harmonic residuals (None: all)
+    drift_velocity: np.ndarray | None = None  # (M,) slope of the displacement trend removed (None: zeros)
 
     def __post_init__(self):
         if self.control not in ("displacement", "force"):
@@ -88,6 +89,7 @@ class Experiment:
             selection=tuple(t.summary() for t in tests), records=tuple(t.record for t in tests),
             noise_sd=np.array([t.noise_sd for t in tests], dtype=float).reshape(len(tests), 2),
             periodic=np.array([t.periodic for t in tests], dtype=bool),
+            drift_velocity=np.array([t.drift_velocity for t in tests], dtype=float),
         )
 
     def subset(self, tests) -> "Experiment":
@@ -99,7 +101,7 @@ class Experiment:
             self, omega=self.omega[idx], x=self.x[idx], F=self.F[idx], x_var=self.x_var[idx], F_var=self.F_var[idx],
             amplitude=self.amplitude[idx], force_amplitude=self.force_amplitude[idx], n_periods=self.n_periods[idx],
             files=pick(self.files), selection=pick(self.selection), records=pick(self.records),
-            noise_sd=arr(self.noise_sd), periodic=arr(self.periodic))
+            noise_sd=arr(self.noise_sd), periodic=arr(self.periodic), drift_velocity=arr(self.drift_velocity))
 
     def periodic_tests(self) -> np.ndarray:
         """Indices of the tests the harmonic residuals can use."""
@@ -192,10 +194,13 @@ class Residual:
         dt = 2 * np.pi / exp.omega / (s * L)
         half = lambda h, d: half_steps(h, L, s, omega=om, deriv=d)
         if exp.control == "displacement":
+            # the velocity (driving z and the dashpot) keeps the drift the conditioning took out of x;
+            # the input is periodic still
+            vd = np.zeros(exp.M) if exp.drift_velocity is None else exp.drift_velocity
             self.x_t = np.ascontiguousarray(syn(exp.x, 0))
-            self.xd_t = np.ascontiguousarray(syn(exp.x, 1))
+            self.xd_t = np.ascontiguousarray(syn(exp.x, 1) + vd[:, None])
             self.xdd_t = np.ascontiguousarray(syn(exp.x, 2))
-            self.in_half = np.ascontiguousarray((half(exp.x, 1) * dt[:, None]).T)  # time-major
+            self.in_half = np.ascontiguousarray(((half(exp.x, 1) + vd[:, None]) * dt[:, None]).T)  # time-major
             self.state = np.zeros(exp.M)
         elif exp.mass == 0.0:
             self.F_t = np.ascontiguousarray(syn(exp.F, 0))
