@@ -256,3 +256,89 @@ def output_residual(p, exp, scheme="unit", substeps=2, L=None):
             y = simulate_force_mass(p, exp.mass, exp.F[j], om, substeps, L)
             per.append(exp.x[j] - project(y, N))
     return _stack(exp, per, scheme)
+
+
+# ---------------------------------------------------------------------------
+# Time-domain residual: z along a displacement path (kernels.path_z), from rest
+# ---------------------------------------------------------------------------
+
+def _path_g(z, sx, alpha, beta, gamma, n):
+    """(g, dg/dz, d2g/dz2) of dz/dx = g(z) = alpha - (beta sx sgn z + gamma) |z|^n."""
+    a = max(abs(z), 1e-300)
+    sz = 1.0 if z > 0 else -1.0
+    q = beta * sx * sz + gamma
+    return alpha - q * a ** n, -n * q * a ** (n - 1) * sz, -n * (n - 1) * q * a ** (n - 2)
+
+
+def _phi1(w):
+    return 1.0 + w / 2 + w * w / 6 if abs(w) < 1e-4 else (math.exp(w) - 1.0) / w
+
+
+def _kind(g, lam, G, h, ztol):
+    w = lam * h
+    if w <= 0.5 and w ** 4 * h * abs(g) <= 120 * ztol:
+        return 0
+    if h ** 3 * abs(G) * g * g <= 6 * ztol:
+        return 1
+    return -1
+
+
+def _sizes(g, lam, G, ztol):
+    g, lam = max(abs(g), 1e-300), max(lam, 1e-300)
+    h_rk = min(math.exp(0.2 * math.log(120 * ztol / (lam ** 4 * g))), 0.5 / lam)
+    h_ere = math.exp(math.log(6 * ztol / (max(abs(G), 1e-300) * g * g)) / 3)
+    return h_rk, h_ere
+
+
+def path_z(p, nodes, at, z0, ztol, max_substeps=4096):
+    """z at the nodes ``at`` along the path ``nodes``: the algorithm of kernels.path_z written
+    from its description (steps of RK4 or exponential Rosenbrock-Euler z + h phi1(h J) g,
+    sized by the local error estimates at the start and the predicted end), in plain Python."""
+    alpha, beta, gamma, n = (float(v) for v in p[1:5])
+    z = float(z0)
+    out = [z]
+    want = set(int(i) for i in at[1:])
+    for q in range(len(nodes) - 1):
+        dx = float(nodes[q + 1] - nodes[q])
+        if dx != 0.0:
+            sx = 1.0 if dx > 0 else -1.0
+            left, hmin = abs(dx), abs(dx) / max_substeps
+            while left > 0.0:
+                g0, J0, G0 = _path_g(z, sx, alpha, beta, gamma, n)
+                h = left
+                kind = _kind(g0, abs(J0), G0, h, ztol)
+                if kind < 0:
+                    h_rk, h_ere = _sizes(g0, abs(J0), G0, ztol)
+                    h = max(min(left, max(h_rk, h_ere)), hmin)
+                    kind = 0 if h_rk >= h_ere else 1
+                g1, J1, G1 = _path_g(z + sx * h * g0 * _phi1(sx * h * J0), sx, alpha, beta, gamma, n)
+                gm, lm, Gm = max(abs(g0), abs(g1)), max(abs(J0), abs(J1)), max(abs(G0), abs(G1))
+                kind = _kind(gm, lm, Gm, h, ztol)
+                if kind < 0:
+                    h_rk, h_ere = _sizes(gm, lm, Gm, ztol)
+                    h = max(min(h, max(h_rk, h_ere)), hmin)
+                    kind = 0 if h_rk >= h_ere else 1
+                if left - h <= 1e-9 * abs(dx):
+                    h = left
+                d = sx * h
+                if kind == 0:
+                    f = lambda zz: _path_g(zz, sx, alpha, beta, gamma, n)[0]
+                    k1 = g0
+                    k2 = f(z + 0.5 * d * k1)
+                    k3 = f(z + 0.5 * d * k2)
+                    k4 = f(z + d * k3)
+                    z = z + d * (k1 + 2 * (k2 + k3) + k4) / 6
+                else:
+                    z = z + d * g0 * _phi1(d * J0)
+                left = left - h if h < left else 0.0
+        if q + 1 in want:
+            out.append(z)
+    return np.array(out)
+
+
+def time_force(p, m, t, x, z):
+    """F = m xddot + F0 + b x + c xdot + z at the samples, derivatives from the quintic spline."""
+    from scipy.interpolate import make_interp_spline
+    spl = make_interp_spline(t, x, k=5)
+    b, c, F0 = float(p[0]), float(p[5]), float(p[6])
+    return m * spl(t, 2) + F0 + b * np.asarray(x) + c * spl(t, 1) + z

@@ -69,12 +69,33 @@ def test_log_likelihood_matches_numpy_oracle(noisy):
     for _ in range(3):
         theta = fit.params.to_array()[:5] * (1 + 0.01 * rng.standard_normal(5))
         r = ref.output_residual(to_params_array(theta, 1, False), exp).reshape(exp.M, K)
-        expect = sum(lp.priors[n].logpdf(v) for n, v in zip(lp.names, theta)) - 0.5 * np.sum(r ** 2 / c / s2[:, None])
+        expect = (sum(lp.priors[n].logpdf(v) for n, v in zip(lp.names, theta)) - 0.5 * np.sum(r ** 2 / c / s2[:, None])
+                  - 0.5 * K * np.sum(np.log(s2)))
         assert lp(theta) == pytest.approx(expect, rel=1e-9, abs=1e-6)
     thetas = fit.params.to_array()[:5] * (1 + 0.01 * rng.standard_normal((7, 5)))
     # one kernel call for all rows: vectorised and scalar code paths agree to rounding
     assert np.allclose(lp.batch(thetas), np.array([lp(t) for t in thetas]), rtol=1e-12, atol=0)
-    assert lp(np.r_[fit.params.to_array()[:4], 7.0]) == -math.inf  # n outside its prior
+    assert lp(np.r_[fit.params.to_array()[:4], 60.0]) == -math.inf  # n outside its prior
+
+
+def test_discrepancy_adds_its_variance_to_the_noise(noisy):
+    """v_j = s_j^2 + delta^2 Y_j^2 / (N + 1/2): log p = prior - 1/2 sum_j [sum_k r^2 / (c_k v_j) + K log v_j]."""
+    _, exp = noisy
+    fit = identify(exp)
+    lp = LogPosterior(exp, fit.params, discrepancy=True)
+    assert lp.all_names[-1] == "log_delta" and lp.ndim == 6
+    K = 2 * exp.N + 1
+    c = np.r_[2.0, np.ones(K - 1)]
+    s2 = np.mean(exp.F_var / c, axis=1)
+    Y2 = exp.force_amplitude ** 2 / (exp.N + 0.5)
+    q = fit.params.to_array()[:5]
+    r = ref.output_residual(to_params_array(q, 1, False), exp).reshape(exp.M, K)
+    prior = sum(lp.priors[n].logpdf(v) for n, v in zip(lp.names, q))
+    for delta in (1e-5, 0.01, 0.2):
+        v = s2 + delta ** 2 * Y2
+        expect = prior - 0.5 * np.sum(r ** 2 / c / v[:, None]) - 0.5 * K * np.sum(np.log(v))
+        assert lp(np.r_[q, np.log(delta)]) == pytest.approx(expect, rel=1e-9)
+    assert lp(np.r_[q, np.log(2.0)]) == -math.inf  # beyond the discrepancy prior's bound (1)
 
 
 def test_single_period_samples_the_noise_scales(tmp_path):
@@ -90,7 +111,7 @@ def test_single_period_samples_the_noise_scales(tmp_path):
     t2 = theta.copy()
     t2[5] += 0.3
     r = lp.residual(to_params_array(theta[:5], 1, False)).reshape(2, K)
-    q = np.sum(r[0] ** 2 / lp.c)
+    q = np.sum(r[0] ** 2 / lp.c[:K])
     d = -K * 0.3 - 0.5 * q * (math.exp(-2 * t2[5]) - math.exp(-2 * theta[5]))
     assert lp(t2) - lp(theta) == pytest.approx(d, rel=1e-9)
 

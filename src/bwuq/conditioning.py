@@ -208,8 +208,11 @@ def _frequency(t, x, F) -> float:
     f = _rough_frequency(t, x, F)
     for _ in range(2):
         a, b = plateau_span(t, x, f)
+        whole = t[0] + math.floor((t[-1] - t[0]) * f + 1e-9) / f
+        if a <= t[0] and b >= whole:  # no ramp, no rest: the whole record's fit is the best
+            break
         m = (t >= a) & (t <= b)
-        if (b - a) * f < 2 or m.sum() < 16 or m.all():
+        if (b - a) * f < 2 or m.sum() < 16:
             break
         xs = x[m] - np.polyval(np.polyfit(t[m], x[m], 1), t[m])
         f2, r2 = fit_frequency(t[m], xs)
