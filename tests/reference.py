@@ -310,14 +310,14 @@ def path_z(p, nodes, at, z0, ztol, max_substeps=4096):
                 if kind < 0:
                     h_rk, h_ere = _sizes(g0, abs(J0), G0, ztol)
                     h = max(min(left, max(h_rk, h_ere)), hmin)
-                    kind = 0 if h_rk >= h_ere else 1
+                    kind = 0 if h_rk >= h_ere and h <= h_rk else 1
                 g1, J1, G1 = _path_g(z + sx * h * g0 * _phi1(sx * h * J0), sx, alpha, beta, gamma, n)
                 gm, lm, Gm = max(abs(g0), abs(g1)), max(abs(J0), abs(J1)), max(abs(G0), abs(G1))
                 kind = _kind(gm, lm, Gm, h, ztol)
                 if kind < 0:
                     h_rk, h_ere = _sizes(gm, lm, Gm, ztol)
                     h = max(min(h, max(h_rk, h_ere)), hmin)
-                    kind = 0 if h_rk >= h_ere else 1
+                    kind = 0 if h_rk >= h_ere and h <= h_rk else 1
                 if left - h <= 1e-9 * abs(dx):
                     h = left
                 d = sx * h

@@ -30,6 +30,13 @@ def _floats(text):
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
+def _formula(text):
+    from .model import FORMULA_NAMES
+    if text not in FORMULA_NAMES:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(FORMULA_NAMES)}, got {text!r}")
+    return FORMULA_NAMES[text]
+
+
 def _preset(name):
     from . import model
     return {"set1": model.SET1, "set2": model.SET2, "wire-cable": model.WIRE_CABLE}[name]
@@ -73,12 +80,25 @@ def cmd_simulate(args) -> int:
     else:
         params = _preset(args.preset)
     freqs = args.frequencies if args.frequencies else [1.0 / (2 * np.pi)]
+    rig = rig_options(args)
     manifest = synthetic_isolator(out, params, args.control, args.amplitudes, freqs, mass=args.mass,
                                   n_periods=args.periods, samples_per_period=args.samples_per_period,
                                   fs=args.fs, eps=args.eps, noise=args.noise, seed=args.seed, name=args.name,
-                                  write_frequency=not args.no_frequency)
+                                  write_frequency=not args.no_frequency, rig=rig)
     print(f"wrote {len(args.amplitudes) * len(freqs)} tests to {manifest}")
     return 0
+
+
+def rig_options(args):
+    """--rest, --ramp-periods, --drift, --force-offset, --ringing as a simulate.Rig (checked)."""
+    from .simulate import Rig
+    for name in ("rest", "ramp_periods", "ringing"):
+        if getattr(args, name) < 0:
+            raise BwuqError(f"--{name.replace('_', '-')} must be >= 0 (got {getattr(args, name)})")
+    if args.periods < 1:
+        raise BwuqError(f"--periods must be at least 1 (got {args.periods})")
+    return Rig(rest=args.rest, ramp_periods=args.ramp_periods, drift=args.drift, offset=args.force_offset,
+               ringing=args.ringing)
 
 
 def simulate_input(args) -> int:
@@ -234,64 +254,74 @@ def _runs(dropped) -> list[str]:
     return out
 
 
-def cmd_inspect(args) -> int:
-    """Per test: frequency, the periods kept and why others were dropped, amplitude,
-    offset, periodicity, noise and SNR per harmonic; with --out, inspect.json and a figure
-    per record. identify and sample use the same selection (signals.select_periods)."""
+def _inspect_test(spec, control, N, L):
+    """(record, TestData, JSON row) of one manifest entry; RecordError names the file."""
     import warnings
 
-    from .records import json_safe, load_manifest, read_record
-    from .report import fig_record, png_bytes, write_bytes
     from .conditioning import prepare_test
+    from .records import read_record
+    t, x, F = read_record(spec.file)
+    freq = spec.frequency
+    if spec.period_samples is not None:
+        freq = (t.size - 1) / (t[-1] - t[0]) / spec.period_samples
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            td = prepare_test(t, x, F, frequency=freq, N=N, L=L, file=str(spec.file))
+    except ValueError as e:
+        raise RecordError(spec.file, str(e)) from None
+    yh, yv = (td.F, td.F_var) if control == "displacement" else (td.x, td.x_var)
+    k = np.arange(1, N + 1)
+    amp = np.hypot(yh[k], yh[N + k])
+    noise = np.sqrt(yv[k] + yv[N + k]) if td.noise_known else np.full(N, np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        snr = 20 * np.log10(amp / noise)
+    status = "ok" if td.periodic else "not periodic: left out (the time-domain residual can use it)"
+    row = {**td.summary(), "amplitude": td.amplitude, "force_amplitude": td.force_amplitude,
+           "offset": {"displacement": td.x[0] / 2, "force": td.F[0] / 2}, "envelope": list(td.envelope),
+           "status": status, "output_harmonic_amplitude": amp.tolist(), "noise_per_harmonic": noise.tolist(),
+           "snr_db_per_harmonic": snr.tolist()}
+    return (t, x, F), td, row
+
+
+def cmd_inspect(args) -> int:
+    """Per test, each conditioning step (conditioning.prepare_test): the frequency, the
+    periods kept and why others were dropped (rest, ramps, start-up, non-stationary), the
+    displacement trend removed, offsets, periodicity, noise and SNR; with --out,
+    inspect.json and a figure per record. identify and sample use the same conditioning.
+    Every record is read and checked before anything is written."""
+    from .records import json_safe, load_manifest
+    from .report import fig_record, png_bytes, write_bytes
     manifest = load_manifest(args.manifest)
     out = Path(args.out) if args.out else None
     if out is not None:
         check_writable(out / "inspect.json")
     N, L = args.harmonics, int(args.samples_per_period)
-    rows = []
+    check_order_args(args)
+    tests = [_inspect_test(spec, manifest.control, N, L) for spec in manifest.tests]
     print(f"{manifest.name}: {len(manifest.tests)} tests, {manifest.control} control")
-    print(f"{'file':<22}{'f (Hz)':>11}{'periods':>10}{'amplitude':>11}{'offset':>11}{'periodicity':>12}"
-          f"{'SNR h1 (dB)':>12}  dropped")
-    for spec in manifest.tests:
-        t, x, F = read_record(spec.file)
-        freq = spec.frequency
-        if spec.period_samples is not None:
-            freq = (t.size - 1) / (t[-1] - t[0]) / spec.period_samples
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                td = prepare_test(t, x, F, frequency=freq, N=N, L=L, file=str(spec.file))
-        except ValueError as e:
-            raise RecordError(spec.file, str(e)) from None
-        yh, yv = (td.F, td.F_var) if manifest.control == "displacement" else (td.x, td.x_var)
-        k = np.arange(1, N + 1)
-        amp = np.hypot(yh[k], yh[N + k])
-        noise = np.sqrt(yv[k] + yv[N + k]) if td.noise_known else np.full(N, np.nan)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            snr = 20 * np.log10(amp / noise)
-        status = "not periodic: left out" if td.periodicity < 0.8 else "ok"
-        row = {"file": str(spec.file), "frequency": td.frequency, "frequency_given": td.frequency_given,
-               "periods_total": td.periods_total, "periods_kept": td.n_periods,
-               "dropped": [list(d) for d in td.dropped], "amplitude": td.amplitude, "force_amplitude": td.force_amplitude,
-               "offset": {"displacement": td.x[0] / 2, "force": td.F[0] / 2}, "periodicity": td.periodicity,
-               "samples_per_period": td.samples_per_period_raw, "status": status,
-               "output_harmonic_amplitude": amp.tolist(), "noise_per_harmonic": noise.tolist(),
-               "snr_db_per_harmonic": snr.tolist()}
-        rows.append(row)
+    print(f"{'file':<22}{'f (Hz)':>10}{'periods':>9}{'amplitude':>11}{'trend':>9}{'x offset':>10}{'F offset':>10}"
+          f"{'periodic':>10}{'SNR h1':>8}{'noise sd':>10}  dropped")
+    for (_, td, row) in tests:
         drop = "; ".join(_runs(td.dropped))
-        print(f"{Path(spec.file).name:<22}{td.frequency:>11.6g}{f'{td.n_periods}/{td.periods_total}':>10}"
-              f"{td.amplitude:>11.4g}{td.x[0] / 2:>11.3g}{td.periodicity:>12.4f}{snr[0]:>12.1f}  "
-              f"{drop or '-'}{'' if status == 'ok' else '  (' + status + ')'}")
-        if out is not None:
-            import matplotlib
-            matplotlib.use("Agg")
-            fig = fig_record(t, x, F, td.frequency, np.array(td.deviation), td.dropped,
-                             title=f"{Path(spec.file).name}: {td.n_periods} of {td.periods_total} periods kept")
-            write_bytes(out / f"{Path(spec.file).stem}.png", png_bytes(fig))
-    if out is not None:
-        write_json(out / "inspect.json", json_safe({"isolator": manifest.name, "manifest": str(manifest.path),
-                                                      "harmonics": N, "samples_per_period": L, "tests": rows}))
-        print(f"wrote {out / 'inspect.json'} and a figure per record")
+        trend = f"{td.trend_range:.3g}" if td.detrended else "-"
+        print(f"{Path(td.file).name:<22}{td.frequency:>10.6g}{f'{td.n_periods}/{td.periods_total}':>9}"
+              f"{td.amplitude:>11.4g}{trend:>9}{td.x[0] / 2:>10.3g}{td.F[0] / 2:>10.3g}{td.periodicity:>10.4f}"
+              f"{row['snr_db_per_harmonic'][0]:>8.1f}{td.noise_sd[1 if manifest.control == 'displacement' else 0]:>10.3g}"
+              f"  {drop or '-'}{'' if td.periodic else '  (not periodic: left out)'}")
+    print("trend: range of the displacement trend removed (- none); noise sd: per-sample noise of the output; "
+          "SNR h1: first output harmonic over its noise, dB")
+    if out is None:
+        return 0
+    import matplotlib
+    matplotlib.use("Agg")
+    for (t, x, F), td, _ in tests:
+        fig = fig_record(t, x, F, td, title=f"{Path(td.file).name}: {td.n_periods} of {td.periods_total} periods kept")
+        write_bytes(out / f"{Path(td.file).stem}.png", png_bytes(fig))
+    write_json(out / "inspect.json", json_safe({"isolator": manifest.name, "manifest": str(manifest.path),
+                                                  "harmonics": N, "samples_per_period": L,
+                                                  "tests": [row for _, _, row in tests]}))
+    print(f"wrote {out / 'inspect.json'} and a figure per record")
     return 0
 
 
@@ -304,8 +334,8 @@ def _sample_fit(args, exp, offset):
     residual = {"output": "pipeline", "equation": "equation", "time": "time"}[args.residual]
     if args.start == "linear" and args.residual != "time":  # the linear start is meant for the sampled residual
         residual = args.residual
-    return identify(exp, residual=residual, viscous=args.viscous, starts=_starts(args, exp), offset=offset,
-                    fit_z0=args.z0 == "fit")
+    return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous, starts=_starts(args, exp),
+                    offset=offset, fit_z0=args.z0 == "fit")
 
 
 def cmd_sample(args) -> int:
@@ -574,6 +604,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--name", default="synthetic")
     s.add_argument("--no-frequency", action="store_true", help="omit frequencies from the manifest")
+    g = s.add_argument_group("rig records", "raw records as a rig writes them (response from rest; all off by default)")
+    g.add_argument("--rest", type=float, default=0.0, help="seconds at rest before the test")
+    g.add_argument("--ramp-periods", type=float, default=0.0, help="periods of amplitude ramp in and out")
+    g.add_argument("--drift", type=float, default=0.0, help="displacement mean drift over the record, x amplitude")
+    g.add_argument("--force-offset", type=float, default=0.0, help="force offset (force units)")
+    g.add_argument("--ringing", type=float, default=0.0, help="load-cell ringing at reversals, x force amplitude")
     s.add_argument("--force", action="store_true", help="overwrite an existing isolator folder")
     s.set_defaults(func=cmd_simulate)
 
@@ -587,7 +623,8 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS, help=f"N (default {DEFAULT_HARMONICS})")
     i.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES,
                    help=f"L, resampling of each period (default {DEFAULT_SAMPLES})")
-    i.add_argument("--formula", type=int, choices=(1, 2), default=1, help="1: eq. 3; 2: eqs. 24-25")
+    i.add_argument("--formula", type=_formula, default=1, metavar="{1,2,normalised}",
+                   help="1: eq. 3; 2: eqs. 24-25; normalised: z_m, sigma (friction-like devices)")
     i.add_argument("--constraint", choices=("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma"),
                    default="none")
     i.add_argument("--viscous", action="store_true", help="identify a viscous term c too")
@@ -601,7 +638,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("manifest", help="isolator.toml (or its folder)")
     sp.add_argument("--out", required=True, help="output folder (posterior.nc, summary.json, chain.h5)")
     sp.add_argument("--residual", choices=SAMPLED_RESIDUALS, default="output")
-    sp.add_argument("--formula", type=int, choices=(1, 2), default=1)
+    sp.add_argument("--formula", type=_formula, default=1, metavar="{1,2,normalised}",
+                    help="sampled coordinates: 1 (eq. 3), 2 (eqs. 24-25), normalised (z_m, sigma)")
     sp.add_argument("--viscous", action="store_true")
     add_model_options(sp)
     sp.add_argument("--discrepancy", choices=("on", "off"), default="on",

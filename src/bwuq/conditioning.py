@@ -9,8 +9,9 @@ each recorded in it (``bwuq inspect`` shows them):
    from the force when that fits better (a least-squares Fourier fit, see
    :func:`bwuq.signals.fit_frequency`);
 2. **envelope**: leading and trailing whole periods whose displacement amplitude (first
-   harmonic) is below ``1 - RAMP_TOL`` of the plateau are dropped as ``ramp-up`` /
-   ``ramp-down`` (``at rest`` below ``REST_LEVEL``), however many there are;
+   harmonic) is below ``1 - RAMP_TOL`` of the plateau, or still climbing towards it by more
+   than ``RAMP_STEP`` of it per period, are dropped as ``ramp-up`` / ``ramp-down`` (``at
+   rest`` below ``REST_LEVEL``), however many there are;
 3. **trend**: the displacement's slow trend, a smooth curve through the means of the
    plateau periods (:func:`period_trend`), is subtracted when its range exceeds
    ``DRIFT_MIN`` of the amplitude, and so is the force's (the drift reaches it through b x
@@ -34,10 +35,11 @@ import numpy as np
 from .signals import check_order, fit_frequency, harmonics, resample_periods, synthesize
 
 DRIFT_MIN = 0.01  # a displacement trend smaller than this fraction of the amplitude is left in place
-RAMP_TOL = 0.1  # a leading/trailing period below (1 - RAMP_TOL) of the plateau amplitude is a ramp
+RAMP_TOL = 0.1  # a leading/trailing period below (1 - RAMP_TOL) of the plateau amplitude is a ramp,
+RAMP_STEP = 0.02  # ... and so is one still climbing towards it by more than this part of it per period
 REST_LEVEL = 0.02  # ... and below this fraction of it, at rest
 TRANSIENT_MIN = 0.02  # a period whose harmonics differ from the steady ones by more is not steady
-APERIODIC = 0.2  # median deviation above which a record is not periodic enough to identify from
+APERIODIC = 0.1  # median deviation above which a record is not periodic enough to identify from
 GOOD_FIT = 0.9  # R^2 below which the frequency is also sought in the force
 
 REASONS = ("at rest", "ramp-up", "ramp-down", "start-up transient", "non-stationary")
@@ -118,21 +120,24 @@ def envelope_drops(envelope) -> dict[int, str]:
     """Leading and trailing periods off the amplitude plateau: {index: reason}.
 
     The plateau is the largest 3-period running median of the envelope (one spike cannot
-    set it); a period below (1 - RAMP_TOL) of it is a ramp, below REST_LEVEL at rest.
+    set it). Walking in from either end, a period is a ramp while it is below (1 - RAMP_TOL)
+    of the plateau or still climbing towards it by more than RAMP_STEP of it per period
+    (a slow decay of the plateau itself, as shaking tables show, is neither); below
+    REST_LEVEL it is at rest.
     """
     env = np.asarray(envelope, dtype=float)
     P = env.size
     if P < 3:
         return {}
     level = max(float(np.median(env[i - 1 : i + 2])) for i in range(1, P - 1))
-    low = env < (1.0 - RAMP_TOL) * level
     out = {}
-    for order, ramp in ((range(P), "ramp-up"), (range(P - 1, -1, -1), "ramp-down")):
+    for order, step, ramp in ((range(P - 1), 1, "ramp-up"), (range(P - 1, 0, -1), -1, "ramp-down")):
         for i in order:
-            if not low[i]:
+            climbing = env[i + step] - env[i] > RAMP_STEP * level
+            if env[i] >= (1.0 - RAMP_TOL) * level and not climbing:
                 break
             out[i] = "at rest" if env[i] < REST_LEVEL * level else ramp
-    if len(out) == P:  # nothing on the plateau: keep everything, the caller judges
+    if len(out) >= P:  # nothing on the plateau: keep everything, the caller judges
         return {}
     return out
 

@@ -17,7 +17,7 @@ from .adequacy import fit_adequacy
 from .choices import RESIDUALS
 from .errors import ModelError
 from .records import json_safe
-from .model import ALL_NAMES, CONSTRAINTS, N_RANGE, NAMES, BoucWen
+from .model import ALL_NAMES, CONSTRAINTS, FORMULAS, N_RANGE, NAMES, BoucWen
 from .residuals import Experiment, Residual
 from .signals import synthesize
 
@@ -35,7 +35,11 @@ class Parameterization:
     with beta = beta1 alpha^(1-n), gamma = gamma1 alpha^(1-n) (eqs. 24-25). Constraints
     act on the formula's own (beta, gamma) slots: ``beta>gamma`` uses beta = gamma + d^2,
     ``beta<gamma`` gamma = beta + d^2, ``beta=gamma`` one shared value, ``no-gamma``
-    (Ozdemir's model) gamma = 0. ``viscous`` appends c, ``offset`` the force offset F0,
+    (Ozdemir's model) gamma = 0. Formula 3, the normalised form: slots (b, alpha, z_m,
+    sigma, n) with beta = sigma alpha z_m^-n, gamma = (1 - sigma) alpha z_m^-n (z_m of eq. 6,
+    sigma = beta / (beta + gamma)): the scale beta and gamma share is z_m, and LM steps
+    in log z_m and log sigma (softening loops with beta > 0; constraint none only).
+    ``viscous`` appends c, ``offset`` the force offset F0,
     ``extra`` nuisance parameters passed through unchanged (the time-domain residual's
     z(0) of each test), after p.
     """
@@ -47,14 +51,17 @@ class Parameterization:
     extra: int = 0
 
     def __post_init__(self):
-        if self.formula not in (1, 2):
-            raise ModelError(f"formula must be 1 or 2, not {self.formula!r}")
+        if self.formula not in FORMULAS:
+            raise ModelError(f"formula must be one of {', '.join(map(str, FORMULAS))} ({'; '.join(FORMULAS.values())}), "
+                             f"not {self.formula!r}")
+        if self.formula == 3 and self.constraint != "none":
+            raise ModelError("the normalised form (formula 3) takes no constraint")
         if self.constraint not in CONSTRAINTS:
             raise ModelError(f"unknown constraint {self.constraint!r}; choose from {', '.join(CONSTRAINTS)}")
 
     @property
     def names(self) -> tuple[str, ...]:
-        bn, gn = ("beta", "gamma") if self.formula == 1 else ("beta1", "gamma1")
+        bn, gn = {1: ("beta", "gamma"), 2: ("beta1", "gamma1"), 3: ("z_m", "sigma")}[self.formula]
         slots = {"none": (bn, gn), "beta>gamma": ("d", gn), "beta<gamma": (bn, "d"),
                  "beta=gamma": (bn,), "no-gamma": (bn,)}[self.constraint]
         return (("b", "alpha") + slots + ("n",) + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
@@ -101,6 +108,14 @@ class Parameterization:
         if self.formula == 1:
             beta, gamma = bs, gs
             T[2:4, 2 : 2 + ns] = dslot
+        elif self.formula == 3:  # slots log z_m, log sigma
+            sg = np.exp(th[3])
+            S = alpha * np.exp(-n * th[2])
+            beta, gamma = sg * S, (1.0 - sg) * S
+            T[2, 1], T[3, 1] = beta, gamma
+            T[2, 2], T[3, 2] = -n * beta, -n * gamma
+            T[2, 3], T[3, 3] = beta, -beta
+            T[2, 4], T[3, 4] = -n * th[2] * beta, -n * th[2] * gamma
         else:
             la = th[1]
             f = np.exp((1.0 - n) * la)
@@ -114,6 +129,9 @@ class Parameterization:
         """theta for given parameters (projected onto the constraint where needed)."""
         if self.formula == 1:
             bs, gs = params.beta, params.gamma
+        elif self.formula == 3:
+            _, _, zm, sg, _ = params.to_normalised()
+            bs, gs = np.log(zm), np.log(sg)
         else:
             _, _, bs, gs, _ = params.to_formula2()
         slots = {"none": [bs, gs], "beta>gamma": [np.sqrt(max(bs - gs, 1e-6 * abs(bs) + 1e-12)), gs],
@@ -338,7 +356,10 @@ def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict,
     Holding n first keeps LM out of the spurious minima (small n, gamma < 0) that some
     starts otherwise reach; the second stage is plain LM on every parameter.
     """
-    theta0 = par.from_params(start) if theta0 is None else np.asarray(theta0, dtype=float)
+    try:
+        theta0 = par.from_params(start) if theta0 is None else np.asarray(theta0, dtype=float)
+    except ModelError as e:  # a start the parameterisation cannot hold (normalised: not softening)
+        return StartResult(label, None, np.inf, "failed", str(e), 0)
     nfev = 0
     try:
         if staged:

@@ -858,7 +858,7 @@ def path_z(p, X, at, z0, ztol, Z, S):
                 if kind < 0:
                     h_rk, h_ere = _step_sizes(g0, abs(J0), G0, ztol)
                     h = max(min(left, max(h_rk, h_ere)), hmin)
-                    kind = 0 if h_rk >= h_ere else 1
+                    kind = 0 if h_rk >= h_ere and h <= h_rk else 1  # floored past RK4's reach: the stable step
                 # the step's predicted end may be stiffer (the approach to z_m): check it too
                 for a in range(11):
                     d0[a] = d[a]
@@ -869,7 +869,7 @@ def path_z(p, X, at, z0, ztol, Z, S):
                 if kind < 0:
                     h_rk, h_ere = _step_sizes(g1, lam1, G1, ztol)
                     h = max(min(h, max(h_rk, h_ere)), hmin)
-                    kind = 0 if h_rk >= h_ere else 1
+                    kind = 0 if h_rk >= h_ere and h <= h_rk else 1  # floored past RK4's reach: the stable step
                 if left - h <= 1e-9 * abs(dx):
                     h = left
                 for a in range(11):

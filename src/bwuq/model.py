@@ -17,6 +17,9 @@ from .errors import ModelError
 
 NAMES = ("b", "alpha", "beta", "gamma", "n")
 ALL_NAMES = NAMES + ("c", "F0")  # the order of the kernels' parameter vector p
+FORMULAS = {1: "formula 1 (eq. 3)", 2: "formula 2 (eqs. 24-25)",
+            3: "normalised (z_m, sigma = beta / (beta + gamma); Ikhouane and Rodellar)"}
+FORMULA_NAMES = {"1": 1, "2": 2, "normalised": 3}  # as the command line spells them
 N_RANGE = (0.05, 50.0)  # exponents outside are runaways (identify) and outside the default prior
 CONSTRAINTS = ("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma")
 
@@ -89,6 +92,22 @@ class BoucWen:
             raise ModelError("formula 2 needs alpha > 0")
         s = alpha ** (1.0 - n)
         return cls(b, alpha, beta1 * s, gamma1 * s, n, c, F0)
+
+    # --- the normalised form (Ikhouane and Rodellar): z_m of eq. (6) and sigma = beta / (beta + gamma)
+    def to_normalised(self) -> tuple[float, float, float, float, float]:
+        """(b, alpha, z_m, sigma, n): beta + gamma = alpha / z_m^n fixes the scale that beta and
+        gamma otherwise share (their near-redundancy), sigma the loop's shape on unloading."""
+        s = self.beta + self.gamma
+        if not (s > 0 and self.alpha > 0 and self.beta > 0):
+            raise ModelError("the normalised form needs alpha > 0, beta > 0 and beta + gamma > 0 (a softening loop)")
+        return (self.b, self.alpha, self.z_m, self.beta / s, self.n)
+
+    @classmethod
+    def from_normalised(cls, b, alpha, z_m, sigma, n, c=0.0, F0=0.0) -> "BoucWen":
+        if not (alpha > 0 and z_m > 0):
+            raise ModelError("the normalised form needs alpha > 0 and z_m > 0")
+        s = alpha / z_m ** n
+        return cls(b, alpha, sigma * s, (1.0 - sigma) * s, n, c, F0)
 
     def satisfies(self, constraint: str) -> bool:
         check = {

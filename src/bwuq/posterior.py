@@ -93,9 +93,10 @@ def parse_prior(text) -> Prior:
 
 @dataclasses.dataclass(frozen=True)
 class Coordinates:
-    """The sampled model coordinates: the formula's (b, alpha, beta, gamma, n or, formula 2,
-    b, alpha, beta1, gamma1, n; eqs. 24-25), c with a viscous term, F0 with an offset, and
-    z(0) of each test (the time-domain residual's nuisance) with ``z0`` > 0."""
+    """The sampled model coordinates: the formula's (b, alpha, beta, gamma, n; formula 2,
+    b, alpha, beta1, gamma1, n, eqs. 24-25; formula 3, the normalised b, alpha, z_m,
+    sigma, n), c with a viscous term, F0 with an offset, and z(0) of each test (the
+    time-domain residual's nuisance) with ``z0`` > 0."""
 
     formula: int = 1
     viscous: bool = False
@@ -104,13 +105,13 @@ class Coordinates:
 
     @property
     def names(self) -> tuple[str, ...]:
-        bg = ("beta", "gamma") if self.formula == 1 else ("beta1", "gamma1")
+        bg = {1: ("beta", "gamma"), 2: ("beta1", "gamma1"), 3: ("z_m", "sigma")}[self.formula]
         return (("b", "alpha", *bg, "n") + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
                 + tuple(f"z0[{j}]" for j in range(self.z0)))
 
     def from_params(self, params: BoucWen, z0=None) -> np.ndarray:
-        q = list(params.to_formula2()) if self.formula == 2 else [params.b, params.alpha, params.beta, params.gamma,
-                                                                   params.n]
+        q = {1: lambda: [params.b, params.alpha, params.beta, params.gamma, params.n],
+             2: lambda: list(params.to_formula2()), 3: lambda: list(params.to_normalised())}[self.formula]()
         q += ([params.c] if self.viscous else []) + ([params.F0] if self.offset else [])
         q += list(np.zeros(self.z0) if z0 is None else z0)
         return np.array(q, dtype=float)
@@ -121,6 +122,9 @@ class Coordinates:
         if self.formula == 2:
             f = alpha ** (1.0 - n) if alpha > 0 else math.nan
             beta, gamma = beta * f, gamma * f
+        elif self.formula == 3:  # beta, gamma hold z_m, sigma
+            S = alpha / beta ** n if alpha > 0 and beta > 0 else math.nan
+            beta, gamma = gamma * S, (1.0 - gamma) * S
         i = 5
         c = q[i] if self.viscous else 0.0
         i += self.viscous
@@ -148,19 +152,26 @@ def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool
 
     b ~ U(-10 K, 10 K), alpha ~ U(0, 100 K), beta, gamma (or beta1, gamma1) ~ U(-B, B) with
     B = 100 (|beta_LM| + |gamma_LM|) or 100 K / F when that is zero (F the median force
-    amplitude), n ~ U(N_RANGE), c ~ U(0, 10 K / w) (a dashpot dissipates: c >= 0) with w the
+    amplitude); normalised: z_m ~ U(0, 100 F_max), sigma ~ U(0, 100 max(1, sigma_LM));
+    n ~ U(N_RANGE), c ~ U(0, 10 K / w) (a dashpot dissipates: c >= 0) with w the
     median test frequency, F0 ~ N(0, F) (an offset is centred on none), z0 ~ N(0, F).
     """
     K, _ = data_scales(exp)
     q = to_coordinates(lm, formula, False)
     F = float(np.median(exp.force_amplitude))
-    B = 100.0 * (abs(q[2]) + abs(q[3]))
-    if not B > 0:
-        B = 100.0 * K / F
     names = coordinate_names(formula, viscous)
     pri = {names[0]: Prior("uniform", -10 * K, 10 * K), names[1]: Prior("uniform", 0.0, 100 * K),
-           names[2]: Prior("uniform", -B, B), names[3]: Prior("uniform", -B, B),
            names[4]: Prior("uniform", *N_RANGE)}
+    if formula == 3:
+        pri["z_m"] = Prior("uniform", 0.0, 100.0 * float(np.max(exp.force_amplitude)))
+        pri["sigma"] = Prior("uniform", 0.0, 100.0 * max(1.0, q[3]))
+    else:
+        B = 100.0 * (abs(q[2]) + abs(q[3]))
+        if not B > 0:
+            B = 100.0 * K / F
+        pri[names[2]] = Prior("uniform", -B, B)
+        pri[names[3]] = Prior("uniform", -B, B)
+    pri = {k: pri[k] for k in names[:5]}
     if viscous:
         w = float(np.median(exp.omega))
         pri["c"] = Prior("uniform", 0.0, 10 * K / w)

@@ -85,14 +85,20 @@ def _zm(alpha, beta, gamma, n) -> float:
 
 
 def to_coordinates(p: dict, names) -> np.ndarray:
-    """Parameter dict (b, alpha, beta, gamma, n[, c]) -> values of the sampled coordinates
-    ``names`` (beta1 = beta alpha^(n-1), gamma1 = gamma alpha^(n-1) for formula 2)."""
+    """Parameter dict (b, alpha, beta, gamma, n[, c, F0]) -> values of the sampled coordinates
+    ``names`` (beta1 = beta alpha^(n-1), gamma1 = gamma alpha^(n-1) for formula 2; z_m and
+    sigma = beta / (beta + gamma) for the normalised form)."""
     out = []
     for k in names:
         if k in ("beta1", "gamma1"):
             a, n = p["alpha"], p["n"]
             f = a ** (n - 1.0) if a > 0 else math.nan
             out.append(p[k[:-1]] * f)
+        elif k == "z_m":
+            out.append(_zm(p["alpha"], p["beta"], p["gamma"], p["n"]))
+        elif k == "sigma":
+            s = p["beta"] + p["gamma"]
+            out.append(p["beta"] / s if s != 0 else math.nan)
         else:
             out.append(p.get(k, 0.0))
     return np.array(out, dtype=float)
@@ -414,35 +420,51 @@ def fig_first_harmonic(amplitude, frequency, a_meas, b_meas, a_sim, b_sim, force
     return fig
 
 
-def fig_record(t, x, F, frequency, deviation, dropped, title=""):
-    """A raw record, displacement over force, with each whole period shaded: kept (green)
-    or dropped (red, with the reason); beneath, each period's deviation from the steady ones."""
+REASON_STYLE = {"at rest": ("C7", "s"), "ramp-up": ("C1", "^"), "ramp-down": ("C1", "v"),
+                "start-up transient": ("C3", "<"), "non-stationary": ("C3", "x")}
+
+
+def fig_record(t, x, F, td, title=""):
+    """A raw record and its conditioning (a conditioning.TestData): displacement and force
+    with each whole period shaded, kept (green) or dropped (by reason), the period means of
+    the displacement (the trend, when one was removed); beneath, each period's amplitude
+    (the envelope, relative to the plateau) and its deviation from the steady shape."""
     import matplotlib.pyplot as plt
-    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(11, 6.2), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1]})
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(11, 6.8), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1.3]})
     a1.plot(t, x, lw=0.6, color="C0")
     a2.plot(t, F, lw=0.6, color="C1")
-    T = 1.0 / frequency
-    why = dict(dropped)
-    mid = []
-    for i in range(len(deviation)):
-        t0 = t[0] + i * T
-        mid.append(t0 + T / 2)
+    T = 1.0 / td.frequency
+    why = dict(td.dropped)
+    P = len(td.deviation)
+    t0 = t[0] + (int(np.floor((t[-1] - t[0]) / T + 1e-9)) - P) * T  # max_periods may skip leading ones
+    mid = t0 + T * (np.arange(P) + 0.5)
+    for i in range(P):
+        colour = REASON_STYLE[why[i]][0] if i in why else "C2"
         for ax in (a1, a2):
-            ax.axvspan(t0, t0 + T, color="C3" if i in why else "C2", alpha=0.12, lw=0)
-    dev = np.maximum(np.asarray(deviation, dtype=float), 1e-16)
-    a3.semilogy(mid, dev, "-", color="0.5", lw=0.8)
-    for reason, marker in (("start-up transient", "v"), ("non-stationary", "x")):
-        idx = [i for i, r in dropped if r == reason]
+            ax.axvspan(t0 + i * T, t0 + (i + 1) * T, color=colour, alpha=0.12, lw=0)
+    means = [np.mean(x[(t >= t0 + i * T) & (t < t0 + (i + 1) * T)]) for i in range(P)]
+    a1.plot(mid, means, "o-", color="k", ms=3, lw=0.8,
+            label=f"period means (trend of range {td.trend_range:.3g} removed)" if td.detrended else "period means")
+    a1.legend(fontsize=7, loc="upper right")
+    env = np.asarray(td.envelope, dtype=float)
+    level = float(np.max(env)) if env.size else 1.0
+    a3.plot(mid, env / level, "-", color="0.5", lw=0.8, label="amplitude / largest")
+    dev = np.maximum(np.asarray(td.deviation, dtype=float), 1e-16)
+    a3b = a3.twinx()
+    a3b.semilogy(mid, dev, ":", color="C4", lw=0.8)
+    a3b.set_ylabel("deviation", color="C4", fontsize=8)
+    for reason, (colour, marker) in REASON_STYLE.items():
+        idx = [i for i, r in td.dropped if r == reason]
         if idx:
-            a3.semilogy(np.take(mid, idx), dev[idx], marker, color="C3", ms=5, ls="none", label=f"dropped: {reason}")
-    kept = [i for i in range(len(dev)) if i not in why]
-    a3.semilogy(np.take(mid, kept), dev[kept], "o", color="C2", ms=3, ls="none", label="kept")
-    a3.legend(fontsize=7, loc="upper right")
+            a3.plot(np.take(mid, idx), env[idx] / level, marker, color=colour, ms=5, ls="none", label=f"dropped: {reason}")
+    kept = [i for i in range(P) if i not in why]
+    a3.plot(np.take(mid, kept), env[kept] / level, "o", color="C2", ms=3, ls="none", label="kept")
+    a3.legend(fontsize=7, loc="lower center", ncol=4)
     a1.set_ylabel("displacement")
     a2.set_ylabel("force")
-    a3.set_ylabel("deviation")
+    a3.set_ylabel("amplitude (rel.)")
     a3.set_xlabel("time")
-    a1.set_title(title or "record: kept periods green, dropped red", fontsize=10)
+    a1.set_title(title or "record: kept periods green, dropped by reason", fontsize=10)
     fig.tight_layout()
     return fig
 

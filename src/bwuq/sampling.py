@@ -309,7 +309,7 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     flat = chain[:, :, :k].reshape(-1, k)
     p = np.array([logpost.coords.to_p(q) for q in flat])
     shape = chain.shape[:2]
-    if logpost.formula == 2:
+    if logpost.formula != 1:  # beta and gamma, derived
         post["beta"] = p[:, 2].reshape(shape)
         post["gamma"] = p[:, 3].reshape(shape)
     with np.errstate(all="ignore"):
@@ -348,7 +348,7 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
     """The summary.json dictionary, with diagnostics and warnings."""
     import arviz as az
     post = dt["posterior"]
-    names = ([n for n in logpost.names] + (["beta", "gamma"] if logpost.formula == 2 else [])
+    names = ([n for n in logpost.names] + (["beta", "gamma"] if logpost.formula != 1 else [])
              + (["delta"] if logpost.discrepancy else []))
     rhat = az.rhat(dt)
     ess_b = az.ess(dt, method="bulk")
