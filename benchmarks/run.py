@@ -79,7 +79,7 @@ def count_calls(fn):
 
 
 def fd_lm_baseline(exp, fun, starts):
-    """The four-start LM with a NumPy residual and a 2-point finite-difference Jacobian."""
+    """The multi-start LM with a NumPy residual and a 2-point finite-difference Jacobian."""
     par = Parameterization()
     for s in starts:
         th0 = par.from_params(s)
@@ -91,14 +91,14 @@ def main():
     manifest = synthetic_isolator(tmp / "iso", WIRE_CABLE, "displacement", (0.2, 0.4, 0.8, 1.2, 2.0),
                                   (5.0, 10.0, 25.0, 50.0), fs=2048.0, n_periods=8, eps=0.02, seed=1)
     _, exp = load_experiment(manifest, N, L)
-    p = WIRE_CABLE.to_array() * np.array([1.05, 0.97, 1.1, 0.9, 1.02, 1.0])
+    p = WIRE_CABLE.to_array() * np.array([1.05, 0.97, 1.1, 0.9, 1.02, 1.0, 1.0])
     rows = []
 
     eq = Residual(exp, "equation")
     out = Residual(exp, "output")
     # alternate two parameter vectors 1e-4 apart (a late LM step): Residual keeps its last
     # evaluation, and the output residual's predicted warm start then needs ~2 shooting passes
-    ps = [p, p * (1 + 1e-4 * np.arange(1, 7))]
+    ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
     k = [0]
 
     def alt(f):
@@ -139,7 +139,8 @@ def main():
                 pipeline_eval = ("output residual + Jacobian, mean over the pipeline's LM evaluations", sec / n_r,
                                  "NumPy reference residual (no Jacobian)", t_out_ref, None)
             base = ("same, NumPy residual + FD Jacobian (estimated: calls x time)", est)
-        rows.append((f"four-start identification, {kind}", t, base[0], base[1], 0.5))
+        rows.append((f"five-start identification (the paper's four, the loops' geometry), {kind}", t, base[0], base[1],
+                     0.5))
     rows.insert(4, pipeline_eval)
 
     # second process: interpreter start, imports, loading the records, first compiled call (cache)

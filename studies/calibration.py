@@ -45,6 +45,7 @@ def experiment(seed):
 def replicate(job) -> dict:
     """One noise realisation: LM, then the posterior with each residual; 90 % HDIs."""
     seed, index, steps, walkers, kinds = job["seed"], job["index"], job["steps"], job["walkers"], job["kinds"]
+    discrepancy = bool(job.get("discrepancy", False))
     exp = experiment([seed, index])
     rows = []
     for kind in kinds:
@@ -52,7 +53,7 @@ def replicate(job) -> dict:
         # walkers start at the LM optimum of the same residual (pipeline for the output one)
         fit = identify(exp, residual="pipeline" if kind == "output" else "equation")
         lm = fit.params.to_array()[:5]
-        flat, tau = sampling.posterior_draws(exp, fit, kind, walkers, steps, seed=index)
+        flat, tau = sampling.posterior_draws(exp, fit, kind, walkers, steps, seed=index, discrepancy=discrepancy)
         for i, name in enumerate(NAMES):
             lo, hi = sampling.shortest_interval(flat[:, i], 0.9)
             truth = getattr(SET1, name)
@@ -63,9 +64,12 @@ def replicate(job) -> dict:
     return {"key": job["key"], "rows": rows}
 
 
-def jobs(replicates=100, seed=0, steps=1500, walkers=32, kinds=("output", "equation")) -> list[dict]:
-    return [{"key": f"{seed}-{i:03d}-{steps}-{walkers}-{'+'.join(kinds)}", "seed": seed, "index": i,
-             "steps": steps, "walkers": walkers, "kinds": list(kinds)} for i in range(replicates)]
+def jobs(replicates=100, seed=0, steps=1500, walkers=32, kinds=("output", "equation"),
+         discrepancy=False) -> list[dict]:
+    tag = "-delta" if discrepancy else ""
+    return [{"key": f"{seed}-{i:03d}-{steps}-{walkers}-{'+'.join(kinds)}{tag}", "seed": seed, "index": i,
+             "steps": steps, "walkers": walkers, "kinds": list(kinds), "discrepancy": discrepancy}
+            for i in range(replicates)]
 
 
 def run(replicates=100, seed=0, steps=1500, walkers=32, workers=2, progress=True,
@@ -91,37 +95,41 @@ def coverage(rows) -> dict:
 def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     fig_dir.mkdir(parents=True, exist_ok=True)
-    write_table(out_dir / "calibration.csv", rows)
+    name = "calibration-discrepancy" if meta.get("discrepancy") else "calibration"
+    kinds = [k for k in ("output", "equation") if any(r["residual"] == k for r in rows)]
+    write_table(out_dir / f"{name}.csv", rows)
     cov = coverage(rows)
     R = meta["replicates"]
-    lines = [f"# Calibration of the 90 % interval ({R} replicates)", "",
+    lines = [f"# Calibration of the 90 % interval ({R} replicates"
+             + (", model-discrepancy term on" if meta.get("discrepancy") else "") + ")", "",
              f"Set 1, displacement control A = 2, 4, 6, eps = {EPS} additive (eq. 20), {PERIODS} periods, "
              f"N = {N}, {meta['walkers']} walkers x {meta['steps']} steps, seed {meta['seed']}; "
              f"wall time {meta['wall_seconds']:.0f} s on {meta['workers']} processes.", "",
              "Replicates (of %d) whose 90 %% highest-density interval covers the truth "
              "(target for the output residual: 82-97):" % R, "",
              "| residual | " + " | ".join(NAMES) + " |", "|---|" + "---:|" * len(NAMES)]
-    for kind in ("output", "equation"):
+    for kind in kinds:
         lines.append(f"| {kind} | " + " | ".join(str(cov[kind][n]) for n in NAMES) + " |")
     med = {}
-    for kind in ("output", "equation"):
+    for kind in kinds:
         for n in NAMES:
             v = [r["median"] for r in rows if r["residual"] == kind and r["parameter"] == n]
             med[kind, n] = (np.mean(v), np.std(v, ddof=1) if len(v) > 1 else 0.0)
     lines += ["", "Mean (sd over replicates) of the posterior median:", "",
               "| residual | " + " | ".join(NAMES) + " |", "|---|" + "---:|" * len(NAMES),
               "| truth | " + " | ".join(f"{getattr(SET1, n):g}" for n in NAMES) + " |"]
-    for kind in ("output", "equation"):
+    for kind in kinds:
         lines.append(f"| {kind} | " + " | ".join(f"{med[kind, n][0]:.4f} ({med[kind, n][1]:.4f})" for n in NAMES) + " |")
-    write_atomic(out_dir / "calibration.md", lambda t: t.write_text("\n".join(lines) + "\n"))
+    write_atomic(out_dir / f"{name}.md", lambda t: t.write_text("\n".join(lines) + "\n"))
     summary = json.dumps({"coverage": cov, **meta}, indent=2) + "\n"
-    write_atomic(out_dir / "calibration.json", lambda t: t.write_text(summary))
+    write_atomic(out_dir / f"{name}.json", lambda t: t.write_text(summary))
 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(2, len(NAMES), figsize=(3 * len(NAMES), 6), sharey="row")
-    for a, kind in enumerate(("output", "equation")):
+    fig, axes = plt.subplots(len(kinds), len(NAMES), figsize=(3 * len(NAMES), 3 * len(kinds)), sharey="row",
+                             squeeze=False)
+    for a, kind in enumerate(kinds):
         for b_, n in enumerate(NAMES):
             ax = axes[a, b_]
             rr = sorted((r for r in rows if r["residual"] == kind and r["parameter"] == n), key=lambda r: r["median"])
@@ -130,21 +138,27 @@ def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
             ax.axvline(getattr(SET1, n), color="k", lw=1)
             ax.set_title(f"{n}: {cov[kind][n]}/{R}" + (f"\n{kind} residual" if b_ == 0 else ""), fontsize=9)
             ax.tick_params(labelsize=7)
-    axes[0, 0].set_ylabel("replicate (sorted)")
-    axes[1, 0].set_ylabel("replicate (sorted)")
+    for a in range(len(kinds)):
+        axes[a, 0].set_ylabel("replicate (sorted)")
     fig.suptitle("90 % intervals over replicates (red: truth not covered)", fontsize=10)
     fig.tight_layout()
-    write_atomic(fig_dir / "calibration.png", lambda t: fig.savefig(t, dpi=110, format="png"))
+    write_atomic(fig_dir / f"{name}.png", lambda t: fig.savefig(t, dpi=110, format="png"))
     plt.close(fig)
 
 
 def main(argv=None):
     ap = study_parser("calibration", __doc__, ROOT, replicates=100, steps=1500, walkers=32)
+    ap.add_argument("--discrepancy", action="store_true",
+                    help="sample the model-discrepancy term too (output residual only; writes calibration-discrepancy.*)")
     a = ap.parse_args(argv)
-    results, meta = run_study("calibration", replicate, jobs(a.replicates, a.seed, a.steps, a.walkers), a)
+    kinds = ("output",) if a.discrepancy else ("output", "equation")
+    results, meta = run_study("calibration", replicate,
+                              jobs(a.replicates, a.seed, a.steps, a.walkers, kinds, a.discrepancy), a)
+    meta["discrepancy"] = a.discrepancy
     rows = [row for r in results for row in r["rows"]]
     write(rows, Path(a.out), Path(a.figures), meta)
-    print((Path(a.out) / "calibration.md").read_text())
+    name = "calibration-discrepancy" if a.discrepancy else "calibration"
+    print((Path(a.out) / f"{name}.md").read_text())
     return 0
 
 

@@ -317,6 +317,17 @@ def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
 
 
 @njit(inline="always", **_JIT)
+def _run_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
+    """:func:`scalar_pass` through its compiled specialisation for the (constant) mode: one
+    copy of the long vectorised loop per mode, however many passes call it (compiling it
+    inline at every call took 40 s per mode)."""
+    if mode == 0:
+        pass_displacement(pp, u, s, z0, Z, S0, S, Send, active, bad)
+    else:
+        pass_force_qs(pp, u, s, z0, Z, S0, S, Send, active, bad)
+
+
+@njit(inline="always", **_JIT)
 def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """Periodic steady state of every test by Newton shooting on z(0), see :func:`scalar_pass`.
 
@@ -340,7 +351,7 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
         active[j] = z0[j] == 0.0
         status[j] = -1
     if np.any(active):
-        scalar_pass(mode, pp, u, s, z0, Z, S0, S[:0], Send, active, bad)
+        _run_pass(mode, pp, u, s, z0, Z, S0, S[:0], Send, active, bad)
         for j in range(M):
             if active[j]:
                 z0[j] = Z[L, j]
@@ -362,7 +373,7 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
             S0b = np.empty((L + 1, nact))
             Sb = np.empty((L + 1 if sens else 0, 6, nact))
             Sendb = np.empty((nact, 6))
-            scalar_pass(mode, np.ascontiguousarray(pp[:, idx]), np.ascontiguousarray(u[:, idx]), s, z0[idx],
+            _run_pass(mode, np.ascontiguousarray(pp[:, idx]), np.ascontiguousarray(u[:, idx]), s, z0[idx],
                         Zb, S0b, Sb, Sendb, np.ones(nact, dtype=np.bool_), badb)
             for jj in range(nact):
                 j = idx[jj]
@@ -373,7 +384,7 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
                 Send[j] = Sendb[jj]
                 bad[j] = badb[jj]
         else:
-            scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad)
+            _run_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad)
         for j in range(M):
             if not active[j]:
                 continue

@@ -123,7 +123,7 @@ class Coordinates:
             f = alpha ** (1.0 - n) if alpha > 0 else math.nan
             beta, gamma = beta * f, gamma * f
         elif self.formula == 3:  # beta, gamma hold z_m, sigma
-            S = alpha / beta ** n if alpha > 0 and beta > 0 else math.nan
+            S = math.exp(min(math.log(alpha) - n * math.log(beta), 700.0)) if alpha > 0 and beta > 0 else math.nan
             beta, gamma = gamma * S, (1.0 - gamma) * S
         i = 5
         c = q[i] if self.viscous else 0.0

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ModelError, RecordError
-from .model import ALL_NAMES
+from .model import ALL_NAMES, FORMULA_NAMES
 from .records import write_atomic
 
 FIGURES = (
@@ -566,6 +566,26 @@ def _render_md(title, blocks) -> str:
 
 # --------------------------------------------------------------------------- main entry
 
+def adequacy_blocks(a: dict, discrepancy: bool) -> list:
+    """The lack-of-fit statistic and what it means for the intervals, as report blocks."""
+    if not a or a.get("chi2_per_dof") is None:
+        return [("p", "Model adequacy: the noise is not measured (fewer than 2 periods), so no chi-square.")]
+    text = (f"Model adequacy at the LM estimate ({a.get('residual')} residual, under the measured noise): "
+            f"chi-square per degree of freedom {_g(a['chi2_per_dof'], '.4g')} over {_g(a.get('dof'), '.0f')} "
+            f"degrees of freedom, p = {_g(a.get('p_value'), '.3g')} (F test: the noise is itself estimated).")
+    h = a.get("harmonic_nrmse")
+    if h:
+        text += (f" Force-harmonic NRMSE over harmonics {h['band'][0]}-{h['band'][1]}: {_g(h['pooled'], '.4f')} "
+                 f"pooled over the tests.")
+    out = [("h3", "Model adequacy"), ("p", text)]
+    if a.get("rejected"):
+        out.append(("warn", "the model does not fit the records down to their noise: "
+                    + ("the posterior's discrepancy term delta (an r.m.s. misfit relative to the output amplitude) "
+                       "widens the intervals to cover it" if discrepancy else
+                       "sampled without the discrepancy term, the intervals are too narrow")))
+    return out
+
+
 def _read_json(path: Path) -> dict:
     if not path.is_file():
         raise RecordError(path, MISSING)
@@ -593,9 +613,15 @@ def _sample_command(settings, out_dir) -> str:
     q = shlex.quote
     cmd = ["bwuq", "sample", q(str(settings.get("manifest", "MANIFEST"))), "--out", q(str(out_dir)),
            "--seed", str(settings.get("seed", 0)), "--residual", str(settings.get("residual", "output")),
-           "--formula", str(settings.get("formula", 1))]
+           "--formula", {v: k for k, v in FORMULA_NAMES.items()}.get(int(settings.get("formula", 1)), "1")]
     if settings.get("viscous"):
         cmd.append("--viscous")
+    if "offset" in settings:
+        cmd.append("--offset" if settings["offset"] else "--no-offset")
+    if settings.get("discrepancy", "off") != "on":
+        cmd += ["--discrepancy", str(settings.get("discrepancy", "off"))]
+    if settings.get("z0", "rest") != "rest":
+        cmd += ["--z0", str(settings["z0"])]
     cmd += ["--harmonics", str(settings.get("harmonics")), "--samples-per-period",
             str(settings.get("samples_per_period")), "--walkers", str(settings.get("walkers"))]
     if settings.get("steps") is not None:
@@ -721,19 +747,27 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     omega_c, amp_c = np.asarray(cdat["omega"]), np.asarray(cdat["amplitude"])
     test_names = [short(str(t)) for t in np.asarray(obs["test"])]
     rows = []
+    sel = {short(str(d.get("file", ""))): d for d in st.get("selection", [])}
     for j in range(len(test_names)):
         noise = _g(math.sqrt(float(np.mean(var[j]))), ".3g") if n_per[j] >= 2 else "sampled"
         if not known[j] and f"log_s[{j}]" in flat:
             noise += f" (posterior median s = {_g(np.exp(np.median(flat[f'log_s[{j}]'])), '.3g')})"
-        rows.append([test_names[j], _g(omega_c[j] / (2 * np.pi), ".5g"), _g(amp_c[j], ".4g"), int(n_per[j]),
-                     noise, "records" if known[j] else "sampled"])
+        c = sel.get(test_names[j], {})
+        dropped = ", ".join(f"{k} {r}" for r, k in c.get("dropped_by_reason", {}).items() if k) or "-"
+        trend = _g(c.get("trend_range"), ".3g") if c.get("detrended") else "-"
+        rows.append([test_names[j], _g(omega_c[j] / (2 * np.pi), ".5g"), _g(amp_c[j], ".4g"),
+                     f"{int(n_per[j])}/{c.get('periods_total', '?')}", dropped, trend, noise,
+                     "records" if known[j] else "sampled"])
     out_name = "force" if exp.control == "displacement" else "displacement"
-    B.append(("p", f"Noise estimate: square root of the mean variance of the period-averaged {out_name} "
-                   f"harmonics (from the scatter between periods; 'sampled' when a test has fewer than 2 "
-                   f"periods). Likelihood scale: 'records' when that estimate is used, 'sampled' when the "
-                   f"scale is a sampled coordinate."))
-    B.append(("table", ["file", "frequency (Hz)", "amplitude", "periods", "noise estimate", "likelihood scale"],
-              rows))
+    B.append(("p", f"Conditioning (bwuq inspect shows it per record): whole periods kept of those in the record, "
+                   f"the others dropped by reason (at rest, ramp, start-up transient, non-stationary), and the "
+                   f"range of the displacement trend removed. Noise estimate: square root of the mean variance of "
+                   f"the period-averaged {out_name} harmonics (from the scatter between periods; 'sampled' when a "
+                   f"test has fewer than 2 periods). Likelihood scale: 'records' when that estimate is used, "
+                   f"'sampled' when the scale is a sampled coordinate."))
+    B.append(("table", ["file", "frequency (Hz)", "amplitude", "periods kept", "dropped", "trend removed",
+                        "noise estimate", "likelihood scale"], rows))
+    B += adequacy_blocks(summary.get("lack_of_fit") or ident.get("lack_of_fit") or {}, "delta" in flat)
 
     B.append(("h2", "Levenberg-Marquardt estimate"))
     pn = [k for k in ALL_NAMES if k in ident["parameters"]]

@@ -1,0 +1,107 @@
+"""Speed on real rig records (issue 10): the MR damper's series A, 10 raw records of 1,501
+samples at 100 Hz (../shared/data/mr-damper).
+
+Run: ``.venv/bin/python benchmarks/real_records.py``. One core (thread pools pinned to 1).
+Rows: the time-domain residual with its Jacobian over the 10 whole records (target 2 ms)
+beside the harmonic residuals on the same records (N = 15, L = 256, at the substeps the
+discretisation check settles on), each against its plain-Python / NumPy oracle of
+tests/reference.py (the time-domain one's estimated from one record: it takes seconds);
+then the identification of series A in one process (target 15 s), by the default
+pipeline and with the time-domain residual. Prints a Markdown table.
+"""
+
+import os
+
+for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[var] = "1"
+
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "mr-damper"
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import reference  # noqa: E402
+from run import best_of, fmt  # noqa: E402
+
+from bwuq.cli import load_experiment  # noqa: E402
+from bwuq.identify import identify  # noqa: E402
+from bwuq.residuals import Residual  # noqa: E402
+from bwuq.timedomain import ZTOL, TimeResidual, displacement_path  # noqa: E402
+
+
+def oracle_time(exp, p):
+    """Seconds of the plain-Python time-domain residual over every record, timed on the first."""
+    t, x, F = exp.records[0]
+    nodes, at, _, _ = displacement_path(t, x)
+    t0 = time.perf_counter()
+    z = reference.path_z(p, nodes, at, 0.0, ZTOL * np.ptp(F))
+    reference.time_force(p, 0.0, t, x, z)
+    return (time.perf_counter() - t0) * sum(r[0].size for r in exp.records) / t.size
+
+
+def main():
+    if not (DATA / "isolator.toml").exists():
+        print(f"the MR damper records are not at {DATA} (../shared is absent)")
+        return 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _, exp = load_experiment(DATA / "isolator.toml", 15, 256)
+        rows = []
+        t0 = time.perf_counter()
+        fit_t = identify(exp, residual="time", viscous=True, offset=True)
+        t_time_id = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        fit = identify(exp, viscous=True, offset=True)
+        t_id = time.perf_counter() - t0
+    R = TimeResidual(exp)
+    sizes = f"{exp.M} records x {R.size // exp.M} samples"
+    for label, params in (("at its LM optimum on series A", fit_t.params),
+                          ("at a smooth loop (set 1 shape scaled to the records)", None)):
+        p = params.to_array() if params is not None else np.array([1.0, 200.0, 1e-4, 1e-4, 1.5, 10.0, 120.0])
+        ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
+        k = [0]
+
+        def alt():
+            k[0] ^= 1
+            R._cache = None
+            return R.both(ps[k[0]])
+
+        t = best_of(alt, repeat=5)
+        rows.append((f"time-domain residual + Jacobian, {sizes}, {label}", t, "plain-Python oracle (residual only; "
+                     "estimated from one record)", oracle_time(exp, p), 2e-3))
+    p = fit.params.to_array()
+    s = fit.settings["substeps"]
+    out = Residual(exp, "output", substeps=s)
+    t_out = best_of(lambda: out._compute(p, True), repeat=5)
+    t_out_ref = best_of(lambda: reference.output_residual(p, exp, substeps=s), repeat=1, min_time=0.1)
+    rows.append((f"output residual + Jacobian, N = 15, L = 256, {s} substeps (the check's), one shooting pass",
+                 t_out, "NumPy reference residual", t_out_ref, None))
+    eq = Residual(exp, "equation")
+    rows.append(("equation residual + Jacobian, N = 15, L = 256", best_of(lambda: eq._compute(p, True)),
+                 "NumPy reference residual", best_of(lambda: reference.equation_residual(p, exp), repeat=3), None))
+    rows.append(("identify series A, default pipeline (--viscous, offset auto), in this process", t_id,
+                 "the same with the time-domain residual (--residual time)", t_time_id, 15.0))
+
+    print(f"MR damper series A ({sizes}), one core; {time.strftime('%Y-%m-%d')}, numpy {np.__version__}, "
+          f"python {sys.version.split()[0]}\n")
+    print("| what | time | target | baseline | baseline time | ratio |")
+    print("|---|---:|---:|---|---:|---:|")
+    for what, t, bname, bt, target in rows:
+        tgt = "" if target is None else fmt(target)
+        ok = "" if target is None else (" ✓" if t <= target else " ✗")
+        print(f"| {what} | {fmt(t)}{ok} | {tgt} | {bname} | {fmt(bt)} | {bt / t:.1f}x |")
+    print(f"\npipeline: cost {fit.cost:.4g}, force-harmonic NRMSE 1-7 "
+          f"{fit.adequacy['harmonic_nrmse']['pooled']:.4f}, substeps {s}; time-domain: cost {fit_t.cost:.4g}, "
+          f"NRMSE 1-7 {fit_t.adequacy['harmonic_nrmse']['pooled']:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
