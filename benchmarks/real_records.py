@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import reference  # noqa: E402
-from run import best_of, fmt  # noqa: E402
+from run import best_of, print_table  # noqa: E402
 
 from bwuq.cli import load_experiment  # noqa: E402
 from bwuq.identify import identify  # noqa: E402
@@ -68,35 +68,36 @@ def main():
         ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
         k = [0]
 
-        def alt():
+        def alt():  # two vectors 1e-4 apart in turn: every call computes (the residual caches its last)
             k[0] ^= 1
-            R._cache = None
             return R.both(ps[k[0]])
 
         t = best_of(alt, repeat=5)
         rows.append((f"time-domain residual + Jacobian, {sizes}, {label}", t, "plain-Python oracle (residual only; "
                      "estimated from one record)", oracle_time(exp, p), 2e-3))
     p = fit.params.to_array()
+    ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
     s = fit.settings["substeps"]
     out = Residual(exp, "output", substeps=s)
-    t_out = best_of(lambda: out._compute(p, True), repeat=5)
-    t_out_ref = best_of(lambda: reference.output_residual(p, exp, substeps=s), repeat=1, min_time=0.1)
-    rows.append((f"output residual + Jacobian, N = 15, L = 256, {s} substeps (the check's), one shooting pass",
-                 t_out, "NumPy reference residual", t_out_ref, None))
     eq = Residual(exp, "equation")
-    rows.append(("equation residual + Jacobian, N = 15, L = 256", best_of(lambda: eq._compute(p, True)),
+    turn = [0]
+
+    def alt(f):
+        def g():
+            turn[0] ^= 1
+            return f(ps[turn[0]])
+        return g
+
+    t_out = best_of(alt(out.both), repeat=5)
+    t_out_ref = best_of(lambda: reference.output_residual(p, exp, substeps=s), repeat=1, min_time=0.1)
+    rows.append((f"output residual + Jacobian, N = 15, L = 256, {s} substeps (the check's)", t_out,
+                 "NumPy reference residual", t_out_ref, None))
+    rows.append(("equation residual + Jacobian, N = 15, L = 256", best_of(alt(eq.both)),
                  "NumPy reference residual", best_of(lambda: reference.equation_residual(p, exp), repeat=3), None))
     rows.append(("identify series A, default pipeline (--viscous, offset auto), in this process", t_id,
                  "the same with the time-domain residual (--residual time)", t_time_id, 15.0))
 
-    print(f"MR damper series A ({sizes}), one core; {time.strftime('%Y-%m-%d')}, numpy {np.__version__}, "
-          f"python {sys.version.split()[0]}\n")
-    print("| what | time | target | baseline | baseline time | ratio |")
-    print("|---|---:|---:|---|---:|---:|")
-    for what, t, bname, bt, target in rows:
-        tgt = "" if target is None else fmt(target)
-        ok = "" if target is None else (" ✓" if t <= target else " ✗")
-        print(f"| {what} | {fmt(t)}{ok} | {tgt} | {bname} | {fmt(bt)} | {bt / t:.1f}x |")
+    print_table(f"MR damper series A ({sizes})", rows)
     print(f"\npipeline: cost {fit.cost:.4g}, force-harmonic NRMSE 1-7 "
           f"{fit.adequacy['harmonic_nrmse']['pooled']:.4f}, substeps {s}; time-domain: cost {fit_t.cost:.4g}, "
           f"NRMSE 1-7 {fit_t.adequacy['harmonic_nrmse']['pooled']:.4f}")

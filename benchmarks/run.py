@@ -164,7 +164,13 @@ def main():
     rows.append(("second process reaches the LM (start, imports, load, cached kernels)", min(walls),
                  "whole `bwuq identify` process", t_cli, 3.0))
 
-    print(f"20 tests, N = {N}, L = {L}, one core; {time.strftime('%Y-%m-%d')}, numpy {np.__version__}, "
+    print_table(f"20 tests, N = {N}, L = {L}", rows)
+    print(f"\n`bwuq identify` CLI: LM stage {lm:.2f} s inside a {t_cli:.2f} s process.")
+
+
+def print_table(title, rows):
+    """The Markdown table of (what, time, baseline name, baseline time, target or None) rows."""
+    print(f"{title}, one core; {time.strftime('%Y-%m-%d')}, numpy {np.__version__}, "
           f"python {sys.version.split()[0]}\n")
     print("| what | time | target | baseline | baseline time | ratio |")
     print("|---|---:|---:|---|---:|---:|")
@@ -172,7 +178,6 @@ def main():
         tgt = "" if target is None else fmt(target)
         ok = "" if target is None else (" ✓" if t <= target else " ✗")
         print(f"| {what} | {fmt(t)}{ok} | {tgt} | {bname} | {fmt(bt)} | {bt / t:.1f}x |")
-    print(f"\n`bwuq identify` CLI: LM stage {lm:.2f} s inside a {t_cli:.2f} s process.")
 
 
 def fmt(t):

@@ -508,6 +508,34 @@ def _first_stage(exp, kind, weights, par, pairs, substeps, max_nfev, N_equation)
     return res1, [run_start(res1, base, s, _label(i, s, o, stage), max_nfev) for i, (o, s) in enumerate(pairs)]
 
 
+def _refine(exp, kind, weights, par, pairs, good, substeps, max_nfev, fit_z0):
+    """Second stage: LM on ``kind`` from the best first-stage optimum and from the loop
+    geometry's start (or from every start when there is no first stage to refine), each at
+    the substeps its start needs. Returns (refined results, the lowest-cost usable one and
+    its residual, or None): converged or not, for LM may crawl along a ridge to the end of
+    its budget."""
+    if good:
+        seeds = [("refine", min(good, key=lambda s: s.cost).params)]
+        seeds += [("refine-loop", s) for o, s in pairs if o == "loop geometry"]
+    else:  # nothing to refine (no periodic test, or every start ran away): every start directly
+        seeds = [(i, s) for i, (_, s) in enumerate(pairs)]
+    runs = []
+    for name, s in seeds:
+        sub = max(substeps, stiff_substeps(exp, s)) if _needs_check(exp, kind) else substeps
+        res = make_residual(exp, kind, weights, sub, fit_z0)
+        runs.append((run_start(res, par, s, _label(name, s, "refine", kind), max_nfev), res))
+    usable = [r for r in runs if r[0].status in ("converged", "not-converged")]
+    return [r for r, _ in runs], (min(usable, key=lambda r: r[0].cost) if usable else None)
+
+
+def _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, substeps, history, N_equation):
+    return {"residual": residual, "weights": weights, "formula": formula, "constraint": constraint,
+            "viscous": viscous, "offset": offset, "fit_z0": fit_z0, "harmonics": exp.N,
+            "samples_per_period": exp.L, "substeps": substeps,
+            "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
+            "harmonics_equation": N_equation or exp.N, "control": exp.control, "mass": exp.mass, "tests": exp.M}
+
+
 def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit", formula: int = 1,
              constraint: str = "none", viscous: bool = False, starts=None, substeps: int = 2,
              max_nfev: int = 2000, N_equation: int | None = None, offset: bool = False,
@@ -531,38 +559,21 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     par = Parameterization(formula, constraint, viscous, offset, exp.M if fit_z0 else 0)
     pairs = _prepare_starts(exp, starts, offset)
     res, results = _first_stage(exp, residual, weights, par, pairs, substeps, max_nfev, N_equation)
-    final_kind, good = res.kind, _usable(results)
+    kind, good = res.kind, _usable(results)
     if residual in ("pipeline", "time"):
-        final_kind = "output" if residual == "pipeline" else "time"
-        if good:
-            seeds = [("refine", min(good, key=lambda s: s.cost).params)]
-            seeds += [("refine-loop", s) for o, s in pairs if o == "loop geometry"]
-        else:  # nothing to refine (no periodic test, or every start ran away): every start directly
-            seeds = [(i, s) for i, (_, s) in enumerate(pairs)]
-        refined = []
-        for name, s in seeds:
-            sub = max(substeps, stiff_substeps(exp, s)) if _needs_check(exp, final_kind) else substeps
-            res = make_residual(exp, final_kind, weights, sub, fit_z0)
-            refined.append((run_start(res, par, s, _label(name, s, "refine", final_kind), max_nfev), res))
-        results += [r for r, _ in refined]
-        # the lowest cost, converged or not: LM may crawl along a ridge to the end of its budget
-        good = [min((r for r in refined if r[0].status in ("converged", "not-converged")), key=lambda t: t[0].cost,
-                    default=(None, None))]
-        good, res = ([good[0][0]], good[0][1]) if good[0][0] is not None else ([], res)
+        kind = "output" if residual == "pipeline" else "time"
+        refined, best = _refine(exp, kind, weights, par, pairs, good, substeps, max_nfev, fit_z0)
+        results += refined
+        good, res = ([best[0]], best[1]) if best is not None else ([], res)
     history = []
-    if good and _needs_check(exp, final_kind):
+    if good and _needs_check(exp, kind):
         best0 = min(good, key=lambda s: s.cost)
-        best, res, history = check_discretisation(
-            res, par, best0, max_nfev, lambda s: make_residual(exp, final_kind, weights, s, fit_z0))
-        if best is not best0:
-            results.append(best)
-        good = [best]
-    settings = {"residual": residual, "weights": weights, "formula": formula, "constraint": constraint,
-                "viscous": viscous, "offset": offset, "fit_z0": fit_z0, "harmonics": exp.N,
-                "samples_per_period": exp.L, "substeps": res.substeps,
-                "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
-                "harmonics_equation": N_equation or exp.N, "control": exp.control, "mass": exp.mass,
-                "tests": exp.M}
+        best1, res, history = check_discretisation(res, par, best0, max_nfev,
+                                                   lambda s: make_residual(exp, kind, weights, s, fit_z0))
+        results += [best1] if best1 is not best0 else []
+        good = [best1]
+    settings = _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, res.substeps,
+                         history, N_equation)
     if not good:
         raise IdentificationError("no start converged: " + "; ".join(f"{s.start.get('index')}: {s.status}" for s in results),
                                   results)
@@ -571,8 +582,8 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     z0 = par.to_p(best.theta)[0][len(ALL_NAMES):] if fit_z0 else None
     if fit_z0:
         settings["z0"] = [float(v) for v in z0]
-    check = res.substeps if final_kind != "time" else max(res.substeps, 16)
-    adequacy = fit_adequacy(exp, final_kind, best.params, len(par.names), check, z0)
+    # the time-domain fit's NRMSE on the periodic steady states: at substeps that resolve a stiff loop
+    adequacy = fit_adequacy(exp, kind, best.params, len(par.names), res.substeps if kind != "time" else 16, z0)
     return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings,
                adequacy)
 

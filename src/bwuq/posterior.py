@@ -118,7 +118,7 @@ class Coordinates:
 
     def to_p(self, q) -> np.ndarray:
         """Coordinates -> p = (b, alpha, beta, gamma, n, c, F0[, z0...]) (eqs. 24-25 for formula 2)."""
-        b, alpha, beta, gamma, n = q[0], q[1], q[2], q[3], q[4]
+        b, alpha, beta, gamma, n = (float(v) for v in q[:5])  # Python floats: an overflow is inf, unwarned
         if self.formula == 2:
             f = alpha ** (1.0 - n) if alpha > 0 else math.nan
             beta, gamma = beta * f, gamma * f
