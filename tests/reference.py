@@ -290,10 +290,20 @@ def _sizes(g, lam, G, ztol):
     return h_rk, h_ere
 
 
+def _rk4(z, d, g0, sx, alpha, beta, gamma, n):
+    """One RK4 step over d from z (g0 = g(z)): (the new z, g and dg/dz at the last stage)."""
+    f = lambda zz: _path_g(zz, sx, alpha, beta, gamma, n)
+    k2 = f(z + 0.5 * d * g0)[0]
+    k3 = f(z + 0.5 * d * k2)[0]
+    k4, J4, _ = f(z + d * k3)
+    return z + d * (g0 + 2 * (k2 + k3) + k4) / 6, k4, J4
+
+
 def path_z(p, nodes, at, z0, ztol, max_substeps=4096):
     """z at the nodes ``at`` along the path ``nodes``: the algorithm of kernels.path_z written
-    from its description (steps of RK4 or exponential Rosenbrock-Euler z + h phi1(h J) g,
-    sized by the local error estimates at the start and the predicted end), in plain Python."""
+    from its description (a node interval in one RK4 step when its first and last stages
+    allow it; else steps of RK4 or exponential Rosenbrock-Euler z + h phi1(h J) g, sized by
+    the local error estimates at the start and the predicted end), in plain Python."""
     alpha, beta, gamma, n = (float(v) for v in p[1:5])
     z = float(z0)
     out = [z]
@@ -307,6 +317,12 @@ def path_z(p, nodes, at, z0, ztol, max_substeps=4096):
                 g0, J0, G0 = _path_g(z, sx, alpha, beta, gamma, n)
                 h = left
                 kind = _kind(g0, abs(J0), G0, h, ztol)
+                if kind == 0:  # the whole interval in one RK4 step, if its last stage agrees
+                    zt, g4, J4 = _rk4(z, sx * h, g0, sx, alpha, beta, gamma, n)
+                    if _kind(max(abs(g0), abs(g4)), max(abs(J0), abs(J4)), 0.0, h, ztol) == 0 and math.isfinite(zt):
+                        z, left = zt, 0.0
+                        continue
+                    kind = -1
                 if kind < 0:
                     h_rk, h_ere = _sizes(g0, abs(J0), G0, ztol)
                     h = max(min(left, max(h_rk, h_ere)), hmin)
@@ -322,12 +338,7 @@ def path_z(p, nodes, at, z0, ztol, max_substeps=4096):
                     h = left
                 d = sx * h
                 if kind == 0:
-                    f = lambda zz: _path_g(zz, sx, alpha, beta, gamma, n)[0]
-                    k1 = g0
-                    k2 = f(z + 0.5 * d * k1)
-                    k3 = f(z + 0.5 * d * k2)
-                    k4 = f(z + d * k3)
-                    z = z + d * (k1 + 2 * (k2 + k3) + k4) / 6
+                    z = _rk4(z, d, g0, sx, alpha, beta, gamma, n)[0]
                 else:
                     z = z + d * g0 * _phi1(d * J0)
                 left = left - h if h < left else 0.0

@@ -94,3 +94,20 @@ def test_simulate_cli_writes_rig_records(tmp_path, capsys):
     assert main(["inspect", str(out)]) == 0
     text = capsys.readouterr().out
     assert "4/9" in text and "ramp-up" in text and "ramp-down" in text and "at rest" in text
+
+
+def test_sample_and_predict_with_the_time_domain_residual(rig_isolator, tmp_path):
+    """sample --residual time: the likelihood on every sample of the whole records, the
+    measured per-sample noise, z(0) fitted; then predict a record from the posterior."""
+    out = tmp_path / "post"
+    assert main(["sample", str(rig_isolator), "--out", str(out), "--residual", "time", "--viscous", "--offset",
+                 "--z0", "fit", "--steps", "40", "--walkers", "26", "--quiet", "--seed", "3"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["settings"]["residual"] == "time" and s["settings"]["noise"]["known_tests"] == 4
+    assert {"z0[0]", "F0", "c", "delta"} <= set(s["parameters"]) and s["lack_of_fit"]["residual"] == "time"
+    for k in ("b", "alpha"):
+        assert s["parameters"][k]["median"] == pytest.approx(getattr(TRUTH, k), rel=0.05)
+    rec = rig_isolator.parent / "t04.csv"
+    assert main(["predict", str(out), "--input", str(rec), "--out", str(tmp_path / "p.csv"), "--draws", "30"]) == 0
+    data = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1)
+    assert np.mean((data[:, 5] >= data[:, 3]) & (data[:, 5] <= data[:, 4])) > 0.8

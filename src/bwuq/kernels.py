@@ -793,6 +793,7 @@ def _rk4_step(z, y, dd, sx, p, sens, k, d, zy):
     if sens:
         for a in range(5):
             zy[1 + a] = y[a] + dd * (k[0, 1 + a] + 2.0 * (k[1, 1 + a] + k[2, 1 + a]) + k[3, 1 + a]) / 6.0
+    return d[0], abs(d[1])  # g and lam at the last stage (near the end)
 
 
 @njit(inline="always", **_JIT)
@@ -835,9 +836,11 @@ def _step_sizes(g, lam, G, ztol):
 def path_z(p, X, at, z0, ztol, Z, S):
     """z along the path nodes X from z(0) = z0 (at X[0]), local error <= ztol per step.
 
-    Each step's length and kind (RK4 if it allows the longer step, else Rosenbrock-Euler)
-    follow from the error estimates at its start and at its Euler-predicted end, so z is a
-    continuous function of p. Records at the nodes ``at[i]`` (increasing, at[0] = 0: the
+    A whole node interval is first tried as one RK4 step, kept if the error estimate holds
+    at its first and last stages (the smooth parts: four evaluations of g). Otherwise each
+    step's length and kind (RK4 if it allows the longer step, else Rosenbrock-Euler)
+    follow from the error estimates at its start and at its Euler-predicted end, a
+    continuous function of z and p. Records at the nodes ``at[i]`` (increasing, at[0] = 0: the
     samples) ``Z[i]`` and, if ``S.shape[0]``, ``S[i, :]`` = dz/d(z0, alpha, beta, gamma, n).
     Returns the number of steps taken, -1 if z became non-finite.
     """
@@ -866,6 +869,18 @@ def path_z(p, X, at, z0, ztol, Z, S):
                 g0, J0, G0 = d[0], d[1], d[2]
                 h = left
                 kind = _step_kind(g0, abs(J0), G0, h, ztol)
+                if kind == 0:  # a whole-interval RK4 step, checked again with its last stage
+                    g4, lam4 = _rk4_step(z, y, sx * h, sx, p, sens, k, d, zy)
+                    if _step_kind(max(abs(g0), abs(g4)), max(abs(J0), lam4), 0.0, h, ztol) == 0 and np.isfinite(zy[0]):
+                        z = zy[0]
+                        if sens:
+                            for a in range(5):
+                                y[a] = zy[1 + a]
+                        left = 0.0
+                        steps += 1
+                        continue
+                    _path_g(z, sx, p[1], p[2], p[3], p[4], d)
+                    kind = -1
                 if kind < 0:
                     h_rk, h_ere = _step_sizes(g0, abs(J0), G0, ztol)
                     h = max(min(left, max(h_rk, h_ere)), hmin)
