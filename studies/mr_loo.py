@@ -4,7 +4,8 @@ Series A of ../shared/data/mr-damper (raw shaking-table records). For each recor
 other nine are conditioned, identified (the default pipeline, --viscous, offset auto) and
 sampled (output residual, the model-discrepancy term on), and the posterior predicts
 record k from rest along its whole measured displacement (bwuq predict's computation:
-posterior draws, the records' noise and the sampled discrepancy). Reported per fold: the
+posterior draws, the records' noise and the sampled discrepancy, the errors shaped as the
+fit leaves them on the nine). Reported per fold: the
 force NRMSE, rms(pred - F) / std(F), and the share of the measured force samples inside
 the 90 % predictive band (issue 10's acceptance: 80-97 % over the folds).
 
@@ -38,6 +39,7 @@ def experiment():
 def replicate(job) -> dict:
     """Fold k: sample on the other records, predict record k."""
     from bwuq import sampling
+    from bwuq.adequacy import misfit_shape
     from bwuq.identify import identify, needs_offset
     from bwuq.posterior import LogPosterior
     from bwuq.predict import Source, predict
@@ -62,7 +64,8 @@ def replicate(job) -> dict:
     P = np.array([logpost.coords.to_p(row[:k_names]) for row in pick])
     delta = np.exp(pick[:, logpost.all_names.index("log_delta")])
     noise = exp.output_noise_sd()
-    src = Source("", "posterior", P, delta, float(np.sqrt(np.nanmean(noise ** 2))), exp.control, exp.mass, {})
+    src = Source("", "posterior", P, delta, float(np.sqrt(np.nanmean(noise ** 2))), exp.control, exp.mass, {},
+                 misfit_shape(exp, fit.params))
     t, x, F = full.records[k]
     pred = predict(src, t, x, measured=F)
     return {"key": job["key"], "fold": k, "file": Path(full.files[k]).name, "nrmse": pred.nrmse(),
@@ -75,7 +78,7 @@ def replicate(job) -> dict:
 
 
 def jobs(seed=0, steps=3000, walkers=32, draws=200, formula=3) -> list[dict]:
-    return [{"key": f"fold{k:02d}-{seed}-{steps}-{walkers}-{draws}-f{formula}", "fold": k, "seed": seed,
+    return [{"key": f"fold{k:02d}-{seed}-{steps}-{walkers}-{draws}-f{formula}-shape", "fold": k, "seed": seed,
              "steps": steps, "walkers": walkers, "draws": draws, "formula": formula} for k in range(10)]
 
 

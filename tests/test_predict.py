@@ -108,3 +108,33 @@ def test_predict_bad_input_exits_2_one_line_nothing_written(fitted, tmp_path, ca
     assert not (tmp_path / "p.csv").exists() and not (tmp_path / "p.png").exists()
     if case == "wrong-control":
         assert "displacement control" in err[0] and "no 'displacement' column" in err[0]
+
+
+def test_mixture_quantile_follows_a_tabulated_shape():
+    """With the errors' shape tabulated (adequacy.SHAPE_PROBS), one component's quantile is
+    its mean plus sd times the shape's own quantile; a normal shape gives the normal band."""
+    from scipy.stats import laplace, norm
+
+    from bwuq.adequacy import SHAPE_PROBS
+    lap = laplace.ppf(SHAPE_PROBS) / np.sqrt(2.0)  # unit r.m.s.
+    means = np.array([[1.0, -2.0]])
+    for q in (0.05, 0.95):
+        x = mixture_quantile(means, np.array([3.0]), q, lap)
+        np.testing.assert_allclose(x, means[0] + 3.0 * np.interp(q, SHAPE_PROBS, lap), atol=1e-9)
+        xn = mixture_quantile(means, np.array([3.0]), q, norm.ppf(SHAPE_PROBS))
+        np.testing.assert_allclose(xn, means[0] + 3.0 * norm.ppf(q), atol=2e-3)
+
+
+def test_the_fits_own_error_shape_is_normal_where_the_model_fits(fitted):
+    """The posterior stores the shape of the errors the LM estimate leaves on the fitted
+    records; with the true model and Gaussian noise it is the normal one."""
+    import arviz as az
+    from scipy.stats import norm
+
+    from bwuq.adequacy import SHAPE_PROBS
+    d, _, _ = fitted
+    cd = az.from_netcdf(d / "post" / "posterior.nc")["constant_data"]
+    shape = np.asarray(cd["misfit_quantiles"])
+    assert shape.shape == SHAPE_PROBS.shape
+    mid = (SHAPE_PROBS > 0.04) & (SHAPE_PROBS < 0.96)
+    np.testing.assert_allclose(shape[mid], norm.ppf(SHAPE_PROBS[mid]), atol=0.12)

@@ -36,12 +36,15 @@ def test_ramps_and_rest_are_dropped_however_many():
         assert abs(td.frequency - 1.0) < 2e-4 and td.periodicity > 0.99
 
 
-def test_drift_is_removed_and_reported():
-    t, x, F = rig_test(TRUTH, "displacement", A0, 1.0, RIG, n_periods=4, fs=100.0)
+@pytest.mark.parametrize("drift,fs", [(0.5, 100.0), (1.0, 100.0), (1.0, 40.0)])
+def test_drift_is_removed_and_reported(drift, fs):
+    """A drift of up to the amplitude over the record, at 100 and 40 samples per period."""
+    rig = Rig(ramp_periods=2, drift=drift, offset=TRUTH.F0)
+    t, x, F = rig_test(TRUTH, "displacement", A0, 1.0, rig, n_periods=4, fs=fs)
     td = prepare_test(t, x, F, N=15, L=256)
-    # the mean moves by 0.5 A over the 8 s record, 4 s of it over the kept periods
-    assert td.detrended and td.trend_range == pytest.approx(0.5 * A0 * 3.99 / 8, rel=0.02)
-    assert td.drift_velocity == pytest.approx(0.5 * A0 / 8, rel=0.01)
+    # the mean moves by drift x A over the 8 s record, 4 s of it over the kept periods
+    assert td.detrended and td.trend_range == pytest.approx(drift * A0 * (4 - 1 / fs) / 8, rel=0.02)
+    assert td.drift_velocity == pytest.approx(drift * A0 / 8, rel=0.01)
     assert td.periodicity > 0.99 and td.n_periods == 4
     assert td.summary()["drift_velocity"] == td.drift_velocity
 

@@ -143,3 +143,26 @@ def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=No
         rr = make_residual(ep, "output", "unit", substeps)(params.to_array())
         out["harmonic_nrmse"] = harmonic_nrmse(ep, rr)
     return out
+
+
+SHAPE_PROBS = np.linspace(0.005, 0.995, 199)  # where the misfit's shape is tabulated
+
+
+def misfit_shape(exp, params) -> np.ndarray | None:
+    """The shape of the errors a fit leaves along its own records: the quantiles at
+    SHAPE_PROBS of the time-domain residual at ``params`` (simulated from rest along every
+    whole record), divided by its r.m.s. Gaussian errors give the normal quantiles; a
+    misfit concentrated at the reversals (friction-like loops) gives heavier tails and a
+    narrower middle, which a predictive band of the same variance must follow to hold its
+    nominal coverage. None without raw records or where the simulation fails."""
+    from .errors import ModelError
+    from .timedomain import TimeResidual
+    if not exp.records or (exp.control == "force" and exp.mass == 0.0):
+        return None
+    try:
+        r = TimeResidual(exp)(params.to_array())
+    except ModelError:
+        return None
+    if not np.all(np.isfinite(r)) or not np.any(r):
+        return None
+    return np.quantile(r / np.sqrt(np.mean(r ** 2)), SHAPE_PROBS)

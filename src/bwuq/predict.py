@@ -4,9 +4,12 @@ The record's prescribed signal (the displacement, or the force under force contr
 mass) drives the model from rest along the whole record (:func:`simulate_record`). From
 an identify JSON the prediction is the LM estimate's; from a ``bwuq sample`` folder it is
 the median over posterior draws, with a 90 % predictive band: each draw's response plus
-Gaussian noise of variance s^2 + delta^2 Y^2 (s the records' per-sample noise pooled over
-the fitted tests, delta the draw's relative model discrepancy, Y the predicted output
-amplitude), the band the 5 and 95 % quantiles of that mixture at every sample.
+an error of variance s^2 + delta^2 Y^2 (s the records' per-sample noise pooled over the
+fitted tests, delta the draw's relative model discrepancy, Y the predicted output
+amplitude), the band the 5 and 95 % quantiles of that mixture at every sample. The
+error's shape is the one the fit leaves along its own records (adequacy.misfit_shape:
+normal where the model fits down to the noise, heavier-tailed where its misfit gathers at
+the reversals), so that the band holds its coverage on records the fit never saw.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ class Source:
     control: str
     mass: float
     units: dict
+    shape: np.ndarray | None = None  # standardized quantiles of the fit's own errors at adequacy.SHAPE_PROBS
 
 
 def _read_json(path: Path) -> dict:
@@ -79,6 +83,7 @@ def _posterior_source(folder: Path, draws: int, seed: int) -> Source:
         n = flat["n"].size
         cols = [flat[k] if k in flat else np.zeros(n) for k in ALL_NAMES]
         noise = np.asarray(cd["noise_sample_sd"], dtype=float) if "noise_sample_sd" in cd else np.full(1, np.nan)
+        shape = np.asarray(cd["misfit_quantiles"], dtype=float) if "misfit_quantiles" in cd else None
     except (OSError, KeyError, ValueError) as e:
         raise RecordError(nc, f"not a bwuq posterior ({e})") from None
     rng = np.random.default_rng(seed)
@@ -87,7 +92,7 @@ def _posterior_source(folder: Path, draws: int, seed: int) -> Source:
     delta = flat["delta"][idx] if "delta" in flat else None
     fin = noise[np.isfinite(noise)]
     return Source(str(folder), "posterior", P, delta, float(np.sqrt(np.mean(fin ** 2))) if fin.size else 0.0,
-                  str(st.get("control", "displacement")), float(st.get("mass", 0.0)), {})
+                  str(st.get("control", "displacement")), float(st.get("mass", 0.0)), {}, shape)
 
 
 def load_source(path, draws: int = 200, seed: int = 0) -> Source:
@@ -212,16 +217,27 @@ class Prediction:
         return fig
 
 
-def mixture_quantile(means, sd, q: float, iterations: int = 60) -> np.ndarray:
+def mixture_quantile(means, sd, q: float, shape=None, iterations: int = 60) -> np.ndarray:
     """Per column of ``means`` (D, n): the q-quantile of the equal mixture over the rows of
-    N(means[d], sd[d]^2), by bisection (a smooth band where sampled noise would be ragged)."""
+    means[d] + sd[d] e, e standard normal or, with ``shape`` (e's quantiles at
+    adequacy.SHAPE_PROBS, unit r.m.s.), of that shape; by bisection (a smooth band where
+    sampled errors would be ragged)."""
     from scipy.special import ndtr
+
+    from .adequacy import SHAPE_PROBS
+    if shape is None:
+        cdf = ndtr
+    else:  # the tabulated shape, its tails continued as a normal's of the same outer quantiles
+        probs = np.r_[0.0, SHAPE_PROBS, 1.0]
+        knots = np.r_[shape[0] - 8.0, shape, shape[-1] + 8.0]
+        cdf = lambda u: np.interp(u, knots, probs)
     sd = np.maximum(np.asarray(sd, dtype=float), 1e-300)[:, None]
-    lo = (means - 8 * sd).min(axis=0)
-    hi = (means + 8 * sd).max(axis=0)
+    span = 8.0 if shape is None else float(np.max(np.abs(shape))) + 8.0
+    lo = (means - span * sd).min(axis=0)
+    hi = (means + span * sd).max(axis=0)
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        below = ndtr((mid[None, :] - means) / sd).mean(axis=0) < q
+        below = cdf((mid[None, :] - means) / sd).mean(axis=0) < q
         lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
     return 0.5 * (lo + hi)
 
@@ -239,7 +255,7 @@ def predict(source: Source, t, signal, measured=None, seed: int = 0) -> Predicti
         Y = 0.5 * float(np.ptp(median))
         delta = source.delta[good] if source.delta is not None else np.zeros(good.sum())
         sd = np.sqrt(source.noise_sd ** 2 + (delta * Y) ** 2)
-        lower, upper = (mixture_quantile(sims_ok, sd, q) for q in BAND)
+        lower, upper = (mixture_quantile(sims_ok, sd, q, source.shape) for q in BAND)
     return Prediction(np.asarray(t, dtype=float), np.asarray(signal, dtype=float), median, lower, upper,
                       None if measured is None else np.asarray(measured, dtype=float), source.control,
                       int(good.sum()), int((~good).sum()))

@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ModelError
-from .adequacy import output_amplitude
+from .adequacy import SHAPE_PROBS, misfit_shape, output_amplitude
+from .model import BoucWen
 from .posterior import LogPosterior
 from .records import json_safe
 from .runner import single_threaded_children
@@ -332,11 +333,15 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
             "noise_sample_sd": exp.output_noise_sd(),
         },
     }
+    shape = misfit_shape(exp, BoucWen.from_array(logpost.coords.to_p(logpost.lm_theta)))
+    if shape is not None:
+        data["constant_data"]["misfit_quantiles"] = shape
+        data["constant_data"]["misfit_probability"] = SHAPE_PROBS
     dims = {"x": ["test", "harmonic"], "F": ["test", "harmonic"], "x_var": ["test", "harmonic"],
             "F_var": ["test", "harmonic"], "omega": ["test"], "amplitude": ["test"],
             "force_amplitude": ["test"], "n_periods": ["test"], "known_noise": ["test"], "noise_s2": ["test"],
             "output_amplitude": ["test"], "discrepancy_scale": ["test"], "noise_sample_sd": ["test"],
-            "tau": ["coordinate"]}
+            "misfit_quantiles": ["probability"], "misfit_probability": ["probability"], "tau": ["coordinate"]}
     coords = {"test": list(exp.files) if exp.files else list(range(exp.M)),
               "coordinate": list(logpost.all_names)}
     dt = az.from_dict(data, dims=dims, coords=coords)
