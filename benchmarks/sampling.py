@@ -33,17 +33,21 @@ def main():
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--walkers", type=int, default=32)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--discrepancy", choices=("on", "off"), default="on", help="as bwuq sample (default on)")
     a = ap.parse_args()
+    discrepancy = a.discrepancy == "on"
     tmp = Path(tempfile.mkdtemp())
     man = synthetic_isolator(tmp / "iso", WIRE_CABLE, "displacement", DEMO_AMPLITUDES, DEMO_FREQUENCIES, fs=2048.0,
                              n_periods=8, eps=0.02, seed=2024)
     _, exp = load_experiment(man, DEFAULT_HARMONICS, DEFAULT_SAMPLES)
     fit = identify(exp)
-    lp = LogPosterior(exp, fit.params)
+    lp = LogPosterior(exp, fit.params, discrepancy=discrepancy)  # bwuq sample runs it on by default
     rng = np.random.default_rng(0)
     q = fit.params.to_array()[:5]
     se = np.array([fit.standard_errors[k] for k in ("b", "alpha", "beta", "gamma", "n")])
-    thetas = q + se * rng.standard_normal((a.walkers // 2, 5))  # one half-ensemble, as emcee proposes it
+    thetas = q + se * rng.standard_normal((a.walkers // 2, 5))  # one half-ensemble
+    if discrepancy:
+        thetas = np.column_stack([thetas, np.log(lp.delta_lm) + 0.5 * rng.standard_normal(a.walkers // 2)])
     with threadpool_limits(limits=1):  # one core
         lp.batch(thetas)
         n, t0 = 0, time.perf_counter()
@@ -57,8 +61,9 @@ def main():
     c[0] = 2.0
 
     def ref_logp(theta):
-        r = reference.output_residual(to_params_array(theta, 1, False), exp).reshape(exp.M, K)
-        return lp.log_prior(theta) - 0.5 * np.sum(r ** 2 / c / lp.s2[:, None])
+        r = reference.output_residual(to_params_array(theta[:5], 1, False), exp).reshape(exp.M, K)
+        v = lp.s2 + (np.exp(2 * theta[5]) * exp.force_amplitude ** 2 / (exp.N + 0.5) if discrepancy else 0.0)
+        return lp.log_prior(theta) - 0.5 * np.sum(r ** 2 / c / v[:, None]) - 0.5 * K * np.sum(np.log(v))
 
     t0 = time.perf_counter()
     ref_logp(thetas[0])
@@ -68,10 +73,11 @@ def main():
 
     st = sampling.Settings(nwalkers=a.walkers, steps=a.steps, seed=1, workers=a.workers, progress=False)
     t0 = time.perf_counter()
-    backend = sampling.run(lp, q, se, tmp / "chain", st)
+    backend = sampling.run(lp, q, se, tmp / "chain", st)  # log_delta starts at the LM misfit (initial_ball)
     wall = time.perf_counter() - t0
     tau = sampling.autocorr_time(backend)
-    print(f"demo isolator: {exp.M} tests, N = {exp.N}, L = {exp.L}; {time.strftime('%Y-%m-%d')}\n")
+    print(f"demo isolator: {exp.M} tests, N = {exp.N}, L = {exp.L}, discrepancy {a.discrepancy}; "
+          f"{time.strftime('%Y-%m-%d')}\n")
     print("| what | figure | baseline | baseline figure | ratio |")
     print("|---|---:|---|---:|---:|")
     print(f"| log-probability evaluations per second, one core (batches of {len(thetas)}) | {rate:.0f} /s "

@@ -140,8 +140,11 @@ def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=No
     periodic = exp.periodic_tests()
     if periodic.size:
         ep = exp if periodic.size == exp.M else exp.subset(periodic)
-        rr = make_residual(ep, "output", "unit", substeps)(params.to_array())
-        out["harmonic_nrmse"] = harmonic_nrmse(ep, rr)
+        for s in (substeps, 4 * substeps, 16 * substeps):  # a stiff loop may need more than the fit's
+            rr = make_residual(ep, "output", "unit", s)(params.to_array())
+            if np.all(np.isfinite(rr)):
+                out["harmonic_nrmse"] = harmonic_nrmse(ep, rr)
+                break
     return out
 
 
