@@ -80,6 +80,17 @@ def noise_model(exp, kind: str, residual=None) -> NoiseModel:
     return NoiseModel(rows, c, np.where(known, s2, 1.0), known, d, np.where(known, nu, 0.0))
 
 
+def noise_free_tests(exp) -> np.ndarray:
+    """Indices of the tests of two periods or more whose output scatters from period to
+    period by less than NOISE_FLOOR of its amplitude: noise-free records (their scatter is
+    rounding), on which a posterior is a point."""
+    _, var = exp.output()
+    K = 2 * exp.N + 1
+    s2 = np.mean(var[:, 1:K], axis=1)
+    Y = output_amplitude(exp)
+    return np.flatnonzero((exp.n_periods >= 2) & (np.sqrt(np.maximum(s2, 0.0)) <= NOISE_FLOOR * Y))
+
+
 def lack_of_fit(r, noise: NoiseModel, n_params: int) -> dict:
     """Chi-square of the residual r (unweighted) under the measured noise, per test and
     overall (the tests whose noise is known). Degrees of freedom: the entries less the

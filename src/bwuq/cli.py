@@ -42,25 +42,26 @@ def _preset(name):
     return {"set1": model.SET1, "set2": model.SET2, "wire-cable": model.WIRE_CABLE}[name]
 
 
-def check_writable(path) -> None:
-    """Fail early, before any work, if ``path`` cannot be written."""
-    path = Path(path)
-    if path.is_dir():
-        raise RecordError(path, "is a folder, not a file")
-    probe = path.with_name(f".{path.name}.{os.getpid()}.probe")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        probe.touch()
-        probe.unlink()
-    except OSError as e:
-        raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
+def check_writable(path, inputs=(), force: bool = False) -> None:
+    """Fail early, before any work, if ``path`` may not be written (outputs.check_target):
+    nothing is made or written here."""
+    from .outputs import check_target
+    check_target(path, inputs, force)
 
 
 def write_json(path, data) -> None:
-    """Write JSON atomically (see records.write_atomic)."""
-    from .records import write_atomic
+    """Write JSON atomically, marked as a bwuq output (outputs.OUTPUT_MARK)."""
+    from . import __version__
+    from .outputs import OUTPUT_MARK, write_bytes_atomic
+    if isinstance(data, dict):
+        data = {OUTPUT_MARK: __version__, **{k: v for k, v in data.items() if k != OUTPUT_MARK}}
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"
-    write_atomic(path, lambda p: p.write_text(text))
+    write_bytes_atomic(path, text.encode())
+
+
+def input_files(manifest) -> list[Path]:
+    """The files a run reads: the manifest and its records."""
+    return [Path(manifest.path), *(Path(t.file) for t in manifest.tests)]
 
 
 # --------------------------------------------------------------------------- simulate
@@ -198,10 +199,23 @@ def _starts(args, exp):
     return [linear_start(exp, viscous=args.viscous)] if getattr(args, "start", "paper") == "linear" else None
 
 
+MAX_SAMPLES = 1 << 20  # samples per period: above this the resampled periods alone take gigabytes
+
+
 def check_order_args(args):
-    if args.harmonics < 1 or args.samples_per_period <= 2 * args.harmonics:
+    if args.harmonics < 1:
+        raise BwuqError(f"--harmonics must be >= 1 (got {args.harmonics})")
+    if args.samples_per_period > MAX_SAMPLES:
+        raise BwuqError(f"--samples-per-period {args.samples_per_period} is too large (at most {MAX_SAMPLES}: "
+                        f"each period of each record is resampled to that many points)")
+    if args.samples_per_period <= 2 * args.harmonics:
         raise BwuqError(f"--samples-per-period ({args.samples_per_period}) must exceed 2 x --harmonics "
-                        f"({args.harmonics}), and --harmonics must be >= 1")
+                        f"({args.harmonics})")
+
+
+def resolved(files) -> list[str]:
+    """Absolute paths, links resolved, as every output records them."""
+    return [str(Path(f).resolve()) for f in files]
 
 
 def run_identify(manifest_path, args):
@@ -215,8 +229,8 @@ def run_identify(manifest_path, args):
                    constraint=args.constraint, viscous=args.viscous, starts=_starts(args, exp), offset=offset,
                    fit_z0=getattr(args, "z0", "rest") == "fit")
     data = fit.to_json()
-    data["settings"].update({"manifest": str(Path(manifest_path)), "isolator": manifest.name,
-                             "files": list(exp.files), "seconds": round(time.perf_counter() - t0, 3),
+    data["settings"].update({"manifest": str(Path(manifest.path).resolve()), "isolator": manifest.name,
+                             "files": resolved(exp.files), "seconds": round(time.perf_counter() - t0, 3),
                              "start": getattr(args, "start", "paper"), "offset_reason": why})
     data["tests"] = [{"file": f, "frequency": float(om / (2 * np.pi)), "amplitude": float(a), "periods": int(p),
                       "selection": sel}
@@ -225,9 +239,15 @@ def run_identify(manifest_path, args):
 
 
 def cmd_identify(args) -> int:
+    from .identify import IdentificationError
+    from .records import load_manifest
+    check_order_args(args)
     if args.json:
-        check_writable(args.json)
-    manifest, fit, data = run_identify(args.manifest, args)
+        check_writable(args.json, input_files(load_manifest(args.manifest)), args.force)
+    try:
+        manifest, fit, data = run_identify(args.manifest, args)
+    except IdentificationError as e:
+        raise RecordError(args.manifest, str(e)) from None
     print(format_fit(fit, f"{manifest.name}: {len(data['tests'])} tests, {manifest.control} control, "
                           f"N = {args.harmonics}, weights {args.weights}, residual {args.residual}, "
                           f"offset {'F0' if 'F0' in fit.names else 'none'} ({data['settings']['offset_reason']})"))
@@ -292,13 +312,19 @@ def cmd_inspect(args) -> int:
     Every record is read and checked before anything is written."""
     from .records import json_safe, load_manifest
     from .report import fig_record, png_bytes, write_bytes
+    from .outputs import FolderLock
+    from .records import progress
     manifest = load_manifest(args.manifest)
     out = Path(args.out) if args.out else None
-    if out is not None:
-        check_writable(out / "inspect.json")
     N, L = args.harmonics, int(args.samples_per_period)
     check_order_args(args)
-    tests = [_inspect_test(spec, manifest.control, N, L) for spec in manifest.tests]
+    figures = [out / f"{Path(spec.file).stem}.png" for spec in manifest.tests] if out else []
+    if out is not None:
+        if out.exists() and not out.is_dir():
+            raise RecordError(out, "exists and is not a folder")
+        for p in (out / "inspect.json", *figures):
+            check_writable(p, input_files(manifest), args.force)
+    tests = [_inspect_test(spec, manifest.control, N, L) for spec in progress(manifest.tests, "reading records")]
     print(f"{manifest.name}: {len(manifest.tests)} tests, {manifest.control} control")
     print(f"{'file':<22}{'f (Hz)':>10}{'periods':>9}{'amplitude':>11}{'trend':>9}{'x offset':>10}{'F offset':>10}"
           f"{'periodic':>10}{'SNR h1':>8}{'noise sd':>10}  dropped")
@@ -315,12 +341,16 @@ def cmd_inspect(args) -> int:
         return 0
     import matplotlib
     matplotlib.use("Agg")
-    for (t, x, F), td, _ in tests:
-        fig = fig_record(t, x, F, td, title=f"{Path(td.file).name}: {td.n_periods} of {td.periods_total} periods kept")
-        write_bytes(out / f"{Path(td.file).stem}.png", png_bytes(fig))
-    write_json(out / "inspect.json", json_safe({"isolator": manifest.name, "manifest": str(manifest.path),
-                                                  "harmonics": N, "samples_per_period": L,
-                                                  "tests": [row for _, _, row in tests]}))
+    with FolderLock(out):
+        for ((t, x, F), td, _), fig_path in zip(tests, figures):
+            fig = fig_record(t, x, F, td, title=f"{Path(td.file).name}: {td.n_periods} of {td.periods_total} "
+                                                "periods kept")
+            write_bytes(fig_path, png_bytes(fig))
+        write_json(out / "inspect.json", json_safe({"isolator": manifest.name,
+                                                      "manifest": str(Path(manifest.path).resolve()),
+                                                      "files": resolved(t.file for t in manifest.tests),
+                                                      "harmonics": N, "samples_per_period": L,
+                                                      "tests": [row for _, _, row in tests]}))
     print(f"wrote {out / 'inspect.json'} and a figure per record")
     return 0
 
@@ -330,24 +360,70 @@ def cmd_inspect(args) -> int:
 def _sample_fit(args, exp, offset):
     """The LM optimum the walkers start from, on the sampled residual (the pipeline ends on
     the output one; the time-domain residual refines the equation stage itself)."""
-    from .identify import identify
+    from .identify import IdentificationError, identify
     residual = {"output": "pipeline", "equation": "equation", "time": "time"}[args.residual]
     if args.start == "linear" and args.residual != "time":  # the linear start is meant for the sampled residual
         residual = args.residual
-    return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous, starts=_starts(args, exp),
-                    offset=offset, fit_z0=args.z0 == "fit")
+    try:
+        return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous,
+                        starts=_starts(args, exp), offset=offset, fit_z0=args.z0 == "fit")
+    except IdentificationError as e:
+        raise RecordError(args.manifest, str(e)) from None
+
+
+SAMPLE_OUTPUTS = ("posterior.nc", "summary.json", "identify.json", "report.html", "report.md")
+
+
+def check_sample_args(args) -> None:
+    """The options of bwuq sample, before anything is read or written."""
+    check_order_args(args)
+    if args.steps is not None and args.steps < 1:
+        raise BwuqError(f"--steps must be at least 1 (got {args.steps})")
+    if args.max_steps < 1:
+        raise BwuqError(f"--max-steps must be at least 1 (got {args.max_steps})")
+    if args.workers < 1:
+        raise BwuqError(f"--workers must be at least 1 (got {args.workers})")
+    if not 0 <= args.seed < 2 ** 32:
+        raise BwuqError(f"--seed must be in 0 .. 2**32 - 1 (got {args.seed})")
+    if args.z0 == "fit" and args.residual != "time":
+        raise BwuqError("--z0 fit needs --residual time (z(0) is the time-domain residual's nuisance parameter)")
+
+
+def likelihood_settings(args, exp, offset, fit, priors) -> dict:
+    """The settings that define the likelihood: a chain or posterior made with others is another run's."""
+    return {"residual": args.residual, "formula": args.formula, "viscous": args.viscous, "offset": offset,
+            "discrepancy": args.discrepancy, "z0": args.z0, "harmonics": exp.N, "samples_per_period": exp.L,
+            "substeps": fit.settings["substeps"], "control": exp.control, "mass": exp.mass,
+            "walkers": args.walkers, "priors": {k: str(v) for k, v in priors.items()}}
+
+
+def _remove_outputs(out: Path):
+    """The outputs of the run whose chain a new one replaces: they describe the old chain."""
+    def remove():
+        for name in SAMPLE_OUTPUTS:
+            (out / name).unlink(missing_ok=True)
+    return remove
 
 
 def cmd_sample(args) -> int:
-    """LM estimate, then emcee on the same compiled residual; posterior.nc + summary.json."""
+    """LM estimate, then emcee on the same compiled residual; posterior.nc + summary.json.
+
+    Every input and option is checked, and the folder locked, before anything is written;
+    a fresh chain replaces an older one only once it has its first steps; --resume refuses
+    a chain of other data or settings."""
+    from .adequacy import noise_free_tests
+    from .outputs import FolderLock, fingerprint, write_bytes_atomic
     from .posterior import LogPosterior, PriorError, coordinate_names, default_priors, priors_from_manifest
+    from .records import load_manifest
     from . import sampling
-    from .records import write_atomic
 
     out = Path(args.out)
-    check_order_args(args)
-    if args.z0 == "fit" and args.residual != "time":
-        raise BwuqError("--z0 fit needs --residual time (z(0) is the time-domain residual's nuisance parameter)")
+    check_sample_args(args)
+    inputs = input_files(load_manifest(args.manifest))
+    if out.exists() and not out.is_dir():
+        raise RecordError(out, "exists and is not a folder")
+    for name in (*SAMPLE_OUTPUTS, "chain.h5"):
+        check_writable(out / name, inputs, args.force)
     manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
     offset, why = resolve_offset(args, exp)
@@ -356,42 +432,54 @@ def cmd_sample(args) -> int:
     if args.walkers < 2 * len(names) or args.walkers % 2:
         raise BwuqError(f"--walkers must be even and at least twice the {len(names)} model coordinates "
                         f"({', '.join(names)}; got {args.walkers})")
-    # the priors are read before anything is computed or written
-    try:
+    try:  # the priors are read before anything is computed or written
         priors_from_manifest(manifest.priors, dict.fromkeys(names))  # the entries only, no defaults yet
     except PriorError as e:
         raise RecordError(manifest.path, str(e)) from None
-    if out.exists() and not out.is_dir():
-        raise RecordError(out, "exists and is not a folder")
-    check_writable(out / "summary.json")
-    fit = _sample_fit(args, exp, offset)
-    priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous,
-                                                                  offset, nz))
-    logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
-                           priors=priors, offset=offset, discrepancy=args.discrepancy == "on",
-                           z0=fit.settings.get("z0"), substeps=fit.settings["substeps"])
-    lm_q, se = sampling.lm_start(fit, logpost.coords)
-    st = sampling.Settings(nwalkers=args.walkers, steps=args.steps, max_steps=args.max_steps, seed=args.seed,
-                           workers=args.workers, progress=not args.quiet)
-    settings = {"manifest": str(Path(args.manifest)), "isolator": manifest.name, "residual": args.residual,
-                "formula": args.formula, "viscous": args.viscous, "offset": offset, "offset_reason": why,
-                "discrepancy": args.discrepancy, "z0": args.z0, "harmonics": exp.N, "samples_per_period": exp.L,
-                "substeps": fit.settings["substeps"], "control": exp.control, "mass": exp.mass,
-                "walkers": st.nwalkers, "steps": st.steps, "start": args.start, "max_steps": st.max_steps, "seed": st.seed,
-                "workers": st.workers, "priors": {k: str(v) for k, v in priors.items()},
-                "noise": {"known_tests": int(logpost.known.sum()), "sampled_scales": list(logpost.scale_names)},
-                "lm": fit.params.as_dict(viscous=args.viscous, offset=offset), "files": list(exp.files),
-                "selection": list(exp.selection)}
-    backend = sampling.run(logpost, lm_q, se, out, st, resume=args.resume)
-    dt = sampling.build_datatree(logpost, backend, st, settings)
-    summary = sampling.summarize(dt, logpost, backend, st, settings)
-    summary["lack_of_fit"] = fit.to_json()["lack_of_fit"]
-    summary["diagnostics"]["warnings"] += fit_warnings(fit, args.discrepancy == "on")
-    write_atomic(out / "posterior.nc", lambda p: dt.to_netcdf(p, engine="h5netcdf"))
-    lm_json = fit.to_json()
-    lm_json["settings"].update({"manifest": str(Path(args.manifest)), "isolator": manifest.name, "files": list(exp.files)})
-    write_json(out / "identify.json", lm_json)
-    write_json(out / "summary.json", summary)
+    quiet = noise_free_tests(exp)
+    if quiet.size and args.residual != "equation":
+        raise RecordError(manifest.path, f"the records are noise-free: the scatter of {', '.join(Path(exp.files[j]).name for j in quiet[:3])}"
+                                         f"{' ...' if quiet.size > 3 else ''} from period to period is rounding "
+                                         "(below 1e-6 of the output amplitude), so the posterior would be a point "
+                                         "the sampler cannot explore; bwuq identify gives that point. For a posterior, "
+                                         "use records with their measurement noise (synthetic: bwuq simulate --eps)")
+    with FolderLock(out):
+        fit = _sample_fit(args, exp, offset)
+        priors = priors_from_manifest(manifest.priors, default_priors(exp, fit.params, args.formula, args.viscous,
+                                                                      offset, nz))
+        logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
+                               priors=priors, offset=offset, discrepancy=args.discrepancy == "on",
+                               z0=fit.settings.get("z0"), substeps=fit.settings["substeps"])
+        lm_q, se = sampling.lm_start(fit, logpost.coords)
+        st = sampling.Settings(nwalkers=args.walkers, steps=args.steps, max_steps=args.max_steps, seed=args.seed,
+                               workers=args.workers, progress=not args.quiet)
+        lik = likelihood_settings(args, exp, offset, fit, priors)
+        fp = fingerprint(exp.files, lik)
+        settings = {**lik, "manifest": str(Path(manifest.path).resolve()), "isolator": manifest.name,
+                    "offset_reason": why, "steps": st.steps, "start": args.start, "max_steps": st.max_steps,
+                    "seed": st.seed, "workers": st.workers,
+                    "noise": {"known_tests": int(logpost.known.sum()), "sampled_scales": list(logpost.scale_names)},
+                    "lm": fit.params.as_dict(viscous=args.viscous, offset=offset), "files": resolved(exp.files),
+                    "selection": list(exp.selection)}
+        for w in sampling.start_warnings(logpost, lm_q):
+            print(f"warning: {w}", file=sys.stderr)
+        if args.workers > sampling.max_workers(st.nwalkers):
+            print(f"note: --workers {args.workers} capped at {sampling.max_workers(st.nwalkers)}: emcee proposes "
+                  f"{st.nwalkers // 2} walkers at a time, and a worker needs at least 2", file=sys.stderr)
+        backend = sampling.run(logpost, lm_q, se, out, st, resume=args.resume, fingerprint=fp,
+                               on_replace=_remove_outputs(out))
+        dt = sampling.build_datatree(logpost, backend, st, settings)
+        dt.attrs["bwuq_fingerprint"] = json.dumps(fp)
+        summary = sampling.summarize(dt, logpost, backend, st, settings)
+        summary["fingerprint"] = fp
+        summary["lack_of_fit"] = fit.to_json()["lack_of_fit"]
+        summary["diagnostics"]["warnings"] += fit_warnings(fit, args.discrepancy == "on")
+        write_bytes_atomic(out / "posterior.nc", bytes(dt.to_netcdf(engine="h5netcdf")))
+        lm_json = fit.to_json()
+        lm_json["settings"].update({"manifest": settings["manifest"], "isolator": manifest.name,
+                                    "files": settings["files"]})
+        write_json(out / "identify.json", lm_json)
+        write_json(out / "summary.json", summary)
     print(format_summary(summary))
     for line in adequacy_lines(fit.adequacy):
         print(line)
@@ -439,11 +527,9 @@ def _predict_paths(args):
     if out.is_dir():
         raise RecordError(out, "is a folder: --out names the CSV file to write")
     figure = out.with_suffix(".png")
+    inputs = [rec, *(src.glob("*") if src.is_dir() else [src])]
     for p in (out, figure):
-        for other in (src, rec):
-            if p.resolve() == other.resolve():
-                raise RecordError(p, "is an input of this command: refusing to write over it")
-    check_writable(out)
+        check_writable(p, inputs, args.force)
     return src, rec, out, figure
 
 
@@ -572,8 +658,15 @@ def add_model_options(p) -> None:
                    help="time-domain residual: z(0) = 0 (rest, default) or a nuisance parameter per test (fit)")
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with the CLI's error style: one line naming the option, exit 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="bwuq", description="Bouc-Wen identification of hysteretic isolators "
+    ap = Parser(prog="bwuq", description="Bouc-Wen identification of hysteretic isolators "
                                  "from periodic vibration tests.")
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -582,6 +675,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default=None, help="folder for inspect.json and a figure per record")
     s.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
     s.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)
+    s.add_argument("--force", action="store_true", help="write over files in OUT that are not bwuq outputs")
     s.set_defaults(func=cmd_inspect)
     s = sub.add_parser("simulate", help="write a synthetic isolator folder (manifest + CSV records)")
     s.add_argument("--out", required=True, help="folder to write (with --input: the CSV file)")
@@ -632,6 +726,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--start", choices=("paper", "linear"), default="paper",
                    help="paper: the paper's four guesses scaled to the data; linear: one start from a linear "
                         "fit m x'' + c x' + k x = F (multisine tests with mass; use with --residual output)")
+    i.add_argument("--force", action="store_true", help="write --json over a file that is not a bwuq output")
     i.set_defaults(func=cmd_identify)
 
     sp = sub.add_parser("sample", help="sample the posterior with emcee (after the LM estimate)")
@@ -654,6 +749,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--workers", type=int, default=1, help="processes evaluating the walkers")
     sp.add_argument("--resume", action="store_true", help="continue the chain stored in OUT/chain.h5")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.add_argument("--force", action="store_true", help="write over files in OUT that are not bwuq outputs")
     sp.set_defaults(func=cmd_sample)
 
     sp_ = sub.add_parser("study", help="run a study of studies/ (replicates in parallel, resumable)",
@@ -664,7 +760,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp_.set_defaults(func=cmd_study)
 
     rp = sub.add_parser("report", help="write report.html and report.md from a sample folder")
-    rp.add_argument("manifest", help="isolator.toml (or its folder)")
+    rp.add_argument("manifest", nargs="?", default=None,
+                    help="isolator.toml (or its folder); default: the one the run used (its summary.json)")
     rp.add_argument("--out", required=True, help="the folder `bwuq sample` wrote")
     rp.add_argument("--draws", type=int, default=200, help="posterior draws for the predictive figures")
     rp.add_argument("--seed", type=int, default=0, help="seed of the draw subset")
@@ -678,6 +775,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--out", required=True, help="PRED.csv to write (the figure goes to PRED.png)")
     pr.add_argument("--draws", type=int, default=200, help="posterior draws (default 200)")
     pr.add_argument("--seed", type=int, default=0, help="seed of the draw subset and the band's noise")
+    pr.add_argument("--force", action="store_true", help="write over files that are not bwuq outputs")
     pr.set_defaults(func=cmd_predict)
 
     d = sub.add_parser("demo", help="the main job on the built-in synthetic wire-cable isolator")
@@ -702,11 +800,16 @@ def main(argv=None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", RecordWarning)
+            warnings.simplefilter("ignore", RuntimeWarning)  # numpy's overflow notes: the errors say what failed
             warnings.showwarning = _show_warning  # one line each, as the errors
             return args.func(args)
     except (BwuqError, OSError) as e:
         msg = str(e) if not isinstance(e, OSError) or not e.filename else f"{e.filename}: {e.strerror}"
         print(f"bwuq {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"bwuq {args.command}: error: out of memory (fewer --harmonics or --samples-per-period, or shorter "
+              "records)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("bwuq: interrupted", file=sys.stderr)

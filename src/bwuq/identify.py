@@ -273,7 +273,8 @@ def loop_start(exp: Experiment, n: float = 2.0) -> BoucWen:
     X = float(np.median(exp.amplitude))
     zm = g["Qd"] if g["Qd"] > 0 else float(np.median(exp.force_amplitude))
     alpha = max(g["Ke"] - g["Kd"], zm / X)
-    bg = alpha / (2.0 * zm ** n)
+    with np.errstate(over="ignore", under="ignore"):
+        bg = float(alpha / 2.0 * np.exp(-n * np.log(zm)))
     return BoucWen(g["Kd"], alpha, bg, bg, n, c=max(g["c"], 0.0), F0=g["F0"])
 
 
@@ -575,8 +576,9 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     settings = _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, res.substeps,
                          history, N_equation)
     if not good:
-        raise IdentificationError("no start converged: " + "; ".join(f"{s.start.get('index')}: {s.status}" for s in results),
-                                  results)
+        tried = "; ".join(f"{s.start.get('index')} ({s.start.get('stage')}): {s.status}" for s in results)
+        raise IdentificationError(f"no start converged ({len(results)} tried, residual {residual}: {tried}); check the "
+                                  f"records' columns, units and control mode with bwuq inspect", results)
     best = min(good, key=lambda s: s.cost)
     se, corr = uncertainty(res, par, best.theta)
     z0 = par.to_p(best.theta)[0][len(ALL_NAMES):] if fit_z0 else None

@@ -32,6 +32,7 @@ from .conditioning import TestData, prepare_test
 MANIFEST = "isolator.toml"
 CONTROLS = ("displacement", "force")
 COLUMNS = ("time", "displacement", "force")
+MAX_VALUE = 1e100  # a record value or mass beyond this cannot be squared in double precision
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +56,20 @@ class Manifest:
     priors: dict  # raw [priors] table, {} when absent
 
 
+MANIFEST_KEYS = ("name", "mass", "control", "tests", "priors")
+TEST_KEYS = ("file", "frequency", "period_samples")
+
+
+def _check_keys(path, table: dict, valid, where: str) -> None:
+    """RecordError naming the first unknown key of ``table``, with the nearest valid one."""
+    import difflib
+    for key in table:
+        if key not in valid:
+            near = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
+            hint = f" (did you mean '{near[0]}'?)" if near else f" (valid: {', '.join(valid)})"
+            raise RecordError(path, f"{where}unknown key '{key}'{hint}")
+
+
 def _number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -67,10 +82,12 @@ def load_manifest(path) -> Manifest:
     if not path.is_file():
         raise RecordError(path, "manifest missing")
     try:
-        with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
+        raw = tomllib.loads(path.read_bytes().decode("utf-8-sig"))  # a BOM (as some editors write) is not data
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise RecordError(path, f"malformed toml: {e}") from None
+    except OSError as e:
+        raise RecordError(path, f"unreadable ({e.strerror or e})") from None
+    _check_keys(path, raw, MANIFEST_KEYS, "")
     for key in ("name", "mass", "control"):
         if key not in raw:
             raise RecordError(path, f"missing key '{key}'")
@@ -81,6 +98,8 @@ def load_manifest(path) -> Manifest:
         raise RecordError(path, f"mass is not a number ({mass!r})")
     if mass < 0:
         raise RecordError(path, f"mass is negative ({mass!r})")
+    if mass > MAX_VALUE:
+        raise RecordError(path, f"mass {mass:.3g} is beyond {MAX_VALUE:.0e} (wrong units?)")
     if control not in CONTROLS:
         raise RecordError(path, f"unknown control mode {control!r} (expected displacement or force)")
     entries = raw.get("tests", [])
@@ -89,7 +108,9 @@ def load_manifest(path) -> Manifest:
     if not entries:
         raise RecordError(path, "no tests")
     tests = []
+    seen: dict[Path, int] = {}
     for i, entry in enumerate(entries, 1):
+        _check_keys(path, entry, TEST_KEYS, f"test {i}: ")
         file = entry.get("file")
         if not isinstance(file, str) or not file:
             raise RecordError(path, f"test {i}: missing key 'file'")
@@ -107,10 +128,18 @@ def load_manifest(path) -> Manifest:
             if freq is not None:
                 raise RecordError(path, f"test {i} ({file}): give frequency or period_samples, not both")
             ps = float(ps)
-        csv = path.parent / file
-        if not csv.is_file():
-            raise RecordError(csv, f"test file missing (listed in {path})")
-        tests.append(TestSpec(csv, freq, ps))
+        csv_path = path.parent / file
+        if not csv_path.is_file():
+            raise RecordError(csv_path, f"test file missing (listed in {path})")
+        real = csv_path.resolve()
+        if real in seen:
+            raise RecordError(path, f"test {i} ({file}) is the same file as test {seen[real]}: a record listed "
+                                    "twice would be weighted twice")
+        seen[real] = i
+        if not real.is_relative_to(path.parent.resolve()):
+            warnings.warn(RecordWarning(f"{path}: test {i} ({file}) is outside the manifest's folder: reading {real}"),
+                          stacklevel=2)
+        tests.append(TestSpec(csv_path, freq, ps))
     priors = raw.get("priors", {})
     if not isinstance(priors, dict):
         raise RecordError(path, "priors is not a table")
@@ -125,7 +154,7 @@ def read_header(path) -> list[str]:
             for line in fh:
                 s = line.strip()
                 if s and not s.startswith("#"):
-                    return [f.strip().strip("\"'").lower() for f in s.split(",")]
+                    return [f.strip().strip("'").lower() for f in next(csv.reader([s]))]
     except FileNotFoundError:
         raise RecordError(path, "record missing") from None
     except (OSError, UnicodeDecodeError) as e:
@@ -150,9 +179,13 @@ def read_record(path, columns=COLUMNS) -> tuple[np.ndarray, ...]:
         s = line.strip()
         if not s or s.startswith("#"):
             continue
-        fields = [f.strip() for f in s.split(",")]
+        try:
+            raw = next(csv.reader([s])) if '"' in s else s.split(",")  # standard CSV quoting: "0.1"
+            fields = [f.strip() for f in raw]
+        except csv.Error as e:
+            raise RecordError(path, f"malformed CSV at line {lineno}: {e}") from None
         if header is None:
-            names = [f.strip("\"'").lower() for f in fields]
+            names = [f.strip("'").lower() for f in fields]
             for c in columns:
                 if c not in names:
                     raise RecordError(path, f"missing column '{c}'")
@@ -179,6 +212,10 @@ def read_record(path, columns=COLUMNS) -> tuple[np.ndarray, ...]:
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
             raise RecordError(path, f"NaN or infinite value in column '{c}' (line {lines[bad[0]]})")
+        big = np.flatnonzero(np.abs(a) > MAX_VALUE)
+        if big.size:
+            raise RecordError(path, f"value {a[big[0]]:.3g} in column '{c}' (line {lines[big[0]]}) is beyond "
+                                    f"{MAX_VALUE:.0e} in size, where its squares overflow (wrong units?)")
     t = arrays[0]
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
@@ -186,6 +223,18 @@ def read_record(path, columns=COLUMNS) -> tuple[np.ndarray, ...]:
         raise RecordError(path, f"time not strictly increasing at line {lines[i]} "
                                 f"(t = {float(t[i]):.17g} after {float(t[i - 1]):.17g})")
     return arrays
+
+
+PROGRESS_MIN = 50  # records: below this, reading is quick enough to need no progress bar
+
+
+def progress(items, desc):
+    """A progress bar on stderr over many records (a line every 5 s in a log)."""
+    import sys
+
+    from tqdm import tqdm
+    return tqdm(items, desc=desc, unit="record", file=sys.stderr, disable=len(items) < PROGRESS_MIN,
+                mininterval=0.1 if sys.stderr.isatty() else 5.0, leave=False)
 
 
 def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
@@ -200,7 +249,7 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
         raise ValueError(f"need L > 2N samples per period (L = {L}, N = {N})")
     manifest = load_manifest(path)
     data = []
-    for spec in manifest.tests:
+    for spec in progress(manifest.tests, "reading records"):
         t, x, F = read_record(spec.file)
         frequency = spec.frequency
         if spec.period_samples is not None:  # the sampling rate from the time column

@@ -21,11 +21,12 @@ import io
 import json
 import math
 import shlex
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelError, RecordError
+from .errors import ModelError, RecordError, RecordWarning
 from .model import ALL_NAMES, FORMULA_NAMES
 from .records import write_atomic
 
@@ -59,7 +60,7 @@ def png_bytes(fig) -> bytes:
     import matplotlib.pyplot as plt
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, format="png", dpi=110)
+        fig.savefig(buf, format="png", dpi=110, metadata={"Software": "bwuq"})  # outputs.is_bwuq_output
     finally:
         plt.close(fig)
     return buf.getvalue()
@@ -509,6 +510,7 @@ def _render_html(title, blocks, images) -> str:
            "overflow-x:auto;font-size:0.85em}figure{margin:1em 0}img{max-width:100%;height:auto}"
            "figcaption{font-size:0.85em;color:#555}")
     out = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+           '<meta name="generator" content="bwuq">',
            f"<title>{e(title)}</title>", f"<style>{css}</style>", "</head>", "<body>"]
     for blk in blocks:
         kind = blk[0]
@@ -541,7 +543,7 @@ def _md_cell(c) -> str:
 
 
 def _render_md(title, blocks) -> str:
-    out = []
+    out = ["<!-- written by bwuq report -->", ""]
     for blk in blocks:
         kind = blk[0]
         if kind in ("h1", "h2", "h3"):
@@ -633,29 +635,97 @@ def _sample_command(settings, out_dir) -> str:
     return " ".join(cmd)
 
 
+def read_sample_folder(out_dir) -> tuple[dict, dict, object]:
+    """summary.json, identify.json and posterior.nc of a ``bwuq sample`` folder, checked:
+    RecordError naming the file that is missing, malformed or not bwuq's."""
+    import arviz as az
+    out_dir = Path(out_dir)
+    nc, sj, ij = out_dir / "posterior.nc", out_dir / "summary.json", out_dir / "identify.json"
+    for p in (nc, sj, ij):
+        if not p.is_file():
+            raise RecordError(p, MISSING)
+    summary, ident = _read_json(sj), _read_json(ij)
+    try:
+        st = summary["settings"]
+        int(st["harmonics"]), int(st["samples_per_period"]), list(summary["correlation"]["names"])
+        dict(summary["parameters"]["n"])
+    except (KeyError, TypeError, ValueError):
+        raise RecordError(sj, "is not a bwuq sample summary (no settings, parameters or correlation)") from None
+    try:
+        pars = ident["parameters"]
+        if not isinstance(pars, dict) or not pars:
+            raise TypeError
+        for k, v in pars.items():
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise RecordError(ij, f"parameter {k} is not a finite number ({v!r})")
+    except (KeyError, TypeError):
+        raise RecordError(ij, "is not a bwuq identify output (no parameters table)") from None
+    if nc.read_bytes()[:4] != b"\x89HDF":
+        raise RecordError(nc, "is not a netCDF-4 (HDF5) file, so not a bwuq posterior")
+    try:
+        dt = az.from_netcdf(str(nc))
+        post = dt["posterior"].to_dataset()
+        missing = [k for k in summary["correlation"]["names"] if k not in post.data_vars]
+        for group in ("sample_stats", "observed_data", "constant_data"):
+            dt[group]
+    except Exception as e:  # noqa: BLE001 - whatever the HDF5/netCDF layers raise on a foreign file
+        why = (str(e).strip().splitlines() or [""])[0][:200]
+        raise RecordError(nc, f"is not a readable bwuq posterior ({type(e).__name__}: {why})") from None
+    if missing:
+        raise RecordError(nc, f"has no posterior of {', '.join(missing)} (another run's summary.json beside it?)")
+    return summary, ident, dt
+
+
+def check_fingerprint(manifest, summary: dict, where) -> None:
+    """RecordError if the manifest's records are not those the posterior was sampled on."""
+    from .outputs import fingerprint, mismatch
+    stored = summary.get("fingerprint")
+    if not isinstance(stored, dict):
+        warnings.warn(RecordWarning(f"{where}: no fingerprint of its data (an older bwuq): cannot check that "
+                                    f"{manifest.path} holds the records it was sampled on"), stacklevel=2)
+        return
+    current = fingerprint([t.file for t in manifest.tests], stored.get("settings", {}))
+    diff = mismatch({"files": stored.get("files", [])}, {"files": current["files"]})
+    if diff:
+        raise RecordError(manifest.path, f"does not hold the records the posterior in {where} was sampled on "
+                                         f"({diff}); report on the manifest the run used, or sample again")
+
+
 def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> tuple[Path, Path]:
     """Write ``out_dir/figures/*.png``, ``out_dir/report.html`` and ``out_dir/report.md``.
 
-    ``max_draws`` posterior draws (a random subset drawn with ``seed``) drive the predictive
-    figures (loops; at most 100 of them for the first harmonics). Returns (html, md) paths.
-    RecordError if posterior.nc, summary.json or identify.json is missing.
+    ``manifest_path`` None: the manifest the run used (its settings). ``max_draws``
+    posterior draws (a random subset drawn with ``seed``) drive the predictive figures
+    (loops; at most 100 of them for the first harmonics). Returns (html, md) paths.
+    RecordError if posterior.nc, summary.json or identify.json is missing or not bwuq's, or
+    if the manifest's records are not those sampled.
     """
     import matplotlib
     matplotlib.use("Agg")
-    import arviz as az
-    from .cli import load_experiment
+    from .outputs import FolderLock, check_target
+    from .records import load_isolator, load_manifest
+    from .residuals import Experiment
 
     out_dir = Path(out_dir)
-    nc = out_dir / "posterior.nc"
-    for p in (nc, out_dir / "summary.json", out_dir / "identify.json"):
-        if not p.is_file():
-            raise RecordError(p, MISSING)
-    summary = _read_json(out_dir / "summary.json")
-    ident = _read_json(out_dir / "identify.json")
-    dt = az.from_netcdf(str(nc))
+    summary, ident, dt = read_sample_folder(out_dir)
     st = summary["settings"]
     N, L = int(st["harmonics"]), int(st["samples_per_period"])
-    manifest, exp = load_experiment(manifest_path, N, L)
+    if manifest_path is None:
+        if not st.get("manifest"):
+            raise RecordError(out_dir / "summary.json", "names no manifest: give MANIFEST")
+        manifest_path = st["manifest"]
+    check_fingerprint(load_manifest(manifest_path), summary, out_dir)
+    for name in ("report.html", "report.md"):
+        check_target(out_dir / name)
+    manifest, tests = load_isolator(manifest_path, N=N, L=L)
+    exp = Experiment.from_tests(tests, manifest.control, manifest.mass, L=L)
+    with FolderLock(out_dir):
+        return _make_report(manifest, exp, out_dir, summary, ident, dt, max_draws, seed)
+
+
+def _make_report(manifest, exp, out_dir, summary, ident, dt, max_draws, seed):
+    st = summary["settings"]
+    N, L = int(st["harmonics"]), int(st["samples_per_period"])
     truth = _truth(manifest)
     formula, viscous = int(st.get("formula", 1)), bool(st.get("viscous", False))
     names = list(summary["correlation"]["names"])
@@ -842,7 +912,7 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     B.append(("p", "Sampling (priors from the manifest's [priors] table, else the data-scaled defaults below):"))
     B.append(("code", _sample_command(st, out_dir)))
     B.append(("p", "This report:"))
-    B.append(("code", f"bwuq report {shlex.quote(str(manifest_path))} --out {shlex.quote(str(out_dir))} "
+    B.append(("code", f"bwuq report {shlex.quote(str(manifest.path))} --out {shlex.quote(str(out_dir))} "
                       f"--draws {int(max_draws)} --seed {int(seed)}"))
     B.append(("table", ["coordinate", "prior"], [[k, v] for k, v in st.get("priors", {}).items()]))
     B.append(("p", f"Sampler seed {st.get('seed')}; report draw seed {seed}."))

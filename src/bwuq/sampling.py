@@ -14,12 +14,15 @@ import dataclasses
 import json
 import math
 import multiprocessing
+import os
+import signal
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelError
+from . import outputs
+from .errors import ModelError, RecordError
 from .adequacy import SHAPE_PROBS, misfit_shape, output_amplitude
 from .model import BoucWen
 from .posterior import LogPosterior
@@ -44,13 +47,16 @@ def moves():
 FLUSH_EVERY = 100  # steps kept in memory between writes of chain.h5
 
 
-def _buffered_backend(path):
+def _buffered_backend(path, final=None, on_replace=None):
     """An emcee HDF5 backend that writes every FLUSH_EVERY steps instead of every step.
 
     emcee's HDFBackend opens the file for each step (3.5 ms here, 18 s over 5,000 steps).
     This one keeps the steps in memory and appends them in one write; :meth:`flush` writes
     the rest. The file format is emcee's; a killed run loses the unflushed steps at most and
-    ``--resume`` continues from the last written one.
+    ``--resume`` continues from the last written one. With ``final``, the chain is built in
+    ``path`` (a temporary file) and renamed onto ``final`` after its first write, so that an
+    older chain there survives until the new run has something to replace it with;
+    ``on_replace()`` is then called (to remove the older run's outputs).
     """
     import emcee
 
@@ -58,6 +64,7 @@ def _buffered_backend(path):
         def __init__(self, filename):
             super().__init__(filename)
             self._steps, self._accepted = [], None
+            self._final = final
 
         def save_step(self, state, accepted):
             self._check(state, accepted)
@@ -69,6 +76,18 @@ def _buffered_backend(path):
         def flush(self):
             if not self._steps:
                 return
+            try:
+                self._append()
+                if self._final is not None:
+                    os.replace(self.filename, self._final)
+                    self.filename, self._final = str(self._final), None
+                    if on_replace is not None:
+                        on_replace()
+            except OSError as e:
+                raise RecordError(self._final or self.filename, f"cannot be written ({e.strerror or e})") from None
+            self._steps, self._accepted = [], None
+
+        def _append(self):
             with self.open("a") as f:
                 g = f[self.name]
                 it = g.attrs["iteration"]
@@ -82,13 +101,46 @@ def _buffered_backend(path):
                 for i, v in enumerate(self._steps[-1][2]):
                     g.attrs[f"random_state_{i}"] = v
                 g.attrs["iteration"] = it + k
-            self._steps, self._accepted = [], None
 
         @property
         def iteration(self):
             return super().iteration + len(self._steps)
 
     return Buffered(str(path))
+
+
+def check_chain(path, nwalkers: int, ndim: int, fingerprint: dict | None = None) -> int:
+    """The number of steps stored in a bwuq chain ``path``; RecordError naming the file if it
+    is not one (not HDF5, not emcee's layout, a non-finite row, an iteration count past its
+    data, another shape) or if it belongs to other data or settings (``fingerprint``)."""
+    import h5py
+
+    again = "start afresh without --resume, or use another --out"
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            g = f.get("mcmc")
+            if g is None or not {"chain", "log_prob", "accepted"} <= set(g.keys()) or "iteration" not in g.attrs:
+                raise RecordError(path, f"is not a bwuq chain (no emcee 'mcmc' group); {again}")
+            it = int(g.attrs["iteration"])
+            chain, lp = g["chain"], g["log_prob"]
+            if chain.ndim != 3 or lp.ndim != 2 or it < 0 or it > chain.shape[0] or it > lp.shape[0]:
+                raise RecordError(path, f"is damaged: iteration {it} past its {chain.shape[0]} stored steps; {again}")
+            stored = f.attrs.get("bwuq_fingerprint")
+            if fingerprint is not None and it:
+                if stored is None:
+                    raise RecordError(path, f"has no fingerprint of its data and settings (an older bwuq); {again}")
+                diff = outputs.mismatch(json.loads(stored), fingerprint)
+                if diff:
+                    raise RecordError(path, f"belongs to another run: {diff}; {again}")
+            if chain.shape[1:] != (nwalkers, ndim):
+                raise RecordError(path, f"stored chain has shape {chain.shape[1:]}, not ({nwalkers}, {ndim}); {again}")
+            if it and not (np.all(np.isfinite(chain[:it])) and not np.any(np.isnan(lp[:it]))):
+                raise RecordError(path, f"is damaged: a non-finite value in its first {it} steps; {again}")
+    except OSError as e:
+        raise RecordError(path, f"is not a readable HDF5 chain ({e}); {again}") from None
+    except (ValueError, TypeError) as e:  # a fingerprint attribute that is not bwuq's JSON
+        raise RecordError(path, f"is not a bwuq chain ({e}); {again}") from None
+    return it
 
 
 def _worker(conn, logpost):
@@ -129,13 +181,18 @@ class _Vectorised:
                 self.procs.append(proc)
 
     def __call__(self, thetas):
+        thetas = np.asarray(thetas)
+        if not len(thetas):
+            return np.empty(0)
         if not self.conns:
             return self.logpost.batch(thetas)
-        parts = np.array_split(np.asarray(thetas), len(self.conns) + 1)
-        for conn, part in zip(self.conns, parts[1:]):
+        k = min(len(self.conns) + 1, len(thetas))  # a small proposal batch: fewer parts, none empty
+        parts = np.array_split(thetas, k) if k else [thetas]
+        busy = self.conns[:len(parts) - 1]
+        for conn, part in zip(busy, parts[1:]):
             conn.send(part)
         out = [self.logpost.batch(parts[0])]
-        for conn in self.conns:
+        for conn in busy:
             ok, value = conn.recv()
             if not ok:
                 raise value
@@ -216,57 +273,113 @@ def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
     return p0
 
 
-def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = Settings(), resume=False):
-    """Sample into ``out_dir/chain.h5``; returns the emcee backend (read-only afterwards)."""
+def max_workers(nwalkers: int) -> int:
+    """Workers that can all be busy: emcee's moves propose half the ensemble at a time, and a
+    worker is worth its pipe with at least 2 walkers."""
+    return max(1, nwalkers // 4)
+
+
+class _Interrupt:
+    """Ctrl-C while sampling: noted, and acted on between steps (after the chain is written)
+    rather than inside emcee or a pipe to a helper."""
+
+    def __init__(self):
+        self.hit, self.old = False, None
+
+    def __enter__(self):
+        import threading
+        if threading.current_thread() is threading.main_thread():
+            self.old = signal.signal(signal.SIGINT, self._note)
+        return self
+
+    def _note(self, signum, frame):
+        if self.hit:  # a second Ctrl-C: at once
+            raise KeyboardInterrupt
+        self.hit = True
+
+    def __exit__(self, *exc):
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+        return False
+
+
+def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = Settings(), resume=False,
+        fingerprint: dict | None = None, on_replace=None):
+    """Sample into ``out_dir/chain.h5``; returns the emcee backend (read-only afterwards).
+
+    ``fingerprint`` (outputs.fingerprint) is stored with the chain; ``resume`` refuses a
+    stored chain with another one. A fresh chain is built beside an older one and replaces it
+    after its first write, when ``on_replace()`` is called. Ctrl-C stops after the current
+    step, the chain written, and raises KeyboardInterrupt.
+    """
     import emcee
 
     if settings.nwalkers < 2 * logpost.ndim or settings.nwalkers % 2:
         raise ModelError(f"{settings.nwalkers} walkers: the ensemble needs an even number, at least twice "
                          f"the {logpost.ndim} sampled coordinates ({', '.join(logpost.all_names)})")
+    out_dir = Path(out_dir)
+    path = out_dir / "chain.h5"
+    stored = check_chain(path, settings.nwalkers, logpost.ndim, fingerprint) if resume and path.exists() else 0
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if stored:
+        backend = _buffered_backend(path)
+        initial = backend.get_last_sample()  # coordinates, log-probabilities and random state
+    else:
+        tmp = out_dir / f".chain.h5.{os.getpid()}.tmp"
+        backend = _buffered_backend(tmp, final=path, on_replace=on_replace)
+        try:
+            backend.reset(settings.nwalkers, logpost.ndim)
+            if fingerprint is not None:
+                with backend.open("a") as f:
+                    f.attrs["bwuq_fingerprint"] = json.dumps(fingerprint)
+        except OSError as e:
+            tmp.unlink(missing_ok=True)
+            raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
+        coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
+        initial = emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state())
+    try:
+        _sample(logpost, backend, initial, settings)
+    finally:
+        if not stored:
+            Path(backend.filename).with_name(f".chain.h5.{os.getpid()}.tmp").unlink(missing_ok=True)
+    return emcee.backends.HDFBackend(str(path), read_only=True)
+
+
+def _sample(logpost, backend, initial, settings: Settings) -> None:
+    import emcee
     from threadpoolctl import threadpool_limits
     from tqdm import tqdm
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / "chain.h5"
-    if path.exists() and not resume:
-        path.unlink()
-    backend = _buffered_backend(path)
-    if resume and path.exists() and backend.iteration > 0:
-        if backend.shape != (settings.nwalkers, logpost.ndim):
-            raise ModelError(f"{path}: stored chain has shape {backend.shape}, not "
-                             f"({settings.nwalkers}, {logpost.ndim}); start afresh without --resume")
-        initial = backend.get_last_sample()  # coordinates, log-probabilities and random state
-    else:
-        backend.reset(settings.nwalkers, logpost.ndim)
-        coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
-        initial = emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state())
-
-    fn = _Vectorised(logpost, settings.workers)
+    fn = _Vectorised(logpost, min(settings.workers, max_workers(settings.nwalkers)))
     # one BLAS thread here too: the projections are small, and idle BLAS threads spinning
     # beside the helper processes took a core's worth of time (benchmarks/sampling.py:
     # 135 s without this limit, 84 s with it)
     limits = threadpool_limits(limits=1)
     try:
-        sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True,
-                                        moves=moves())
-        total = settings.steps if settings.steps is not None else settings.max_steps
-        bar = tqdm(total=total, initial=backend.iteration, desc="sampling", unit="step",
-                   disable=not settings.progress, file=sys.stderr,
-                   mininterval=0.1 if sys.stderr.isatty() else 5.0)  # logs get a line every 5 s
-        while backend.iteration < total:
-            if settings.steps is None and backend.iteration >= settings.min_steps and converged(backend):
-                break
-            n = min(settings.chunk - backend.iteration % settings.chunk, total - backend.iteration)
-            for initial in sampler.sample(initial, iterations=n, progress=False):
-                bar.update(1)
-            backend.flush()
-        bar.close()
+        with _Interrupt() as stop:
+            sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True,
+                                            moves=moves())
+            sampler.log_prob_fn = fn  # emcee's wrapper prints a 30-line dump on any exception
+            total = settings.steps if settings.steps is not None else settings.max_steps
+            bar = tqdm(total=total, initial=backend.iteration, desc="sampling", unit="step",
+                       disable=not settings.progress, file=sys.stderr,
+                       mininterval=0.1 if sys.stderr.isatty() else 5.0)  # logs get a line every 5 s
+            while backend.iteration < total and not stop.hit:
+                if settings.steps is None and backend.iteration >= settings.min_steps and converged(backend):
+                    break
+                n = min(settings.chunk - backend.iteration % settings.chunk, total - backend.iteration)
+                for initial in sampler.sample(initial, iterations=n, progress=False):
+                    bar.update(1)
+                    if stop.hit:
+                        break
+                backend.flush()
+            bar.close()
+        if stop.hit:
+            raise KeyboardInterrupt
     finally:
         backend.flush()  # also when interrupted: the steps done so far stay resumable
         fn.close()
         limits.restore_original_limits()
-    return emcee.backends.HDFBackend(str(path), read_only=True)
 
 
 def converged(backend) -> bool:
@@ -389,6 +502,7 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
         warn.append("R-hat cannot be estimated from this chain (null in summary.json): run longer")
     elif r_max > RHAT_MAX:
         warn.append(f"R-hat {r_max:.3f} > {RHAT_MAX}: the walkers disagree, run longer")
+    warn += stuck_warnings(logpost, params)
     diag = {"steps": int(n), "walkers": settings.nwalkers, "discard": int(dt["constant_data"]["discard"]),
             "acceptance_fraction": {"mean": float(acc.mean()), "min": float(acc.min())},
             "autocorr_time": {name: float(t) for name, t in zip(logpost.all_names, tau)},
@@ -401,6 +515,34 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
     return json_safe({"parameters": params,
                        "correlation": {"names": list(logpost.names), "matrix": corr.tolist()},
                        "derived": {"z_m": zq}, "diagnostics": diag, "settings": extra})
+
+
+STUCK = 1e-8  # a coordinate whose posterior sd is below this part of its prior's scale has not moved
+
+
+def start_warnings(logpost: LogPosterior, lm_coords) -> list[str]:
+    """A warning for each coordinate whose LM optimum lies outside its prior: the walkers
+    start clipped into the prior's support, and the posterior there is the prior's edge."""
+    out = []
+    for name, v in zip(logpost.names, lm_coords):
+        pr = logpost.priors[name]
+        if not math.isfinite(pr.logpdf(float(v))):
+            out.append(f"the LM optimum {name} = {float(v):.6g} lies outside its prior {pr}: the walkers start "
+                       f"at its edge, and the posterior of {name} will be the prior's, not the data's")
+    return out
+
+
+def stuck_warnings(logpost: LogPosterior, params: dict) -> list[str]:
+    """A warning for each coordinate that did not move (sd below STUCK x its prior's scale)."""
+    out = []
+    for name in logpost.names:
+        pr, sd = logpost.priors[name], params.get(name, {}).get("sd")
+        scale = (pr.b - pr.a) if pr.kind == "uniform" else (pr.b if pr.kind == "normal" else
+                                                            abs(params[name]["mean"]) * pr.b)
+        if sd is not None and math.isfinite(sd) and sd <= STUCK * scale:
+            out.append(f"{name} did not move (posterior sd {sd:.3g} against a prior of scale {scale:.3g}): stuck at "
+                       f"a prior bound or a degenerate likelihood; its ESS and R-hat mean nothing")
+    return out
 
 
 def shortest_interval(v, prob=0.9) -> list[float]:
