@@ -372,8 +372,9 @@ def test_no_start_converged_names_the_manifest_and_suggests_inspect(work, capfd,
         elif case == "columns-swapped":
             f.write_text(f.read_text().replace("displacement,force", "force,displacement", 1))
     code, err = run(["identify", iso, *H], capfd)
-    if code == 0:
-        pytest.skip(f"{case}: identified anyway")  # a legitimate outcome; the point is no traceback
+    if code == 0:  # swapped columns read as another, identifiable, device: a legitimate outcome
+        assert case == "columns-swapped"
+        return
     assert code == 2 and len(err) == 1, err
     assert str(iso) in err[0]
     assert "bwuq inspect" in err[0] or "wrong units" in err[0], err[0]
@@ -518,3 +519,33 @@ def test_many_records_show_a_progress_bar(work, capfd, monkeypatch):
     code, err = run(["inspect", work / "iso"], capfd)
     assert code == 0
     assert any("reading records" in line for line in err)
+
+
+# ------------------------------------------------------------------ kill -9 and resume
+
+KILLS = 20
+
+
+def test_kill_9_at_20_random_moments_then_resume_gives_the_uninterrupted_chain(work, capfd):
+    """A run killed (SIGKILL) 20 times at random moments, resumed each time, then finished:
+    its chain is bit-identical to an uninterrupted run's, and no temporary file survives."""
+    import emcee
+    iso, steps = work / "iso", 1000
+    assert run(sample_args(iso, work / "full", steps), capfd)[0] == 0
+    out = work / "cut"
+    rng = np.random.default_rng(2026)
+    progress = []
+    for _ in range(KILLS):
+        proc = bwuq_process(sample_args(iso, out, steps, "--resume"))
+        time.sleep(float(rng.uniform(0.2, 3.0)))
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
+        progress.append(max(chain_steps(out / "chain.h5"), 0))
+    assert progress[-1] < steps and any(0 < p for p in progress), progress  # killed while sampling, too
+    assert run(sample_args(iso, out, steps, "--resume"), capfd)[0] == 0
+    a = emcee.backends.HDFBackend(str(work / "full" / "chain.h5"), read_only=True)
+    b = emcee.backends.HDFBackend(str(out / "chain.h5"), read_only=True)
+    assert a.iteration == b.iteration == steps
+    assert np.array_equal(a.get_chain(), b.get_chain()) and np.array_equal(a.get_log_prob(), b.get_log_prob())
+    left = sorted(p.name for p in out.iterdir())
+    assert left == [".bwuq.lock", "chain.h5", "identify.json", "posterior.nc", "summary.json"], left

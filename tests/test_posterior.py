@@ -2,10 +2,7 @@
 
 import json
 import math
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -160,37 +157,6 @@ def test_too_short_a_chain_gives_nulls_and_warnings(noisy, tmp_path, capfd):
     assert all(v is None for v in d["autocorr_time"].values())
     assert any("too short" in w for w in d["warnings"])
     assert "too short" in capfd.readouterr().err
-
-
-def test_killed_run_resumes_to_the_same_chain(noisy, tmp_path):
-    import arviz as az
-    iso, _ = noisy
-    full = tmp_path / "full"
-    assert cli.main(sample_args(iso, full, steps=1500)) == 0
-    cut = tmp_path / "cut"
-    cmd = [sys.executable, "-m", "bwuq.cli", *sample_args(iso, cut, steps=1500)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    chain = cut / "chain.h5"
-    t0 = time.time()
-    import emcee
-    while time.time() - t0 < 120:
-        time.sleep(0.5)
-        if chain.exists():
-            try:
-                if emcee.backends.HDFBackend(str(chain), read_only=True).iteration >= 200:
-                    break
-            except Exception:
-                pass
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    done = emcee.backends.HDFBackend(str(chain), read_only=True).iteration
-    assert 0 < done < 1500, done
-    assert not (cut / "posterior.nc").exists()
-    assert cli.main(sample_args(iso, cut, steps=1500, extra=("--resume",))) == 0
-    a, b = az.from_netcdf(full / "posterior.nc"), az.from_netcdf(cut / "posterior.nc")
-    assert int(b["constant_data"]["steps"]) == 1500
-    for name in ("b", "n"):
-        assert np.array_equal(np.asarray(a["posterior"][name]), np.asarray(b["posterior"][name]))
 
 
 @pytest.mark.parametrize("case", ["bad-prior-text", "bad-prior-name", "bad-prior-bounds", "missing-column"])

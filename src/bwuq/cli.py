@@ -53,6 +53,8 @@ def write_json(path, data) -> None:
     """Write JSON atomically, marked as a bwuq output (outputs.OUTPUT_MARK)."""
     from . import __version__
     from .outputs import OUTPUT_MARK, write_bytes_atomic
+    from .records import json_safe
+    data = json_safe(data)  # a standard error or p-value that cannot be estimated: null
     if isinstance(data, dict):
         data = {OUTPUT_MARK: __version__, **{k: v for k, v in data.items() if k != OUTPUT_MARK}}
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"
