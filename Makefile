@@ -15,7 +15,7 @@ demo: $(STAMP)
 	$(VENV)/bin/bwuq demo --out demo-output
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile  # two processes (the 2-core CI machine), a test file each
 
 bench: $(STAMP)
 	$(PY) benchmarks/run.py

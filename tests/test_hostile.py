@@ -526,24 +526,37 @@ def test_many_records_show_a_progress_bar(work, capfd, monkeypatch):
 KILLS = 20
 
 
-def test_kill_9_at_20_random_moments_then_resume_gives_the_uninterrupted_chain(work, capfd):
+def test_kill_9_at_20_random_moments_then_resume_gives_the_uninterrupted_chain(tmp_path, capfd):
     """A run killed (SIGKILL) 20 times at random moments, resumed each time, then finished:
-    its chain is bit-identical to an uninterrupted run's, and no temporary file survives."""
+    its chain is bit-identical to an uninterrupted run's, and no temporary file survives.
+    A quarter of the kills fall at a random moment of the start (options checked, folder
+    taken, LM fit), the others at a random moment of the sampling (after the chain grew)."""
     import emcee
-    iso, steps = work / "iso", 1000
-    assert run(sample_args(iso, work / "full", steps), capfd)[0] == 0
-    out = work / "cut"
+    iso, steps = tmp_path / "small", 3000
+    assert cli.main(["simulate", "--out", str(iso), "--preset", "set1", "--eps", "0.02", "--periods", "3",
+                     "--samples-per-period", "64", "--seed", "4"]) == 0
+    args = lambda out, *extra: ["sample", iso, "--out", out, *H, "--samples-per-period", "64", "--walkers", "16",
+                                "--steps", steps, "--quiet", "--discrepancy", "off", *extra]
+    assert run(args(tmp_path / "full"), capfd)[0] == 0
+    out = tmp_path / "cut"
+    lock = out / ".bwuq.lock"
     rng = np.random.default_rng(2026)
-    progress = []
-    for _ in range(KILLS):
-        proc = bwuq_process(sample_args(iso, out, steps, "--resume"))
-        time.sleep(float(rng.uniform(0.2, 3.0)))
+    progress, during = [], 0
+    for k in range(KILLS):
+        before = max(chain_steps(out / "chain.h5"), 0)
+        proc = bwuq_process(args(out, "--resume"))
+        assert wait_for(lambda: lock.exists() and lock.read_text().strip() == str(proc.pid))
+        if rng.random() < 0.25:
+            time.sleep(float(rng.uniform(0.0, 1.0)))
+        elif wait_for(lambda: chain_steps(out / "chain.h5") > before or proc.poll() is not None):
+            time.sleep(float(rng.uniform(0.0, 0.6)))
+            during += proc.poll() is None
         proc.send_signal(signal.SIGKILL)
         proc.communicate()
         progress.append(max(chain_steps(out / "chain.h5"), 0))
-    assert progress[-1] < steps and any(0 < p for p in progress), progress  # killed while sampling, too
-    assert run(sample_args(iso, out, steps, "--resume"), capfd)[0] == 0
-    a = emcee.backends.HDFBackend(str(work / "full" / "chain.h5"), read_only=True)
+    assert during >= 10 and progress[-1] < steps, (during, progress)
+    assert run(args(out, "--resume"), capfd)[0] == 0
+    a = emcee.backends.HDFBackend(str(tmp_path / "full" / "chain.h5"), read_only=True)
     b = emcee.backends.HDFBackend(str(out / "chain.h5"), read_only=True)
     assert a.iteration == b.iteration == steps
     assert np.array_equal(a.get_chain(), b.get_chain()) and np.array_equal(a.get_log_prob(), b.get_log_prob())
