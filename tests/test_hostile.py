@@ -562,3 +562,21 @@ def test_kill_9_at_20_random_moments_then_resume_gives_the_uninterrupted_chain(t
     assert np.array_equal(a.get_chain(), b.get_chain()) and np.array_equal(a.get_log_prob(), b.get_log_prob())
     left = sorted(p.name for p in out.iterdir())
     assert left == [".bwuq.lock", "chain.h5", "identify.json", "posterior.nc", "summary.json"], left
+
+
+@pytest.mark.parametrize("case", ["chain-is-a-folder", "out-under-a-file", "json-is-a-folder", "out-is-a-file"])
+def test_folder_and_path_errors_name_the_path(work, capfd, case):
+    iso = work / "iso"
+    if case == "chain-is-a-folder":
+        (work / "s" / "chain.h5").mkdir(parents=True)
+        refused(sample_args(iso, work / "s", 100), capfd, work, [work / "s" / "chain.h5"])
+    elif case == "out-under-a-file":
+        (work / "plain").write_text("x")
+        refused(sample_args(iso, work / "plain" / "s", 100), capfd, work, [work / "plain"])
+        refused(["identify", iso, *H, "--json", work / "plain" / "a" / "b.json"], capfd, work, [work / "plain"])
+    elif case == "json-is-a-folder":
+        (work / "j.json").mkdir()
+        refused(["identify", iso, *H, "--json", work / "j.json"], capfd, work, [work / "j.json"])
+    else:
+        (work / "s").write_text("x")
+        refused(sample_args(iso, work / "s", 100), capfd, work, [work / "s"])
