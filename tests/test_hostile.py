@@ -303,7 +303,7 @@ def _chain_variant(path, kind):
             f["data"] = np.arange(10)
 
 
-@pytest.mark.parametrize("kind", ["not-bwuq", "nan-row", "iteration-past-data", "not-hdf5", "empty"])
+@pytest.mark.parametrize("kind", ["not-bwuq", "nan-row", "iteration-past-data", "not-hdf5", "empty", "truncated"])
 def test_resume_from_a_damaged_chain_is_refused(work, capfd, kind):
     iso, out = work / "iso", work / "s"
     assert run(sample_args(iso, out, 150), capfd)[0] == 0
@@ -312,6 +312,8 @@ def test_resume_from_a_damaged_chain_is_refused(work, capfd, kind):
         chain.write_bytes(b"not a chain at all")
     elif kind == "empty":
         chain.write_bytes(b"")
+    elif kind == "truncated":
+        chain.write_bytes(chain.read_bytes()[: chain.stat().st_size // 2])
     else:
         _chain_variant(chain, kind)
     refused(sample_args(iso, out, 300, "--resume"), capfd, out, [chain])
