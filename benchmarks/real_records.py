@@ -30,8 +30,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import reference  # noqa: E402
 from run import best_of, print_table  # noqa: E402
 
-from bwuq.cli import load_experiment  # noqa: E402
-from bwuq.identify import identify  # noqa: E402
+from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
+from bwuq.fitting import identify  # noqa: E402
 from bwuq.residuals import Residual  # noqa: E402
 from bwuq.timedomain import ZTOL, TimeResidual, displacement_path  # noqa: E402
 

@@ -26,11 +26,11 @@ sys.path.insert(0, str(ROOT / "tests"))  # the NumPy oracle lives with the tests
 
 import reference  # noqa: E402
 
-from bwuq.cli import load_experiment  # noqa: E402
-from bwuq.identify import Parameterization, default_starts, identify  # noqa: E402
+from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
+from bwuq.fitting import Parameterization, default_starts, identify  # noqa: E402
 from bwuq.model import WIRE_CABLE  # noqa: E402
 from bwuq.residuals import Residual  # noqa: E402
-from bwuq.simulate import synthetic_isolator  # noqa: E402
+from bwuq.simulation import synthetic_isolator  # noqa: E402
 
 N, L = 5, 256
 
@@ -145,8 +145,8 @@ def main():
 
     # second process: interpreter start, imports, loading the records, first compiled call (cache)
     snippet = ("import time; t0 = time.perf_counter(); import numpy as np; "
-               "from bwuq.cli import load_experiment; from bwuq.residuals import Residual; "
-               "from bwuq.identify import default_starts; "
+               "from bwuq.pipeline import load_manifest_experiment as load_experiment; from bwuq.residuals import Residual; "
+               "from bwuq.fitting import default_starts; "
                f"_, e = load_experiment({str(manifest)!r}, {N}, {L}); "
                "[Residual(e, k).both(default_starts(e)[0].to_array()) for k in ('equation', 'output')]; "
                "print(time.perf_counter() - t0)")

@@ -21,11 +21,12 @@ sys.path.insert(0, str(ROOT / "tests"))
 import reference  # noqa: E402
 
 from bwuq import sampling  # noqa: E402
-from bwuq.cli import DEMO_AMPLITUDES, DEMO_FREQUENCIES, DEFAULT_HARMONICS, DEFAULT_SAMPLES, load_experiment  # noqa: E402
-from bwuq.identify import identify  # noqa: E402
+from bwuq.pipeline import DEFAULT_HARMONICS, DEFAULT_SAMPLES, load_manifest_experiment as load_experiment  # noqa: E402
+from bwuq.simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES  # noqa: E402
+from bwuq.fitting import identify  # noqa: E402
 from bwuq.model import WIRE_CABLE  # noqa: E402
 from bwuq.posterior import LogPosterior, to_params_array  # noqa: E402
-from bwuq.simulate import synthetic_isolator  # noqa: E402
+from bwuq.simulation import synthetic_isolator  # noqa: E402
 
 
 def main():

@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from bwuq import sampling
-from bwuq.identify import identify
+from bwuq.fitting import identify
 from bwuq.model import SET1
 from bwuq.records import write_atomic, write_table
 from bwuq.runner import run_replicates, run_study, study_parser
-from bwuq.simulate import sine_experiment
+from bwuq.simulation import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("b", "alpha", "beta", "gamma", "n")

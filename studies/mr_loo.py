@@ -30,7 +30,7 @@ N, L = 15, 256
 
 
 def experiment():
-    from bwuq.cli import load_experiment
+    from bwuq.pipeline import load_manifest_experiment as load_experiment
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return load_experiment(DATA / "isolator.toml", N, L)[1]
@@ -40,9 +40,9 @@ def replicate(job) -> dict:
     """Fold k: sample on the other records, predict record k."""
     from bwuq import sampling
     from bwuq.adequacy import misfit_shape
-    from bwuq.identify import identify, needs_offset
+    from bwuq.fitting import identify, needs_offset
     from bwuq.posterior import LogPosterior
-    from bwuq.predict import Source, predict
+    from bwuq.prediction import Source, predict
 
     t0 = time.perf_counter()
     full = experiment()

@@ -29,11 +29,11 @@ import numpy as np
 
 from bwuq import sampling
 from bwuq.errors import ModelError
-from bwuq.identify import IdentificationError, identify
+from bwuq.fitting import IdentificationError, identify
 from bwuq.model import SET1, SET2
 from bwuq.records import write_atomic, write_table
 from bwuq.runner import run_study, study_parser
-from bwuq.simulate import sine_experiment
+from bwuq.simulation import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT.parent / "shared" / "paper" / "tables"

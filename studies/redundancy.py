@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from bwuq import sampling
-from bwuq.identify import identify
+from bwuq.fitting import identify
 from bwuq.model import SET1, SET2
 from bwuq.records import write_atomic, write_table
-from bwuq.report import hdr_levels
+from bwuq.reporting import hdr_levels
 from bwuq.runner import run_study, study_parser
-from bwuq.simulate import sine_experiment, steady_state
+from bwuq.simulation import sine_experiment, steady_state
 
 ROOT = Path(__file__).resolve().parents[1]
 SETS = {1: SET1, 2: SET2}

@@ -26,12 +26,12 @@ import numpy as np
 
 from bwuq import sampling
 from bwuq.errors import ModelError
-from bwuq.identify import Parameterization, identify
+from bwuq.fitting import Parameterization, identify
 from bwuq.model import WIRE_CABLE
 from bwuq.records import write_atomic, write_table
 from bwuq.residuals import Residual
 from bwuq.runner import run_study, study_parser
-from bwuq.simulate import sine_experiment
+from bwuq.simulation import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)

@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from bwuq.errors import ModelError
-from bwuq.identify import identify
+from bwuq.fitting import identify
 from bwuq.model import WIRE_CABLE, BoucWen
 from bwuq.records import write_atomic, write_table
-from bwuq.report import first_harmonic
+from bwuq.reporting import first_harmonic
 from bwuq.runner import run_study, study_parser
 from bwuq.signals import harmonics
-from bwuq.simulate import sine_experiment, steady_state
+from bwuq.simulation import sine_experiment, steady_state
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT.parent / "shared" / "paper" / "tables" / "table5_wire_cable_isolator.csv"

@@ -246,7 +246,7 @@ def test_simulate_input_writes_the_transient_response(tmp_path, capsys):
     import numpy as np
     from bwuq.model import BoucWen
     from bwuq.records import read_record
-    from bwuq.simulate import transient
+    from bwuq.simulation import transient
     t, u = _sweep_csv(tmp_path / "in.csv")
     out = tmp_path / "out.csv"
     assert main(["simulate", "--input", str(tmp_path / "in.csv"), "--control", "force", "--mass", "0.5",

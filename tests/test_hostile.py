@@ -261,7 +261,7 @@ def test_more_workers_than_the_proposals_allow_run_capped(work, capfd):
 
 def test_empty_proposal_batches_are_skipped(iso):
     from bwuq import sampling
-    from bwuq.identify import identify
+    from bwuq.fitting import identify
     from bwuq.posterior import LogPosterior
     _, exp = cli.load_experiment(iso, 5, 256)
     fit = identify(exp)

@@ -8,9 +8,9 @@ import pytest
 
 from bwuq.cli import main
 from bwuq.model import BoucWen
-from bwuq.predict import mixture_quantile
+from bwuq.prediction import mixture_quantile
 from bwuq.records import write_isolator
-from bwuq.simulate import Rig, rig_test
+from bwuq.simulation import Rig, rig_test
 
 TRUTH = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, c=0.02, F0=0.05)
 EPS = 0.03

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from bwuq.identify import identify
+from bwuq.fitting import identify
 from bwuq.model import BoucWen
-from bwuq.residuals import Experiment
+from bwuq.experiment import Experiment
 from bwuq.conditioning import prepare_test, select_periods
-from bwuq.simulate import add_noise, sine_test, transient
+from bwuq.simulation import add_noise, sine_test, transient
 
 TRUTH = BoucWen(2.0, 15.0, 4.0, 1.0, 0.8)  # not one of the paper's sets
 F0, FS = 5.0, 5.0 * 66.7  # 66.7 samples per period

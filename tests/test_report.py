@@ -1,4 +1,4 @@
-"""bwuq.report: the HTML report is one self-contained file, the Markdown references real PNGs."""
+"""bwuq.reporting: the HTML report is one self-contained file, the Markdown references real PNGs."""
 
 import base64
 import io
@@ -10,7 +10,7 @@ import pytest
 
 from bwuq.cli import main
 from bwuq.errors import RecordError
-from bwuq.report import FIGURES, make_report
+from bwuq.reporting import FIGURES, make_report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -1,6 +1,6 @@
 """Residuals r(p), J(p) of bwuq.residuals against the plain-NumPy oracle in reference.py.
 
-Test data: periodic steady states from bwuq.simulate.steady_state (RK4, 32 substeps,
+Test data: periodic steady states from bwuq.simulation.steady_state (RK4, 32 substeps,
 L = 256) reduced to N = 10 harmonics; residuals are evaluated at parameters perturbed
 by 10-30 % from the truth so that r is far from zero.
 """
@@ -15,10 +15,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import reference as ref  # noqa: E402
 
-from bwuq import residuals, signals, simulate  # noqa: E402
+from bwuq import residuals, signals, simulation as simulate  # noqa: E402
 from bwuq.errors import ModelError  # noqa: E402
 from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen  # noqa: E402
-from bwuq.residuals import Experiment, Residual  # noqa: E402
+from bwuq.experiment import Experiment  # noqa: E402
+from bwuq.residuals import Residual  # noqa: E402
 
 L_DATA = 256
 N_HARM = 10

@@ -1,4 +1,4 @@
-"""bwuq.simulate against independent oracles (scipy.integrate.solve_ivp, DOP853).
+"""bwuq.simulation against independent oracles (scipy.integrate.solve_ivp, DOP853).
 
 The oracle integrates the Bouc-Wen equations from rest for many periods. The right-hand
 side switches with sgn(xdot) and sgn(z), so it is integrated piecewise: on each piece
@@ -33,7 +33,7 @@ from scipy.integrate import solve_ivp
 from bwuq.errors import ModelError
 from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen
 from bwuq.records import load_isolator, read_record
-from bwuq.simulate import add_noise, steady_state, synthetic_isolator, transient
+from bwuq.simulation import add_noise, steady_state, synthetic_isolator, transient
 
 L = 256
 

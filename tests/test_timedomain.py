@@ -15,8 +15,8 @@ import reference as ref  # noqa: E402
 
 from bwuq import kernels  # noqa: E402
 from bwuq.model import SET1, BoucWen  # noqa: E402
-from bwuq.residuals import Experiment  # noqa: E402
-from bwuq.simulate import Rig, rig_test, transient  # noqa: E402
+from bwuq.experiment import Experiment  # noqa: E402
+from bwuq.simulation import Rig, rig_test, transient  # noqa: E402
 from bwuq.timedomain import ZTOL, TimeResidual, displacement_path  # noqa: E402
 
 # a friction-like device: z_m = 1, alpha / z_m = 2 per unit of displacement (amplitude 10), n = 4

@@ -141,7 +141,7 @@ def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=No
     """Lack of fit of the LM estimate under the measured noise, on its own residual kind
     (the pipeline's output residual), unweighted; plus the force-harmonic NRMSE over
     harmonics 1-7 on the output residual when the tests are periodic."""
-    from .identify import make_residual
+    from .evaluators import make_residual
 
     kind = "output" if kind == "pipeline" else kind
     res = make_residual(exp, kind, "unit", substeps, fit_z0=z0 is not None)

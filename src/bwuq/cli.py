@@ -17,9 +17,8 @@ import numpy as np
 
 from .choices import RESIDUALS, SAMPLED_RESIDUALS
 from .errors import BwuqError, ModelError, RecordError
+from .pipeline import DEFAULT_HARMONICS, DEFAULT_SAMPLES
 
-DEFAULT_HARMONICS = 15
-DEFAULT_SAMPLES = 256
 PRESETS = ("set1", "set2", "wire-cable")
 
 
@@ -70,7 +69,7 @@ def input_files(manifest) -> list[Path]:
 
 def cmd_simulate(args) -> int:
     from .model import BoucWen
-    from .simulate import synthetic_isolator
+    from .simulation import synthetic_isolator
     if args.input:
         return simulate_input(args)
     out = Path(args.out)
@@ -94,7 +93,7 @@ def cmd_simulate(args) -> int:
 
 def rig_options(args):
     """--rest, --ramp-periods, --drift, --force-offset, --ringing as a simulate.Rig (checked)."""
-    from .simulate import Rig
+    from .simulation import Rig
     for name in ("rest", "ramp_periods", "ringing"):
         if getattr(args, name) < 0:
             raise BwuqError(f"--{name.replace('_', '-')} must be >= 0 (got {getattr(args, name)})")
@@ -108,7 +107,7 @@ def simulate_input(args) -> int:
     """``bwuq simulate --input FILE``: the response from rest to a recorded input signal."""
     from .model import BoucWen
     from .records import read_record, write_table
-    from .simulate import transient
+    from .simulation import transient
     out = Path(args.out)
     if out.is_dir():
         raise RecordError(out, "is a folder: with --input, --out names the CSV file to write")
@@ -134,70 +133,26 @@ def simulate_input(args) -> int:
 # --------------------------------------------------------------------------- identify
 
 def load_experiment(manifest_path, harmonics=DEFAULT_HARMONICS, samples=DEFAULT_SAMPLES, keep_aperiodic=False):
-    """Manifest -> (Manifest, Experiment) in the harmonic layout (aperiodic records kept for
-    the time-domain residual with ``keep_aperiodic``)."""
-    from .records import load_isolator
-    from .residuals import Experiment
-    manifest, tests = load_isolator(manifest_path, N=harmonics, L=samples, keep_aperiodic=keep_aperiodic)
-    return manifest, Experiment.from_tests(tests, manifest.control, manifest.mass, L=samples)
+    """(Manifest, Experiment): bwuq.pipeline.load_manifest_experiment."""
+    from .pipeline import load_manifest_experiment
+    return load_manifest_experiment(manifest_path, harmonics, samples, keep_aperiodic)
 
 
 def resolve_offset(args, exp) -> tuple[bool, str]:
-    """--offset / --no-offset, or auto (default): (whether F0 is in the model, why)."""
-    from .identify import OFFSET_MIN, needs_offset
-    if args.offset is not None:
-        return bool(args.offset), "asked for" if args.offset else "left out as asked"
-    on = needs_offset(exp)
-    med = float(np.median(np.abs(exp.F[:, 0] / 2) / exp.force_amplitude))
-    why = (f"auto: the mean force is {100 * med:.1f} % of the force amplitude (median over the tests; an offset "
-           f"above {100 * OFFSET_MIN:g} %)") if exp.control == "displacement" else "auto: force control"
-    return on, why
+    """--offset / --no-offset, or auto (bwuq.pipeline.resolve_offset)."""
+    from .pipeline import resolve_offset as resolve
+    return resolve(args.offset, exp)
 
 
 def format_fit(fit, name="", truth=None) -> str:
-    """Readable table of every start and the answer."""
-    keys = fit.names
-    w = 11
-    lines = []
-    head = f"{'start':>6} {'stage':<9}" + "".join(f"{k:>{w}}" for k in keys) + f"{'cost':>{w + 2}}  status"
-    lines += [head, "-" * len(head)]
-    for s in fit.starts:
-        vals = ("".join(f"{getattr(s.params, k):>{w}.5g}" for k in keys) if s.params is not None
-                else "".join(f"{'-':>{w}}" for _ in keys))
-        lines.append(f"{str(s.start.get('index')):>6} {str(s.start.get('stage')):<9}{vals}{s.cost:>{w + 2}.4g}  {s.status}")
-    lines.append("")
-    lines.append(f"{'parameter':<10}{'estimate':>13}{'std. error':>13}" + (f"{'truth':>13}" if truth else ""))
-    for k in keys:
-        row = f"{k:<10}{getattr(fit.params, k):>13.6g}{fit.standard_errors[k]:>13.3g}"
-        if truth:
-            row += f"{truth.get(k, 0.0):>13.6g}"
-        lines.append(row)
-    lines.append(f"z_m = {fit.params.z_m:.6g} (eq. 6); cost = {fit.cost:.6g}; converged = {fit.converged}")
-    lines += adequacy_lines(fit.adequacy)
-    return (f"{name}\n" if name else "") + "\n".join(lines)
-
-
-def adequacy_lines(a: dict) -> list[str]:
-    """The lack-of-fit statistic and the force-harmonic NRMSE, one line each."""
-    out = []
-    if a.get("chi2_per_dof") is not None:
-        verdict = ("REJECTED: the model does not fit the records down to their noise" if a["rejected"]
-                   else "consistent with the measured noise")
-        out.append(f"lack of fit ({a['residual']} residual, measured noise): chi2/dof = {a['chi2_per_dof']:.4g} "
-                   f"over {a['dof']:.0f} dof, p = {a['p_value']:.3g}: {verdict}")
-    elif a:
-        out.append(f"lack of fit: the noise is not measured (fewer than 2 periods): no chi-square")
-    h = a.get("harmonic_nrmse")
-    if h:
-        out.append(f"force-harmonic NRMSE, harmonics {h['band'][0]}-{h['band'][1]}: {h['pooled']:.4f} pooled over "
-                   f"the tests ({min(h['tests']):.3f} to {max(h['tests']):.3f} per test)")
-    return out
+    """The fit report (bwuq.fitreport.fit_report)."""
+    return fit.fit_report(name, truth)
 
 
 def _starts(args, exp):
     """--start paper: the paper's four guesses scaled to the data (identify's default);
     --start linear: one start from a linear fit (multisine and other dynamic tests)."""
-    from .identify import linear_start
+    from .fitting import linear_start
     return [linear_start(exp, viscous=args.viscous)] if getattr(args, "start", "paper") == "linear" else None
 
 
@@ -221,7 +176,7 @@ def resolved(files) -> list[str]:
 
 
 def run_identify(manifest_path, args):
-    from .identify import identify
+    from .fitting import identify
     check_order_args(args)
     t0 = time.perf_counter()
     time_kind = getattr(args, "residual", "pipeline") == "time"
@@ -241,7 +196,7 @@ def run_identify(manifest_path, args):
 
 
 def cmd_identify(args) -> int:
-    from .identify import IdentificationError
+    from .fitting import IdentificationError
     from .records import load_manifest
     check_order_args(args)
     if args.json:
@@ -313,7 +268,7 @@ def cmd_inspect(args) -> int:
     inspect.json and a figure per record. identify and sample use the same conditioning.
     Every record is read and checked before anything is written."""
     from .records import json_safe, load_manifest
-    from .report import fig_record, png_bytes, write_bytes
+    from .reporting import fig_record, png_bytes, write_bytes
     from .outputs import FolderLock
     from .records import progress
     manifest = load_manifest(args.manifest)
@@ -362,7 +317,7 @@ def cmd_inspect(args) -> int:
 def _sample_fit(args, exp, offset):
     """The LM optimum the walkers start from, on the sampled residual (the pipeline ends on
     the output one; the time-domain residual refines the equation stage itself)."""
-    from .identify import IdentificationError, identify
+    from .fitting import IdentificationError, identify
     residual = {"output": "pipeline", "equation": "equation", "time": "time"}[args.residual]
     if args.start == "linear" and args.residual != "time":  # the linear start is meant for the sampled residual
         residual = args.residual
@@ -414,7 +369,9 @@ def cmd_sample(args) -> int:
     a fresh chain replaces an older one only once it has its first steps; --resume refuses
     a chain of other data or settings."""
     from .adequacy import noise_free_tests
+    from .fitreport import adequacy_lines
     from .outputs import FolderLock, fingerprint, write_bytes_atomic
+    from .results import summary_text
     from .posterior import LogPosterior, PriorError, coordinate_names, default_priors, priors_from_manifest
     from .records import load_manifest
     from . import sampling
@@ -482,7 +439,7 @@ def cmd_sample(args) -> int:
                                     "files": settings["files"]})
         write_json(out / "identify.json", lm_json)
         write_json(out / "summary.json", summary)
-    print(format_summary(summary))
+    print(summary_text(summary))
     for line in adequacy_lines(fit.adequacy):
         print(line)
     for w in summary["diagnostics"]["warnings"]:
@@ -500,21 +457,6 @@ def fit_warnings(fit, discrepancy: bool) -> list[str]:
             "without the discrepancy term (--discrepancy off) the intervals are too narrow")
     return [f"the model does not fit the records down to their noise: chi2/dof = {a['chi2_per_dof']:.3g} "
             f"(p = {a['p_value']:.2g}) at the LM estimate; {what}"]
-
-
-def format_summary(summary) -> str:
-    def f(v, spec):  # null: a diagnostic the chain is too short to estimate
-        return "-" if v is None else format(v, spec)
-
-    rows = [f"{'parameter':<10}{'mean':>12}{'sd':>11}{'median':>12}{'90% HDI':>26}{'R-hat':>8}{'ESS':>8}"]
-    for k, v in summary["parameters"].items():
-        lo, hi = v["hdi_90"]
-        rows.append(f"{k:<10}{v['mean']:>12.5g}{v['sd']:>11.3g}{v['median']:>12.5g}"
-                    f"{f'[{lo:.4g}, {hi:.4g}]':>26}{f(v['r_hat'], '.3f'):>8}{f(v['ess_bulk'], '.0f'):>8}")
-    d = summary["diagnostics"]
-    rows.append(f"{d['steps']} steps x {d['walkers']} walkers ({f(d['steps_per_tau'], '.0f')} autocorrelation "
-                f"times), acceptance {d['acceptance_fraction']['mean']:.2f}, max R-hat {f(d['r_hat_max'], '.3f')}")
-    return "\n".join(rows)
 
 
 # --------------------------------------------------------------------------- predict
@@ -537,9 +479,9 @@ def _predict_paths(args):
 
 def cmd_predict(args) -> int:
     """The response along a record from rest, from an identify JSON or a sample folder."""
-    from .predict import load_source, predict
+    from .prediction import load_source, predict
     from .records import read_record
-    from .report import png_bytes, write_bytes
+    from .reporting import png_bytes, write_bytes
     src_path, rec, out, figure = _predict_paths(args)
     src = load_source(src_path, draws=args.draws, seed=args.seed)
     prescribed = "displacement" if src.control == "displacement" else "force"
@@ -580,7 +522,7 @@ def record_columns(path) -> list[str]:
 # --------------------------------------------------------------------------- report
 
 def cmd_report(args) -> int:
-    from .report import make_report
+    from .reporting import make_report
     html, md = make_report(args.manifest, args.out, max_draws=args.draws, seed=args.seed)
     print(f"report: {html}\n        {md}")
     return 0
@@ -588,8 +530,6 @@ def cmd_report(args) -> int:
 
 # --------------------------------------------------------------------------- demo
 
-DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)
-DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)
 
 
 def studies_dir() -> Path | None:
@@ -622,7 +562,7 @@ def cmd_study(args) -> int:
 def cmd_demo(args) -> int:
     """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth): identify, sample, report."""
     from .model import WIRE_CABLE
-    from .simulate import synthetic_isolator
+    from .simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES, synthetic_isolator
     out = Path(args.out)
     folder = out / "isolator"
     manifest = synthetic_isolator(folder, WIRE_CABLE, "displacement", DEMO_AMPLITUDES, DEMO_FREQUENCIES,

@@ -22,9 +22,10 @@ import numpy as np
 
 from .errors import ModelError
 from .adequacy import noise_model
-from .identify import data_scales
+from .fitting import data_scales
 from .model import N_RANGE, BoucWen
-from .residuals import Experiment, Residual
+from .experiment import Experiment
+from .residuals import Residual
 
 PRIOR_KINDS = ("uniform", "normal", "lognormal")
 
@@ -216,7 +217,7 @@ class LogPosterior:
     def __init__(self, exp: Experiment, lm: BoucWen, kind: str = "output", formula: int = 1,
                  viscous: bool = False, priors: dict[str, Prior] | None = None, substeps: int = 2,
                  offset: bool = False, discrepancy: bool = False, z0=None):
-        from .identify import make_residual
+        from .evaluators import make_residual
 
         self.exp, self.kind, self.discrepancy = exp, kind, bool(discrepancy)
         nz = 0 if z0 is None else exp.M

@@ -20,6 +20,7 @@ import numpy as np
 
 from . import kernels
 from .errors import ModelError
+from .experiment import Experiment
 from .model import ALL_NAMES
 from .signals import half_steps, harmonics, projection_matrix, synthesize
 
@@ -29,104 +30,6 @@ RESIDUALS = ("equation", "output")
 # instead of by the matrix product inside the kernels (faster for the paper's N <= 63).
 FFT_ABOVE = 2 ** 23
 WEIGHTS = ("unit", "sqrt-amplitude", "amplitude", "noise")
-
-
-@dataclasses.dataclass(frozen=True)
-class Experiment:
-    """All tests of one isolator in the harmonic layout (one N, one L for every test).
-
-    ``x``/``F``: (M, 2N+1) period-averaged harmonic vectors of displacement and force;
-    ``x_var``/``F_var``: their variance (of the mean over periods), zeros if unknown.
-    """
-
-    control: str
-    mass: float
-    omega: np.ndarray
-    x: np.ndarray
-    F: np.ndarray
-    x_var: np.ndarray
-    F_var: np.ndarray
-    amplitude: np.ndarray
-    force_amplitude: np.ndarray
-    n_periods: np.ndarray
-    L: int = 256
-    files: tuple = ()
-    selection: tuple = ()  # per test: the conditioning (conditioning.TestData.summary)
-    records: tuple = ()  # per test: the raw (t, x, F) as read (the time-domain residual's data)
-    noise_sd: np.ndarray | None = None  # (M, 2): per-sample noise of (x, F) from period to period, NaN unknown
-    periodic: np.ndarray | None = None  # (M,) bool: periodic enough for the harmonic residuals (None: all)
-    drift_velocity: np.ndarray | None = None  # (M,) slope of the displacement trend removed (None: zeros)
-
-    def __post_init__(self):
-        if self.control not in ("displacement", "force"):
-            raise ModelError(f"unknown control mode {self.control!r}")
-        if self.x.ndim != 2 or self.x.shape != self.F.shape:
-            raise ModelError("x and F harmonic arrays must both be (M, 2N+1)")
-        if self.L <= 2 * self.N:
-            raise ModelError(f"L = {self.L} samples per period cannot carry N = {self.N} harmonics")
-
-    @property
-    def M(self) -> int:
-        return self.x.shape[0]
-
-    @property
-    def N(self) -> int:
-        return (self.x.shape[1] - 1) // 2
-
-    @property
-    def noise_known(self) -> bool:
-        return bool(np.all(self.n_periods >= 2))
-
-    @classmethod
-    def from_tests(cls, tests, control, mass, L=256) -> "Experiment":
-        """Stack :class:`bwuq.conditioning.TestData` records."""
-        get = lambda name: np.array([getattr(t, name) for t in tests], dtype=float)
-        return cls(
-            control=control, mass=float(mass), omega=2 * np.pi * get("frequency"),
-            x=get("x"), F=get("F"), x_var=get("x_var"), F_var=get("F_var"),
-            amplitude=get("amplitude"), force_amplitude=get("force_amplitude"),
-            n_periods=get("n_periods").astype(int), L=L, files=tuple(t.file for t in tests),
-            selection=tuple(t.summary() for t in tests), records=tuple(t.record for t in tests),
-            noise_sd=np.array([t.noise_sd for t in tests], dtype=float).reshape(len(tests), 2),
-            periodic=np.array([t.periodic for t in tests], dtype=bool),
-            drift_velocity=np.array([t.drift_velocity for t in tests], dtype=float),
-        )
-
-    def subset(self, tests) -> "Experiment":
-        """The experiment restricted to the tests with these indices (in this order)."""
-        idx = np.asarray(list(tests), dtype=int)
-        pick = lambda seq: tuple(seq[i] for i in idx) if seq else seq
-        arr = lambda a: None if a is None else a[idx]
-        return dataclasses.replace(
-            self, omega=self.omega[idx], x=self.x[idx], F=self.F[idx], x_var=self.x_var[idx], F_var=self.F_var[idx],
-            amplitude=self.amplitude[idx], force_amplitude=self.force_amplitude[idx], n_periods=self.n_periods[idx],
-            files=pick(self.files), selection=pick(self.selection), records=pick(self.records),
-            noise_sd=arr(self.noise_sd), periodic=arr(self.periodic), drift_velocity=arr(self.drift_velocity))
-
-    def periodic_tests(self) -> np.ndarray:
-        """Indices of the tests the harmonic residuals can use."""
-        return np.arange(self.M) if self.periodic is None else np.flatnonzero(self.periodic)
-
-    def output_noise_sd(self) -> np.ndarray:
-        """(M,) per-sample noise of the output signal (force, or displacement), NaN unknown."""
-        if self.noise_sd is None:
-            return np.full(self.M, np.nan)
-        return self.noise_sd[:, 1 if self.control == "displacement" else 0]
-
-    def output(self) -> tuple[np.ndarray, np.ndarray]:
-        """Measured output harmonics and their variances (force, or displacement)."""
-        if self.control == "displacement":
-            return self.F, self.F_var
-        return self.x, self.x_var
-
-    def truncated(self, N: int) -> "Experiment":
-        """The same experiment with the harmonic vectors cut to order N <= self.N."""
-        if N > self.N:
-            raise ModelError(f"records carry {self.N} harmonics, {N} asked for")
-        idx = np.r_[0 : N + 1, self.N + 1 : self.N + 1 + N]
-        return dataclasses.replace(
-            self, x=self.x[:, idx], F=self.F[:, idx], x_var=self.x_var[:, idx], F_var=self.F_var[:, idx]
-        )
 
 
 def weights(exp: Experiment, scheme: str = "unit") -> np.ndarray:

@@ -109,6 +109,17 @@ def _buffered_backend(path, final=None, on_replace=None):
     return Buffered(str(path))
 
 
+def _memory_backend():
+    """emcee's in-memory backend, with the no-op flush :func:`run` calls."""
+    import emcee
+
+    class Memory(emcee.backends.Backend):
+        def flush(self):
+            pass
+
+    return Memory()
+
+
 def check_chain(path, nwalkers: int, ndim: int, fingerprint: dict | None = None) -> int:
     """The number of steps stored in a bwuq chain ``path``; RecordError naming the file if it
     is not one (not HDF5, not emcee's layout, a non-finite row, an iteration count past its
@@ -303,9 +314,10 @@ class _Interrupt:
         return False
 
 
-def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = Settings(), resume=False,
+def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Settings = Settings(), resume=False,
         fingerprint: dict | None = None, on_replace=None):
-    """Sample into ``out_dir/chain.h5``; returns the emcee backend (read-only afterwards).
+    """Sample into ``out_dir/chain.h5`` (in memory when ``out_dir`` is None); returns the
+    emcee backend (read-only afterwards).
 
     ``fingerprint`` (outputs.fingerprint) is stored with the chain; ``resume`` refuses a
     stored chain with another one. A fresh chain is built beside an older one and replaces it
@@ -317,6 +329,13 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir, settings: Settings = S
     if settings.nwalkers < 2 * logpost.ndim or settings.nwalkers % 2:
         raise ModelError(f"{settings.nwalkers} walkers: the ensemble needs an even number, at least twice "
                          f"the {logpost.ndim} sampled coordinates ({', '.join(logpost.all_names)})")
+    if out_dir is None:  # in memory (the Python API's default)
+        backend = _memory_backend()
+        backend.reset(settings.nwalkers, logpost.ndim)
+        coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
+        _sample(logpost, backend, emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state()),
+                settings)
+        return backend
     out_dir = Path(out_dir)
     path = out_dir / "chain.h5"
     stored = check_chain(path, settings.nwalkers, logpost.ndim, fingerprint) if resume and path.exists() else 0

@@ -18,7 +18,9 @@ from .choices import RESIDUALS
 from .errors import ModelError
 from .records import json_safe
 from .model import ALL_NAMES, CONSTRAINTS, FORMULAS, N_RANGE, NAMES, BoucWen
-from .residuals import Experiment, Residual
+from .experiment import Experiment
+from .evaluators import make_residual
+from .residuals import Residual
 from .signals import synthesize
 
 # The paper's four starting guesses (b, alpha, beta, gamma, n), before scaling to the data.
@@ -171,6 +173,48 @@ class Fit:
     starts: tuple[StartResult, ...]
     settings: dict
     adequacy: dict = dataclasses.field(default_factory=dict)  # adequacy.fit_adequacy: lack of fit, NRMSE
+
+    def __str__(self) -> str:
+        from .fitreport import fit_report
+        return fit_report(self)
+
+    def __repr__(self) -> str:
+        from .fitreport import fit_repr
+        return fit_repr(self)
+
+    def _repr_html_(self) -> str:
+        from .fitreport import fit_html
+        return fit_html(self)
+
+    def fit_report(self, name: str = "", truth: dict | None = None) -> str:
+        """Every start, each parameter as value +/- standard error (relative), correlations, lack of fit."""
+        from .fitreport import fit_report
+        return fit_report(self, name, truth)
+
+    @property
+    def stderr(self) -> dict:
+        """{name: standard error} of the identified parameters."""
+        return {k: float(self.standard_errors[k]) for k in self.names}
+
+    def correlations(self) -> dict:
+        """The correlation matrix, labelled: {name: {name: value}}."""
+        c = np.asarray(self.correlation, dtype=float)
+        return {a: {b: float(c[i, j]) for j, b in enumerate(self.names)} for i, a in enumerate(self.names)}
+
+    @classmethod
+    def from_json(cls, data: dict) -> "Fit":
+        """The Fit of :meth:`to_json` (a ``bwuq identify --json`` file, read)."""
+        keys = tuple(data["parameters"])
+        params = BoucWen(**{k: float(v) for k, v in data["parameters"].items()})
+        nan = float("nan")
+        corr = np.array([[nan if v is None else v for v in row] for row in data["correlation"]], dtype=float)
+        starts = tuple(StartResult({**s.get("start", {}), "stage": s.get("stage"), "index": s.get("index")},
+                                   None if s.get("parameters") is None else BoucWen(**s["parameters"]),
+                                   nan if s.get("cost") is None else float(s["cost"]), s["status"], "", 0)
+                       for s in data.get("starts", []))
+        se = {k: nan if data["standard_errors"].get(k) is None else float(data["standard_errors"][k]) for k in keys}
+        return cls(params, se, corr, keys, nan if data.get("cost") is None else float(data["cost"]),
+                   bool(data["converged"]), starts, dict(data["settings"]), dict(data.get("lack_of_fit") or {}))
 
     def to_json(self) -> dict:
         keys = self.names
@@ -417,15 +461,6 @@ def _output_norm(res) -> float:
         return float(np.sqrt(sum(res.w[j] * np.sum(res.measured[res.test_rows(j)] ** 2) for j in range(res.exp.M))))
     y, _ = res.exp.output()
     return float(np.sqrt(np.sum(res.w[:, None] * y ** 2)))
-
-
-def make_residual(exp, kind: str, weights: str = "unit", substeps: int = 2, fit_z0: bool = False):
-    """The residual of one kind: :class:`bwuq.residuals.Residual` (equation, output) or
-    :class:`bwuq.timedomain.TimeResidual` (time)."""
-    if kind == "time":
-        from .timedomain import TimeResidual
-        return TimeResidual(exp, weights, substeps=substeps, fit_z0=fit_z0)
-    return Residual(exp, kind, weights, substeps=substeps)
 
 
 def _label(i, start, origin, stage):

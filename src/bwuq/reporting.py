@@ -176,7 +176,7 @@ def simulate_draws(exp, P: np.ndarray, tests, L: int, substeps: int | None = Non
     is the measured displacement (displacement control) or force (force control).
     """
     from .model import BoucWen
-    from .simulate import steady_state
+    from .simulation import steady_state
     s = substeps if substeps is not None else max(2, 4096 // L)
     D, T = P.shape[0], len(tests)
     X = np.full((D, T, L), np.nan)
@@ -704,7 +704,7 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     matplotlib.use("Agg")
     from .outputs import FolderLock, check_target
     from .records import load_isolator, load_manifest
-    from .residuals import Experiment
+    from .experiment import Experiment
 
     out_dir = Path(out_dir)
     summary, ident, dt = read_sample_folder(out_dir)
@@ -719,6 +719,23 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
         check_target(out_dir / name)
     manifest, tests = load_isolator(manifest_path, N=N, L=L)
     exp = Experiment.from_tests(tests, manifest.control, manifest.mass, L=L)
+    with FolderLock(out_dir):
+        return _make_report(manifest, exp, out_dir, summary, ident, dt, max_draws, seed)
+
+
+def report_folder(exp, out_dir, max_draws: int = 200, seed: int = 0) -> tuple[Path, Path]:
+    """The report of the posterior saved in ``out_dir`` (bwuq.results.Posterior.save) on the
+    Experiment ``exp`` it was sampled on (the Python API's path; make_report reads the
+    manifest instead)."""
+    from types import SimpleNamespace
+
+    from .outputs import FolderLock
+    from .records import MANIFEST
+    out_dir = Path(out_dir)
+    summary, ident, dt = read_sample_folder(out_dir)
+    st = summary["settings"]
+    where = st.get("manifest") or (str(Path(exp.files[0]).parent / MANIFEST) if exp.files else "(in memory)")
+    manifest = SimpleNamespace(name=st.get("isolator", Path(where).parent.name), path=where)
     with FolderLock(out_dir):
         return _make_report(manifest, exp, out_dir, summary, ident, dt, max_draws, seed)
 

@@ -20,6 +20,9 @@ from .errors import ModelError
 from .model import BoucWen
 from .signals import half_steps, synthesize
 
+DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)  # the built-in example (bwuq demo)
+DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)  # Hz
+
 NOISE_MODELS = ("none", "additive", "multiplicative")
 
 
@@ -308,7 +311,7 @@ def sine_experiment(params: BoucWen, control: str, tests, *, n_periods: int = 8,
     ``(amplitude, frequency)`` pair in ``tests`` (the paper's section 3.2 and 4 setups), each
     with its own noise stream spawned from ``seed``, sampled at ``fs`` (default L samples
     per period) and reduced to N harmonics over L samples per period."""
-    from .residuals import Experiment
+    from .experiment import Experiment
     from .conditioning import prepare_test
 
     tests = [(float(A), float(f)) for A, f in tests]

@@ -69,6 +69,32 @@ def _identify_source(path: Path) -> Source:
     return Source(str(path), "identify", p[None, :], None, math.nan, str(st["control"]), mass, {})
 
 
+def fit_source(fit) -> Source:
+    """A prediction source from an LM fit (bwuq.fitting.Fit): its point estimate."""
+    st = fit.settings
+    return Source("fit", "identify", fit.params.to_array()[None, :], None, math.nan, str(st["control"]),
+                  float(st.get("mass", 0.0)), {})
+
+
+def posterior_source(dt, control: str, mass: float, draws: int, seed: int, where: str) -> Source:
+    """A prediction source from a posterior DataTree: ``draws`` draws chosen with ``seed``,
+    their discrepancy, the pooled per-sample noise and the fit's misfit shape."""
+    post = dt["posterior"].to_dataset()
+    cd = dt["constant_data"].to_dataset()
+    flat = {k: np.asarray(post[k]).reshape(-1) for k in post.data_vars}
+    n = flat["n"].size
+    cols = [flat[k] if k in flat else np.zeros(n) for k in ALL_NAMES]
+    noise = np.asarray(cd["noise_sample_sd"], dtype=float) if "noise_sample_sd" in cd else np.full(1, np.nan)
+    shape = np.asarray(cd["misfit_quantiles"], dtype=float) if "misfit_quantiles" in cd else None
+    rng = np.random.default_rng(seed)
+    idx = np.sort(rng.choice(n, size=min(int(draws), n), replace=False))
+    P = np.column_stack(cols)[idx]
+    delta = flat["delta"][idx] if "delta" in flat else None
+    fin = noise[np.isfinite(noise)]
+    return Source(where, "posterior", P, delta, float(np.sqrt(np.mean(fin ** 2))) if fin.size else 0.0,
+                  control, mass, {}, shape)
+
+
 def _posterior_source(folder: Path, draws: int, seed: int) -> Source:
     import arviz as az
     nc, summ = folder / "posterior.nc", folder / "summary.json"
@@ -76,23 +102,10 @@ def _posterior_source(folder: Path, draws: int, seed: int) -> Source:
         raise RecordError(folder, "not a bwuq sample folder (posterior.nc and summary.json missing)")
     st = _read_json(summ).get("settings", {})
     try:
-        dt = az.from_netcdf(str(nc))
-        post = dt["posterior"].to_dataset()
-        cd = dt["constant_data"].to_dataset()
-        flat = {k: np.asarray(post[k]).reshape(-1) for k in post.data_vars}
-        n = flat["n"].size
-        cols = [flat[k] if k in flat else np.zeros(n) for k in ALL_NAMES]
-        noise = np.asarray(cd["noise_sample_sd"], dtype=float) if "noise_sample_sd" in cd else np.full(1, np.nan)
-        shape = np.asarray(cd["misfit_quantiles"], dtype=float) if "misfit_quantiles" in cd else None
+        return posterior_source(az.from_netcdf(str(nc)), str(st.get("control", "displacement")),
+                                float(st.get("mass", 0.0)), draws, seed, str(folder))
     except (OSError, KeyError, ValueError) as e:
         raise RecordError(nc, f"not a bwuq posterior ({e})") from None
-    rng = np.random.default_rng(seed)
-    idx = np.sort(rng.choice(n, size=min(int(draws), n), replace=False))
-    P = np.column_stack(cols)[idx]
-    delta = flat["delta"][idx] if "delta" in flat else None
-    fin = noise[np.isfinite(noise)]
-    return Source(str(folder), "posterior", P, delta, float(np.sqrt(np.mean(fin ** 2))) if fin.size else 0.0,
-                  str(st.get("control", "displacement")), float(st.get("mass", 0.0)), {}, shape)
 
 
 def load_source(path, draws: int = 200, seed: int = 0) -> Source:

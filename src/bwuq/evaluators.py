@@ -1,0 +1,17 @@
+"""One interface over the residual kinds: ``make_residual(exp, kind)`` returns an object
+with ``__call__(p)`` (the residual), ``jac``/``both`` and ``substeps``, whatever the kind."""
+
+from __future__ import annotations
+
+from .residuals import Residual
+
+__all__ = ["make_residual"]
+
+
+def make_residual(exp, kind: str, weights: str = "unit", substeps: int = 2, fit_z0: bool = False):
+    """The residual of one kind: :class:`bwuq.residuals.Residual` (equation, output; eqs.
+    11-18) or :class:`bwuq.timedomain.TimeResidual` (time, the response from rest)."""
+    if kind == "time":
+        from .timedomain import TimeResidual
+        return TimeResidual(exp, weights, substeps=substeps, fit_z0=fit_z0)
+    return Residual(exp, kind, weights, substeps=substeps)

@@ -1,0 +1,82 @@
+"""The LM fit as text and HTML, after lmfit's fit_report: every start's outcome, each
+parameter as value +/- standard error (relative %), the correlations above 0.1, the cost
+and the lack of fit."""
+
+from __future__ import annotations
+
+import html
+
+import numpy as np
+
+__all__ = ["fit_report", "fit_html", "fit_repr", "adequacy_lines", "CORRELATION_MIN"]
+
+CORRELATION_MIN = 0.1  # correlations of smaller size are not listed
+
+
+def adequacy_lines(a: dict) -> list[str]:
+    """The lack-of-fit statistic and the force-harmonic NRMSE, one line each."""
+    out = []
+    if a.get("chi2_per_dof") is not None:
+        verdict = ("REJECTED: the model does not fit the records down to their noise" if a["rejected"]
+                   else "consistent with the measured noise")
+        out.append(f"lack of fit ({a['residual']} residual, measured noise): chi2/dof = {a['chi2_per_dof']:.4g} "
+                   f"over {a['dof']:.0f} dof, p = {a['p_value']:.3g}: {verdict}")
+    elif a:
+        out.append("lack of fit: the noise is not measured (fewer than 2 periods): no chi-square")
+    h = a.get("harmonic_nrmse")
+    if h:
+        out.append(f"force-harmonic NRMSE, harmonics {h['band'][0]}-{h['band'][1]}: {h['pooled']:.4f} pooled over "
+                   f"the tests ({min(h['tests']):.3f} to {max(h['tests']):.3f} per test)")
+    return out
+
+
+def _relative(v, se) -> str:
+    return f"{100 * abs(se / v):.3g} %" if v and np.isfinite(se) else "-"
+
+
+def _correlations(fit) -> list[tuple[str, str, float]]:
+    c, k = np.asarray(fit.correlation, dtype=float), fit.names
+    pairs = [(k[i], k[j], float(c[i, j])) for i in range(len(k)) for j in range(i + 1, len(k))
+             if np.isfinite(c[i, j]) and abs(c[i, j]) > CORRELATION_MIN]
+    return sorted(pairs, key=lambda t: -abs(t[2]))
+
+
+def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
+    """Every start's outcome, then the answer: value, standard error, relative error (and
+    the truth when given), z_m, the correlations above CORRELATION_MIN, the lack of fit."""
+    keys, w = fit.names, 11
+    head = f"{'start':>6} {'stage':<9}" + "".join(f"{k:>{w}}" for k in keys) + f"{'cost':>{w + 2}}  status"
+    lines = [head, "-" * len(head)]
+    for s in fit.starts:
+        vals = ("".join(f"{getattr(s.params, k):>{w}.5g}" for k in keys) if s.params is not None
+                else "".join(f"{'-':>{w}}" for _ in keys))
+        lines.append(f"{str(s.start.get('index')):>6} {str(s.start.get('stage')):<9}{vals}{s.cost:>{w + 2}.4g}  {s.status}")
+    lines += ["", f"{'parameter':<10}{'estimate':>13}{'std. error':>13}{'relative':>11}" + (f"{'truth':>13}" if truth else "")]
+    for k in keys:
+        v, se = getattr(fit.params, k), fit.standard_errors[k]
+        row = f"{k:<10}{v:>13.6g}{se:>13.3g}{_relative(v, se):>11}"
+        lines.append(row + (f"{truth.get(k, 0.0):>13.6g}" if truth else ""))
+    lines.append(f"z_m = {fit.params.z_m:.6g} (eq. 6); cost = {fit.cost:.6g}; converged = {fit.converged}")
+    corr = _correlations(fit)
+    if corr:
+        lines.append("correlations above 0.1: " + ", ".join(f"{a}-{b} {c:+.3f}" for a, b, c in corr))
+    lines += adequacy_lines(fit.adequacy)
+    return (f"{name}\n" if name else "") + "\n".join(lines)
+
+
+def fit_repr(fit) -> str:
+    body = ", ".join(f"{k}={getattr(fit.params, k):.5g}±{fit.standard_errors[k]:.2g}" for k in fit.names)
+    return f"<Fit {body}; cost {fit.cost:.4g}, {'converged' if fit.converged else 'NOT converged'}>"
+
+
+def fit_html(fit) -> str:
+    e = html.escape
+    rows = "".join(f"<tr><td>{e(k)}</td><td>{getattr(fit.params, k):.6g}</td><td>{fit.standard_errors[k]:.3g}</td>"
+                   f"<td>{_relative(getattr(fit.params, k), fit.standard_errors[k])}</td></tr>" for k in fit.names)
+    starts = "".join(f"<tr><td>{s.start.get('index')}</td><td>{e(str(s.start.get('stage')))}</td>"
+                     f"<td>{s.cost:.4g}</td><td>{e(s.status)}</td></tr>" for s in fit.starts)
+    extra = "".join(f"<p>{e(line)}</p>" for line in adequacy_lines(fit.adequacy))
+    return (f"<table><tr><th>parameter</th><th>estimate</th><th>std. error</th><th>relative</th></tr>{rows}</table>"
+            f"<p>cost {fit.cost:.6g}; converged {fit.converged}; z_m = {fit.params.z_m:.6g}</p>{extra}"
+            f"<details><summary>{len(fit.starts)} starts</summary><table><tr><th>start</th><th>stage</th>"
+            f"<th>cost</th><th>status</th></tr>{starts}</table></details>")

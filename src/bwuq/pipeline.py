@@ -1,0 +1,143 @@
+"""The pipeline as library calls: load -> identify -> sample -> predict -> report.
+
+The command line (``bwuq.cli``) is argparse around these functions; notebooks call them
+through the package facade (``bwuq.load``, ``bwuq.identify`` ...).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelError
+
+__all__ = ["DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset",
+           "identify", "sample", "predict", "report", "simulate"]
+
+DEFAULT_HARMONICS = 15  # N
+DEFAULT_SAMPLES = 256  # L, samples per period
+
+
+def load_manifest_experiment(manifest, harmonics: int = DEFAULT_HARMONICS, samples: int = DEFAULT_SAMPLES,
+                             keep_aperiodic: bool = False):
+    """(Manifest, Experiment) of an isolator.toml (or its folder), in the harmonic layout;
+    aperiodic records kept for the time-domain residual with ``keep_aperiodic``."""
+    from .experiment import Experiment
+    from .records import load_isolator
+    m, tests = load_isolator(manifest, N=harmonics, L=samples, keep_aperiodic=keep_aperiodic)
+    return m, Experiment.from_tests(tests, m.control, m.mass, L=samples)
+
+
+def load(manifest, harmonics: int = DEFAULT_HARMONICS, samples: int = DEFAULT_SAMPLES,
+         keep_aperiodic: bool = False):
+    """The Experiment of an isolator.toml (or its folder): every record conditioned
+    (bwuq.conditioning) and reduced to its harmonic vectors (eqs. 8-9)."""
+    return load_manifest_experiment(manifest, harmonics, samples, keep_aperiodic)[1]
+
+
+def resolve_offset(offset, exp) -> tuple[bool, str]:
+    """``offset`` True / False, or None for auto: (whether F0 is in the model, why)."""
+    from .fitting import OFFSET_MIN, needs_offset
+    if offset is not None:
+        return bool(offset), "asked for" if offset else "left out as asked"
+    on = needs_offset(exp)
+    med = float(np.median(np.abs(exp.F[:, 0] / 2) / exp.force_amplitude))
+    why = (f"auto: the mean force is {100 * med:.1f} % of the force amplitude (median over the tests; an offset "
+           f"above {100 * OFFSET_MIN:g} %)") if exp.control == "displacement" else "auto: force control"
+    return on, why
+
+
+def _starts(exp, starts, viscous):
+    from .fitting import linear_start
+    if starts in (None, "paper"):
+        return None
+    if starts == "linear":
+        return [linear_start(exp, viscous=viscous)]
+    return list(starts)
+
+
+def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, constraint: str = "none",
+             viscous: bool = False, offset: bool | None = None, starts="paper", z0: str = "rest"):
+    """The LM estimate (bwuq.fitting.identify) with the CLI's defaults: ``offset`` None is
+    auto (on when the mean force shows one), ``starts`` "paper" (the paper's four and the
+    loops' geometry), "linear" or a list of BoucWen; ``z0`` "rest" or "fit" (the time-domain residual's z(0))."""
+    from .fitting import identify as fit
+    from .model import FORMULA_NAMES
+    formula = FORMULA_NAMES.get(formula, formula) if isinstance(formula, str) else formula
+    on, why = resolve_offset(offset, exp)
+    result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint, viscous=viscous,
+                 starts=_starts(exp, starts, viscous), offset=on, fit_z0=z0 == "fit")
+    result.settings["offset_reason"] = why
+    return result
+
+
+def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int = 0, workers: int = 1,
+           priors: dict | None = None, out=None, resume: bool = False, residual: str = "output",
+           discrepancy: bool = True, max_steps: int = 20000, progress: bool = True):
+    """The posterior (a :class:`bwuq.results.Posterior`) by emcee on the residual the LM
+    used, started around ``fit`` (identified here when None). In memory by default; with
+    ``out``, the chain is kept in ``out/chain.h5`` (resumable). ``priors``: {name: Prior
+    or "uniform(a, b)"} over the defaults (posterior.default_priors)."""
+    from . import sampling
+    from .posterior import LogPosterior, default_priors, priors_from_manifest
+    from .results import Posterior
+    if fit is None:
+        fit = identify(exp, residual={"output": "pipeline"}.get(residual, residual))
+    formula, viscous = int(fit.settings["formula"]), bool(fit.settings["viscous"])
+    offset, nz = "F0" in fit.names, exp.M if fit.settings.get("z0") is not None else 0
+    pri = priors_from_manifest({k: str(v) for k, v in (priors or {}).items()},
+                               default_priors(exp, fit.params, formula, viscous, offset, nz))
+    logpost = LogPosterior(exp, fit.params, kind=residual, formula=formula, viscous=viscous, priors=pri,
+                           offset=offset, discrepancy=discrepancy, z0=fit.settings.get("z0"),
+                           substeps=fit.settings["substeps"])
+    q, se = sampling.lm_start(fit, logpost.coords)
+    st = sampling.Settings(nwalkers=walkers, steps=steps, max_steps=max_steps, seed=seed, workers=workers,
+                           progress=progress)
+    settings = {"residual": residual, "formula": formula, "viscous": viscous, "offset": offset,
+                "discrepancy": "on" if discrepancy else "off", "harmonics": exp.N, "samples_per_period": exp.L,
+                "substeps": fit.settings["substeps"], "control": exp.control, "mass": exp.mass, "walkers": walkers,
+                "steps": steps, "max_steps": max_steps, "seed": seed, "workers": workers,
+                "priors": {k: str(v) for k, v in pri.items()}, "files": [str(Path(f).resolve()) for f in exp.files]}
+    backend = sampling.run(logpost, q, se, out, st, resume=resume)
+    dt = sampling.build_datatree(logpost, backend, st, settings)
+    summary = sampling.summarize(dt, logpost, backend, st, settings)
+    summary["lack_of_fit"] = fit.to_json()["lack_of_fit"]
+    return Posterior(dt, summary, fit)
+
+
+def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0):
+    """The response from rest along a record (bwuq.prediction.predict) from a Fit, a
+    Posterior, an identify JSON or a sample folder; the 90 % band from a posterior."""
+    from .fitting import Fit
+    from .prediction import fit_source, load_source, posterior_source, predict as run
+    from .results import Posterior
+    if isinstance(source, Fit):
+        src = fit_source(source)
+    elif isinstance(source, Posterior):
+        st = source.summary_dict["settings"]
+        src = posterior_source(source.datatree, st.get("control", "displacement"), float(st.get("mass", 0.0)),
+                               draws, seed, "posterior")
+    else:
+        src = load_source(source, draws=draws, seed=seed)
+    return run(src, np.asarray(t, dtype=float), np.asarray(signal, dtype=float), measured=measured, seed=seed)
+
+
+def report(exp, fit, posterior, out, draws: int = 200, seed: int = 0):
+    """Write the report of a posterior (report.html, report.md, figures) into ``out``,
+    saving the posterior there first. Returns (html, md) paths."""
+    from .reporting import report_folder
+    posterior.save(out)
+    return report_folder(exp, out, max_draws=draws, seed=seed)
+
+
+def simulate(out, params=None, control: str = "displacement", amplitudes=(2.0, 4.0, 6.0), frequencies=None,
+             **kw):
+    """Write a synthetic isolator folder (bwuq.simulation.synthetic_isolator); returns the
+    manifest path. ``params`` a BoucWen (default set 1 of the paper)."""
+    from .model import SET1
+    from .simulation import synthetic_isolator
+    if control not in ("displacement", "force"):
+        raise ModelError(f"unknown control mode {control!r}")
+    freqs = list(frequencies) if frequencies else [1.0 / (2 * np.pi)]
+    return synthetic_isolator(Path(out), params or SET1, control, list(amplitudes), freqs, **kw)

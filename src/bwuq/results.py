@@ -1,0 +1,100 @@
+"""Result objects that read well: :class:`Posterior` (the Fit is bwuq.fitting.Fit)."""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import RecordError
+
+__all__ = ["Posterior", "summary_text"]
+
+
+def summary_text(summary: dict) -> str:
+    """The posterior's table: mean, sd, median, 90 % HDI, R-hat and ESS per parameter, then
+    the chain's length, acceptance and convergence."""
+    def f(v, spec):  # null: a diagnostic the chain is too short to estimate
+        return "-" if v is None else format(v, spec)
+
+    rows = [f"{'parameter':<10}{'mean':>12}{'sd':>11}{'median':>12}{'90% HDI':>26}{'R-hat':>8}{'ESS':>8}"]
+    for k, v in summary["parameters"].items():
+        lo, hi = v["hdi_90"]
+        rows.append(f"{k:<10}{v['mean']:>12.5g}{v['sd']:>11.3g}{v['median']:>12.5g}"
+                    f"{f'[{lo:.4g}, {hi:.4g}]':>26}{f(v['r_hat'], '.3f'):>8}{f(v['ess_bulk'], '.0f'):>8}")
+    d = summary["diagnostics"]
+    rows.append(f"{d['steps']} steps x {d['walkers']} walkers ({f(d['steps_per_tau'], '.0f')} autocorrelation "
+                f"times), acceptance {d['acceptance_fraction']['mean']:.2f}, max R-hat {f(d['r_hat_max'], '.3f')}")
+    return "\n".join(rows)
+
+
+class Posterior:
+    """A sampled posterior: the ArviZ DataTree (``posterior``, ``sample_stats``,
+    ``observed_data``, ``constant_data``), the summary (the dict of summary.json) and the
+    LM fit it started from."""
+
+    def __init__(self, datatree, summary: dict, fit=None):
+        self.datatree = datatree
+        self.summary_dict = summary
+        self.fit = fit
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.summary_dict["parameters"])
+
+    def summary(self):
+        """ArviZ's summary (a pandas DataFrame) with 90 % HDI."""
+        import arviz as az
+        return az.summary(self.datatree, var_names=self.names, ci_prob=0.9, ci_kind="hdi")
+
+    def draws(self, n: int, seed: int = 0) -> dict[str, np.ndarray]:
+        """``n`` draws of every parameter (without replacement, chosen with ``seed``)."""
+        post = self.datatree["posterior"].to_dataset()
+        flat = {k: np.asarray(post[k]).reshape(-1) for k in self.names if k in post}
+        total = next(iter(flat.values())).size
+        idx = np.sort(np.random.default_rng(seed).choice(total, size=min(n, total), replace=False))
+        return {k: v[idx] for k, v in flat.items()}
+
+    def __str__(self) -> str:
+        return summary_text(self.summary_dict)
+
+    def __repr__(self) -> str:
+        p = self.summary_dict["parameters"]
+        body = ", ".join(f"{k}={v['median']:.4g}±{v['sd']:.2g}" for k, v in p.items())
+        return f"<Posterior {self.summary_dict['diagnostics']['steps']} steps: {body}>"
+
+    def _repr_html_(self) -> str:
+        e = html.escape
+        rows = "".join(f"<tr><td>{e(k)}</td><td>{v['median']:.5g}</td><td>{v['sd']:.3g}</td>"
+                       f"<td>[{v['hdi_90'][0]:.4g}, {v['hdi_90'][1]:.4g}]</td>"
+                       f"<td>{'-' if v['r_hat'] is None else format(v['r_hat'], '.3f')}</td></tr>"
+                       for k, v in self.summary_dict["parameters"].items())
+        d = self.summary_dict["diagnostics"]
+        warn = "".join(f"<li>{e(w)}</li>" for w in d.get("warnings", []))
+        return (f"<table><tr><th>parameter</th><th>median</th><th>sd</th><th>90 % HDI</th><th>R-hat</th></tr>"
+                f"{rows}</table><p>{d['steps']} steps x {d['walkers']} walkers</p>"
+                + (f"<ul>{warn}</ul>" if warn else ""))
+
+    def save(self, folder) -> Path:
+        """posterior.nc, summary.json (and identify.json of the fit) into ``folder``, atomically."""
+        from . import __version__
+        from .outputs import OUTPUT_MARK, write_bytes_atomic
+        from .records import json_safe
+        folder = Path(folder)
+        write_bytes_atomic(folder / "posterior.nc", bytes(self.datatree.to_netcdf(engine="h5netcdf")))
+        items = [("summary.json", self.summary_dict)] + ([("identify.json", self.fit.to_json())] if self.fit else [])
+        for name, data in items:
+            text = json.dumps({OUTPUT_MARK: __version__, **json_safe(data)}, indent=2, allow_nan=False) + "\n"
+            write_bytes_atomic(folder / name, text.encode())
+        return folder
+
+    @classmethod
+    def load(cls, folder) -> "Posterior":
+        """A posterior saved by :meth:`save` or written by ``bwuq sample``."""
+        from .reporting import read_sample_folder
+        summary, ident, dt = read_sample_folder(folder)
+        if not isinstance(summary.get("diagnostics"), dict):
+            raise RecordError(Path(folder) / "summary.json", "has no diagnostics: not a bwuq posterior summary")
+        return cls(dt, summary, None)

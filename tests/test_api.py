@@ -1,0 +1,143 @@
+"""Issue 12: the Python API (bwuq.load, identify, sample, predict, report, simulate), its
+result objects, the quickstart example, and the import graph."""
+
+import ast
+import json
+import runpy
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bwuq
+from bwuq.records import read_record
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "bwuq"
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    return bwuq.simulate(tmp_path_factory.mktemp("api") / "iso", eps=0.02, seed=3)
+
+
+@pytest.fixture(scope="module")
+def fitted(folder):
+    exp = bwuq.load(folder, harmonics=5)
+    return exp, bwuq.identify(exp)
+
+
+def test_facade_lists_its_names_and_imports_them_lazily():
+    assert set(bwuq.__all__) >= {"load", "identify", "sample", "predict", "report", "simulate", "BoucWen",
+                                 "Experiment", "Fit", "Posterior", "Prior", "Prediction", "RecordError"}
+    code = "import sys, bwuq; print(sorted(m for m in sys.modules if m.startswith('bwuq.')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"  # nothing but the package itself until a name is used
+    with pytest.raises(AttributeError):
+        bwuq.no_such_name
+
+
+def test_identify_recovers_the_truth_and_reads_well(fitted):
+    exp, fit = fitted
+    truth = bwuq.BoucWen(0.1, 1.0, 0.5, 0.5, 1.5)  # set 1 of the paper
+    for k in ("b", "alpha", "n"):
+        assert abs(getattr(fit.params, k) - getattr(truth, k)) < 4 * fit.stderr[k]
+    text = str(fit)
+    assert "relative" in text and "correlations above 0.1" in text and "lack of fit" in text
+    assert all(f"{s.status}" in text for s in fit.starts)
+    r = repr(fit)
+    assert r.startswith("<Fit b=") and "np.float64" not in r and len(r) < 300
+    assert "<table>" in fit._repr_html_()
+    c = fit.correlations()
+    assert c["beta"]["gamma"] == pytest.approx(fit.correlation[2][3]) and c["n"]["n"] == pytest.approx(1.0)
+
+
+def test_fit_json_round_trip(fitted, tmp_path):
+    _, fit = fitted
+    data = json.loads(json.dumps(fit.to_json()))
+    again = bwuq.Fit.from_json(data)
+    assert again.params == fit.params and again.stderr == pytest.approx(fit.stderr)
+    assert str(again) == str(fit)
+
+
+def test_sample_in_memory_then_save_load_predict_report(fitted, tmp_path):
+    exp, fit = fitted
+    post = bwuq.sample(exp, fit, steps=300, seed=1, progress=False)
+    assert not any(tmp_path.iterdir())  # in memory: nothing written
+    df = post.summary()
+    assert {"mean", "sd", "hdi90_lb", "hdi90_ub", "r_hat"} <= set(df.columns)
+    assert list(df.index[:5]) == ["b", "alpha", "beta", "gamma", "n"]
+    d = post.draws(7, seed=2)
+    assert set(d) >= {"b", "n"} and d["n"].shape == (7,)
+    assert "90% HDI" in str(post) and repr(post).startswith("<Posterior 300 steps")
+    assert "<table>" in post._repr_html_()
+    post.save(tmp_path / "p")
+    back = bwuq.Posterior.load(tmp_path / "p")
+    assert back.summary_dict["parameters"] == post.summary_dict["parameters"]
+    t, x, F = read_record(exp.files[0])
+    pred = bwuq.predict(post, t, x, measured=F)
+    assert pred.lower is not None and 0.0 < pred.coverage() <= 1.0 and np.isfinite(pred.nrmse())
+    lm = bwuq.predict(fit, t, x, measured=F)
+    assert lm.lower is None and abs(lm.nrmse() - pred.nrmse()) < 0.05
+    html, md = bwuq.report(exp, fit, post, tmp_path / "r")
+    assert html.is_file() and md.is_file()
+
+
+def test_sample_on_disk_matches_the_cli(folder, fitted, tmp_path):
+    """The same seed and settings: the library's chain is the command line's."""
+    from bwuq import cli
+    exp, fit = fitted
+    post = bwuq.sample(exp, fit, steps=200, seed=4, progress=False, out=tmp_path / "lib")
+    assert (tmp_path / "lib" / "chain.h5").is_file()
+    assert cli.main(["sample", str(folder), "--out", str(tmp_path / "cli"), "--harmonics", "5", "--steps", "200",
+                     "--seed", "4", "--quiet"]) == 0
+    a = post.datatree["posterior"].to_dataset()
+    b = bwuq.Posterior.load(tmp_path / "cli").datatree["posterior"].to_dataset()
+    assert np.array_equal(np.asarray(a["n"]), np.asarray(b["n"]))
+
+
+def test_quickstart_runs_and_prints_a_fit_report(folder, capsys):
+    script = ROOT / "examples" / "quickstart.py"
+    assert len([line for line in script.read_text().splitlines() if line.strip() and not line.startswith(
+        ("#", '"""', "    python", "import", "from"))]) <= 20
+    old = sys.argv
+    sys.argv = [str(script), str(folder)]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    finally:
+        sys.argv = old
+    out = capsys.readouterr().out
+    assert "parameter      estimate   std. error   relative" in out and "converged = True" in out
+    assert "hdi90_lb" in out and "NRMSE" in out and out.strip().endswith("report.html")
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    mods = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative to bwuq
+                mods |= {f"bwuq.{base}" if base else f"bwuq.{a.name}" for a in node.names}
+            elif base.startswith("bwuq"):
+                mods.add(base)
+        elif isinstance(node, ast.Import):
+            mods |= {a.name for a in node.names if a.name.startswith("bwuq")}
+    return {m for m in mods if m != "bwuq"}
+
+
+def test_no_module_imports_the_cli_and_no_cycles():
+    graph = {f"bwuq.{p.stem}": _imports(p) for p in SRC.glob("*.py") if p.stem != "__init__"}
+    for mod, deps in graph.items():
+        assert "bwuq.cli" not in deps or mod == "bwuq.cli", mod
+    for path in list((ROOT / "studies").glob("*.py")) + list((ROOT / "benchmarks").glob("*.py")):
+        assert "bwuq.cli" not in _imports(path) or path.stem == "run", path  # run.py times the CLI process
+
+    def visit(m, stack):
+        assert m not in stack, " -> ".join(stack + [m])
+        for d in graph.get(m, ()):
+            visit(d, stack + [m])
+    for m in graph:
+        visit(m, [])
