@@ -141,3 +141,34 @@ def test_no_module_imports_the_cli_and_no_cycles():
             visit(d, stack + [m])
     for m in graph:
         visit(m, [])
+
+
+def test_fixed_parameters_in_lm_and_posterior(folder, fitted, capfd, tmp_path):
+    """--fix n=1.5 (the truth): n held exactly, the others still identified, one fewer
+    sampled coordinate, n constant in posterior.nc; a bad --fix is one line."""
+    from bwuq import cli
+    exp, free = fitted
+    fit = bwuq.identify(exp, fixed={"n": 1.5})
+    assert fit.params.n == 1.5 and fit.stderr["n"] == 0.0
+    assert fit.cost >= free.cost * (1 - 1e-9)  # a constrained optimum is no better
+    assert fit.stderr["alpha"] < free.stderr["alpha"]  # n's share of alpha's error is gone
+    assert abs(fit.params.alpha - 1.0) < 4 * fit.stderr["alpha"]
+    assert "fixed" in str(fit).split("parameter", 1)[1].splitlines()[5]
+    post = bwuq.sample(exp, fit, steps=200, progress=False)
+    assert "n" not in post.names
+    n = np.asarray(post.datatree["posterior"].to_dataset()["n"])
+    assert np.all(n == 1.5)
+    capfd.readouterr()
+    assert cli.main(["identify", str(folder), "--harmonics", "5", "--fix", "n=1.5", "--fix", "b=0.1",
+                     "--json", str(tmp_path / "f.json")]) == 0
+    data = json.loads((tmp_path / "f.json").read_text())
+    assert data["settings"]["fixed"] == {"n": 1.5, "b": 0.1} and data["parameters"]["b"] == 0.1
+    for bad in ("zeta=1", "n", "n=abc", "alpha=-1"):
+        capfd.readouterr()
+        try:
+            code = cli.main(["identify", str(folder), "--fix", bad])
+        except SystemExit as e:  # argparse
+            code = e.code
+        assert code == 2
+        err = capfd.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "Traceback" not in err[0] and ("fix" in err[0]), err

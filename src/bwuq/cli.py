@@ -29,6 +29,28 @@ def _floats(text):
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
+def _fix(text):
+    """--fix NAME=VALUE[,NAME=VALUE...] -> {name: value}."""
+    out = {}
+    for item in text.split(","):
+        name, sep, value = item.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected NAME=VALUE (e.g. n=1), got {item!r}") from None
+        if not sep or not name.strip():
+            raise argparse.ArgumentTypeError(f"expected NAME=VALUE (e.g. n=1), got {item!r}")
+    return out
+
+
+def fixed_args(args) -> dict:
+    """The --fix options merged into one {name: value}."""
+    out = {}
+    for d in getattr(args, "fix", None) or []:
+        out.update(d)
+    return out
+
+
 def _formula(text):
     from .model import FORMULA_NAMES
     if text not in FORMULA_NAMES:
@@ -184,7 +206,7 @@ def run_identify(manifest_path, args):
     offset, why = resolve_offset(args, exp)
     fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
                    constraint=args.constraint, viscous=args.viscous, starts=_starts(args, exp), offset=offset,
-                   fit_z0=getattr(args, "z0", "rest") == "fit")
+                   fit_z0=getattr(args, "z0", "rest") == "fit", fixed=fixed_args(args))
     data = fit.to_json()
     data["settings"].update({"manifest": str(Path(manifest.path).resolve()), "isolator": manifest.name,
                              "files": resolved(exp.files), "seconds": round(time.perf_counter() - t0, 3),
@@ -323,7 +345,7 @@ def _sample_fit(args, exp, offset):
         residual = args.residual
     try:
         return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous,
-                        starts=_starts(args, exp), offset=offset, fit_z0=args.z0 == "fit")
+                        starts=_starts(args, exp), offset=offset, fit_z0=args.z0 == "fit", fixed=fixed_args(args))
     except IdentificationError as e:
         raise RecordError(args.manifest, str(e)) from None
 
@@ -351,7 +373,7 @@ def likelihood_settings(args, exp, offset, fit, priors) -> dict:
     return {"residual": args.residual, "formula": args.formula, "viscous": args.viscous, "offset": offset,
             "discrepancy": args.discrepancy, "z0": args.z0, "harmonics": exp.N, "samples_per_period": exp.L,
             "substeps": fit.settings["substeps"], "control": exp.control, "mass": exp.mass,
-            "walkers": args.walkers, "priors": {k: str(v) for k, v in priors.items()}}
+            "walkers": args.walkers, "priors": {k: str(v) for k, v in priors.items()}, "fixed": fit.settings["fixed"]}
 
 
 def _remove_outputs(out: Path):
@@ -408,7 +430,8 @@ def cmd_sample(args) -> int:
                                                                       offset, nz))
         logpost = LogPosterior(exp, fit.params, kind=args.residual, formula=args.formula, viscous=args.viscous,
                                priors=priors, offset=offset, discrepancy=args.discrepancy == "on",
-                               z0=fit.settings.get("z0"), substeps=fit.settings["substeps"])
+                               z0=fit.settings.get("z0"), substeps=fit.settings["substeps"],
+                               fixed=fit.settings["fixed"])
         lm_q, se = sampling.lm_start(fit, logpost.coords)
         st = sampling.Settings(nwalkers=args.walkers, steps=args.steps, max_steps=args.max_steps, seed=args.seed,
                                workers=args.workers, progress=not args.quiet)
@@ -596,6 +619,8 @@ def add_model_options(p) -> None:
                    help="a force offset F0 in the model, r = F0 + b x + c xdot + z (default: auto, when the mean "
                         "force shows one under displacement control)")
     g.add_argument("--no-offset", dest="offset", action="store_const", const=False, help="no force offset")
+    p.add_argument("--fix", type=_fix, action="append", metavar="NAME=VALUE",
+                   help="hold a parameter at a value in LM and the posterior, e.g. --fix n=1 (repeatable)")
     p.add_argument("--z0", choices=("rest", "fit"), default="rest",
                    help="time-domain residual: z(0) = 0 (rest, default) or a nuisance parameter per test (fit)")
 

@@ -52,9 +52,10 @@ def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
                 else "".join(f"{'-':>{w}}" for _ in keys))
         lines.append(f"{str(s.start.get('index')):>6} {str(s.start.get('stage')):<9}{vals}{s.cost:>{w + 2}.4g}  {s.status}")
     lines += ["", f"{'parameter':<10}{'estimate':>13}{'std. error':>13}{'relative':>11}" + (f"{'truth':>13}" if truth else "")]
+    held = fit.settings.get("fixed") or {}
     for k in keys:
         v, se = getattr(fit.params, k), fit.standard_errors[k]
-        row = f"{k:<10}{v:>13.6g}{se:>13.3g}{_relative(v, se):>11}"
+        row = f"{k:<10}{v:>13.6g}{'fixed':>13}{'-':>11}" if k in held else f"{k:<10}{v:>13.6g}{se:>13.3g}{_relative(v, se):>11}"
         lines.append(row + (f"{truth.get(k, 0.0):>13.6g}" if truth else ""))
     lines.append(f"z_m = {fit.params.z_m:.6g} (eq. 6); cost = {fit.cost:.6g}; converged = {fit.converged}")
     corr = _correlations(fit)

@@ -51,6 +51,7 @@ class Parameterization:
     viscous: bool = False
     offset: bool = False
     extra: int = 0
+    fixed: tuple = ()  # ((name, value), ...): parameters held at these values (--fix)
 
     def __post_init__(self):
         if self.formula not in FORMULAS:
@@ -60,6 +61,29 @@ class Parameterization:
             raise ModelError("the normalised form (formula 3) takes no constraint")
         if self.constraint not in CONSTRAINTS:
             raise ModelError(f"unknown constraint {self.constraint!r}; choose from {', '.join(CONSTRAINTS)}")
+        check_fixed(dict(self.fixed), self.fixable)
+
+    @property
+    def fixable(self) -> tuple[str, ...]:
+        """The parameters --fix can hold: the model's own slots (beta and gamma under formula 1
+        without a constraint)."""
+        bg = ("beta", "gamma") if self.formula == 1 and self.constraint == "none" else ()
+        return ("b", "alpha") + bg + ("n",) + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
+
+    def free(self, size: int) -> list[int]:
+        """The entries of theta LM moves: all but the fixed parameters' slots."""
+        held = {k for k, _ in self.fixed}
+        return [i for i, k in enumerate(self.names[:size]) if k not in held] + list(range(len(self.names), size))
+
+    def hold(self, theta) -> np.ndarray:
+        """theta with the fixed parameters' slots set to their values."""
+        theta = np.asarray(theta, dtype=float)
+        if not self.fixed:
+            return theta
+        held = self.from_params(dataclasses.replace(self.params(theta), **dict(self.fixed)))
+        if self.extra:
+            held[-self.extra:] = theta[-self.extra:]
+        return held
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -363,6 +387,19 @@ def classify(params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
     return "converged" if ok else "not-converged"
 
 
+def check_fixed(fixed: dict, fixable) -> None:
+    """ModelError unless each fixed parameter is one the model identifies, with a usable value."""
+    for k, v in fixed.items():
+        if k not in fixable:
+            raise ModelError(f"cannot fix {k!r}: the model's parameters are {', '.join(fixable)}")
+        if not (isinstance(v, (int, float)) and np.isfinite(v)):
+            raise ModelError(f"fixed {k} must be a finite number (got {v!r})")
+        if k == "alpha" and v <= 0:
+            raise ModelError(f"fixed alpha must be > 0 (got {v})")
+        if k == "n" and not N_RANGE[0] <= v <= N_RANGE[1]:
+            raise ModelError(f"fixed n must lie in {N_RANGE[0]}..{N_RANGE[1]} (got {v})")
+
+
 def _lm(res: Residual, par: Parameterization, theta0, max_nfev, free=None):
     """LM (eq. 14) over the entries ``free`` of theta (all by default), the rest held."""
     theta0 = np.asarray(theta0, dtype=float)
@@ -402,16 +439,17 @@ def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict,
     starts otherwise reach; the second stage is plain LM on every parameter.
     """
     try:
-        theta0 = par.from_params(start) if theta0 is None else np.asarray(theta0, dtype=float)
+        theta0 = par.hold(par.from_params(start) if theta0 is None else np.asarray(theta0, dtype=float))
     except ModelError as e:  # a start the parameterisation cannot hold (normalised: not softening)
         return StartResult(label, None, np.inf, "failed", str(e), 0)
     nfev = 0
+    free = par.free(theta0.size)
     try:
-        if staged:
+        if staged and "n" not in dict(par.fixed):
             i_n = par.names.index("n")
-            theta0, sol = _lm(res, par, theta0, max_nfev, [i for i in range(theta0.size) if i != i_n])
+            theta0, sol = _lm(res, par, theta0, max_nfev, [i for i in free if i != i_n])
             nfev = sol.nfev
-        theta, sol = _lm(res, par, theta0, max_nfev)
+        theta, sol = _lm(res, par, theta0, max_nfev, free)
         nfev += sol.nfev
     except (ValueError, np.linalg.LinAlgError, FloatingPointError) as e:
         return StartResult(label, None, np.inf, "failed", str(e), nfev)
@@ -431,6 +469,7 @@ def uncertainty(res: Residual, par: Parameterization, theta) -> tuple[dict, np.n
     reported parameters by dp/dtheta (delta method).
     """
     p, T = par.to_p(theta)
+    T = T[:, par.free(T.shape[1])]  # a fixed parameter has no error
     r, Jp = res.both(p)
     J = Jp @ T
     m, k = J.shape
@@ -575,7 +614,7 @@ def _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_
 def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit", formula: int = 1,
              constraint: str = "none", viscous: bool = False, starts=None, substeps: int = 2,
              max_nfev: int = 2000, N_equation: int | None = None, offset: bool = False,
-             fit_z0: bool = False) -> Fit:
+             fit_z0: bool = False, fixed: dict | None = None) -> Fit:
     """Identify the Bouc-Wen parameters of one experiment.
 
     ``residual``: ``"equation"`` or ``"output"`` from every start; ``"pipeline"`` (the
@@ -585,14 +624,16 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     equation stage on the periodic tests; with none, every start on the time-domain
     residual). A fixed-step RK4 residual's substeps are then refined until the answer no
     longer depends on them (:func:`check_discretisation`). ``fit_z0``: z(0) of each test as
-    a nuisance parameter of the time-domain residual. Starts that run away are reported
-    but never returned.
+    a nuisance parameter of the time-domain residual. ``fixed``: {name: value} held at
+    those values (their standard error 0). Starts that run away are reported but never
+    returned.
     """
     if residual not in RESIDUALS:
         raise ModelError(f"unknown residual {residual!r}; choose from {', '.join(RESIDUALS)}")
     if fit_z0 and residual != "time":
         raise ModelError("z(0) is a parameter of the time-domain residual only (residual time)")
-    par = Parameterization(formula, constraint, viscous, offset, exp.M if fit_z0 else 0)
+    fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in (fixed or {}).items()}
+    par = Parameterization(formula, constraint, viscous, offset, exp.M if fit_z0 else 0, tuple(sorted(fixed.items())))
     pairs = _prepare_starts(exp, starts, offset)
     res, results = _first_stage(exp, residual, weights, par, pairs, substeps, max_nfev, N_equation)
     kind, good = res.kind, _usable(results)
@@ -610,6 +651,7 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
         good = [best1]
     settings = _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, res.substeps,
                          history, N_equation)
+    settings["fixed"] = fixed
     if not good:
         tried = "; ".join(f"{s.start.get('index')} ({s.start.get('stage')}): {s.status}" for s in results)
         raise IdentificationError(f"no start converged ({len(results)} tried, residual {residual}: {tried}); check the "
@@ -620,7 +662,7 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     if fit_z0:
         settings["z0"] = [float(v) for v in z0]
     # the time-domain fit's NRMSE on the periodic steady states: at substeps that resolve a stiff loop
-    adequacy = fit_adequacy(exp, kind, best.params, len(par.names), res.substeps if kind != "time" else 16, z0)
+    adequacy = fit_adequacy(exp, kind, best.params, len(par.names) - len(fixed), res.substeps if kind != "time" else 16, z0)
     return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings,
                adequacy)
 

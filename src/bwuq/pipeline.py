@@ -58,16 +58,18 @@ def _starts(exp, starts, viscous):
 
 
 def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, constraint: str = "none",
-             viscous: bool = False, offset: bool | None = None, starts="paper", z0: str = "rest"):
+             viscous: bool = False, offset: bool | None = None, fixed: dict | None = None, starts="paper",
+             z0: str = "rest"):
     """The LM estimate (bwuq.fitting.identify) with the CLI's defaults: ``offset`` None is
     auto (on when the mean force shows one), ``starts`` "paper" (the paper's four and the
-    loops' geometry), "linear" or a list of BoucWen; ``z0`` "rest" or "fit" (the time-domain residual's z(0))."""
+    loops' geometry), "linear" or a list of BoucWen; ``fixed`` {name: value} held at those
+    values (LM and, through the fit, the posterior); ``z0`` "rest" or "fit" (the time-domain residual's z(0))."""
     from .fitting import identify as fit
     from .model import FORMULA_NAMES
     formula = FORMULA_NAMES.get(formula, formula) if isinstance(formula, str) else formula
     on, why = resolve_offset(offset, exp)
     result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint, viscous=viscous,
-                 starts=_starts(exp, starts, viscous), offset=on, fit_z0=z0 == "fit")
+                 starts=_starts(exp, starts, viscous), offset=on, fit_z0=z0 == "fit", fixed=fixed)
     result.settings["offset_reason"] = why
     return result
 
@@ -90,7 +92,7 @@ def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int
                                default_priors(exp, fit.params, formula, viscous, offset, nz))
     logpost = LogPosterior(exp, fit.params, kind=residual, formula=formula, viscous=viscous, priors=pri,
                            offset=offset, discrepancy=discrepancy, z0=fit.settings.get("z0"),
-                           substeps=fit.settings["substeps"])
+                           substeps=fit.settings["substeps"], fixed=fit.settings.get("fixed") or {})
     q, se = sampling.lm_start(fit, logpost.coords)
     st = sampling.Settings(nwalkers=walkers, steps=steps, max_steps=max_steps, seed=seed, workers=workers,
                            progress=progress)
@@ -98,7 +100,8 @@ def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int
                 "discrepancy": "on" if discrepancy else "off", "harmonics": exp.N, "samples_per_period": exp.L,
                 "substeps": fit.settings["substeps"], "control": exp.control, "mass": exp.mass, "walkers": walkers,
                 "steps": steps, "max_steps": max_steps, "seed": seed, "workers": workers,
-                "priors": {k: str(v) for k, v in pri.items()}, "files": [str(Path(f).resolve()) for f in exp.files]}
+                "priors": {k: str(v) for k, v in pri.items()}, "files": [str(Path(f).resolve()) for f in exp.files],
+                "fixed": fit.settings.get("fixed") or {}}
     backend = sampling.run(logpost, q, se, out, st, resume=resume)
     dt = sampling.build_datatree(logpost, backend, st, settings)
     summary = sampling.summarize(dt, logpost, backend, st, settings)

@@ -103,22 +103,50 @@ class Coordinates:
     viscous: bool = False
     offset: bool = False
     z0: int = 0
+    fixed: tuple = ()  # ((name, value), ...): held at the value, not sampled (--fix)
+
+    def __post_init__(self):
+        bad = [k for k, _ in self.fixed if k not in self.model_names]
+        if bad:
+            raise ModelError(f"cannot fix {', '.join(bad)} in these coordinates ({', '.join(self.model_names)})")
 
     @property
-    def names(self) -> tuple[str, ...]:
+    def model_names(self) -> tuple[str, ...]:
+        """Every model coordinate, the fixed ones included."""
         bg = {1: ("beta", "gamma"), 2: ("beta1", "gamma1"), 3: ("z_m", "sigma")}[self.formula]
         return (("b", "alpha", *bg, "n") + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
                 + tuple(f"z0[{j}]" for j in range(self.z0)))
+
+    @property
+    def free_index(self) -> list[int]:
+        held = dict(self.fixed)
+        return [i for i, k in enumerate(self.model_names) if k not in held]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The sampled coordinates."""
+        return tuple(self.model_names[i] for i in self.free_index)
 
     def from_params(self, params: BoucWen, z0=None) -> np.ndarray:
         q = {1: lambda: [params.b, params.alpha, params.beta, params.gamma, params.n],
              2: lambda: list(params.to_formula2()), 3: lambda: list(params.to_normalised())}[self.formula]()
         q += ([params.c] if self.viscous else []) + ([params.F0] if self.offset else [])
         q += list(np.zeros(self.z0) if z0 is None else z0)
-        return np.array(q, dtype=float)
+        return np.array(q, dtype=float)[self.free_index]
+
+    def full(self, q) -> np.ndarray:
+        """The sampled coordinates with the fixed ones put back, in model_names order."""
+        if not self.fixed:
+            return np.asarray(q, dtype=float)
+        out = np.empty(len(self.model_names))
+        out[self.free_index] = np.asarray(q, dtype=float)[: len(self.free_index)]
+        for k, v in self.fixed:
+            out[self.model_names.index(k)] = v
+        return out
 
     def to_p(self, q) -> np.ndarray:
         """Coordinates -> p = (b, alpha, beta, gamma, n, c, F0[, z0...]) (eqs. 24-25 for formula 2)."""
+        q = self.full(q)
         b, alpha, beta, gamma, n = (float(v) for v in q[:5])  # Python floats: an overflow is inf, unwarned
         if self.formula == 2:
             f = alpha ** (1.0 - n) if alpha > 0 else math.nan
@@ -216,12 +244,12 @@ class LogPosterior:
 
     def __init__(self, exp: Experiment, lm: BoucWen, kind: str = "output", formula: int = 1,
                  viscous: bool = False, priors: dict[str, Prior] | None = None, substeps: int = 2,
-                 offset: bool = False, discrepancy: bool = False, z0=None):
+                 offset: bool = False, discrepancy: bool = False, z0=None, fixed: dict | None = None):
         from .evaluators import make_residual
 
         self.exp, self.kind, self.discrepancy = exp, kind, bool(discrepancy)
         nz = 0 if z0 is None else exp.M
-        self.coords = Coordinates(formula, viscous, offset, nz)
+        self.coords = Coordinates(formula, viscous, offset, nz, tuple(sorted((fixed or {}).items())))
         self.formula, self.viscous, self.offset = formula, viscous, offset
         self.names = self.coords.names
         self.priors = priors or default_priors(exp, lm, formula, viscous, offset, nz)

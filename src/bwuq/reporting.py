@@ -648,7 +648,8 @@ def read_sample_folder(out_dir) -> tuple[dict, dict, object]:
     try:
         st = summary["settings"]
         int(st["harmonics"]), int(st["samples_per_period"]), list(summary["correlation"]["names"])
-        dict(summary["parameters"]["n"])
+        if not dict(summary["parameters"]):
+            raise TypeError
     except (KeyError, TypeError, ValueError):
         raise RecordError(sj, "is not a bwuq sample summary (no settings, parameters or correlation)") from None
     try:
@@ -775,7 +776,7 @@ def _make_report(manifest, exp, out_dir, summary, ident, dt, max_draws, seed):
     n_grid = np.linspace(0.6, 1.4, 41) * lm["n"]
     g1, g2 = sensitivity_curves(exp, lm, n_grid)
     images["n_sensitivity.png"] = png_bytes(fig_n_sensitivity(flat["n"], n_grid, g1, g2, lm["n"],
-                                                         summary["parameters"]["n"]["hdi_90"],
+                                                         summary["parameters"].get("n", {}).get("hdi_90", [lm["n"]] * 2),
                                                          truth["n"] if truth else None))
 
     # 4 + 5. predictive simulations: loops (chosen tests, all draws of the subset) and first

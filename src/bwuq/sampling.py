@@ -246,6 +246,7 @@ def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
     if coords.formula == 2:
         se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(q[2])
         se[3] = se[3] / max(abs(fit.params.gamma), 1e-300) * abs(q[3])
+    se = se[coords.free_index]
     return q, np.where(np.isfinite(se), se, 1e-3 * np.abs(q) + 1e-3 * float(np.median(np.abs(q[:2]))))
 
 
@@ -445,6 +446,8 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     if logpost.formula != 1:  # beta and gamma, derived
         post["beta"] = p[:, 2].reshape(shape)
         post["gamma"] = p[:, 3].reshape(shape)
+    for name, value in logpost.coords.fixed:  # held (--fix): constant, so every reader finds it
+        post[name] = np.full(shape, float(value))
     with np.errstate(all="ignore"):
         s = p[:, 2] + p[:, 3]
         zm = np.where((s > 0) & (p[:, 1] > 0), (p[:, 1] / s) ** (1.0 / p[:, 4]), np.inf)
