@@ -19,14 +19,13 @@ SRC = ROOT / "src" / "bwuq"
 
 
 @pytest.fixture(scope="module")
-def folder(tmp_path_factory):
-    return bwuq.simulate(tmp_path_factory.mktemp("api") / "iso", eps=0.02, seed=3)
+def folder(set1_folder):
+    return set1_folder
 
 
 @pytest.fixture(scope="module")
-def fitted(folder):
-    exp = bwuq.load(folder, harmonics=5)
-    return exp, bwuq.identify(exp)
+def fitted(set1):
+    return set1
 
 
 def test_facade_lists_its_names_and_imports_them_lazily():
@@ -172,3 +171,31 @@ def test_fixed_parameters_in_lm_and_posterior(folder, fitted, capfd, tmp_path):
         assert code == 2
         err = capfd.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "Traceback" not in err[0] and ("fix" in err[0]), err
+
+
+def test_shortest_interval_is_arviz_hdi():
+    """The report's and summary's 90 % interval (sampling.shortest_interval) against az.hdi."""
+    import arviz as az
+    from bwuq.sampling import shortest_interval
+    rng = np.random.default_rng(0)
+    for v in (rng.standard_normal(4001), rng.gamma(2.0, size=3000), rng.uniform(size=1000) ** 3):
+        lo, hi = shortest_interval(v, 0.9)
+        ref = np.asarray(az.hdi(v, prob=0.9)) if "prob" in az.hdi.__code__.co_varnames else np.asarray(
+            az.hdi(v, ci_prob=0.9))
+        sv = np.sort(v)
+        ours, theirs = np.searchsorted(sv, [lo, hi]), np.searchsorted(sv, ref.ravel()[:2])
+        assert np.all(np.abs(ours - theirs) <= 1), (ours, theirs)  # the same order statistics, to one sample
+        assert np.mean((v >= lo) & (v <= hi)) >= 0.9
+
+
+def test_multisine_records_with_default_sizes_say_what_to_pass(tmp_path):
+    d = bwuq.simulate(tmp_path / "ms", eps=0.01, seed=1, samples_per_period=1024, n_periods=2,
+                      write_frequency=False)
+    man = d.read_text().replace('file = "t01.csv"', 'file = "t01.csv"\nperiod_samples = 1024')
+    d.write_text(man)
+    import warnings
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        bwuq.load(d.parent, harmonics=5, samples=256)
+    msg = [str(x.message) for x in w if "multisine" in str(x.message)]
+    assert msg and "--samples-per-period 1024" in msg[0] and "--start linear" in msg[0]

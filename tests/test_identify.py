@@ -11,7 +11,7 @@ from bwuq.experiment import Experiment
 OMEGA_QS = 1.0 / (2 * np.pi)  # quasi-static: omega = 1 rad/s
 LOADING = {"displacement": (2.0, 4.0, 6.0), "force": (1.0, 2.0, 3.0)}
 # Harmonics per residual for the noise-free 1e-4 acceptance. The equation residual is
-# biased by truncation (NOTES.md): 1e-4 needs N = 255 here (force control is the slow one),
+# biased by truncation (../shared/paper/NOTES.md): 1e-4 needs N = 255 here (force control is the slow one),
 # on records resampled to L = 1024 samples per period. The output residual is exact at N = 5.
 SETTINGS = {"equation": (255, 1024), "output": (5, 256)}
 
@@ -44,7 +44,7 @@ def test_noise_free_every_start_recovers_truth(tmp_path, truth, control, kind):
 
 
 def test_equation_residual_truncation_bias_at_low_order(tmp_path):
-    """NOTES.md: N = 5 biases the equation residual (n off by several %); the output residual is not."""
+    """../shared/paper/NOTES.md: N = 5 biases the equation residual (n off by several %); the output residual is not."""
     exp = quasi_static(tmp_path, SET1, "displacement", 5, 256)
     eq = identify(exp, residual="equation")
     out = identify(exp, residual="output")
@@ -115,7 +115,7 @@ def test_viscous_term_identified_in_displacement_control(tmp_path):
 def test_runaway_is_flagged_and_never_returned(tmp_path):
     exp = quasi_static(tmp_path, SET1, "displacement", 5, 256)
     K = float(np.median(exp.force_amplitude / exp.amplitude))
-    # the limit the paper's start {1,1,1,1,1} reached unstaged (NOTES.md): b -> +inf, alpha -> -inf
+    # the limit the paper's start {1,1,1,1,1} reached unstaged (../shared/paper/NOTES.md): b -> +inf, alpha -> -inf
     assert classify(BoucWen(2.5e4, -2.5e4, 0.0, 0.0, 1.66), 1.2, exp, True) == "runaway"
     assert classify(BoucWen(0.1, 1.0, 0.5, 0.5, 60.0), 0.1, exp, True) == "runaway"
     # a friction-like exponent is legitimate (issue 10): n = 20 is not a runaway

@@ -563,6 +563,24 @@ def studies_dir() -> Path | None:
     return None
 
 
+def study_list() -> str:
+    """'studies:' and one line per study of studies/ (the first line of its docstring)."""
+    import ast
+    d = studies_dir()
+    if d is None:
+        return "no studies/ folder here or beside the package"
+    rows = []
+    for p in sorted(d.glob("*.py")):
+        if p.stem.startswith("_"):
+            continue
+        try:
+            doc = ast.get_docstring(ast.parse(p.read_text())) or ""
+        except (OSError, SyntaxError):
+            doc = ""
+        rows.append(f"  {p.stem.replace('_', '-'):<20}{(doc.strip().splitlines() or [''])[0]}")
+    return "studies:\n" + "\n".join(rows)
+
+
 def cmd_study(args) -> int:
     import importlib
 
@@ -721,7 +739,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp_ = sub.add_parser("study", help="run a study of studies/ (replicates in parallel, resumable)",
                          description="bwuq study NAME [--replicates R] [--seed S] [--out DIR] [--scheduler ADDRESS] "
-                                     "...: the options are the study's own (bwuq study NAME --help).")
+                                     "...: the options are the study's own (bwuq study NAME --help).",
+                         epilog=study_list(), formatter_class=argparse.RawDescriptionHelpFormatter)
     sp_.add_argument("name")
     sp_.add_argument("args", nargs=argparse.REMAINDER)
     sp_.set_defaults(func=cmd_study)

@@ -254,6 +254,12 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
         frequency = spec.frequency
         if spec.period_samples is not None:  # the sampling rate from the time column
             frequency = (t.size - 1) / (t[-1] - t[0]) / spec.period_samples
+            if L < spec.period_samples / 2:
+                warnings.warn(RecordWarning(
+                    f"{spec.file}: a multisine period of {spec.period_samples:g} samples resampled to L = {L} keeps "
+                    f"N = {N} harmonics of its {int(spec.period_samples // 2)}: pass --samples-per-period "
+                    f"{spec.period_samples:g} --harmonics N (up to {int(spec.period_samples // 4)}), and start with "
+                    "--start linear --residual output --viscous (README: Records)"), stacklevel=2)
         try:
             td = prepare_test(t, x, F, frequency=frequency, N=N, L=L, file=str(spec.file), max_periods=max_periods)
         except ValueError as e:

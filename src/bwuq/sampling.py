@@ -365,6 +365,20 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Setting
     return emcee.backends.HDFBackend(str(path), read_only=True)
 
 
+def _expected_steps(backend, settings: Settings) -> int:
+    """The progress bar's length: a fixed --steps, else the steps expected to convergence
+    (TAU_MULTIPLE autocorrelation times, as far as the chain so far can tell; at least
+    min_steps, at most max_steps)."""
+    if settings.steps is not None:
+        return settings.steps
+    expected = settings.min_steps
+    if backend.iteration >= settings.chunk:
+        tau = autocorr_time(backend)
+        if np.all(np.isfinite(tau)):
+            expected = max(expected, int(math.ceil(TAU_MULTIPLE * float(np.max(tau)))), backend.iteration)
+    return int(min(expected, settings.max_steps))
+
+
 def _sample(logpost, backend, initial, settings: Settings) -> None:
     import emcee
     from threadpoolctl import threadpool_limits
@@ -381,7 +395,8 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
                                             moves=moves())
             sampler.log_prob_fn = fn  # emcee's wrapper prints a 30-line dump on any exception
             total = settings.steps if settings.steps is not None else settings.max_steps
-            bar = tqdm(total=total, initial=backend.iteration, desc="sampling", unit="step",
+            bar = tqdm(total=_expected_steps(backend, settings), initial=backend.iteration, desc="sampling",
+                       unit="step",
                        disable=not settings.progress, file=sys.stderr,
                        mininterval=0.1 if sys.stderr.isatty() else 5.0)  # logs get a line every 5 s
             while backend.iteration < total and not stop.hit:
@@ -393,6 +408,8 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
                     if stop.hit:
                         break
                 backend.flush()
+                bar.total = _expected_steps(backend, settings)
+                bar.refresh()
             bar.close()
         if stop.hit:
             raise KeyboardInterrupt
