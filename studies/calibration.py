@@ -24,13 +24,12 @@ import numpy as np
 
 from bwuq import sampling
 from bwuq.fitting import identify
-from bwuq.model import SET1
+from bwuq.model import NAMES, SET1
 from bwuq.records import write_atomic, write_table
 from bwuq.runner import run_replicates, run_study, study_parser
 from bwuq.simulation import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
-NAMES = ("b", "alpha", "beta", "gamma", "n")
 AMPLITUDES = (2.0, 4.0, 6.0)
 FREQUENCY = 1.0 / (2 * np.pi)  # omega = 1
 EPS, PERIODS, N, L = 0.05, 8, 15, 256

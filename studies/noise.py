@@ -30,14 +30,13 @@ import numpy as np
 from bwuq import sampling
 from bwuq.errors import ModelError
 from bwuq.fitting import IdentificationError, identify
-from bwuq.model import SET1, SET2
+from bwuq.model import NAMES, SET1, SET2
 from bwuq.records import write_atomic, write_table
 from bwuq.runner import run_study, study_parser
 from bwuq.simulation import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT.parent / "shared" / "paper" / "tables"
-NAMES = ("b", "alpha", "beta", "gamma", "n")
 SETS = {1: (SET1, "additive"), 2: (SET2, "multiplicative")}
 AMPLITUDES = {"force": (1.0, 2.0, 3.0), "displacement": (2.0, 4.0, 6.0)}
 EPS = (0.01, 0.05, 0.10)

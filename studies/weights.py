@@ -26,7 +26,7 @@ import numpy as np
 
 from bwuq.errors import ModelError
 from bwuq.fitting import identify
-from bwuq.model import WIRE_CABLE, BoucWen
+from bwuq.model import NAMES, WIRE_CABLE, BoucWen
 from bwuq.records import write_atomic, write_table
 from bwuq.reporting import first_harmonic
 from bwuq.runner import run_study, study_parser
@@ -35,7 +35,6 @@ from bwuq.simulation import sine_experiment, steady_state
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT.parent / "shared" / "paper" / "tables" / "table5_wire_cable_isolator.csv"
-NAMES = ("b", "alpha", "beta", "gamma", "n")
 AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)
 FREQUENCIES = (5.0, 10.0, 25.0, 50.0)
 SCHEMES = ("unit", "sqrt-amplitude", "amplitude", "noise")

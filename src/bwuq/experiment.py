@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 
 from .errors import ModelError
+from .signals import check_order
 
 __all__ = ["Experiment"]
 
@@ -43,8 +44,10 @@ class Experiment:
             raise ModelError(f"unknown control mode {self.control!r}")
         if self.x.ndim != 2 or self.x.shape != self.F.shape:
             raise ModelError("x and F harmonic arrays must both be (M, 2N+1)")
-        if self.L <= 2 * self.N:
-            raise ModelError(f"L = {self.L} samples per period cannot carry N = {self.N} harmonics")
+        try:
+            check_order(self.N, self.L)
+        except ValueError as e:
+            raise ModelError(str(e)) from None
 
     @property
     def M(self) -> int:

@@ -38,8 +38,7 @@ _llvm.set_option("", "--force-vector-interleave=4")
 # math library here); these branch-free versions of fdlibm's e_log.c and e_exp.c, with
 # the same polynomials, vectorise and agree with libm to 1 ulp (tests/test_kernels.py).
 # They serve the loops over tests of the RK4 kernels; scalar loops (the determining
-# function, the mass kernels) keep libm's, which is faster there (164 vs 218 us for the
-# equation residual).
+# function, the mass kernels) keep libm's, which is faster there (benchmarks/README.md).
 
 @intrinsic
 def _as_int(typingctx, x):
@@ -319,8 +318,8 @@ def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
 @njit(inline="always", **_JIT)
 def _run_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
     """:func:`scalar_pass` through its compiled specialisation for the (constant) mode: one
-    copy of the long vectorised loop per mode, however many passes call it (compiling it
-    inline at every call took 40 s per mode)."""
+    copy of the long vectorised loop per mode, however many passes call it (inlined at
+    every call, the compile time grew with each call site)."""
     if mode == 0:
         pass_displacement(pp, u, s, z0, Z, S0, S, Send, active, bad)
     else:

@@ -24,6 +24,26 @@ N_RANGE = (0.05, 50.0)  # exponents outside are runaways (identify) and outside 
 CONSTRAINTS = ("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma")
 
 
+def z_max(alpha, beta, gamma, n):
+    """z_m of eq. (6), [alpha / (beta + gamma)]^(1/n), for scalars or arrays; inf where the
+    loop does not soften (beta + gamma <= 0, alpha <= 0 or n <= 0). The one place it is computed."""
+    a, s, n = np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float) + np.asarray(gamma, dtype=float), \
+        np.asarray(n, dtype=float)
+    ok = (s > 0) & (a > 0) & (n > 0)
+    with np.errstate(all="ignore"):
+        out = np.where(ok, (np.where(ok, a, 1.0) / np.where(ok, s, 1.0)) ** (1.0 / np.where(ok, n, 1.0)), np.inf)
+    return float(out) if out.ndim == 0 else out
+
+
+def formula2_scale(alpha, n):
+    """alpha^(1-n): beta = beta1 alpha^(1-n), gamma = gamma1 alpha^(1-n), eqs. (24)-(25); NaN for
+    alpha <= 0. The one place the map is written."""
+    a = np.asarray(alpha, dtype=float)
+    with np.errstate(all="ignore"):
+        out = np.where(a > 0, np.where(a > 0, a, 1.0) ** (1.0 - np.asarray(n, dtype=float)), np.nan)
+    return float(out) if out.ndim == 0 else out
+
+
 @dataclasses.dataclass(frozen=True)
 class BoucWen:
     """Five Bouc-Wen parameters (eq. 3), an optional viscous coefficient c and force offset F0."""
@@ -64,10 +84,7 @@ class BoucWen:
     @property
     def z_m(self) -> float:
         """Extreme value of z for softening loops, eq. (6): [alpha / (beta + gamma)]^(1/n)."""
-        s = self.beta + self.gamma
-        if s <= 0 or self.alpha <= 0:
-            return math.inf
-        return (self.alpha / s) ** (1.0 / self.n)
+        return z_max(self.alpha, self.beta, self.gamma, self.n)
 
     # --- eq. (1)-(2): six-parameter form
     @classmethod
@@ -83,14 +100,14 @@ class BoucWen:
         """(b, alpha, beta1, gamma1, n) with beta1 = beta alpha^(n-1), gamma1 = gamma alpha^(n-1)."""
         if self.alpha <= 0:
             raise ModelError("formula 2 needs alpha > 0")
-        s = self.alpha ** (self.n - 1.0)
+        s = 1.0 / formula2_scale(self.alpha, self.n)
         return (self.b, self.alpha, self.beta * s, self.gamma * s, self.n)
 
     @classmethod
     def from_formula2(cls, b, alpha, beta1, gamma1, n, c=0.0, F0=0.0) -> "BoucWen":
         if alpha <= 0:
             raise ModelError("formula 2 needs alpha > 0")
-        s = alpha ** (1.0 - n)
+        s = formula2_scale(alpha, n)
         return cls(b, alpha, beta1 * s, gamma1 * s, n, c, F0)
 
     # --- the normalised form (Ikhouane and Rodellar): z_m of eq. (6) and sigma = beta / (beta + gamma)

@@ -23,7 +23,7 @@ import numpy as np
 from .errors import ModelError
 from .adequacy import noise_model
 from .fitting import data_scales
-from .model import N_RANGE, BoucWen
+from .model import N_RANGE, BoucWen, formula2_scale
 from .experiment import Experiment
 from .residuals import Residual
 
@@ -149,7 +149,7 @@ class Coordinates:
         q = self.full(q)
         b, alpha, beta, gamma, n = (float(v) for v in q[:5])  # Python floats: an overflow is inf, unwarned
         if self.formula == 2:
-            f = alpha ** (1.0 - n) if alpha > 0 else math.nan
+            f = formula2_scale(alpha, n)
             beta, gamma = beta * f, gamma * f
         elif self.formula == 3:  # beta, gamma hold z_m, sigma
             S = math.exp(min(math.log(alpha) - n * math.log(beta), 700.0)) if alpha > 0 and beta > 0 else math.nan

@@ -28,6 +28,7 @@ import numpy as np
 
 from .errors import RecordError, RecordWarning
 from .conditioning import TestData, prepare_test
+from .signals import check_order
 
 MANIFEST = "isolator.toml"
 CONTROLS = ("displacement", "force")
@@ -245,8 +246,7 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
     or, with ``keep_aperiodic`` (the time-domain residual, which needs no periodicity),
     kept and flagged (``TestData.periodic``).
     """
-    if L <= 2 * N:
-        raise ValueError(f"need L > 2N samples per period (L = {L}, N = {N})")
+    check_order(N, L)
     manifest = load_manifest(path)
     data = []
     for spec in progress(manifest.tests, "reading records"):

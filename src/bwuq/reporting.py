@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ModelError, RecordError, RecordWarning
-from .model import ALL_NAMES, FORMULA_NAMES
+from .model import ALL_NAMES, FORMULA_NAMES, NAMES, formula2_scale, z_max
 from .records import write_atomic
 
 FIGURES = (
@@ -79,10 +79,7 @@ def _g(v, fmt=".5g") -> str:
 
 
 def _zm(alpha, beta, gamma, n) -> float:
-    s = beta + gamma
-    if not (s > 0 and alpha > 0 and n > 0):
-        return math.inf
-    return (alpha / s) ** (1.0 / n)
+    return z_max(alpha, beta, gamma, n)
 
 
 def to_coordinates(p: dict, names) -> np.ndarray:
@@ -142,7 +139,7 @@ def sensitivity_curves(exp, lm: dict, n_grid):
     """
     from .residuals import Residual
     b, a, be, ga, n0, c, F0 = (lm.get(k, 0.0) for k in ALL_NAMES)
-    f0 = a ** (n0 - 1.0)
+    f0 = 1.0 / formula2_scale(a, n0)
     out = []
     for formula in (1, 2):
         res = Residual(exp, "output")
@@ -151,7 +148,7 @@ def sensitivity_curves(exp, lm: dict, n_grid):
             if formula == 1:
                 p = np.array([b, a, be, ga, n, c, F0])
             else:
-                f = f0 * a ** (1.0 - n)
+                f = f0 * formula2_scale(a, n)
                 p = np.array([b, a, be * f, ga * f, n, c, F0])
             try:
                 r = res(p)
@@ -606,7 +603,7 @@ def _truth(manifest) -> dict | None:
         with open(path) as fh:
             info = json.load(fh)
         t = info["truth"]
-        return {k: float(t[k]) for k in ("b", "alpha", "beta", "gamma", "n")} | {"c": float(t.get("c", 0.0))}
+        return {k: float(t[k]) for k in NAMES} | {"c": float(t.get("c", 0.0))}
     except (OSError, ValueError, KeyError, TypeError):
         return None
 

@@ -24,7 +24,7 @@ import numpy as np
 from . import outputs
 from .errors import ModelError, RecordError
 from .adequacy import SHAPE_PROBS, misfit_shape, output_amplitude
-from .model import BoucWen
+from .model import NAMES, BoucWen, z_max
 from .posterior import LogPosterior
 from .records import json_safe
 from .runner import single_threaded_children
@@ -33,9 +33,9 @@ TAU_MULTIPLE = 50
 RHAT_MAX = 1.01
 
 
-# Proposal: differential evolution (80 %) and its snooker variant (20 %). On the demo
-# isolator the integrated autocorrelation time is 19 steps against 57 with emcee's default
-# stretch move (32 walkers, 3,000 vs 8,500 steps to R-hat 1.01; see benchmarks/README.md).
+# Proposal: differential evolution (80 %) and its snooker variant (20 %): on the demo
+# isolator a third of the autocorrelation time of emcee's default stretch move
+# (benchmarks/README.md).
 MOVES = (("DEMove", 0.8), ("DESnookerMove", 0.2))
 
 
@@ -50,7 +50,7 @@ FLUSH_EVERY = 100  # steps kept in memory between writes of chain.h5
 def _buffered_backend(path, final=None, on_replace=None):
     """An emcee HDF5 backend that writes every FLUSH_EVERY steps instead of every step.
 
-    emcee's HDFBackend opens the file for each step (3.5 ms here, 18 s over 5,000 steps).
+    emcee's HDFBackend opens the file for each step (its cost: benchmarks/README.md).
     This one keeps the steps in memory and appends them in one write; :meth:`flush` writes
     the rest. The file format is emcee's; a killed run loses the unflushed steps at most and
     ``--resume`` continues from the last written one. With ``final``, the chain is built in
@@ -241,7 +241,7 @@ def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
     relative where the SE is not finite; z(0) from the fit's settings)."""
     z0 = fit.settings.get("z0") if coords.z0 else None
     q = coords.from_params(fit.params, z0)
-    names = ("b", "alpha", "beta", "gamma", "n") + (("c",) if coords.viscous else ()) + (("F0",) if coords.offset else ())
+    names = NAMES + (("c",) if coords.viscous else ()) + (("F0",) if coords.offset else ())
     se = np.array([fit.standard_errors.get(n, np.nan) for n in names] + [np.nan] * coords.z0, dtype=float)
     if coords.formula == 2:
         se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(q[2])
@@ -386,8 +386,7 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
 
     fn = _Vectorised(logpost, min(settings.workers, max_workers(settings.nwalkers)))
     # one BLAS thread here too: the projections are small, and idle BLAS threads spinning
-    # beside the helper processes took a core's worth of time (benchmarks/sampling.py:
-    # 135 s without this limit, 84 s with it)
+    # beside the helper processes took a core's worth of time (benchmarks/README.md)
     limits = threadpool_limits(limits=1)
     try:
         with _Interrupt() as stop:
@@ -465,10 +464,7 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
         post["gamma"] = p[:, 3].reshape(shape)
     for name, value in logpost.coords.fixed:  # held (--fix): constant, so every reader finds it
         post[name] = np.full(shape, float(value))
-    with np.errstate(all="ignore"):
-        s = p[:, 2] + p[:, 3]
-        zm = np.where((s > 0) & (p[:, 1] > 0), (p[:, 1] / s) ** (1.0 / p[:, 4]), np.inf)
-    post["z_m"] = zm.reshape(shape)
+    post["z_m"] = np.asarray(z_max(p[:, 1], p[:, 2], p[:, 3], p[:, 4])).reshape(shape)
     if logpost.discrepancy:
         post["delta"] = np.exp(post["log_delta"])
     accepted = backend.accepted / max(backend.iteration, 1)
