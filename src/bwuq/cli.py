@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .choices import RESIDUALS, SAMPLED_RESIDUALS
+from .choices import CONSTRAINTS, CONTROLS, NOISE_MODELS, RESIDUALS, SAMPLED_RESIDUALS, STARTS, WEIGHTS, Z0
 from .errors import BwuqError, ModelError, RecordError
 from .pipeline import DEFAULT_HARMONICS, DEFAULT_SAMPLES
 
@@ -639,7 +639,7 @@ def add_model_options(p) -> None:
     g.add_argument("--no-offset", dest="offset", action="store_const", const=False, help="no force offset")
     p.add_argument("--fix", type=_fix, action="append", metavar="NAME=VALUE",
                    help="hold a parameter at a value in LM and the posterior, e.g. --fix n=1 (repeatable)")
-    p.add_argument("--z0", choices=("rest", "fit"), default="rest",
+    p.add_argument("--z0", choices=Z0, default="rest",
                    help="time-domain residual: z(0) = 0 (rest, default) or a nuisance parameter per test (fit)")
 
 
@@ -670,14 +670,14 @@ def build_parser() -> argparse.ArgumentParser:
     g = s.add_mutually_exclusive_group()
     g.add_argument("--preset", choices=PRESETS, default="set1", help="parameter set (default set1)")
     g.add_argument("--params", type=_floats, help="b,alpha,beta,gamma,n[,c]")
-    s.add_argument("--control", choices=("displacement", "force"), default="displacement")
+    s.add_argument("--control", choices=CONTROLS, default="displacement")
     s.add_argument("--amplitudes", type=_floats, default=[2.0, 4.0, 6.0], help="input amplitudes (default 2,4,6)")
     s.add_argument("--frequencies", type=_floats, default=None, help="Hz (default 1/(2 pi): omega = 1)")
     s.add_argument("--mass", type=float, default=0.0)
     s.add_argument("--periods", type=int, default=8)
     s.add_argument("--samples-per-period", type=float, default=256.0)
     s.add_argument("--fs", type=float, default=None, help="sampling rate in Hz (overrides --samples-per-period)")
-    s.add_argument("--noise", choices=("none", "additive", "multiplicative"), default="additive",
+    s.add_argument("--noise", choices=NOISE_MODELS, default="additive",
                    help="eqs. 19-20 (additive) or 21-22 (multiplicative)")
     s.add_argument("--eps", type=float, default=0.0, help="noise level (default 0)")
     s.add_argument("--seed", type=int, default=0)
@@ -698,17 +698,17 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--residual", choices=RESIDUALS, default="pipeline",
                    help="pipeline (default): equation residual from the starts, then output refinement; time: "
                         "the response from rest along the whole records (no periodicity needed)")
-    i.add_argument("--weights", choices=("unit", "sqrt-amplitude", "amplitude", "noise"), default="unit")
+    i.add_argument("--weights", choices=WEIGHTS, default="unit")
     i.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS, help=f"N (default {DEFAULT_HARMONICS})")
     i.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES,
                    help=f"L, resampling of each period (default {DEFAULT_SAMPLES})")
     i.add_argument("--formula", type=_formula, default=1, metavar="{1,2,normalised}",
                    help="1: eq. 3; 2: eqs. 24-25; normalised: z_m, sigma (friction-like devices)")
-    i.add_argument("--constraint", choices=("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma"),
+    i.add_argument("--constraint", choices=CONSTRAINTS,
                    default="none")
     i.add_argument("--viscous", action="store_true", help="identify a viscous term c too")
     add_model_options(i)
-    i.add_argument("--start", choices=("paper", "linear"), default="paper",
+    i.add_argument("--start", choices=STARTS, default="paper",
                    help="paper: the paper's four guesses scaled to the data; linear: one start from a linear "
                         "fit m x'' + c x' + k x = F (multisine tests with mass; use with --residual output)")
     i.add_argument("--force", action="store_true", help="write --json over a file that is not a bwuq output")
@@ -724,7 +724,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_model_options(sp)
     sp.add_argument("--discrepancy", choices=("on", "off"), default="on",
                     help="sample a relative model discrepancy delta beside the noise (default on)")
-    sp.add_argument("--start", choices=("paper", "linear"), default="paper", help="the LM starts, as for identify")
+    sp.add_argument("--start", choices=STARTS, default="paper", help="the LM starts, as for identify")
     sp.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
     sp.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)
     sp.add_argument("--walkers", type=int, default=32)

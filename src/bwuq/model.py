@@ -21,7 +21,7 @@ FORMULAS = {1: "formula 1 (eq. 3)", 2: "formula 2 (eqs. 24-25)",
             3: "normalised (z_m, sigma = beta / (beta + gamma); Ikhouane and Rodellar)"}
 FORMULA_NAMES = {"1": 1, "2": 2, "normalised": 3}  # as the command line spells them
 N_RANGE = (0.05, 50.0)  # exponents outside are runaways (identify) and outside the default prior
-CONSTRAINTS = ("none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma")
+from .choices import CONSTRAINTS  # noqa: E402 - one source, re-exported
 
 
 def z_max(alpha, beta, gamma, n):

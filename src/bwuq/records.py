@@ -31,7 +31,7 @@ from .conditioning import TestData, prepare_test
 from .signals import check_order
 
 MANIFEST = "isolator.toml"
-CONTROLS = ("displacement", "force")
+from .choices import CONTROLS  # noqa: E402 - one source, re-exported
 COLUMNS = ("time", "displacement", "force")
 MAX_VALUE = 1e100  # a record value or mass beyond this cannot be squared in double precision
 

@@ -29,7 +29,7 @@ RESIDUALS = ("equation", "output")
 # taken by FFT, test by test (O(L log L), for multisine records with thousands of harmonics)
 # instead of by the matrix product inside the kernels (faster for the paper's N <= 63).
 FFT_ABOVE = 2 ** 23
-WEIGHTS = ("unit", "sqrt-amplitude", "amplitude", "noise")
+from .choices import WEIGHTS  # noqa: E402 - one source, re-exported
 
 
 def weights(exp: Experiment, scheme: str = "unit") -> np.ndarray:

@@ -23,7 +23,7 @@ from .signals import half_steps, synthesize
 DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)  # the built-in example (bwuq demo)
 DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)  # Hz
 
-NOISE_MODELS = ("none", "additive", "multiplicative")
+from .choices import NOISE_MODELS  # noqa: E402 - one source, re-exported
 
 
 @dataclasses.dataclass(frozen=True)
