@@ -1,13 +1,11 @@
 """The Bouc-Wen benchmark of ../shared/data (skipped where that folder is absent)."""
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "studies"))
 import boucwen_benchmark as bench  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not (bench.DATA / "train.h5").exists(),

@@ -2,7 +2,6 @@
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,6 @@ from bwuq.fitting import identify
 from bwuq.posterior import LogPosterior, Prior, PriorError, parse_prior, to_params_array
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "studies"))
 
 
 @pytest.mark.parametrize("text,kind,a,b", [("uniform(0, 10)", "uniform", 0, 10), (" normal( 1.5 ,0.2 ) ", "normal", 1.5, 0.2),

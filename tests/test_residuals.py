@@ -6,20 +6,18 @@ by 10-30 % from the truth so that r is far from zero.
 """
 
 import functools
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-import reference as ref  # noqa: E402
+import reference as ref
 
-from bwuq import residuals, signals, simulation as simulate  # noqa: E402
-from bwuq.errors import ModelError  # noqa: E402
-from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen  # noqa: E402
-from bwuq.experiment import Experiment  # noqa: E402
-from bwuq.residuals import Residual  # noqa: E402
+from bwuq import residuals, signals, simulation as simulate
+from bwuq.errors import ModelError
+from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen
+from bwuq.experiment import Experiment
+from bwuq.residuals import Residual
 
 L_DATA = 256
 N_HARM = 10

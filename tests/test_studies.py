@@ -17,7 +17,6 @@ from bwuq import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / "studies" / "output"
-sys.path.insert(0, str(ROOT / "studies"))
 
 # reduced sizes: R = 3 replicates, short chains; the committed outputs are the full runs
 REDUCED = {

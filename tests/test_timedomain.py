@@ -2,7 +2,6 @@
 plain-Python path integrator of reference.py, central differences for its Jacobian, and
 scipy's Radau integration of the Bouc-Wen ODE in time for its accuracy."""
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,14 +9,13 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.interpolate import make_interp_spline
 
-sys.path.insert(0, str(Path(__file__).parent))
-import reference as ref  # noqa: E402
+import reference as ref
 
-from bwuq import kernels  # noqa: E402
-from bwuq.model import SET1, BoucWen  # noqa: E402
-from bwuq.experiment import Experiment  # noqa: E402
-from bwuq.simulation import Rig, rig_test, transient  # noqa: E402
-from bwuq.timedomain import ZTOL, TimeResidual, displacement_path  # noqa: E402
+from bwuq import kernels
+from bwuq.model import SET1, BoucWen
+from bwuq.experiment import Experiment
+from bwuq.simulation import Rig, rig_test, transient
+from bwuq.timedomain import ZTOL, TimeResidual, displacement_path
 
 # a friction-like device: z_m = 1, alpha / z_m = 2 per unit of displacement (amplitude 10), n = 4
 FRICTION = BoucWen(0.02, 2.0, 1.0, 1.0, 4.0, c=0.0053, F0=0.075)
