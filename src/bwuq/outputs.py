@@ -127,7 +127,7 @@ def is_bwuq_output(path) -> bool:
     if suffix in (".h5", ".nc"):
         return head.startswith(b"\x89HDF")
     if suffix in (".html", ".md"):
-        return b"bwuq" in head
+        return b"bwuq" in head or b"Bouc-Wen identification report" in head  # reports of before the tag
     return False
 
 

@@ -102,7 +102,12 @@ def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int
                 "steps": steps, "max_steps": max_steps, "seed": seed, "workers": workers,
                 "priors": {k: str(v) for k, v in pri.items()}, "files": [str(Path(f).resolve()) for f in exp.files],
                 "fixed": fit.settings.get("fixed") or {}}
-    backend = sampling.run(logpost, q, se, out, st, resume=resume)
+    if out is None:
+        backend = sampling.run(logpost, q, se, None, st)
+    else:
+        from .outputs import FolderLock
+        with FolderLock(out):  # as bwuq sample: one run per folder
+            backend = sampling.run(logpost, q, se, out, st, resume=resume)
     dt = sampling.build_datatree(logpost, backend, st, settings)
     summary = sampling.summarize(dt, logpost, backend, st, settings)
     summary["lack_of_fit"] = fit.to_json()["lack_of_fit"]
