@@ -29,7 +29,7 @@ import reference  # noqa: E402
 from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
 from bwuq.fitting import Parameterization, default_starts, identify  # noqa: E402
 from bwuq.model import WIRE_CABLE  # noqa: E402
-from bwuq.residuals import Residual  # noqa: E402
+from bwuq.residuals import Residual, counting  # noqa: E402
 from bwuq.simulation import synthetic_isolator  # noqa: E402
 
 N, L = 5, 256
@@ -58,24 +58,10 @@ def best_of(fn, repeat=7, min_time=0.2):
 
 def count_calls(fn):
     """Residual evaluations per kind made by fn: {kind: (residual-only calls, Jacobian calls,
-    seconds spent in them)}."""
-    counts = {}
-    orig = Residual._compute
-
-    def counted(self, p, jac):
-        t0 = time.perf_counter()
-        out = orig(self, p, jac)
-        n_r, n_j, sec = counts.get(self.kind, (0, 0, 0.0))
-        counts[self.kind] = (n_r + (not jac or self.kind == "output"), n_j + bool(jac),
-                             sec + time.perf_counter() - t0)
-        return out
-
-    Residual._compute = counted
-    try:
+    seconds spent in them)} (bwuq.residuals.counting)."""
+    with counting() as counts:
         fn()
-    finally:
-        Residual._compute = orig
-    return counts
+    return {k: tuple(v) for k, v in counts.items()}
 
 
 def fd_lm_baseline(exp, fun, starts):

@@ -14,7 +14,8 @@ Both return ``r`` of length ``M K`` and ``J = dr/dp`` of shape ``(M K, 7)`` over
 
 from __future__ import annotations
 
-import dataclasses
+import contextlib
+import time
 
 import numpy as np
 
@@ -56,68 +57,30 @@ def weights(exp: Experiment, scheme: str = "unit") -> np.ndarray:
     return w / np.mean(w)
 
 
-class Residual:
-    """r(p) and J(p) for one experiment, residual kind and weighting.
+class Evaluator:
+    """What every residual shares: the weights (eq. 18), the harmonic projection, a cache of
+    the last evaluation, and the interface ``r = res(p)``, ``res.jacobian(p)``,
+    ``res.both(p)``, ``res.batch(ps)``, ``res.anchor(p)``. Subclasses give ``_compute``."""
 
-    ``substeps``: RK4 steps per sample interval of the output residual's simulation.
-    ``v_rel``: regularisation width of eq. (16) relative to each test's force amplitude.
-    ``L``: points of the time grid per period (default: the records' resampling).
-    ``tol``: shooting tolerance of the output residual's periodic steady state (error of z
-    ~ tol relative, far below the RK4 discretisation error at substeps = 2, 1e-8 to 1e-5;
-    a Newton step below sqrt(tol) is finished by the linear correction, so after a late LM
-    step every one of the benchmark's 20 tests needs a single shooting pass, where 8 of
-    them need two at tol = 1e-12).
-    """
+    kind = ""
+    always_jac = False  # the sensitivities ride along with the simulation: keep J for the next call
 
-    def __init__(self, exp: Experiment, kind: str = "output", weights_scheme: str = "unit",
-                 substeps: int = 2, v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None):
-        if kind not in RESIDUALS:
-            raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
-        self.exp, self.kind, self.weights_scheme = exp, kind, weights_scheme
+    def __init__(self, exp: Experiment, weights_scheme: str, substeps: int, tol: float, L: int | None):
+        self.exp, self.weights_scheme = exp, weights_scheme
         self.substeps, self.tol = int(substeps), float(tol)
         self.w = weights(exp, weights_scheme)
         self.sqrtw = np.sqrt(self.w)
-        L, N = (exp.L if L is None else int(L)), exp.N
-        self.L = L
-        self.fft = (2 * N + 1) * L > FFT_ABOVE
-        if self.fft and kind == "output" and not (exp.control == "force" and exp.mass > 0.0):
-            raise ModelError(f"{2 * N + 1} x {L} harmonic projection: the output residual with this many "
-                             f"harmonics is implemented for force control with mass only")
-        self.P = np.empty((0, L)) if self.fft else projection_matrix(N, L)
-        self.size = exp.M * (2 * N + 1)
-        om = exp.omega[:, None]
-        syn = lambda h, d, LL=L: synthesize(h, LL, omega=om, deriv=d)
-        if kind == "equation":
-            self._sig = tuple(np.ascontiguousarray(a) for a in (
-                syn(exp.x, 0), syn(exp.x, 1), syn(exp.x, 2), syn(exp.x, 3), syn(exp.F, 0), syn(exp.F, 1)))
-            self.v = v_rel * exp.force_amplitude
-            self._cache = None
-            return
-        s = self.substeps
-        dt = 2 * np.pi / exp.omega / (s * L)
-        half = lambda h, d: half_steps(h, L, s, omega=om, deriv=d)
-        if exp.control == "displacement":
-            # the velocity (driving z and the dashpot) keeps the drift the conditioning took out of x;
-            # the input is periodic still
-            vd = np.zeros(exp.M) if exp.drift_velocity is None else exp.drift_velocity
-            self.x_t = np.ascontiguousarray(syn(exp.x, 0))
-            self.xd_t = np.ascontiguousarray(syn(exp.x, 1) + vd[:, None])
-            self.xdd_t = np.ascontiguousarray(syn(exp.x, 2))
-            self.in_half = np.ascontiguousarray(((half(exp.x, 1) + vd[:, None]) * dt[:, None]).T)  # time-major
-            self.state = np.zeros(exp.M)
-        elif exp.mass == 0.0:
-            self.F_t = np.ascontiguousarray(syn(exp.F, 0))
-            self.in_half = np.ascontiguousarray((half(exp.F, 1) * dt[:, None]).T)
-            self.state = np.zeros(exp.M)
-        else:
-            self.dt = dt
-            self.in_half = np.ascontiguousarray(half(exp.F, 0))
-            self.state = np.zeros((exp.M, 3))
-        self.status = np.zeros(exp.M, dtype=np.int64)
-        self._dz0dp = np.zeros((exp.M, 5))  # d z(0) / d(b, alpha, beta, gamma, n) at self._last
-        self._last = None
-        self._anchor = None  # (p[:5], z(0), dz(0)/dp) when anchored
+        self.L = exp.L if L is None else int(L)
+        self.fft = (2 * exp.N + 1) * self.L > FFT_ABOVE
+        self.P = np.empty((0, self.L)) if self.fft else projection_matrix(exp.N, self.L)
+        self.size = exp.M * (2 * exp.N + 1)
         self._cache = None  # (p bytes, r, J or None) of the last evaluation
+
+    def _synth(self, h, deriv):
+        return synthesize(h, self.L, omega=self.exp.omega[:, None], deriv=deriv)
+
+    def _half(self, h, deriv):
+        return half_steps(h, self.L, self.substeps, omega=self.exp.omega[:, None], deriv=deriv)
 
     def _eval(self, p, jac):
         p = np.asarray(p, dtype=float)
@@ -126,80 +89,117 @@ class Residual:
         key = p.tobytes()
         if self._cache is not None and self._cache[0] == key and (self._cache[2] is not None or not jac):
             return self._cache[1].copy(), (None if self._cache[2] is None else self._cache[2].copy())
-        if self.kind == "output":
-            jac = True  # the sensitivities ride along with the simulation: keep J for the next call
+        jac = jac or self.always_jac
         r, J = self._compute(p, jac)
         self._cache = (key, r, J if jac else None)
         return r.copy(), (J.copy() if jac else None)
 
     def _compute(self, p, jac):
+        raise NotImplementedError
+
+    def anchor(self, p) -> None:
+        """Make the residual a function of p alone (no state here: it is one already)."""
+
+    def batch(self, ps) -> np.ndarray:
+        """Residuals of many parameter vectors ``ps`` (W, 7): (W, M K)."""
+        return np.array([self(p) for p in np.atleast_2d(np.asarray(ps, dtype=float))])
+
+    def __call__(self, p) -> np.ndarray:
+        return self._eval(p, False)[0]
+
+    def jacobian(self, p) -> np.ndarray:
+        return self._eval(p, True)[1]
+
+    def both(self, p) -> tuple[np.ndarray, np.ndarray]:
+        return self._eval(p, True)
+
+
+class EquationResidual(Evaluator):
+    """Harmonics of the determining function D(t), eq. (11), by the alternating
+    frequency/time scheme, with the analytic Jacobian (eq. 15); by FFT test by test for
+    many harmonics. ``v_rel``: the regularisation width of eq. (16) relative to each test's
+    force amplitude."""
+
+    kind = "equation"
+
+    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None):
+        super().__init__(exp, weights_scheme, substeps, tol, L)
+        self._sig = tuple(np.ascontiguousarray(self._synth(h, d)) for h, d in (
+            (exp.x, 0), (exp.x, 1), (exp.x, 2), (exp.x, 3), (exp.F, 0), (exp.F, 1)))
+        self.v = v_rel * exp.force_amplitude
+
+    def _compute(self, p, jac):
         exp = self.exp
         r = np.empty(self.size)
         J = np.empty((self.size if jac else 0, kernels.NP))
-        if self.fft:
-            return self._compute_fft(p, jac, r, J)
-        if self.kind == "equation":
+        if not self.fft:
             kernels.equation_residual(p, exp.mass, *self._sig, self.v, self.P, self.sqrtw, r, J)
             return r, J
-        yh, _ = exp.output()
-        if exp.control == "displacement" or exp.mass == 0.0:
-            if self._anchor is not None:  # prediction from a fixed point: a function of p alone
-                self.state[:] = self._anchor[1] + self._anchor[2] @ (p[:5] - self._anchor[0])
-            elif self._last is not None:  # first-order prediction of the periodic start z(0)
-                self.state += self._dz0dp @ (p[:5] - self._last)
-            pp = np.ascontiguousarray(np.broadcast_to(p[:, None], (kernels.NP, exp.M)))
-            if exp.control == "displacement":
-                ok = kernels.output_residual_disp(pp, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
-                                                  self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
-                                                  r, J, self.status, self._dz0dp)
-            else:
-                if p[5] != 0.0:
-                    raise ModelError("force control with a viscous term needs mass > 0")
-                ok = kernels.output_residual_force_qs(pp, self.F_t, self.in_half, self.substeps, yh, self.P,
-                                                      self.sqrtw, self.state, self.tol, r, J, self.status,
-                                                      self._dz0dp)
-            self._last = p[:5].copy() if ok else None
-        else:
-            if self._anchor is not None:
-                self.state[:] = self._anchor[1]
-            kernels.output_residual_mass(p, exp.mass, self.in_half, self.dt, self.substeps, yh, self.P,
-                                         self.sqrtw, self.state, self.tol, r, J, self.status)
-            ok = bool(np.all(self.status >= 0))
-        if not ok:
-            self.state[...] = 0.0  # restart the shooting from rest next time
-            r[:] = np.nan
-            J[:] = np.nan
+        N, L, K = exp.N, self.L, 2 * exp.N + 1
+        G = np.empty((L if jac else 0, kernels.NP))
+        for j in range(exp.M):
+            D = np.empty(L)
+            kernels.determining_function(p, exp.mass, *(a[j] for a in self._sig), self.v[j], D, G)
+            r[j * K:(j + 1) * K] = self.sqrtw[j] * harmonics(D, N)
+            if jac:
+                J[j * K:(j + 1) * K] = self.sqrtw[j] * harmonics(G.T, N).T
         return r, J
 
-    def _compute_fft(self, p, jac, r, J):
-        """The same residuals test by test, harmonic vectors by FFT (many harmonics)."""
-        exp, N, L = self.exp, self.exp.N, self.L
-        K = 2 * N + 1
-        G = np.empty((L if jac else 0, kernels.NP))
-        ok = True
-        for j in range(exp.M):
-            rows = slice(j * K, (j + 1) * K)
-            if self.kind == "equation":
-                D = np.empty(L)
-                kernels.determining_function(p, exp.mass, *(a[j] for a in self._sig), self.v[j], D, G)
-                r[rows] = self.sqrtw[j] * harmonics(D, N)
-                sign = 1.0
-            else:
-                Y = np.empty((L + 1, 3))
-                S = np.empty((L + 1, kernels.MASS_NS))
-                if self._anchor is not None:
-                    self.state[j] = self._anchor[1][j]
-                self.status[j] = kernels.mass_periodic(p, exp.mass, self.in_half[j], self.dt[j], self.substeps,
-                                                       self.state[j], self.tol, 50, Y, S)
-                ok &= self.status[j] >= 0
-                r[rows] = self.sqrtw[j] * (exp.x[j] - harmonics(Y[:L, 0], N))
-                if jac:
-                    G[:] = S[:L, 9 : 9 + kernels.NP]
-                sign = -1.0
-            if jac:
-                J[rows] = sign * self.sqrtw[j] * harmonics(G.T, N).T
+
+class ShootingResidual(Evaluator):
+    """Output residual without inertia (displacement control, or quasi-static force control):
+    the measured output harmonics minus those of the periodic steady state found by Newton
+    shooting on z(0), with sensitivities (the Jacobian). The shooting starts from a first-
+    order prediction from the previous evaluation, or, once anchored, about a fixed point.
+
+    ``tol``: shooting tolerance (error of z ~ tol relative, far below the RK4 error at 2
+    substeps; a Newton step below sqrt(tol) is finished by a linear correction)."""
+
+    kind = "output"
+    always_jac = True
+
+    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None):
+        super().__init__(exp, weights_scheme, substeps, tol, L)
+        dt = 2 * np.pi / exp.omega / (self.substeps * self.L)
+        if exp.control == "displacement":
+            # the velocity (driving z and the dashpot) keeps the drift the conditioning took out of x;
+            # the input is periodic still
+            vd = np.zeros(exp.M) if exp.drift_velocity is None else exp.drift_velocity
+            self.x_t = np.ascontiguousarray(self._synth(exp.x, 0))
+            self.xd_t = np.ascontiguousarray(self._synth(exp.x, 1) + vd[:, None])
+            self.xdd_t = np.ascontiguousarray(self._synth(exp.x, 2))
+            self.in_half = np.ascontiguousarray(((self._half(exp.x, 1) + vd[:, None]) * dt[:, None]).T)  # time-major
+        else:
+            self.F_t = np.ascontiguousarray(self._synth(exp.F, 0))
+            self.in_half = np.ascontiguousarray((self._half(exp.F, 1) * dt[:, None]).T)
+        self.state = np.zeros(exp.M)
+        self.status = np.zeros(exp.M, dtype=np.int64)
+        self._dz0dp = np.zeros((exp.M, 5))  # d z(0) / d(b, alpha, beta, gamma, n) at self._last
+        self._last = None
+        self._anchor = None  # (p[:5], z(0), dz(0)/dp) when anchored
+        self._tiles = (None,)
+
+    def _compute(self, p, jac):
+        exp = self.exp
+        r, J = np.empty(self.size), np.empty((self.size, kernels.NP))
+        if self._anchor is not None:  # prediction from a fixed point: a function of p alone
+            self.state[:] = self._anchor[1] + self._anchor[2] @ (p[:5] - self._anchor[0])
+        elif self._last is not None:  # first-order prediction of the periodic start z(0)
+            self.state += self._dz0dp @ (p[:5] - self._last)
+        pp = np.ascontiguousarray(np.broadcast_to(p[:, None], (kernels.NP, exp.M)))
+        yh, _ = exp.output()
+        if exp.control == "displacement":
+            ok = kernels.output_residual_disp(pp, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
+                                              self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
+                                              r, J, self.status, self._dz0dp)
+        else:
+            if p[5] != 0.0:
+                raise ModelError("force control with a viscous term needs mass > 0")
+            ok = kernels.output_residual_force_qs(pp, self.F_t, self.in_half, self.substeps, yh, self.P,
+                                                  self.sqrtw, self.state, self.tol, r, J, self.status, self._dz0dp)
+        self._last = p[:5].copy() if ok else None
         if not ok:
-            self.state[...] = 0.0
+            self.state[...] = 0.0  # restart the shooting from rest next time
             r[:] = np.nan
             J[:] = np.nan
         return r, J
@@ -207,42 +207,40 @@ class Residual:
     def anchor(self, p) -> None:
         """Start every later shooting from the first-order prediction about the fixed point at p.
 
-        The output residual then becomes a function of p alone, independent of the order of
-        the evaluations (a sampler's walkers in several processes give identical numbers).
+        The residual then becomes a function of p alone, independent of the order of the
+        evaluations (a sampler's walkers in several processes give identical numbers).
         """
-        if self.kind == "equation":
-            return  # no state: already a function of p alone
         p = np.asarray(p, dtype=float)
-        self._anchor = None
-        self._cache = None
+        self._anchor, self._cache, self._last = None, None, None
         self.state[...] = 0.0
-        self._last = None
         self._compute(p, True)
-        if self.kind == "output" and not np.all(self.status >= 0):
+        if not np.all(self.status >= 0):
             raise ModelError("no periodic steady state at the anchor parameters")
         self._anchor = (p[:5].copy(), self.state.copy(), self._dz0dp.copy())
         self._cache = None
 
+    def _tiled(self, W):
+        """The inputs repeated for W walkers (kept while W stays the same)."""
+        if self._tiles[0] != W:
+            exp = self.exp
+            tile = lambda a: np.ascontiguousarray(np.tile(a, (W, 1)))
+            half = np.ascontiguousarray(np.tile(self.in_half, (1, W)))
+            if exp.control == "displacement":
+                self._tiles = (W, tile(self.x_t), tile(self.xd_t), tile(self.xdd_t), half, tile(exp.F),
+                               np.tile(self.sqrtw, W))
+            else:
+                self._tiles = (W, tile(self.F_t), half, tile(exp.x), np.tile(self.sqrtw, W))
+        return self._tiles
+
     def batch(self, ps) -> np.ndarray:
         """Residuals of many parameter vectors ``ps`` (W, 7) at once: (W, M K), NaN rows where
-        no steady state was found. The output residual integrates all W x M tests in one
-        vectorised pass (a sampler's walkers); otherwise this loops over ``ps``.
-        """
+        no steady state was found; all W x M tests in one vectorised pass (a sampler's walkers)."""
         ps = np.atleast_2d(np.asarray(ps, dtype=float))
         exp = self.exp
-        if self.kind != "output" or (exp.control == "force" and exp.mass > 0.0):
-            return np.array([self(p) for p in ps])
         if exp.control == "force" and np.any(ps[:, 5] != 0.0):
             raise ModelError("force control with a viscous term needs mass > 0")
         W, M = ps.shape[0], exp.M
-        if getattr(self, "_tiles", (None,))[0] != W:
-            tile = lambda a: np.ascontiguousarray(np.tile(a, (W, 1)))
-            if exp.control == "displacement":
-                self._tiles = (W, tile(self.x_t), tile(self.xd_t), tile(self.xdd_t),
-                               np.ascontiguousarray(np.tile(self.in_half, (1, W))), tile(exp.F), np.tile(self.sqrtw, W))
-            else:
-                self._tiles = (W, tile(self.F_t), np.ascontiguousarray(np.tile(self.in_half, (1, W))), tile(exp.x),
-                               np.tile(self.sqrtw, W))
+        t = self._tiled(W)
         pp = np.ascontiguousarray(np.repeat(ps.T, M, axis=1))  # column w M + j: walker w, test j
         if self._anchor is not None:
             z0 = (self._anchor[1][None, :] + (ps[:, :5] - self._anchor[0]) @ self._anchor[2].T).ravel()
@@ -252,7 +250,6 @@ class Residual:
         J = np.empty((0, kernels.NP))
         status = np.zeros(W * M, dtype=np.int64)
         dz0dp = np.zeros((W * M, 5))
-        t = self._tiles
         if exp.control == "displacement":
             kernels.output_residual_disp(pp, exp.mass, t[1], t[2], t[3], t[4], self.substeps, t[5], self.P, t[6],
                                          z0, self.tol, r, J, status, dz0dp)
@@ -263,11 +260,110 @@ class Residual:
         r[np.any(status.reshape(W, M) < 0, axis=1)] = np.nan
         return r
 
-    def __call__(self, p) -> np.ndarray:
-        return self._eval(p, False)[0]
 
-    def jacobian(self, p) -> np.ndarray:
-        return self._eval(p, True)[1]
+class MassResidual(Evaluator):
+    """Output residual under force control with mass (eq. 7): the measured displacement
+    harmonics minus those of the periodic steady state of (x, xdot, z), by shooting, with
+    sensitivities; by FFT test by test for many harmonics (multisines)."""
 
-    def both(self, p) -> tuple[np.ndarray, np.ndarray]:
-        return self._eval(p, True)
+    kind = "output"
+    always_jac = True
+
+    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None):
+        super().__init__(exp, weights_scheme, substeps, tol, L)
+        self.dt = 2 * np.pi / exp.omega / (self.substeps * self.L)
+        self.in_half = np.ascontiguousarray(self._half(exp.F, 0))
+        self.state = np.zeros((exp.M, 3))
+        self.status = np.zeros(exp.M, dtype=np.int64)
+        self._anchor = None  # (p[:5], the periodic states) when anchored
+
+    def _compute(self, p, jac):
+        exp = self.exp
+        r, J = np.empty(self.size), np.empty((self.size, kernels.NP))
+        if self._anchor is not None:
+            self.state[:] = self._anchor[1]
+        if self.fft:
+            ok = self._compute_fft(p, r, J)
+        else:
+            yh, _ = exp.output()
+            kernels.output_residual_mass(p, exp.mass, self.in_half, self.dt, self.substeps, yh, self.P,
+                                         self.sqrtw, self.state, self.tol, r, J, self.status)
+            ok = bool(np.all(self.status >= 0))
+        if not ok:
+            self.state[...] = 0.0  # restart the shooting from rest next time
+            r[:] = np.nan
+            J[:] = np.nan
+        return r, J
+
+    def _compute_fft(self, p, r, J) -> bool:
+        exp, N, L = self.exp, self.exp.N, self.L
+        K = 2 * N + 1
+        Y, S = np.empty((L + 1, 3)), np.empty((L + 1, kernels.MASS_NS))
+        ok = True
+        for j in range(exp.M):
+            self.status[j] = kernels.mass_periodic(p, exp.mass, self.in_half[j], self.dt[j], self.substeps,
+                                                   self.state[j], self.tol, 50, Y, S)
+            ok &= self.status[j] >= 0
+            r[j * K:(j + 1) * K] = self.sqrtw[j] * (exp.x[j] - harmonics(Y[:L, 0], N))
+            J[j * K:(j + 1) * K] = -self.sqrtw[j] * harmonics(S[:L, 9:9 + kernels.NP].T, N).T
+        return bool(ok)
+
+    def anchor(self, p) -> None:
+        """Start every later shooting from the periodic states at p (a function of p alone)."""
+        p = np.asarray(p, dtype=float)
+        self._anchor, self._cache = None, None
+        self.state[...] = 0.0
+        self._compute(p, True)
+        if not np.all(self.status >= 0):
+            raise ModelError("no periodic steady state at the anchor parameters")
+        self._anchor = (p[:5].copy(), self.state.copy())
+        self._cache = None
+
+
+def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit", substeps: int = 2,
+             v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None) -> Evaluator:
+    """r(p) and J(p) of one experiment, residual kind and weighting (eqs. 11-18): the
+    evaluator of that mode (:class:`EquationResidual`, :class:`ShootingResidual`,
+    :class:`MassResidual`), all behind the :class:`Evaluator` interface.
+
+    ``substeps``: RK4 steps per sample interval of the output residual's simulation;
+    ``v_rel``: the equation residual's regularisation width (eq. 16); ``L``: points of the
+    time grid per period (default: the records' resampling); ``tol``: the shooting tolerance.
+    """
+    if kind not in RESIDUALS:
+        raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
+    if kind == "equation":
+        return EquationResidual(exp, weights_scheme, substeps, v_rel, tol, L)
+    mass = exp.control == "force" and exp.mass > 0.0
+    if (2 * exp.N + 1) * (exp.L if L is None else int(L)) > FFT_ABOVE and not mass:
+        raise ModelError(f"{2 * exp.N + 1} x {exp.L if L is None else L} harmonic projection: the output residual "
+                         f"with this many harmonics is implemented for force control with mass only")
+    return (MassResidual if mass else ShootingResidual)(exp, weights_scheme, substeps, v_rel, tol, L)
+
+
+@contextlib.contextmanager
+def counting():
+    """Count the residual evaluations made while the block runs (benchmarks): yields
+    {kind: [residual evaluations, Jacobian evaluations, seconds spent in them]}."""
+    counts: dict = {}
+    classes = (EquationResidual, ShootingResidual, MassResidual)
+    originals = {c: c._compute for c in classes}
+
+    def counted(orig):
+        def compute(self, p, jac):
+            t0 = time.perf_counter()
+            out = orig(self, p, jac)
+            c = counts.setdefault(self.kind, [0, 0, 0.0])
+            c[0] += (not jac) or self.always_jac
+            c[1] += bool(jac)
+            c[2] += time.perf_counter() - t0
+            return out
+        return compute
+
+    for c in classes:
+        c._compute = counted(originals[c])
+    try:
+        yield counts
+    finally:
+        for c in classes:
+            c._compute = originals[c]
