@@ -103,7 +103,7 @@ def main():
     rows.append(("output residual + Jacobian, per evaluation", t_out, "NumPy reference residual (no Jacobian)",
                  t_out_ref, 500e-6))
     rows.append(("output residual alone, per evaluation", t_out_r, "NumPy reference residual", t_out_ref, None))
-    t_out_same = best_of(lambda: out._compute(p, True))  # bypasses the cache: one Newton pass
+    t_out_same = best_of(lambda: out.uncached(p))  # bypasses the cache: one Newton pass
     rows.append(("output residual + Jacobian, same p again (one shooting pass)", t_out_same,
                  "NumPy reference residual", t_out_ref, None))
 

@@ -97,6 +97,10 @@ class Evaluator:
     def _compute(self, p, jac):
         raise NotImplementedError
 
+    def uncached(self, p, jac: bool = True):
+        """(r, J) computed afresh, the cache bypassed: what one evaluation costs (benchmarks)."""
+        return self._compute(np.asarray(p, dtype=float), jac or self.always_jac)
+
     def anchor(self, p) -> None:
         """Make the residual a function of p alone (no state here: it is one already)."""
 
