@@ -171,13 +171,6 @@ def format_fit(fit, name="", truth=None) -> str:
     return fit.fit_report(name, truth)
 
 
-def _starts(args, exp):
-    """--start paper: the paper's four guesses scaled to the data (identify's default);
-    --start linear: one start from a linear fit (multisine and other dynamic tests)."""
-    from .fitting import linear_start
-    return [linear_start(exp, viscous=args.viscous)] if getattr(args, "start", "paper") == "linear" else None
-
-
 MAX_SAMPLES = 1 << 20  # samples per period: above this the resampled periods alone take gigabytes
 
 
@@ -197,24 +190,29 @@ def resolved(files) -> list[str]:
     return [str(Path(f).resolve()) for f in files]
 
 
-def run_identify(manifest_path, args):
-    from .fitting import identify
-    check_order_args(args)
-    t0 = time.perf_counter()
-    time_kind = getattr(args, "residual", "pipeline") == "time"
-    manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period, keep_aperiodic=time_kind)
-    offset, why = resolve_offset(args, exp)
-    fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
-                   constraint=args.constraint, viscous=args.viscous, starts=_starts(args, exp), offset=offset,
-                   fit_z0=getattr(args, "z0", "rest") == "fit", fixed=fixed_args(args))
+def identify_json(manifest, exp, fit, seconds: float, start: str = "paper") -> dict:
+    """The identify JSON: the fit (Fit.to_json) with the run's manifest, files and tests."""
     data = fit.to_json()
     data["settings"].update({"manifest": str(Path(manifest.path).resolve()), "isolator": manifest.name,
-                             "files": resolved(exp.files), "seconds": round(time.perf_counter() - t0, 3),
-                             "start": getattr(args, "start", "paper"), "offset_reason": why})
+                             "files": resolved(exp.files), "seconds": round(seconds, 3), "start": start})
     data["tests"] = [{"file": f, "frequency": float(om / (2 * np.pi)), "amplitude": float(a), "periods": int(p),
                       "selection": sel}
                      for f, om, a, p, sel in zip(exp.files, exp.omega, exp.amplitude, exp.n_periods, exp.selection)]
-    return manifest, fit, data
+    return data
+
+
+def run_identify(manifest_path, args):
+    """bwuq identify's work: load, then bwuq.pipeline.identify with the options."""
+    from .pipeline import identify
+    check_order_args(args)
+    t0 = time.perf_counter()
+    manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period,
+                                    keep_aperiodic=args.residual == "time")
+    start = getattr(args, "start", "paper")
+    fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
+                   constraint=args.constraint, viscous=args.viscous, offset=args.offset, fixed=fixed_args(args),
+                   starts=start, z0=getattr(args, "z0", "rest"))
+    return manifest, fit, identify_json(manifest, exp, fit, time.perf_counter() - t0, start)
 
 
 def cmd_identify(args) -> int:
@@ -339,13 +337,14 @@ def cmd_inspect(args) -> int:
 def _sample_fit(args, exp, offset):
     """The LM optimum the walkers start from, on the sampled residual (the pipeline ends on
     the output one; the time-domain residual refines the equation stage itself)."""
-    from .fitting import IdentificationError, identify
+    from .fitting import IdentificationError
+    from .pipeline import identify
     residual = {"output": "pipeline", "equation": "equation", "time": "time"}[args.residual]
     if args.start == "linear" and args.residual != "time":  # the linear start is meant for the sampled residual
         residual = args.residual
     try:
-        return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous,
-                        starts=_starts(args, exp), offset=offset, fit_z0=args.z0 == "fit", fixed=fixed_args(args))
+        return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous, offset=offset,
+                        fixed=fixed_args(args), starts=args.start, z0=args.z0)
     except IdentificationError as e:
         raise RecordError(args.manifest, str(e)) from None
 
@@ -610,10 +609,11 @@ def cmd_demo(args) -> int:
                                   fs=2048.0, n_periods=8, eps=0.02, noise="additive", seed=args.seed,
                                   name="WR-112 (synthetic, Table 5 truth)")
     print(f"built-in example: {manifest} (20 tests, 5-50 Hz, 2 % force noise, seed {args.seed})")
-    ns = argparse.Namespace(harmonics=DEFAULT_HARMONICS, samples_per_period=DEFAULT_SAMPLES, residual="pipeline",
-                            weights="sqrt-amplitude", formula=1, constraint="none", viscous=False, offset=None,
-                            z0="rest")
-    m, fit, data = run_identify(manifest, ns)
+    from .pipeline import identify
+    t0 = time.perf_counter()
+    m, exp = load_experiment(manifest)
+    fit = identify(exp, weights="sqrt-amplitude")
+    data = identify_json(m, exp, fit, time.perf_counter() - t0)
     data["settings"]["seed"] = args.seed
     print(format_fit(fit, f"{m.name}: identification, weights A^-1/2", truth=WIRE_CABLE.as_dict()))
     write_json(out / "identify-weighted.json", data)
