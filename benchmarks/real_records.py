@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import reference  # noqa: E402
-from run import best_of, print_table  # noqa: E402
+from run import alternating, best_of, print_table  # noqa: E402
 
 from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
 from bwuq.fitting import identify  # noqa: E402
@@ -65,29 +65,14 @@ def main():
     for label, params in (("at its LM optimum on series A", fit_t.params),
                           ("at a smooth loop (set 1 shape scaled to the records)", None)):
         p = params.to_array() if params is not None else np.array([1.0, 200.0, 1e-4, 1e-4, 1.5, 10.0, 120.0])
-        ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
-        k = [0]
-
-        def alt():  # two vectors 1e-4 apart in turn: every call computes (the residual caches its last)
-            k[0] ^= 1
-            return R.both(ps[k[0]])
-
-        t = best_of(alt, repeat=5)
+        t = best_of(alternating(R.both, p), repeat=5)
         rows.append((f"time-domain residual + Jacobian, {sizes}, {label}", t, "plain-Python oracle (residual only; "
                      "estimated from one record)", oracle_time(exp, p), 2e-3))
     p = fit.params.to_array()
-    ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
     s = fit.settings["substeps"]
     out = Residual(exp, "output", substeps=s)
     eq = Residual(exp, "equation")
-    turn = [0]
-
-    def alt(f):
-        def g():
-            turn[0] ^= 1
-            return f(ps[turn[0]])
-        return g
-
+    alt = lambda f: alternating(f, p)
     t_out = best_of(alt(out.both), repeat=5)
     t_out_ref = best_of(lambda: reference.output_residual(p, exp, substeps=s), repeat=1, min_time=0.1)
     rows.append((f"output residual + Jacobian, N = 15, L = 256, {s} substeps (the check's)", t_out,

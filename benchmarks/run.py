@@ -56,6 +56,18 @@ def best_of(fn, repeat=7, min_time=0.2):
     return best
 
 
+def alternating(f, p):
+    """f at p and at p (1 + 1e-4 k), k = 1..7, in turn: two vectors 1e-4 apart (a late LM
+    step), so that every call computes (a residual keeps its last evaluation)."""
+    ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
+    k = [0]
+
+    def g():
+        k[0] ^= 1
+        return f(ps[k[0]])
+    return g
+
+
 def count_calls(fn):
     """Residual evaluations per kind made by fn: {kind: (residual-only calls, Jacobian calls,
     seconds spent in them)} (bwuq.residuals.counting)."""
@@ -82,17 +94,9 @@ def main():
 
     eq = Residual(exp, "equation")
     out = Residual(exp, "output")
-    # alternate two parameter vectors 1e-4 apart (a late LM step): Residual keeps its last
-    # evaluation, and the output residual's predicted warm start then needs ~2 shooting passes
-    ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
-    k = [0]
-
-    def alt(f):
-        def g():
-            k[0] ^= 1
-            return f(ps[k[0]])
-        return g
-
+    # alternate two parameter vectors 1e-4 apart (a late LM step): the output residual's
+    # predicted warm start then needs ~2 shooting passes
+    alt = lambda f: alternating(f, p)
     t_eq = best_of(alt(eq.both))
     t_eq_ref = best_of(lambda: reference.equation_residual(p, exp), repeat=3)
     rows.append(("equation residual + Jacobian, per evaluation", t_eq, "NumPy reference residual (no Jacobian)",

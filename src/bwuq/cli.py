@@ -17,6 +17,7 @@ import numpy as np
 
 from .choices import CONSTRAINTS, CONTROLS, NOISE_MODELS, RESIDUALS, SAMPLED_RESIDUALS, STARTS, WEIGHTS, Z0
 from .errors import BwuqError, ModelError, RecordError
+from .outputs import resolved
 from .pipeline import DEFAULT_HARMONICS, DEFAULT_SAMPLES
 
 PRESETS = ("set1", "set2", "wire-cable")
@@ -185,11 +186,6 @@ def check_order_args(args):
                         f"({args.harmonics})")
 
 
-def resolved(files) -> list[str]:
-    """Absolute paths, links resolved, as every output records them."""
-    return [str(Path(f).resolve()) for f in files]
-
-
 def identify_json(manifest, exp, fit, seconds: float, start: str = "paper") -> dict:
     """The identify JSON: the fit (Fit.to_json) with the run's manifest, files and tests."""
     data = fit.to_json()
@@ -204,7 +200,6 @@ def identify_json(manifest, exp, fit, seconds: float, start: str = "paper") -> d
 def run_identify(manifest_path, args):
     """bwuq identify's work: load, then bwuq.pipeline.identify with the options."""
     from .pipeline import identify
-    check_order_args(args)
     t0 = time.perf_counter()
     manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
@@ -287,10 +282,9 @@ def cmd_inspect(args) -> int:
     displacement trend removed, offsets, periodicity, noise and SNR; with --out,
     inspect.json and a figure per record. identify and sample use the same conditioning.
     Every record is read and checked before anything is written."""
-    from .records import json_safe, load_manifest
-    from .reporting import fig_record, png_bytes, write_bytes
     from .outputs import FolderLock
-    from .records import progress
+    from .records import json_safe, load_manifest, progress
+    from .reporting import fig_record, png_bytes, write_bytes
     manifest = load_manifest(args.manifest)
     out = Path(args.out) if args.out else None
     N, L = args.harmonics, int(args.samples_per_period)
@@ -367,14 +361,6 @@ def check_sample_args(args) -> None:
         raise BwuqError("--z0 fit needs --residual time (z(0) is the time-domain residual's nuisance parameter)")
 
 
-def likelihood_settings(args, exp, offset, fit, priors) -> dict:
-    """The settings that define the likelihood: a chain or posterior made with others is another run's."""
-    return {"residual": args.residual, "formula": args.formula, "viscous": args.viscous, "offset": offset,
-            "discrepancy": args.discrepancy, "z0": args.z0, "harmonics": exp.N, "samples_per_period": exp.L,
-            "substeps": fit.settings["substeps"], "control": exp.control, "mass": exp.mass,
-            "walkers": args.walkers, "priors": {k: str(v) for k, v in priors.items()}, "fixed": fit.settings["fixed"]}
-
-
 def _remove_outputs(out: Path):
     """The outputs of the run whose chain a new one replaces: they describe the old chain."""
     def remove():
@@ -392,6 +378,7 @@ def cmd_sample(args) -> int:
     from .adequacy import noise_free_tests
     from .fitreport import adequacy_lines
     from .outputs import FolderLock, fingerprint, write_bytes_atomic
+    from .pipeline import likelihood_settings
     from .results import summary_text
     from .posterior import LogPosterior, PriorError, coordinate_names, default_priors, priors_from_manifest
     from .records import load_manifest
@@ -434,7 +421,7 @@ def cmd_sample(args) -> int:
         lm_q, se = sampling.lm_start(fit, logpost.coords)
         st = sampling.Settings(nwalkers=args.walkers, steps=args.steps, max_steps=args.max_steps, seed=args.seed,
                                workers=args.workers, progress=not args.quiet)
-        lik = likelihood_settings(args, exp, offset, fit, priors)
+        lik = likelihood_settings(exp, fit, args.residual, args.discrepancy == "on", args.walkers, priors)
         fp = fingerprint(exp.files, lik)
         settings = {**lik, "manifest": str(Path(manifest.path).resolve()), "isolator": manifest.name,
                     "offset_reason": why, "steps": st.steps, "start": args.start, "max_steps": st.max_steps,
@@ -552,8 +539,6 @@ def cmd_report(args) -> int:
 
 # --------------------------------------------------------------------------- demo
 
-
-
 def studies_dir() -> Path | None:
     """The studies/ folder: in the working directory, else beside the package's source tree."""
     for d in (Path.cwd() / "studies", Path(__file__).resolve().parents[2] / "studies"):
@@ -602,6 +587,7 @@ def cmd_study(args) -> int:
 def cmd_demo(args) -> int:
     """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth): identify, sample, report."""
     from .model import WIRE_CABLE
+    from .pipeline import identify
     from .simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES, synthetic_isolator
     out = Path(args.out)
     folder = out / "isolator"
@@ -609,7 +595,6 @@ def cmd_demo(args) -> int:
                                   fs=2048.0, n_periods=8, eps=0.02, noise="additive", seed=args.seed,
                                   name="WR-112 (synthetic, Table 5 truth)")
     print(f"built-in example: {manifest} (20 tests, 5-50 Hz, 2 % force noise, seed {args.seed})")
-    from .pipeline import identify
     t0 = time.perf_counter()
     m, exp = load_experiment(manifest)
     fit = identify(exp, weights="sqrt-amplitude")
@@ -648,6 +633,11 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def format_help(self):
+        if callable(self.epilog):  # made only when help is asked for (bwuq study --help reads studies/)
+            self.epilog = self.epilog()
+        return super().format_help()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -740,7 +730,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp_ = sub.add_parser("study", help="run a study of studies/ (replicates in parallel, resumable)",
                          description="bwuq study NAME [--replicates R] [--seed S] [--out DIR] [--scheduler ADDRESS] "
                                      "...: the options are the study's own (bwuq study NAME --help).",
-                         epilog=study_list(), formatter_class=argparse.RawDescriptionHelpFormatter)
+                         epilog=study_list, formatter_class=argparse.RawDescriptionHelpFormatter)
     sp_.add_argument("name")
     sp_.add_argument("args", nargs=argparse.REMAINDER)
     sp_.set_defaults(func=cmd_study)

@@ -70,10 +70,11 @@ class Parameterization:
         bg = ("beta", "gamma") if self.formula == 1 and self.constraint == "none" else ()
         return ("b", "alpha") + bg + ("n",) + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
 
-    def free(self, size: int) -> list[int]:
+    @property
+    def free(self) -> list[int]:
         """The entries of theta LM moves: all but the fixed parameters' slots."""
-        held = {k for k, _ in self.fixed}
-        return [i for i, k in enumerate(self.names[:size]) if k not in held] + list(range(len(self.names), size))
+        held = dict(self.fixed)
+        return [i for i, k in enumerate(self.names) if k not in held]
 
     def hold(self, theta) -> np.ndarray:
         """theta with the fixed parameters' slots set to their values."""
@@ -443,7 +444,7 @@ def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict,
     except ModelError as e:  # a start the parameterisation cannot hold (normalised: not softening)
         return StartResult(label, None, np.inf, "failed", str(e), 0)
     nfev = 0
-    free = par.free(theta0.size)
+    free = par.free
     try:
         if staged and "n" not in dict(par.fixed):
             i_n = par.names.index("n")
@@ -469,7 +470,7 @@ def uncertainty(res: Residual, par: Parameterization, theta) -> tuple[dict, np.n
     reported parameters by dp/dtheta (delta method).
     """
     p, T = par.to_p(theta)
-    T = T[:, par.free(T.shape[1])]  # a fixed parameter has no error
+    T = T[:, par.free]  # a fixed parameter has no error
     r, Jp = res.both(p)
     J = Jp @ T
     m, k = J.shape

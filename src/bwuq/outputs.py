@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .errors import RecordError
 
-__all__ = ["FolderLock", "check_target", "clean_stale", "fingerprint", "mismatch", "nearest_existing",
+__all__ = ["FolderLock", "check_target", "clean_stale", "fingerprint", "mismatch", "nearest_existing", "resolved",
            "is_bwuq_output", "write_bytes_atomic", "OUTPUT_MARK"]
 
 LOCK = ".bwuq.lock"
@@ -108,7 +108,8 @@ def is_bwuq_output(path) -> bool:
     tagged by bwuq, a bwuq chain or posterior, a report."""
     path = Path(path)
     try:
-        head = path.open("rb").read(4096)
+        with path.open("rb") as fh:
+            head = fh.read(4096)
     except OSError:
         return False
     suffix = path.suffix.lower()
@@ -187,9 +188,14 @@ def file_hash(path) -> str:
     return h.hexdigest()[:16]
 
 
+def resolved(files) -> list[str]:
+    """Absolute paths, links resolved, as every output records them."""
+    return [str(Path(f).resolve()) for f in files]
+
+
 def fingerprint(files, settings: dict) -> dict:
     """What defines a likelihood: each record's content hash (in order) and the settings."""
-    return {"files": [{"file": str(Path(f).resolve()), "sha256": file_hash(f)} for f in files],
+    return {"files": [{"file": f, "sha256": file_hash(f)} for f in resolved(files)],
             "settings": json.loads(json.dumps(settings, sort_keys=True, default=str))}
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from .errors import ModelError
 
 __all__ = ["DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset",
+           "likelihood_settings",
            "identify", "sample", "predict", "report", "simulate"]
 
 DEFAULT_HARMONICS = 15  # N
@@ -74,6 +75,17 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     return result
 
 
+def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int, priors: dict) -> dict:
+    """The settings that define a posterior's likelihood (stored in its fingerprint: a chain
+    made with others is another run's)."""
+    return {"residual": residual, "formula": int(fit.settings["formula"]), "viscous": bool(fit.settings["viscous"]),
+            "offset": "F0" in fit.names, "discrepancy": "on" if discrepancy else "off",
+            "z0": "fit" if fit.settings.get("z0") is not None else "rest", "harmonics": exp.N,
+            "samples_per_period": exp.L, "substeps": fit.settings["substeps"], "control": exp.control,
+            "mass": exp.mass, "walkers": walkers, "priors": {k: str(v) for k, v in priors.items()},
+            "fixed": fit.settings.get("fixed") or {}}
+
+
 def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int = 0, workers: int = 1,
            priors: dict | None = None, out=None, resume: bool = False, residual: str = "output",
            discrepancy: bool = True, max_steps: int = 20000, progress: bool = True):
@@ -82,6 +94,7 @@ def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int
     ``out``, the chain is kept in ``out/chain.h5`` (resumable). ``priors``: {name: Prior
     or "uniform(a, b)"} over the defaults (posterior.default_priors)."""
     from . import sampling
+    from .outputs import resolved
     from .posterior import LogPosterior, default_priors, priors_from_manifest
     from .results import Posterior
     if fit is None:
@@ -96,12 +109,8 @@ def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int
     q, se = sampling.lm_start(fit, logpost.coords)
     st = sampling.Settings(nwalkers=walkers, steps=steps, max_steps=max_steps, seed=seed, workers=workers,
                            progress=progress)
-    settings = {"residual": residual, "formula": formula, "viscous": viscous, "offset": offset,
-                "discrepancy": "on" if discrepancy else "off", "harmonics": exp.N, "samples_per_period": exp.L,
-                "substeps": fit.settings["substeps"], "control": exp.control, "mass": exp.mass, "walkers": walkers,
-                "steps": steps, "max_steps": max_steps, "seed": seed, "workers": workers,
-                "priors": {k: str(v) for k, v in pri.items()}, "files": [str(Path(f).resolve()) for f in exp.files],
-                "fixed": fit.settings.get("fixed") or {}}
+    settings = {**likelihood_settings(exp, fit, residual, discrepancy, walkers, pri), "steps": steps,
+                "max_steps": max_steps, "seed": seed, "workers": workers, "files": resolved(exp.files)}
     if out is None:
         backend = sampling.run(logpost, q, se, None, st)
     else:

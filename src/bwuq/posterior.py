@@ -25,7 +25,6 @@ from .adequacy import noise_model
 from .fitting import data_scales
 from .model import N_RANGE, BoucWen, formula2_scale
 from .experiment import Experiment
-from .residuals import Residual
 
 PRIOR_KINDS = ("uniform", "normal", "lognormal")
 

@@ -197,8 +197,7 @@ class _Vectorised:
             return np.empty(0)
         if not self.conns:
             return self.logpost.batch(thetas)
-        k = min(len(self.conns) + 1, len(thetas))  # a small proposal batch: fewer parts, none empty
-        parts = np.array_split(thetas, k) if k else [thetas]
+        parts = np.array_split(thetas, min(len(self.conns) + 1, len(thetas)))  # a small batch: fewer parts, none empty
         busy = self.conns[:len(parts) - 1]
         for conn, part in zip(busy, parts[1:]):
             conn.send(part)
@@ -330,12 +329,14 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Setting
     if settings.nwalkers < 2 * logpost.ndim or settings.nwalkers % 2:
         raise ModelError(f"{settings.nwalkers} walkers: the ensemble needs an even number, at least twice "
                          f"the {logpost.ndim} sampled coordinates ({', '.join(logpost.all_names)})")
+    def fresh():  # walkers around the LM optimum, emcee's random state from the seed
+        coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
+        return emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state())
+
     if out_dir is None:  # in memory (the Python API's default)
         backend = _memory_backend()
         backend.reset(settings.nwalkers, logpost.ndim)
-        coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
-        _sample(logpost, backend, emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state()),
-                settings)
+        _sample(logpost, backend, fresh(), settings)
         return backend
     out_dir = Path(out_dir)
     path = out_dir / "chain.h5"
@@ -355,13 +356,12 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Setting
         except OSError as e:
             tmp.unlink(missing_ok=True)
             raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
-        coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
-        initial = emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state())
+        initial = fresh()
     try:
         _sample(logpost, backend, initial, settings)
     finally:
-        if not stored:
-            Path(backend.filename).with_name(f".chain.h5.{os.getpid()}.tmp").unlink(missing_ok=True)
+        if not stored:  # a run stopped before its first write leaves the older chain, and no temporary
+            tmp.unlink(missing_ok=True)
     return emcee.backends.HDFBackend(str(path), read_only=True)
 
 
