@@ -353,3 +353,37 @@ def time_force(p, m, t, x, z):
     spl = make_interp_spline(t, x, k=5)
     b, c, F0 = float(p[0]), float(p[5]), float(p[6])
     return m * spl(t, 2) + F0 + b * np.asarray(x) + c * spl(t, 1) + z
+
+
+# ---------------------------------------------------------------------------
+# An independent integrator of a displacement-controlled test (adaptive, from rest)
+# ---------------------------------------------------------------------------
+
+def solve_ivp_record(p, amplitude, frequency, periods, samples_per_period, warmup=5, rtol=1e-11):
+    """Noise-free force of a Bouc-Wen element (eq. 3, p = (b, alpha, beta, gamma, n)) driven
+    by x = A sin(w t) from rest (z = 0), by scipy's adaptive DOP853 at tight tolerances,
+    one reversal to the next (|xdot| is smooth between them); the first ``warmup`` periods
+    are simulated and dropped (the start-up). Sampled at fs = samples_per_period x f (need
+    not be whole), covering ``periods`` whole periods. Returns (t, x, F), t from 0."""
+    from scipy.integrate import solve_ivp
+
+    b, alpha, beta, gamma, n = (float(a) for a in p)
+    w, T = 2 * np.pi * frequency, 1.0 / frequency
+    t0 = warmup * T
+    ts = t0 + np.arange(int(np.ceil(periods * samples_per_period - 1e-9)) + 1) / (samples_per_period * frequency)
+
+    def rhs(t, z):
+        xd = amplitude * w * np.cos(w * t)
+        return [xd * (alpha - (beta * np.sign(xd) * np.sign(z[0]) + gamma) * abs(z[0]) ** n)]
+
+    turns = (np.pi / 2 + np.pi * np.arange(2 * (warmup + periods) + 4)) / w
+    edges = np.r_[0.0, turns[turns < ts[-1]], ts[-1]]
+    z, out = 0.0, np.empty(ts.size)
+    for a, e in zip(edges[:-1], edges[1:]):
+        inside = np.flatnonzero((ts >= a) & (ts < e))
+        sol = solve_ivp(rhs, (a, e), [z], method="DOP853", rtol=rtol, atol=rtol * 1e-2, t_eval=np.r_[ts[inside], e])
+        out[inside] = sol.y[0, :-1]
+        z = float(sol.y[0, -1])
+    out[-1] = z  # the last sample is the last edge
+    x = amplitude * np.sin(w * ts)
+    return ts - t0, x, b * x + out

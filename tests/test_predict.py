@@ -36,8 +36,8 @@ def fitted(tmp_path_factory):
 
 
 def read(path):
-    lines = path.read_text().splitlines()
-    return lines[0].split(","), np.loadtxt(path, delimiter=",", skiprows=1)
+    lines = [s for s in path.read_text().splitlines() if not s.startswith("#")]  # after the sensor-zero note
+    return lines[0].split(","), np.array([[float(v) for v in s.split(",")] for s in lines[1:]])
 
 
 def test_predict_from_the_lm_estimate(fitted, capsys):

@@ -1,9 +1,36 @@
 """Model adequacy: the measured noise, lack of fit and force-harmonic errors of a fit.
 
-When the model cannot fit the records down to their noise, the numbers say so: the
-chi-square per degree of freedom under the measured noise (per test and overall), and
-the posterior then needs its model-discrepancy term (:mod:`bwuq.posterior`). Plain NumPy
-functions of residual vectors; :func:`fit_adequacy` evaluates them at a fit.
+When the model cannot fit the records down to their noise, the numbers say so: per test,
+the residual's misfit against the measured noise (an F test that holds its level exactly
+under white Gaussian noise, however few periods the noise is estimated from), overall
+their combination, and in words how far above the noise the misfit is; the posterior then
+needs its model-discrepancy term (:mod:`bwuq.posterior`). Plain NumPy functions of
+residual vectors; :func:`fit_adequacy` evaluates them at a fit.
+
+The lack-of-fit test (:func:`lack_of_fit`), per test j, on the unweighted residual r_j:
+
+* the directions the fitted parameters can move r_j along (the columns of test j's
+  Jacobian rows J_j) are removed first: r_j = e_j - J_j dtheta to first order, so the
+  projection P_j r_j = P_j e_j is test j's own noise, whatever the other tests' noise did
+  to the shared estimate (a unit-weighted fit over tests of unequal noise moves a quiet
+  test by the loud ones' noise: sharing the fitted parameters' degrees of freedom over
+  the tests does not hold the level). d_j = K - rank(J_j) degrees of freedom;
+* chi2_j = |P_j r_j|^2 / s_j^2 with s_j^2 the measured noise (nu_j degrees of freedom,
+  independent of the period means): F_j = chi2_j / d_j ~ F(d_j, nu_j) exactly;
+* overall: Stouffer's combination of the per-test p-values weighted by sqrt(d_j), exact for
+  independent tests (the projected residuals and the noise estimates of different tests
+  are). The pooled ratio sum chi2_j / sum d_j is not F(sum d_j, sum nu_j): each chi2_j is
+  divided by its own s_j^2, and E[1/s_j^2] = nu_j / (nu_j - 2) / sigma_j^2, so it is biased
+  up by that factor (1.10 for 3 periods and N = 5).
+
+``misfit_above_noise``: sqrt(R) - 1 with R = F_j (nu_j - 2) / nu_j, the unbiased estimate of
+the mean square of the projected residual over the noise variance (dof-weighted over the
+tests overall): "the misfit is 12 % above the noise" means the residual's r.m.s. is 1.12
+times the noise's (its square estimated without bias).
+
+The noise: the period-to-period scatter of the output harmonics (:func:`noise_model`,
+records of two periods or more) or, for a one-period record, the residual harmonics above
+the fitted order N (:func:`tail_noise`), which hold only noise under the model.
 """
 
 from __future__ import annotations
@@ -13,8 +40,12 @@ import math
 
 import numpy as np
 
-REJECT_P = 0.01  # a model whose chi-square has a p-value below this is rejected (warned about)
+REJECT_P = 0.01  # a model whose lack-of-fit p-value is below this is rejected (warned about)
 NOISE_FLOOR = 1e-6  # a measured noise below this part of the output amplitude is numerics (simulated data)
+TAIL_FRACTION = 0.5  # one-period noise: harmonics N+1 .. TAIL_FRACTION min(L, raw samples per period) / 2
+RANK_TOL = 1e-10  # singular values of a test's unit-norm Jacobian columns below this (relative) are not directions
+METHOD = ("per-test F tests of the residual with its fitted-parameter directions removed, F(d_j, nu_j); "
+          "overall: Stouffer's combination of their p-values weighted by sqrt(d_j)")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -29,6 +60,7 @@ class NoiseModel:
     known: np.ndarray
     d: np.ndarray
     nu: np.ndarray  # degrees of freedom of each measured s2 (periods less one, times the components pooled)
+    source: tuple = ()  # per test: where s2 comes from ("periods", "harmonics A-B"), "" unknown; () not said
 
     @property
     def starts(self) -> np.ndarray:
@@ -51,7 +83,9 @@ def noise_model(exp, kind: str, residual=None) -> NoiseModel:
 
     Harmonic residuals (K = 2N + 1 components, the DC one with c = 2 since it is twice the
     mean): the output residual knows the period-to-period variance of the output
-    harmonics (>= 2 periods), pooled over components; the equation residual never (its
+    harmonics (>= 2 periods), pooled over the K components (nu = (P - 1) K degrees of
+    freedom; 2N for the time-domain residual, whose s2 leaves the DC out); one-period
+    records: :func:`with_tail_noise` (the lack of fit's only); the equation residual never (its
     noise is not the records'). Time-domain residual (one entry per sample, ``residual``
     gives the record lengths): the per-sample noise of the output from period to period.
     Discrepancy scale: Y_j^2 / (N + 1/2) per component, Y_j^2 per sample (Y the output
@@ -59,7 +93,8 @@ def noise_model(exp, kind: str, residual=None) -> NoiseModel:
     of Y is not known (noise-free simulated records: their scatter is rounding).
     """
     Y2 = output_amplitude(exp) ** 2
-    nu = np.maximum(exp.n_periods - 1, 0) * 2.0 * exp.N
+    periods = np.maximum(exp.n_periods - 1, 0)
+    nu = periods * (2.0 * exp.N if kind == "time" else 2.0 * exp.N + 1)  # the components s2 pools
     if kind == "time":
         rows = np.diff(residual.start).astype(float)
         c = np.ones(int(rows.sum()))
@@ -78,7 +113,8 @@ def noise_model(exp, kind: str, residual=None) -> NoiseModel:
             s2, known = np.zeros(exp.M), np.zeros(exp.M, dtype=bool)
         d = Y2 / (exp.N + 0.5)
     known = known & (np.sqrt(np.where(known, s2, 0.0)) > NOISE_FLOOR * np.sqrt(Y2))
-    return NoiseModel(rows, c, np.where(known, s2, 1.0), known, d, np.where(known, nu, 0.0))
+    return NoiseModel(rows, c, np.where(known, s2, 1.0), known, d, np.where(known, nu, 0.0),
+                      tuple("periods" if k else "" for k in known))
 
 
 def misfit_discrepancy(r2, noise: NoiseModel) -> float:
@@ -107,33 +143,115 @@ def noise_free_tests(exp) -> np.ndarray:
     return np.flatnonzero((exp.n_periods >= 2) & (np.sqrt(np.maximum(s2, 0.0)) <= NOISE_FLOOR * Y))
 
 
-def lack_of_fit(r, noise: NoiseModel, n_params: int) -> dict:
-    """Chi-square of the residual r (unweighted) under the measured noise, per test and
-    overall (the tests whose noise is known). Degrees of freedom: the entries less the
-    fitted parameters (shared over the tests in proportion to their entries). The noise is
-    itself estimated (from a few periods, ``noise.nu`` degrees of freedom), so the test is
-    the F test of chi2/dof against F(dof, nu), not a chi-square test; ``rejected`` when its
-    p-value is below REJECT_P."""
+def projected_chi2(r, noise: NoiseModel, directions) -> tuple[np.ndarray, np.ndarray]:
+    """Per test j: (chi2_j, d_j) of the residual r with the span of ``directions`` (the
+    Jacobian columns of the fitted parameters, (size, k)) removed from test j's entries,
+    in the metric of the noise (entries divided by sqrt(c)): chi2_j = |P_j r_j|^2 / s2_j,
+    d_j = rows_j - rank. To first order P_j r_j is test j's own noise (module doc)."""
+    r = np.asarray(r, dtype=float)
+    D = np.asarray(directions, dtype=float).reshape(r.size, -1)
+    w = 1.0 / np.sqrt(noise.c)
+    chi, dof = np.full(noise.rows.size, np.nan), np.zeros(noise.rows.size)
+    for j, (a, n) in enumerate(zip(noise.starts, noise.rows.astype(int))):
+        rj, A = r[a : a + n] * w[a : a + n], D[a : a + n] * w[a : a + n, None]
+        norms = np.linalg.norm(A, axis=0)
+        A = A[:, norms > 0] / norms[norms > 0]
+        U, sv, _ = np.linalg.svd(A, full_matrices=False)
+        U = U[:, sv > RANK_TOL * sv.max()] if sv.size else U
+        e = rj - U @ (U.T @ rj)
+        chi[j], dof[j] = float(e @ e) / noise.s2[j], n - U.shape[1]
+    return chi, dof
+
+
+def f_p_values(chi, dof, nu) -> np.ndarray:
+    """P(F(d_j, nu_j) > chi2_j / d_j) per test; NaN where d_j or nu_j is not positive."""
     from scipy.stats import f as f_dist
 
-    chi = noise.r2(r)[0] / noise.s2
+    ok = (dof > 0) & (nu > 0) & np.isfinite(chi)
+    out = np.full(np.shape(chi), np.nan)
+    out[ok] = f_dist.sf(chi[ok] / dof[ok], dof[ok], nu[ok])
+    return out
+
+
+def stouffer(p, weights) -> float:
+    """Stouffer's combined p-value of independent p-values p_j, weighted: Z = sum w_j z_j /
+    sqrt(sum w_j^2) with z_j the standard normal upper quantile of p_j; exact (Z is standard
+    normal) when every p_j is uniform. NaN p-values are left out."""
+    from scipy.stats import norm
+
+    p, w = np.asarray(p, dtype=float), np.asarray(weights, dtype=float)
+    ok = np.isfinite(p)
+    if not ok.any():
+        return math.nan
+    z = norm.isf(np.clip(p[ok], 1e-300, 1.0 - 1e-16))
+    return float(norm.sf(np.sum(w[ok] * z) / np.sqrt(np.sum(w[ok] ** 2))))
+
+
+def mean_square_ratio(chi, dof, nu):
+    """Unbiased estimate of the mean square of the (projected) residual over the noise
+    variance: chi2/d x (nu - 2)/nu, since E[1/s2] = nu / (nu - 2) / sigma^2; NaN for nu <= 2."""
+    chi, dof, nu = (np.asarray(a, dtype=float) for a in (chi, dof, nu))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where((nu > 2) & (dof > 0), chi / dof * (nu - 2) / nu, np.nan)
+
+
+def above_noise(ratio) -> float | None:
+    """sqrt(ratio) - 1: how far the residual's r.m.s. is above the noise's (None if NaN)."""
+    ratio = float(ratio)
+    return math.sqrt(max(ratio, 0.0)) - 1.0 if np.isfinite(ratio) else None
+
+
+def _num(v) -> float | None:
+    return float(v) if np.isfinite(v) else None
+
+
+def lack_of_fit(r, noise: NoiseModel, directions) -> dict:
+    """The lack-of-fit test of the unweighted residual r under the measured noise (module
+    doc), per test and overall over the tests whose noise is known; ``directions``: the
+    Jacobian columns of the fitted parameters at the estimate, (r.size, k).
+
+    Returns the JSON-able dict: ``chi2``, ``dof`` (sum of d_j), ``noise_dof`` (sum of nu_j),
+    ``chi2_per_dof``, ``p_value`` (Stouffer, weights sqrt(d_j)), ``rejected`` (p below
+    REJECT_P), ``misfit_above_noise``, ``method``, ``reject_p`` and ``tests``: per test
+    chi2, dof, noise_dof, noise (its source), chi2_per_dof (= F_j), p_value, rejected,
+    misfit_above_noise (None where the noise is unknown)."""
     known = noise.known
-    share = noise.rows / noise.rows.sum()
-    dofs = noise.rows - n_params * share
+    chi, dof = projected_chi2(r, noise, directions)
+    chi, nu = np.where(known, chi, np.nan), np.where(known, noise.nu, 0.0)
+    p = f_p_values(chi, dof, nu)
+    ratio = mean_square_ratio(chi, dof, nu)
+    source = noise.source or tuple("periods" if k else "" for k in known)
+    tests = [{"chi2": _num(chi[j]), "dof": float(dof[j]), "noise_dof": float(nu[j]), "noise": source[j] or None,
+              "chi2_per_dof": _num(chi[j] / dof[j]) if dof[j] > 0 else None, "p_value": _num(p[j]),
+              "rejected": bool(p[j] < REJECT_P) if np.isfinite(p[j]) else None,
+              "misfit_above_noise": above_noise(ratio[j])} for j in range(noise.rows.size)]
+    head = {"method": METHOD, "reject_p": REJECT_P}
+    tested = np.isfinite(p)
+    if not tested.any():
+        return {**head, "chi2": None, "dof": None, "noise_dof": None, "chi2_per_dof": None, "p_value": None,
+                "rejected": None, "misfit_above_noise": None, "tests": tests}
+    total, d = float(chi[tested].sum()), float(dof[tested].sum())
+    p_all = stouffer(p[tested], np.sqrt(dof[tested]))
+    fine = tested & np.isfinite(ratio)
+    pooled = float(np.sum(dof[fine] * ratio[fine]) / np.sum(dof[fine])) if fine.any() else math.nan
+    return {**head, "chi2": total, "dof": d, "noise_dof": float(nu[tested].sum()), "chi2_per_dof": total / d,
+            "p_value": p_all, "rejected": bool(p_all < REJECT_P), "misfit_above_noise": above_noise(pooled),
+            "tests": tests}
 
-    def p_value(ratio, dof, nu):
-        return float(f_dist.sf(ratio, dof, nu)) if dof > 0 and nu > 0 else math.nan
 
-    tests = [{"chi2": float(chi[j]) if known[j] else None, "dof": float(dofs[j]),
-              "chi2_per_dof": float(chi[j] / dofs[j]) if known[j] else None,
-              "p_value": p_value(chi[j] / dofs[j], dofs[j], noise.nu[j]) if known[j] else None}
-             for j in range(noise.rows.size)]
-    if not known.any():
-        return {"chi2": None, "dof": None, "chi2_per_dof": None, "p_value": None, "rejected": None, "tests": tests}
-    total, dof, nu = float(chi[known].sum()), float(dofs[known].sum()), float(noise.nu[known].sum())
-    p = p_value(total / dof, dof, nu) if dof > 0 else math.nan
-    return {"chi2": total, "dof": dof, "noise_dof": nu, "chi2_per_dof": total / dof if dof > 0 else None,
-            "p_value": p, "rejected": bool(p < REJECT_P), "tests": tests}
+def misfit_words(a: dict) -> str:
+    """The lack of fit in an engineer's words, e.g. "the misfit is 12 % above the noise
+    (p = 0.003)"; "" when there is no test. ``a``: :func:`lack_of_fit`'s dict."""
+    m, p = a.get("misfit_above_noise"), a.get("p_value")
+    if p is None:
+        return ""
+    if m is None:
+        return f"p = {p:.2g}"
+    return f"the misfit is {abs(100 * m):.0f} % {'above' if m >= 0 else 'below'} the noise (p = {p:.2g})"
+
+
+MISFIT_DEFINITION = ("the r.m.s. of the residual, its fitted-parameter directions removed, over the measured "
+                     "noise's, minus one; its square estimated without bias")
 
 
 def harmonic_nrmse(exp, r, band=(1, 7)) -> dict:
@@ -153,17 +271,115 @@ def harmonic_nrmse(exp, r, band=(1, 7)) -> dict:
             "tests": [float(v) for v in per]}
 
 
-def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=None) -> dict:
-    """Lack of fit of the LM estimate under the measured noise, on its own residual kind
-    (the pipeline's output residual), unweighted; plus the force-harmonic NRMSE over
-    harmonics 1-7 on the output residual when the tests are periodic."""
+def tail_order(exp, j: int) -> int:
+    """The highest harmonic H of test j's noise tail: TAIL_FRACTION of min(L, raw samples
+    per period) / 2, well inside both Nyquist limits (a resampling spline or the L-point
+    grid would shape the noise above); 0 when that is not above the fitted order N."""
+    spp = float((exp.selection[j] if exp.selection else {}).get("samples_per_period") or exp.L)
+    H = int(TAIL_FRACTION * min(exp.L, spp) / 2)
+    return H if H > exp.N and exp.L > 2 * H else 0
+
+
+def _record_tail(exp, j: int, H: int) -> np.ndarray | None:
+    """Test j's output harmonics to order H from its raw record, over its one kept period,
+    or None when they cannot be recomputed as the conditioning took them (their first N
+    must be the experiment's: the same resampling, nothing detrended or cut)."""
+    from .signals import harmonics, resample_periods
+
+    if not exp.records or not exp.selection:
+        return None
+    t, x, F = exp.records[j]
+    sel = exp.selection[j]
+    periods = resample_periods(t, F if exp.control == "displacement" else x, sel["frequency"], exp.L)
+    dropped = {int(d[0]) for d in sel.get("dropped", ())}
+    kept = [i for i in range(periods.shape[0]) if i not in dropped]
+    if len(kept) != 1 or sel.get("detrended"):
+        return None
+    h = harmonics(periods[kept[0]], H)
+    N, y = exp.N, exp.output()[0][j]
+    low = h[np.r_[0 : N + 1, H + 1 : H + 1 + N]]
+    return h if np.allclose(low, y, rtol=0.0, atol=1e-9 * max(float(np.abs(y).max()), 1e-300)) else None
+
+
+def _padded(h, H: int) -> np.ndarray:
+    """A harmonic vector of order N as one of order H (zeros above N)."""
+    N = (h.size - 1) // 2
+    out = np.zeros(2 * H + 1)
+    out[: N + 1], out[H + 1 : H + 1 + N] = h[: N + 1], h[N + 1 :]
+    return out
+
+
+def tail_noise(exp, params, substeps: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """(s2, nu) per test from the residual harmonics N+1..H (:func:`tail_order`) of the
+    one-period tests: measured minus simulated steady state at ``params``, driven by the
+    same input as the fit (truncated at N). Under the model they hold only the noise: white
+    noise gives every cosine and sine component the variance of the fitted ones and leaves
+    them independent of those (orthogonal harmonics), so s2 (their mean square) is the
+    noise of each component of the output residual with nu = 2 (H - N) degrees of freedom.
+    The parameters' own error reaches them only through the model's harmonics above N (a
+    conservative excess). NaN and 0 where not measured (several periods, no raw record)."""
+    from .evaluators import make_residual
+
+    s2, nu = np.full(exp.M, np.nan), np.zeros(exp.M)
+    for j in np.flatnonzero(exp.n_periods == 1):
+        H = tail_order(exp, j)
+        h = _record_tail(exp, j, H) if H else None
+        if h is None:
+            continue
+        one = exp.subset([j])
+        inp = _padded((one.x if exp.control == "displacement" else one.F)[0], H)[None]
+        x, F = (inp, h[None]) if exp.control == "displacement" else (h[None], inp)
+        ex = dataclasses.replace(one, x=x, F=F, x_var=np.zeros_like(x), F_var=np.zeros_like(F))
+        r = make_residual(ex, "output", "unit", substeps)(params.to_array())
+        tail = np.r_[r[exp.N + 1 : H + 1], r[H + 1 + exp.N :]]
+        s2[j], nu[j] = float(np.mean(tail ** 2)), 2.0 * (H - exp.N)
+    return s2, nu
+
+
+def with_tail_noise(noise: NoiseModel, exp, params, substeps: int = 2) -> NoiseModel:
+    """The output residual's noise model with the one-period tests' noise measured by
+    :func:`tail_noise` (above NOISE_FLOOR of the output amplitude), for the lack of fit."""
+    s2, nu = tail_noise(exp, params, substeps)
+    Y = output_amplitude(exp)
+    new = ~noise.known & np.isfinite(s2) & (np.sqrt(np.nan_to_num(s2)) > NOISE_FLOOR * Y)
+    if not new.any():
+        return noise
+    source = tuple(f"harmonics {exp.N + 1}-{exp.N + int(nu[j]) // 2}" if new[j] else
+                   (noise.source[j] if noise.source else ("periods" if noise.known[j] else ""))
+                   for j in range(exp.M))
+    return dataclasses.replace(noise, s2=np.where(new, s2, noise.s2), known=noise.known | new,
+                               nu=np.where(new, nu, noise.nu), source=source)
+
+
+def fitted_columns(params, n_columns: int) -> np.ndarray:
+    """The Jacobian columns (over p = (b, alpha, beta, gamma, n, c, F0), then the residual's
+    own extra parameters) a fit can move: the five Bouc-Wen ones, c and F0 where non-zero,
+    every extra one. Removing a direction a fit held fixed keeps the test exact (one
+    degree of freedom less)."""
+    base = [0, 1, 2, 3, 4] + ([5] if params.c != 0.0 else []) + ([6] if params.F0 != 0.0 else [])
+    return np.array(base + list(range(7, n_columns)), dtype=int)
+
+
+def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=None, F0j=None) -> dict:
+    """Lack of fit (:func:`lack_of_fit`) of the LM estimate under the measured noise, on its
+    own residual kind (the pipeline's output residual), unweighted; the output residual's
+    one-period tests take their noise from the harmonics above N (:func:`with_tail_noise`).
+    Plus the force-harmonic NRMSE over harmonics 1-7 on the output residual when the tests
+    are periodic. ``z0``: the time-domain residual's fitted z(0) per test; ``F0j``: {test:
+    its own force offset} (bwuq.offsets). ``n_params`` (the fitted parameters' count) is
+    recorded; the directions removed are :func:`fitted_columns`."""
     from .evaluators import make_residual
 
     kind = "output" if kind == "pipeline" else kind
-    res = make_residual(exp, kind, "unit", substeps, fit_z0=z0 is not None)
-    p = params.to_array() if z0 is None else np.r_[params.to_array(), z0]
+    F0j = dict(F0j or {})
+    res = make_residual(exp, kind, "unit", substeps, fit_z0=z0 is not None, offsets=tuple(F0j))
+    p = np.r_[params.to_array(), list(F0j.values()), [] if z0 is None else z0]
     noise = noise_model(exp, kind, res)
-    out = {"residual": kind, **lack_of_fit(res(p), noise, n_params)}
+    if kind == "output":
+        noise = with_tail_noise(noise, exp, params, substeps)
+    r, J = res.both(p)
+    out = {"residual": kind, "n_params": int(n_params),
+           **lack_of_fit(r, noise, J[:, fitted_columns(params, J.shape[1])])}
     periodic = exp.periodic_tests()
     if periodic.size:
         ep = exp if periodic.size == exp.M else exp.subset(periodic)
@@ -178,10 +394,11 @@ def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=No
 SHAPE_PROBS = np.linspace(0.005, 0.995, 199)  # where the misfit's shape is tabulated
 
 
-def misfit_shape(exp, params) -> np.ndarray | None:
+def misfit_shape(exp, params, offsets=None) -> np.ndarray | None:
     """The shape of the errors a fit leaves along its own records: the quantiles at
     SHAPE_PROBS of the time-domain residual at ``params`` (simulated from rest along every
-    whole record), divided by its r.m.s. Gaussian errors give the normal quantiles; a
+    whole record; ``offsets`` {test: F0_j} of the tests with an offset of their own),
+    divided by its r.m.s. Gaussian errors give the normal quantiles; a
     misfit concentrated at the reversals (friction-like loops) gives heavier tails and a
     narrower middle, which a predictive band of the same variance must follow to hold its
     nominal coverage. None without raw records or where the simulation fails."""
@@ -189,8 +406,9 @@ def misfit_shape(exp, params) -> np.ndarray | None:
     from .timedomain import TimeResidual
     if not exp.records or (exp.control == "force" and exp.mass == 0.0):
         return None
+    offsets = offsets or {}
     try:
-        r = TimeResidual(exp)(params.to_array())
+        r = TimeResidual(exp, offsets=tuple(offsets))(np.r_[params.to_array(), list(offsets.values())])
     except ModelError:
         return None
     if not np.all(np.isfinite(r)) or not np.any(r):

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .choices import CONSTRAINTS, CONTROLS, NOISE_MODELS, RESIDUALS, SAMPLED_RESIDUALS, STARTS, WEIGHTS, Z0
+from .choices import CONSTRAINTS, CONTROLS, NOISE_MODELS, OFFSETS as OFFSET_MODES, RESIDUALS, SAMPLED_RESIDUALS, STARTS, \
+    WEIGHTS, Z0
 from .errors import BwuqError, ModelError, RecordError, RecordWarning
 from .outputs import resolved, write_json
 from .pipeline import DEFAULT_HARMONICS, DEFAULT_SAMPLES
@@ -139,9 +140,7 @@ def simulate_input(args) -> int:
     params = BoucWen.from_array(args.params) if args.params is not None else _preset(args.preset)
     check_writable(out)
     t, u = read_record(args.input, ("time", args.control))
-    if t.size < 6 or np.ptp(np.diff(t)) > 1e-6 * np.mean(np.diff(t)):
-        raise RecordError(args.input, "time must be uniformly spaced (and hold at least 6 samples)")
-    try:
+    try:  # transient checks the time column (uniform up to the rounding of its digits, 6 samples at least)
         x, F, z = transient(params, args.control, t, u, mass=args.mass, substeps=args.substeps)
     except ModelError as e:
         raise RecordError(args.input, str(e)) from None
@@ -159,10 +158,14 @@ def load_experiment(manifest_path, harmonics=DEFAULT_HARMONICS, samples=DEFAULT_
     return load_manifest_experiment(manifest_path, harmonics, samples, keep_aperiodic)
 
 
-def resolve_offset(args, exp) -> tuple[bool, str]:
-    """--offset / --no-offset, or auto (bwuq.pipeline.resolve_offset)."""
+def resolve_offset(args, exp):
+    """The OffsetPlan of --offset MODE / --no-offset (bwuq.pipeline.resolve_offset); a plan
+    the records cannot have (per-test with one record) is an error naming the manifest."""
     from .pipeline import resolve_offset as resolve
-    return resolve(args.offset, exp)
+    try:
+        return resolve(args.offset, exp)
+    except ModelError as e:
+        raise RecordError(args.manifest, f"--offset {args.offset}: {e}") from None
 
 
 def format_fit(fit, name="", truth=None) -> str:
@@ -204,15 +207,27 @@ def run_identify(manifest_path, args):
     manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
     start = getattr(args, "start", "paper")
+    resolve_offset(args, exp)  # a plan the records cannot have is an error before any work
     fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
                    constraint=args.constraint, viscous=args.viscous, offset=args.offset, fixed=fixed_args(args),
                    starts=start, z0=getattr(args, "z0", "rest"))
     return manifest, fit, identify_json(manifest, exp, fit, time.perf_counter() - t0, start)
 
 
+def check_offset_args(args) -> None:
+    """--offset per-test needs two records (read from the manifest, before any record)."""
+    if args.offset == "per-test":
+        from .records import load_manifest
+        manifest = load_manifest(args.manifest)
+        if len(manifest.tests) < 2:
+            raise RecordError(manifest.path, "--offset per-test: per-test offsets need two records or more (with "
+                                             "one, use --offset global)")
+
+
 def cmd_identify(args) -> int:
     from .fitting import IdentificationError
     check_order_args(args)
+    check_offset_args(args)
     if args.json:
         check_writable(args.json, manifest_inputs(args.manifest), args.force)
     try:
@@ -221,11 +236,12 @@ def cmd_identify(args) -> int:
         raise RecordError(args.manifest, str(e)) from None
     print(format_fit(fit, f"{manifest.name}: {len(data['tests'])} tests, {manifest.control} control, "
                           f"N = {args.harmonics}, weights {args.weights}, residual {args.residual}, "
-                          f"offset {'F0' if 'F0' in fit.names else 'none'} ({data['settings']['offset_reason']})"))
+                          f"offsets: {data['settings']['offset_reason']}"))
     if fit.adequacy.get("rejected"):
-        print("warning: the model is rejected by its lack of fit (chi2/dof = "
-              f"{fit.adequacy['chi2_per_dof']:.3g}): the standard errors assume a model that fits; "
-              "the posterior's discrepancy term (bwuq sample) widens the intervals", file=sys.stderr)
+        from .adequacy import misfit_words
+        print(f"warning: the model is rejected by its lack of fit ({misfit_words(fit.adequacy)}): the standard "
+              "errors assume a model that fits; the posterior's discrepancy term (bwuq sample) widens the intervals",
+              file=sys.stderr)
     if args.json:
         write_json(args.json, data)
         print(f"wrote {args.json}")
@@ -275,6 +291,20 @@ def _inspect_test(spec, control, N, L):
     return (t, x, F), td, row
 
 
+def _inspect_plan(manifest, tds, L):
+    """The offsets identify and sample would use on these records (bwuq.offsets, auto), its
+    warnings issued."""
+    import warnings
+
+    from .experiment import Experiment
+    from .offsets import plan_offsets
+    exp = Experiment.from_tests(tds, manifest.control, manifest.mass, L=L, units=manifest.units)
+    plan = plan_offsets(exp)
+    for w in plan.warnings(exp):
+        warnings.warn(RecordWarning(w), stacklevel=2)
+    return plan
+
+
 def cmd_inspect(args) -> int:
     """Per test, each conditioning step (conditioning.prepare_test): the frequency, the
     periods kept and why others were dropped (rest, ramps, start-up, non-stationary), the
@@ -297,17 +327,21 @@ def cmd_inspect(args) -> int:
             check_writable(p, input_files(manifest), args.force)
     tests = [_inspect_test(spec, manifest.control, N, L) for spec in progress(manifest.tests, "reading records")]
     print(f"{manifest.name}: {len(manifest.tests)} tests, {manifest.control} control")
-    print(f"{'file':<22}{'f (Hz)':>10}{'periods':>9}{'amplitude':>11}{'trend':>9}{'x offset':>10}{'F offset':>10}"
-          f"{'periodic':>10}{'SNR h1':>8}{'noise sd':>10}  dropped")
+    print(f"{'file':<22}{'f (Hz)':>10}{'periods':>9}{'amplitude':>11}{'trend':>9}{'x offset':>10}{'F zero':>21}"
+          f"{'F offset':>10}{'periodic':>10}{'SNR h1':>8}{'noise sd':>10}  dropped")
     for (_, td, row) in tests:
         drop = "; ".join(_runs(td.dropped))
         trend = f"{td.trend_range:.3g}" if td.detrended else "-"
+        zero = f"{td.force_zero:.4g} +/- {td.force_zero_se:.2g}" if td.zero_measured else "-"
         print(f"{Path(td.file).name:<22}{td.frequency:>10.6g}{f'{td.n_periods}/{td.periods_total}':>9}"
-              f"{td.amplitude:>11.4g}{trend:>9}{td.x[0] / 2:>10.3g}{td.F[0] / 2:>10.3g}{td.periodicity:>10.4f}"
+              f"{td.amplitude:>11.4g}{trend:>9}{td.x[0] / 2:>10.3g}{zero:>21}{td.F[0] / 2:>10.3g}{td.periodicity:>10.4f}"
               f"{row['snr_db_per_harmonic'][0]:>8.1f}{td.noise_sd[1 if manifest.control == 'displacement' else 0]:>10.3g}"
               f"  {drop or '-'}{'' if td.periodic else '  (not periodic: left out)'}")
-    print("trend: range of the displacement trend removed (- none); noise sd: per-sample noise of the output; "
-          "SNR h1: first output harmonic over its noise, dB")
+    print("trend: range of the displacement trend removed (- none); F zero: the sensor zero, the mean force over the "
+          "leading rest (+/- its standard error), subtracted (- no rest); F offset: the mean force after it; noise "
+          "sd: per-sample noise of the output; SNR h1: first output harmonic over its noise, dB")
+    plan = _inspect_plan(manifest, [td for _, td, _ in tests], L)
+    print(f"offsets: {plan.reason}")
     if out is None:
         return 0
     import matplotlib
@@ -328,7 +362,7 @@ def cmd_inspect(args) -> int:
 
 # --------------------------------------------------------------------------- sample
 
-def _sample_fit(args, exp, offset):
+def _sample_fit(args, exp):
     """The LM optimum the walkers start from, on the sampled residual (the pipeline ends on
     the output one; the time-domain residual refines the equation stage itself)."""
     from .fitting import IdentificationError
@@ -337,7 +371,7 @@ def _sample_fit(args, exp, offset):
     if args.start == "linear" and args.residual != "time":  # the linear start is meant for the sampled residual
         residual = args.residual
     try:
-        return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous, offset=offset,
+        return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous, offset=args.offset,
                         fixed=fixed_args(args), starts=args.start, z0=args.z0)
     except IdentificationError as e:
         raise RecordError(args.manifest, str(e)) from None
@@ -355,6 +389,8 @@ def check_sample_args(args) -> None:
         raise BwuqError(f"--max-steps must be at least 1 (got {args.max_steps})")
     if args.workers < 1:
         raise BwuqError(f"--workers must be at least 1 (got {args.workers})")
+    if args.walkers is not None and (args.walkers < 2 or args.walkers % 2):
+        raise BwuqError(f"--walkers must be an even number (got {args.walkers})")
     if not 0 <= args.seed < 2 ** 32:
         raise BwuqError(f"--seed must be in 0 .. 2**32 - 1 (got {args.seed})")
     if args.z0 == "fit" and args.residual != "time":
@@ -394,10 +430,11 @@ def cmd_sample(args) -> int:
     from .pipeline import check_sampleable
     from .posterior import coordinate_names, priors_from_manifest
     from .reporting import refresh_report
-    from .sampling import max_workers
+    from .sampling import default_walkers, max_workers
 
     out = Path(args.out)
     check_sample_args(args)
+    check_offset_args(args)
     inputs = manifest_inputs(args.manifest)
     if out.exists() and not out.is_dir():
         raise RecordError(out, "exists and is not a folder")
@@ -405,23 +442,25 @@ def cmd_sample(args) -> int:
         check_writable(out / name, inputs, args.force)
     manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
-    offset, _ = resolve_offset(args, exp)
+    plan = resolve_offset(args, exp)
     nz = exp.M if args.z0 == "fit" else 0
-    names = coordinate_names(args.formula, args.viscous, offset) + tuple(f"z0[{j}]" for j in range(nz))
-    if args.walkers < 2 * len(names) or args.walkers % 2:
-        raise BwuqError(f"--walkers must be even and at least twice the {len(names)} model coordinates "
-                        f"({', '.join(names)}; got {args.walkers})")
+    names = coordinate_names(args.formula, args.viscous, plan.global_F0) + tuple(f"z0[{j}]" for j in range(nz))
+    sampled = names + (plan.names if args.residual == "equation" else ())  # elsewhere F0_j are integrated out
+    walkers = default_walkers(len(sampled)) if args.walkers is None else args.walkers
+    if walkers < 2 * len(sampled):
+        raise BwuqError(f"--walkers must be at least twice the {len(sampled)} model coordinates "
+                        f"({', '.join(sampled)}; got {walkers})")
     try:  # the priors and the noise are checked before anything is computed or written
-        priors_from_manifest(manifest.priors, dict.fromkeys(names))  # the entries only, no defaults yet
+        priors_from_manifest(manifest.priors, dict.fromkeys(names + plan.names))  # the entries only, no defaults yet
         check_sampleable(exp, args.residual)
     except ModelError as e:
         raise RecordError(manifest.path, str(e)) from None
-    if args.workers > max_workers(args.walkers):
-        print(f"note: --workers {args.workers} capped at {max_workers(args.walkers)}: emcee proposes "
-              f"{args.walkers // 2} walkers at a time, and a worker needs at least 2", file=sys.stderr)
+    if args.workers > max_workers(walkers):
+        print(f"note: --workers {args.workers} capped at {max_workers(walkers)}: emcee proposes "
+              f"{walkers // 2} walkers at a time, and a worker needs at least 2", file=sys.stderr)
     with FolderLock(out):
-        fit = _sample_fit(args, exp, offset)
-        post = sample_into(out, manifest, exp, fit, args.start, walkers=args.walkers, steps=args.steps,
+        fit = _sample_fit(args, exp)
+        post = sample_into(out, manifest, exp, fit, args.start, walkers=walkers, steps=args.steps,
                            seed=args.seed, workers=args.workers, priors=manifest.priors, resume=args.resume,
                            residual=args.residual, discrepancy=args.discrepancy == "on", max_steps=args.max_steps,
                            progress=not args.quiet)
@@ -469,7 +508,8 @@ def cmd_predict(args) -> int:
     data = read_record(rec, cols)
     t, u = data[0], data[1]
     try:
-        pred = predict(src, t, u, measured=data[2] if len(data) > 2 else None, seed=args.seed)
+        pred = predict(src, t, u, measured=data[2] if len(data) > 2 else None, seed=args.seed,
+                       zero="rest" if args.offset is None else args.offset)
     except ModelError as e:
         raise RecordError(rec, str(e)) from None
     import matplotlib
@@ -479,6 +519,7 @@ def cmd_predict(args) -> int:
     what = "the LM estimate" if src.kind == "identify" else f"{pred.draws} posterior draws"
     print(f"predicted the {output} along {rec} ({t.size} samples, from rest) with {what}"
           + (f"; {pred.failed} draws failed" if pred.failed else ""))
+    print(pred.zero_note)
     if pred.measured is not None:
         line = f"NRMSE rms(pred - {output}) / std({output}) = {pred.nrmse():.4f}"
         if pred.lower is not None:
@@ -586,16 +627,30 @@ def cmd_demo(args) -> int:
 # --------------------------------------------------------------------------- parser
 
 def add_model_options(p) -> None:
-    """--offset / --no-offset (default auto) and --z0 rest|fit, shared by identify and sample."""
+    """--offset MODE / --no-offset (default auto) and --z0 rest|fit, shared by identify and sample."""
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--offset", dest="offset", action="store_const", const=True, default=None,
-                   help="a force offset F0 in the model, r = F0 + b x + c xdot + z (default: auto, when the mean "
-                        "force shows one under displacement control)")
-    g.add_argument("--no-offset", dest="offset", action="store_const", const=False, help="no force offset")
+    g.add_argument("--offset", dest="offset", nargs="?", choices=OFFSET_MODES, const="global", default=None,
+                   metavar="{" + ",".join(OFFSET_MODES) + "}",
+                   help="force offsets: auto (default: the sensor zero measured at rest where a record starts at "
+                        "rest, an offset F0_j of its own for a test without; a device whose loops are not centred "
+                        "on its zero at rest is named asymmetric), per-test (an F0_j for every test), global (one "
+                        "F0 in the model, r = F0 + b x + c xdot + z; bare --offset), none")
+    g.add_argument("--no-offset", dest="offset", action="store_const", const="none", help="no force offset (none)")
     p.add_argument("--fix", type=_fix, action="append", metavar="NAME=VALUE",
                    help="hold a parameter at a value in LM and the posterior, e.g. --fix n=1 (repeatable)")
     p.add_argument("--z0", choices=Z0, default="rest",
                    help="time-domain residual: z(0) = 0 (rest, default) or a nuisance parameter per test (fit)")
+
+
+def _finite(text: str) -> float:
+    """A finite number, for argparse (its error names the option)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not np.isfinite(v):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return v
 
 
 class Parser(argparse.ArgumentParser):
@@ -687,7 +742,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--start", choices=STARTS, default="paper", help="the LM starts, as for identify")
     sp.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
     sp.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)
-    sp.add_argument("--walkers", type=int, default=32)
+    sp.add_argument("--walkers", type=int, default=None,
+                    help="emcee walkers (default 32, or twice the sampled coordinates plus 2 when more)")
     sp.add_argument("--steps", type=int, default=None, help="fixed length (default: until 50 autocorrelation times)")
     sp.add_argument("--max-steps", type=int, default=20000)
     sp.add_argument("--seed", type=int, default=0)
@@ -721,6 +777,9 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--out", required=True, help="PRED.csv to write (the figure goes to PRED.png)")
     pr.add_argument("--draws", type=int, default=200, help="posterior draws (default 200)")
     pr.add_argument("--seed", type=int, default=0, help="seed of the draw subset and the band's noise")
+    pr.add_argument("--offset", type=_finite, default=None, metavar="VALUE",
+                    help="the record's force sensor zero, subtracted from its force (default: measured over the "
+                         "record's leading rest when it starts at rest, else none; 0 applies none)")
     pr.add_argument("--force", action="store_true", help="write over files that are not bwuq outputs")
     pr.set_defaults(func=cmd_predict)
 

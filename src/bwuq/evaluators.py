@@ -8,10 +8,12 @@ from .residuals import Residual
 __all__ = ["make_residual"]
 
 
-def make_residual(exp, kind: str, weights: str = "unit", substeps: int = 2, fit_z0: bool = False):
+def make_residual(exp, kind: str, weights: str = "unit", substeps: int = 2, fit_z0: bool = False, offsets=()):
     """The residual of one kind: :class:`bwuq.residuals.Residual` (equation, output; eqs.
-    11-18) or :class:`bwuq.timedomain.TimeResidual` (time, the response from rest)."""
+    11-18) or :class:`bwuq.timedomain.TimeResidual` (time, the response from rest).
+    ``offsets``: the tests with a force offset F0_j of their own (bwuq.offsets), whose values
+    follow p's seven entries (and come before the time-domain residual's z(0) of each test)."""
     if kind == "time":
         from .timedomain import TimeResidual
-        return TimeResidual(exp, weights, substeps=substeps, fit_z0=fit_z0)
-    return Residual(exp, kind, weights, substeps=substeps)
+        return TimeResidual(exp, weights, substeps=substeps, fit_z0=fit_z0, offsets=offsets)
+    return Residual(exp, kind, weights, substeps=substeps, offsets=offsets)

@@ -39,6 +39,9 @@ class Experiment:
     periodic: np.ndarray | None = None  # (M,) bool: periodic enough for the harmonic residuals (None: all)
     drift_velocity: np.ndarray | None = None  # (M,) slope of the displacement trend removed (None: zeros)
     units: object = None  # bwuq.units.Units of the manifest (None: not given)
+    zeros: np.ndarray | None = None  # (M, 2) sensor zero measured at rest and its se, subtracted (NaN: none)
+    centres: np.ndarray | None = None  # (M, 2) loop centre beside that zero and its se (conditioning.TestData)
+    off_centre: np.ndarray | None = None  # (M,) bool: loops centred off the force at rest (TestData.off_centre)
 
     def __post_init__(self):
         if self.control not in ("displacement", "force"):
@@ -75,6 +78,9 @@ class Experiment:
             noise_sd=np.array([t.noise_sd for t in tests], dtype=float).reshape(len(tests), 2),
             periodic=np.array([t.periodic for t in tests], dtype=bool),
             drift_velocity=np.array([t.drift_velocity for t in tests], dtype=float), units=units,
+            zeros=np.array([(t.force_zero, t.force_zero_se) for t in tests], dtype=float).reshape(len(tests), 2),
+            centres=np.array([t.loop_centre for t in tests], dtype=float).reshape(len(tests), 2),
+            off_centre=np.array([t.off_centre for t in tests], dtype=bool),
         )
 
     def subset(self, tests) -> "Experiment":
@@ -86,7 +92,12 @@ class Experiment:
             self, omega=self.omega[idx], x=self.x[idx], F=self.F[idx], x_var=self.x_var[idx], F_var=self.F_var[idx],
             amplitude=self.amplitude[idx], force_amplitude=self.force_amplitude[idx], n_periods=self.n_periods[idx],
             files=pick(self.files), selection=pick(self.selection), records=pick(self.records),
-            noise_sd=arr(self.noise_sd), periodic=arr(self.periodic), drift_velocity=arr(self.drift_velocity))
+            noise_sd=arr(self.noise_sd), periodic=arr(self.periodic), drift_velocity=arr(self.drift_velocity),
+            zeros=arr(self.zeros), centres=arr(self.centres), off_centre=arr(self.off_centre))
+
+    def zero_measured(self) -> np.ndarray:
+        """(M,) bool: the tests whose sensor zero was measured at rest (and subtracted)."""
+        return np.zeros(self.M, dtype=bool) if self.zeros is None else np.isfinite(self.zeros[:, 0])
 
     def periodic_tests(self) -> np.ndarray:
         """Indices of the tests the harmonic residuals can use."""

@@ -8,21 +8,26 @@ import html
 
 import numpy as np
 
-__all__ = ["fit_report", "fit_html", "fit_repr", "adequacy_lines", "error_lines", "CORRELATION_MIN"]
+__all__ = ["fit_report", "fit_html", "fit_repr", "adequacy_lines", "error_lines", "offset_lines", "CORRELATION_MIN"]
 
 CORRELATION_MIN = 0.1  # correlations of smaller size are not listed
 
 
 def adequacy_lines(a: dict) -> list[str]:
-    """The lack-of-fit statistic and the force-harmonic NRMSE, one line each."""
+    """The lack of fit (how far the misfit is above the noise, the p-value and verdict of
+    bwuq.adequacy.lack_of_fit) and the force-harmonic NRMSE, one line each."""
+    from .adequacy import MISFIT_DEFINITION, misfit_words
+
     out = []
-    if a.get("chi2_per_dof") is not None:
+    if a.get("p_value") is not None:
         verdict = ("REJECTED: the model does not fit the records down to their noise" if a["rejected"]
                    else "consistent with the measured noise")
-        out.append(f"lack of fit ({a['residual']} residual, measured noise): chi2/dof = {a['chi2_per_dof']:.4g} "
-                   f"over {a['dof']:.0f} dof, p = {a['p_value']:.3g}: {verdict}")
+        out.append(f"lack of fit ({a['residual']} residual, measured noise): {misfit_words(a)}, over {a['dof']:.0f} "
+                   f"dof (F test per test, combined): {verdict}")
+        out.append(f"  misfit above the noise: {MISFIT_DEFINITION}")
     elif a:
-        out.append("lack of fit: the noise is not measured (fewer than 2 periods): no chi-square")
+        out.append("lack of fit: the noise is not measured (one period and no harmonics above N, or noise-free "
+                   "records): no test")
     h = a.get("harmonic_nrmse")
     if h:
         out.append(f"force-harmonic NRMSE, harmonics {h['band'][0]}-{h['band'][1]}: {h['pooled']:.4f} pooled over "
@@ -49,6 +54,20 @@ def error_lines(fit) -> list[str]:
     out.append("they differ because the first prices every (weighted) entry at the one pooled misfit level, the "
                "second each test's entries at that test's own noise (measured, plus the discrepancy), as the "
                "posterior's likelihood does: compare the posterior sd with the noise s.e.")
+    return out
+
+
+def offset_lines(fit) -> list[str]:
+    """The force offsets: what was done and why (bwuq.offsets), then each per-test F0_j as
+    value +/- standard error with its file. Empty for a fit that records none."""
+    off = fit.settings.get("offsets") or {}
+    out = [f"force offsets: {off['reason']}"] if off.get("reason") else []
+    names = [t.get("file") for t in off.get("tests", [])]
+    for name, v in (off.get("fitted") or {}).items():
+        j = int(v["test"])
+        where = f" ({names[j]})" if j < len(names) else ""
+        se = "-" if v.get("se") is None else f"{v['se']:.3g}"
+        out.append(f"  {name}{where} = {v['value']:.6g} +/- {se} (a nuisance: predictions do not carry it)")
     return out
 
 
@@ -90,6 +109,7 @@ def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
     corr = _correlations(fit)
     if corr:
         lines.append("correlations above 0.1: " + ", ".join(f"{a}-{b} {c:+.3f}" for a, b, c in corr))
+    lines += offset_lines(fit)
     lines += error_lines(fit)
     lines += adequacy_lines(fit.adequacy)
     return (f"{name}\n" if name else "") + "\n".join(lines)
@@ -109,7 +129,7 @@ def fit_html(fit) -> str:
                    + (f"<td>{fit.noise_errors.get(k, nan):.3g}</td>" if noise else "") + "</tr>" for k in fit.names)
     starts = "".join(f"<tr><td>{s.start.get('index')}</td><td>{e(str(s.start.get('stage')))}</td>"
                      f"<td>{s.cost:.4g}</td><td>{e(s.status)}</td></tr>" for s in fit.starts)
-    extra = "".join(f"<p>{e(line)}</p>" for line in error_lines(fit) + adequacy_lines(fit.adequacy))
+    extra = "".join(f"<p>{e(line)}</p>" for line in offset_lines(fit) + error_lines(fit) + adequacy_lines(fit.adequacy))
     return ("<table><tr><th>parameter</th><th>estimate</th><th>std. error</th><th>relative</th>"
             + ("<th>noise s.e.</th>" if noise else "") + f"</tr>{rows}</table>"
             f"<p>cost {fit.cost:.6g}; converged {fit.converged}; z_m = {fit.params.z_m:.6g}</p>{extra}"

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .adequacy import fit_adequacy
+from .conditioning import branch_line, branches, central_grid
 from .choices import RESIDUALS
 from .errors import ModelError
 from .records import json_safe
@@ -41,9 +42,10 @@ class Parameterization:
     sigma, n) with beta = sigma alpha z_m^-n, gamma = (1 - sigma) alpha z_m^-n (z_m of eq. 6,
     sigma = beta / (beta + gamma)): the scale beta and gamma share is z_m, and LM steps
     in log z_m and log sigma (softening loops with beta > 0; constraint none only).
-    ``viscous`` appends c, ``offset`` the force offset F0,
-    ``extra`` nuisance parameters passed through unchanged (the time-domain residual's
-    z(0) of each test), after p.
+    ``viscous`` appends c, ``offset`` the force offset F0; then the nuisance parameters,
+    passed through unchanged after p's seven entries: the per-test force offsets F0_j of the
+    tests ``offsets`` (bwuq.offsets), then ``extra`` more (the time-domain residual's z(0)
+    of each test).
     """
 
     formula: int = 1
@@ -52,6 +54,12 @@ class Parameterization:
     offset: bool = False
     extra: int = 0
     fixed: tuple = ()  # ((name, value), ...): parameters held at these values (--fix)
+    offsets: tuple = ()  # the tests with a force offset F0_j of their own
+
+    @property
+    def tail(self) -> int:
+        """How many nuisance entries end theta (and p): the per-test offsets, then ``extra``."""
+        return len(self.offsets) + self.extra
 
     def __post_init__(self):
         if self.formula not in FORMULAS:
@@ -82,8 +90,8 @@ class Parameterization:
         if not self.fixed:
             return theta
         held = self.from_params(dataclasses.replace(self.params(theta), **dict(self.fixed)))
-        if self.extra:
-            held[-self.extra:] = theta[-self.extra:]
+        if self.tail:
+            held[-self.tail:] = theta[-self.tail:]
         return held
 
     @property
@@ -92,7 +100,7 @@ class Parameterization:
         slots = {"none": (bn, gn), "beta>gamma": ("d", gn), "beta<gamma": (bn, "d"),
                  "beta=gamma": (bn,), "no-gamma": (bn,)}[self.constraint]
         return (("b", "alpha") + slots + ("n",) + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
-                + tuple(f"z0[{j}]" for j in range(self.extra)))
+                + tuple(f"F0[{j}]" for j in self.offsets) + tuple(f"z0[{j}]" for j in range(self.extra)))
 
     @property
     def reported(self) -> tuple[str, ...]:
@@ -113,18 +121,18 @@ class Parameterization:
         return th[2], 0.0, np.array([[1.0], [0.0]])
 
     def to_p(self, theta):
-        """p and dp/dtheta ((7 + extra) x k)."""
+        """p and dp/dtheta ((7 + tail) x k)."""
         th = np.asarray(theta, dtype=float)
         k = th.size
-        nuisance = th[k - self.extra :] if self.extra else np.empty(0)
+        nuisance = th[k - self.tail :] if self.tail else np.empty(0)
         ns = 2 if self.constraint in ("none", "beta>gamma", "beta<gamma") else 1
         # alpha and n enter as logarithms: LM cannot step them through zero
         b, alpha, n = th[0], np.exp(th[1]), np.exp(th[2 + ns])
         c = th[3 + ns] if self.viscous else 0.0
         F0 = th[3 + ns + self.viscous] if self.offset else 0.0
         bs, gs, dslot = self._slots(th)
-        T = np.zeros((len(ALL_NAMES) + self.extra, k))
-        T[len(ALL_NAMES) :, k - self.extra :] = np.eye(self.extra)
+        T = np.zeros((len(ALL_NAMES) + self.tail, k))
+        T[len(ALL_NAMES) :, k - self.tail :] = np.eye(self.tail)
         T[0, 0] = 1.0
         T[1, 1] = alpha
         T[4, 2 + ns] = n
@@ -152,8 +160,9 @@ class Parameterization:
             T[2, 2 + ns], T[3, 2 + ns] = -bs * f * la * n, -gs * f * la * n
         return np.concatenate([[b, alpha, beta, gamma, n, c, F0], nuisance]), T
 
-    def from_params(self, params: BoucWen) -> np.ndarray:
-        """theta for given parameters (projected onto the constraint where needed)."""
+    def from_params(self, params: BoucWen, nuisance=None) -> np.ndarray:
+        """theta for given parameters (projected onto the constraint where needed), the
+        nuisance entries ``nuisance`` (default zeros)."""
         if self.formula == 1:
             bs, gs = params.beta, params.gamma
         elif self.formula == 3:
@@ -167,8 +176,9 @@ class Parameterization:
         if params.alpha <= 0:
             raise ModelError(f"a start needs alpha > 0 (got {params.alpha})")
         th = ([params.b, np.log(params.alpha), *slots, np.log(params.n)] + ([params.c] if self.viscous else [])
-              + ([params.F0] if self.offset else []) + [0.0] * self.extra)
-        return np.array(th, dtype=float)
+              + ([params.F0] if self.offset else []))
+        tail = np.zeros(self.tail) if nuisance is None else np.asarray(nuisance, dtype=float).reshape(self.tail)
+        return np.concatenate([np.array(th, dtype=float), tail])
 
     def params(self, theta) -> BoucWen:
         return BoucWen.from_array(self.to_p(theta)[0])
@@ -223,6 +233,18 @@ class Fit:
     def stderr(self) -> dict:
         """{name: standard error} of the identified parameters (the weighted LS fit's)."""
         return {k: float(self.standard_errors[k]) for k in self.names}
+
+    @property
+    def test_offsets(self) -> dict:
+        """{test index: F0_j} of the tests with a force offset of their own (bwuq.offsets); {} for none."""
+        fitted = (self.settings.get("offsets") or {}).get("fitted") or {}
+        return {int(v["test"]): float(v["value"]) for v in fitted.values()}
+
+    @property
+    def test_offset_errors(self) -> dict:
+        """{test index: standard error of F0_j} (the weighted fit's, as :attr:`stderr`)."""
+        fitted = (self.settings.get("offsets") or {}).get("fitted") or {}
+        return {int(v["test"]): float("nan") if v.get("se") is None else float(v["se"]) for v in fitted.values()}
 
     @property
     def noise_stderr(self) -> dict:
@@ -310,16 +332,6 @@ def default_starts(exp: Experiment) -> list[BoucWen]:
     return paper_starts(exp) + [loop_start(exp)]
 
 
-def _branches(x, v, F, grid):
-    """F on the loading (v > 0) and unloading (v < 0) branch, interpolated at ``grid``."""
-    out = []
-    for sign in (1.0, -1.0):
-        m = sign * v > 0
-        o = np.argsort(x[m])
-        out.append(np.interp(grid, x[m][o], F[m][o]))
-    return out
-
-
 def loop_geometry(exp: Experiment) -> dict:
     """Characteristic strength, post-yield and elastic slopes of the measured loops.
 
@@ -332,12 +344,11 @@ def loop_geometry(exp: Experiment) -> dict:
     """
     Kd, F0, gaps, speeds, travel = [], [], [], [], []
     for j in range(exp.M):
-        om, L = float(exp.omega[j]), exp.L
-        x, v, F = synthesize(exp.x[j], L, om), synthesize(exp.x[j], L, om, 1), synthesize(exp.F[j], L, om)
+        x, v, F = period_loop(exp, j)
         lo_x, hi_x = float(x.min()), float(x.max())
-        grid = 0.5 * (lo_x + hi_x) + 0.5 * (hi_x - lo_x) * np.linspace(-0.5, 0.5, 21)
-        up, down = _branches(x, v, F, grid)
-        slope, icpt = np.polyfit(grid, 0.5 * (up + down), 1)
+        grid = central_grid(x)
+        up, down = branches(x, v, F, grid)
+        slope, icpt = branch_line(x, v, F)
         Kd.append(slope)
         F0.append(icpt)
         m = v > 0
@@ -366,6 +377,18 @@ def loop_start(exp: Experiment, n: float = 2.0) -> BoucWen:
     with np.errstate(over="ignore", under="ignore"):
         bg = float(alpha / 2.0 * np.exp(-n * np.log(zm)))
     return BoucWen(g["Kd"], alpha, bg, bg, n, c=max(g["c"], 0.0), F0=g["F0"])
+
+
+def test_offsets(exp: Experiment) -> np.ndarray:
+    """(M,) starts of per-test force offsets: each test's loop centre at x = 0, the mean of its
+    branches (conditioning.branch_line) on one period rebuilt from the harmonics."""
+    return np.array([branch_line(*period_loop(exp, j))[1] for j in range(exp.M)])
+
+
+def period_loop(exp: Experiment, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, xdot, F) of test j over one period at L points, rebuilt from its harmonics (eq. 8)."""
+    om = float(exp.omega[j])
+    return synthesize(exp.x[j], exp.L, om), synthesize(exp.x[j], exp.L, om, 1), synthesize(exp.F[j], exp.L, om)
 
 
 def data_offset(exp: Experiment) -> float:
@@ -494,12 +517,16 @@ def _covariance(J, T, par: Parameterization, s2: float = 1.0) -> tuple[dict, np.
     cov_t = s2 * np.linalg.pinv(Js.T @ Js) / np.outer(scale, scale)
     keys = par.reported
     idx = [ALL_NAMES.index(n) for n in keys]
-    cov = (T @ cov_t @ T.T)[np.ix_(idx, idx)]
+    full = T @ cov_t @ T.T
+    cov = full[np.ix_(idx, idx)]
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(all="ignore"):
         corr = cov / np.outer(sd, sd)
     corr[~np.isfinite(corr)] = np.nan
-    return dict(zip(keys, sd)), corr
+    se = dict(zip(keys, sd))
+    for i, j in enumerate(par.offsets):  # the per-test offsets' errors too (no correlations reported)
+        se[f"F0[{j}]"] = float(np.sqrt(max(full[len(ALL_NAMES) + i, len(ALL_NAMES) + i], 0.0)))
+    return se, corr
 
 
 def uncertainty(res: Residual, par: Parameterization, theta) -> tuple[dict, np.ndarray]:
@@ -649,42 +676,65 @@ def check_discretisation(res, par, result, max_nfev, rebuild):
     return result, res, history
 
 
-def _first_stage(exp, kind, weights, par, pairs, substeps, max_nfev, N_equation):
+def _first_stage(exp, kind, weights, par, pairs, substeps, max_nfev, N_equation, F0s):
     """LM from every start on the first residual: the equation residual (pipeline, and the
-    time-domain residual when some tests are periodic: on those) or the asked one."""
+    time-domain residual when some tests are periodic: on those) or the asked one. ``F0s``:
+    the starts of the per-test offsets (M,). Returns (residual, results, the tests it saw)."""
+    tests = np.arange(exp.M)
     if kind in ("pipeline", "time"):
-        periodic = exp.periodic_tests()
-        if kind == "time" and periodic.size == 0:
-            return make_residual(exp, "time", weights, substeps), []
-        exp1 = exp if periodic.size == exp.M else exp.subset(periodic)
+        tests = exp.periodic_tests()
+        if kind == "time" and tests.size == 0:
+            return make_residual(exp, "time", weights, substeps, offsets=par.offsets), [], tests
+        exp1 = exp if tests.size == exp.M else exp.subset(tests)
         stage = "equation"
     else:
         exp1, stage = exp, kind
     if N_equation is not None and stage == "equation":
         exp1 = exp1.truncated(N_equation)
-    res1 = make_residual(exp1, stage, weights, substeps)
-    base = dataclasses.replace(par, extra=0)
-    return res1, [run_start(res1, base, s, _label(i, s, o, stage), max_nfev) for i, (o, s) in enumerate(pairs)]
+    base = _on_tests(par, tests)
+    res1 = make_residual(exp1, stage, weights, substeps, offsets=base.offsets)
+    start = F0s[tests[list(base.offsets)]]
+    return res1, [run_start(res1, base, s, _label(i, s, o, stage), max_nfev, theta0=base.from_params(s, start))
+                  for i, (o, s) in enumerate(pairs)], tests
 
 
-def _refine(exp, kind, weights, par, pairs, good, substeps, max_nfev, fit_z0):
+def _on_tests(par, tests):
+    """The parameterisation of the first stage on the experiment's tests ``tests``: its own
+    per-test offsets renumbered, no time-domain z(0)."""
+    where = {int(j): i for i, j in enumerate(tests)}
+    return dataclasses.replace(par, extra=0, offsets=tuple(where[j] for j in par.offsets if j in where))
+
+
+def _refine(exp, kind, weights, par, pairs, good, substeps, max_nfev, fit_z0, F0s):
     """Second stage: LM on ``kind`` from the best first-stage optimum and from the loop
     geometry's start (or from every start when there is no first stage to refine), each at
-    the substeps its start needs. Returns (refined results, the lowest-cost usable one and
-    its residual, or None): converged or not, for LM may crawl along a ridge to the end of
-    its budget."""
+    the substeps its start needs; the per-test offsets from ``F0s`` (M,). Returns (refined
+    results, the lowest-cost usable one and its residual, or None): converged or not, for LM
+    may crawl along a ridge to the end of its budget."""
     if good:
         seeds = [("refine", min(good, key=lambda s: s.cost).params)]
         seeds += [("refine-loop", s) for o, s in pairs if o == "loop geometry"]
     else:  # nothing to refine (no periodic test, or every start ran away): every start directly
         seeds = [(i, s) for i, (_, s) in enumerate(pairs)]
     runs = []
+    tail = np.r_[F0s[list(par.offsets)], np.zeros(par.extra)]
     for name, s in seeds:
         sub = max(substeps, stiff_substeps(exp, s)) if _needs_check(exp, kind) else substeps
-        res = make_residual(exp, kind, weights, sub, fit_z0)
-        runs.append((run_start(res, par, s, _label(name, s, "refine", kind), max_nfev), res))
+        res = make_residual(exp, kind, weights, sub, fit_z0, offsets=par.offsets)
+        runs.append((run_start(res, par, s, _label(name, s, "refine", kind), max_nfev,
+                               theta0=par.from_params(s, tail)), res))
     usable = [r for r in runs if r[0].status in ("converged", "not-converged")]
     return [r for r, _ in runs], (min(usable, key=lambda r: r[0].cost) if usable else None)
+
+
+def _stage_offsets(F0s, results, par1, tests):
+    """The per-test offsets' starts (M,) with the first stage's best values where it fitted them."""
+    good = _usable(results)
+    out = np.array(F0s, dtype=float)
+    if good and par1.offsets:
+        best = min(good, key=lambda s: s.cost)
+        out[tests[list(par1.offsets)]] = best.theta[-par1.tail:]
+    return out
 
 
 def _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, substeps, history, N_equation):
@@ -698,7 +748,7 @@ def _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_
 def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit", formula: int = 1,
              constraint: str = "none", viscous: bool = False, starts=None, substeps: int = 2,
              max_nfev: int = 2000, N_equation: int | None = None, offset: bool = False,
-             fit_z0: bool = False, fixed: dict | None = None) -> Fit:
+             fit_z0: bool = False, fixed: dict | None = None, offsets=()) -> Fit:
     """Identify the Bouc-Wen parameters of one experiment.
 
     ``residual``: ``"equation"`` or ``"output"`` from every start; ``"pipeline"`` (the
@@ -709,28 +759,33 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     residual). A fixed-step RK4 residual's substeps are then refined until the answer no
     longer depends on them (:func:`check_discretisation`). ``fit_z0``: z(0) of each test as
     a nuisance parameter of the time-domain residual. ``fixed``: {name: value} held at
-    those values (their standard error 0). Starts that run away are reported but never
-    returned.
+    those values (their standard error 0). ``offset``: one force offset F0 for all tests;
+    ``offsets``: the tests with a force offset F0_j of their own (a nuisance parameter,
+    bwuq.offsets), started from their loops' centres (:func:`test_offsets`) and reported in
+    ``settings["offsets"]``. Starts that run away are reported but never returned.
     """
     if residual not in RESIDUALS:
         raise ModelError(f"unknown residual {residual!r}; choose from {', '.join(RESIDUALS)}")
     if fit_z0 and residual != "time":
         raise ModelError("z(0) is a parameter of the time-domain residual only (residual time)")
     fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in (fixed or {}).items()}
-    par = Parameterization(formula, constraint, viscous, offset, exp.M if fit_z0 else 0, tuple(sorted(fixed.items())))
+    par = Parameterization(formula, constraint, viscous, offset, exp.M if fit_z0 else 0, tuple(sorted(fixed.items())),
+                           tuple(int(j) for j in offsets))
     pairs = _prepare_starts(exp, starts, offset)
-    res, results = _first_stage(exp, residual, weights, par, pairs, substeps, max_nfev, N_equation)
+    F0s = test_offsets(exp) if par.offsets else np.zeros(exp.M)
+    res, results, tests = _first_stage(exp, residual, weights, par, pairs, substeps, max_nfev, N_equation, F0s)
     kind, good = res.kind, _usable(results)
     if residual in ("pipeline", "time"):
         kind = "output" if residual == "pipeline" else "time"
-        refined, best = _refine(exp, kind, weights, par, pairs, good, substeps, max_nfev, fit_z0)
+        F0s = _stage_offsets(F0s, results, _on_tests(par, tests), tests)
+        refined, best = _refine(exp, kind, weights, par, pairs, good, substeps, max_nfev, fit_z0, F0s)
         results += refined
         good, res = ([best[0]], best[1]) if best is not None else ([], res)
     history = []
     if good and _needs_check(exp, kind):
         best0 = min(good, key=lambda s: s.cost)
-        best1, res, history = check_discretisation(res, par, best0, max_nfev,
-                                                   lambda s: make_residual(exp, kind, weights, s, fit_z0))
+        best1, res, history = check_discretisation(
+            res, par, best0, max_nfev, lambda s: make_residual(exp, kind, weights, s, fit_z0, offsets=par.offsets))
         results += [best1] if best1 is not best0 else []
         good = [best1]
     settings = _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, res.substeps,
@@ -743,26 +798,20 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     best = min(good, key=lambda s: s.cost)
     se, corr = uncertainty(res, par, best.theta)
     noise_se, _, error_model = noise_uncertainty(res, par, best.theta)
-    z0 = par.to_p(best.theta)[0][len(ALL_NAMES):] if fit_z0 else None
+    tail = par.to_p(best.theta)[0][len(ALL_NAMES):]
+    F0j = dict(zip(par.offsets, (float(v) for v in tail[: len(par.offsets)])))
+    z0 = tail[len(par.offsets):] if fit_z0 else None
     if fit_z0:
         settings["z0"] = [float(v) for v in z0]
+    settings["offsets"] = {"per_test": list(par.offsets), "fitted": {
+        f"F0[{j}]": {"test": j, "value": v, "se": float(se.pop(f"F0[{j}]"))} for j, v in F0j.items()}}
+    for j in F0j:
+        noise_se.pop(f"F0[{j}]", None)
     # the time-domain fit's NRMSE on the periodic steady states: at substeps that resolve a stiff loop
-    adequacy = fit_adequacy(exp, kind, best.params, len(par.names) - len(fixed), res.substeps if kind != "time" else 16, z0)
+    adequacy = fit_adequacy(exp, kind, best.params, len(par.names) - len(fixed), res.substeps if kind != "time" else 16,
+                            z0, F0j)
     return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings,
                adequacy, noise_se, error_model)
-
-
-OFFSET_MIN = 0.02  # --offset auto: a mean force above this part of the force amplitude is an offset
-
-
-def needs_offset(exp: Experiment) -> bool:
-    """Whether the records show a force offset (``--offset`` auto): under displacement
-    control, the median over the tests of |mean force| / force amplitude exceeds OFFSET_MIN
-    (a load cell's zero, an asymmetric friction force); under force control never (the
-    prescribed force's mean is the test's own)."""
-    if exp.control != "displacement":
-        return False
-    return bool(np.median(np.abs(exp.F[:, 0] / 2) / exp.force_amplitude) > OFFSET_MIN)
 
 
 class IdentificationError(ModelError):

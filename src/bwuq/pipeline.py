@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import ModelError
 
-__all__ = ["DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset",
+__all__ = ["DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset", "offset_mode",
            "likelihood_settings",
            "check_sampleable", "fit_warnings", "identify", "sample", "predict", "report", "simulate"]
 
@@ -21,31 +21,28 @@ DEFAULT_SAMPLES = 256  # L, samples per period
 
 
 def load_manifest_experiment(manifest, harmonics: int = DEFAULT_HARMONICS, samples: int = DEFAULT_SAMPLES,
-                             keep_aperiodic: bool = False):
+                             keep_aperiodic: bool = False, zero_at_rest: bool = True):
     """(Manifest, Experiment) of an isolator.toml (or its folder), in the harmonic layout;
     aperiodic records kept for the time-domain residual with ``keep_aperiodic``
     (bwuq.records.load_experiment)."""
     from .records import load_experiment
-    return load_experiment(manifest, harmonics, samples, keep_aperiodic)
+    return load_experiment(manifest, harmonics, samples, keep_aperiodic, zero_at_rest)
 
 
 def load(manifest, harmonics: int = DEFAULT_HARMONICS, samples: int = DEFAULT_SAMPLES,
-         keep_aperiodic: bool = False):
+         keep_aperiodic: bool = False, zero_at_rest: bool = True):
     """The Experiment of an isolator.toml (or its folder): every record conditioned
-    (bwuq.conditioning) and reduced to its harmonic vectors (eqs. 8-9)."""
-    return load_manifest_experiment(manifest, harmonics, samples, keep_aperiodic)[1]
+    (bwuq.conditioning) and reduced to its harmonic vectors (eqs. 8-9). Where a record
+    starts at rest, its force sensor's zero is measured there and subtracted (``zero_at_rest``
+    False keeps the forces as recorded)."""
+    return load_manifest_experiment(manifest, harmonics, samples, keep_aperiodic, zero_at_rest)[1]
 
 
-def resolve_offset(offset, exp) -> tuple[bool, str]:
-    """``offset`` True / False, or None for auto: (whether F0 is in the model, why)."""
-    from .fitting import OFFSET_MIN, needs_offset
-    if offset is not None:
-        return bool(offset), "asked for" if offset else "left out as asked"
-    on = needs_offset(exp)
-    med = float(np.median(np.abs(exp.F[:, 0] / 2) / exp.force_amplitude))
-    why = (f"auto: the mean force is {100 * med:.1f} % of the force amplitude (median over the tests; an offset "
-           f"above {100 * OFFSET_MIN:g} %)") if exp.control == "displacement" else "auto: force control"
-    return on, why
+def resolve_offset(offset, exp):
+    """The :class:`bwuq.offsets.OffsetPlan` of an ``offset`` argument: None (auto), "none",
+    "global", "per-test" (True and False: global and none)."""
+    from .offsets import plan_offsets
+    return plan_offsets(exp, offset)
 
 
 def _starts(exp, starts, viscous):
@@ -58,19 +55,30 @@ def _starts(exp, starts, viscous):
 
 
 def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, constraint: str = "none",
-             viscous: bool = False, offset: bool | None = None, fixed: dict | None = None, starts="paper",
+             viscous: bool = False, offset=None, fixed: dict | None = None, starts="paper",
              z0: str = "rest"):
     """The LM estimate (bwuq.fitting.identify) with the CLI's defaults: ``offset`` None is
-    auto (on when the mean force shows one), ``starts`` "paper" (the paper's four and the
-    loops' geometry), "linear" or a list of BoucWen; ``fixed`` {name: value} held at those
-    values (LM and, through the fit, the posterior); ``z0`` "rest" or "fit" (the time-domain residual's z(0))."""
+    auto (bwuq.offsets: the sensor zero measured at rest, an offset of its own for a test
+    without a rest segment), "none", "global" (one F0) or "per-test"; ``starts`` "paper"
+    (the paper's four and the loops' geometry), "linear" or a list of BoucWen; ``fixed``
+    {name: value} held at those values (LM and, through the fit, the posterior); ``z0``
+    "rest" or "fit" (the time-domain residual's z(0)). The plan's warnings (a device whose
+    loops are not centred on its zero at rest) are issued as RecordWarning; what was done
+    and why is ``settings["offsets"]``."""
+    import warnings
+
+    from .errors import RecordWarning
     from .fitting import identify as fit
     from .model import FORMULA_NAMES
     formula = FORMULA_NAMES.get(formula, formula) if isinstance(formula, str) else formula
-    on, why = resolve_offset(offset, exp)
+    plan = resolve_offset(offset, exp)
+    for w in plan.warnings(exp):
+        warnings.warn(RecordWarning(w), stacklevel=2)
     result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint, viscous=viscous,
-                 starts=_starts(exp, starts, viscous), offset=on, fit_z0=z0 == "fit", fixed=fixed)
-    result.settings["offset_reason"] = why
+                 starts=_starts(exp, starts, viscous), offset=plan.global_F0, fit_z0=z0 == "fit", fixed=fixed,
+                 offsets=plan.tests)
+    result.settings["offset_reason"] = plan.reason
+    result.settings["offsets"] = {**plan.summary(exp), "fitted": result.settings["offsets"]["fitted"]}
     return result
 
 
@@ -78,11 +86,21 @@ def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int
     """The settings that define a posterior's likelihood (stored in its fingerprint: a chain
     made with others is another run's)."""
     return {"residual": residual, "formula": int(fit.settings["formula"]), "viscous": bool(fit.settings["viscous"]),
-            "offset": "F0" in fit.names, "discrepancy": "on" if discrepancy else "off",
+            "offset": offset_mode(fit), "offset_tests": sorted(fit.test_offsets),
+            "discrepancy": "on" if discrepancy else "off",
             "z0": "fit" if fit.settings.get("z0") is not None else "rest", "harmonics": exp.N,
             "samples_per_period": exp.L, "substeps": fit.settings["substeps"], "control": exp.control,
             "mass": exp.mass, "walkers": walkers, "priors": {k: str(v) for k, v in priors.items()},
             "fixed": fit.settings.get("fixed") or {}}
+
+
+def offset_mode(fit) -> str:
+    """The offset mode a fit was made with (bwuq.offsets): its plan's, or for a fit made
+    without one (bwuq.fitting.identify), "global" with an F0, "per-test" with F0_j, else "none"."""
+    mode = (fit.settings.get("offsets") or {}).get("mode")
+    if mode:
+        return mode
+    return "global" if "F0" in fit.names else ("per-test" if fit.test_offsets else "none")
 
 
 def check_sampleable(exp, residual: str) -> None:
@@ -99,22 +117,24 @@ def check_sampleable(exp, residual: str) -> None:
 
 
 def fit_warnings(fit, discrepancy: bool) -> list[str]:
-    """A warning when the lack of fit rejects the model, saying what the intervals then mean."""
+    """A warning when the lack of fit rejects the model: how far the misfit is above the
+    noise (bwuq.adequacy.misfit_words), and what the intervals then mean."""
+    from .adequacy import misfit_words
     a = fit.adequacy
     if not a.get("rejected"):
         return []
     what = ("the discrepancy term (delta) widens the intervals to cover it" if discrepancy else
             "without the discrepancy term (--discrepancy off) the intervals are too narrow")
-    return [f"the model does not fit the records down to their noise: chi2/dof = {a['chi2_per_dof']:.3g} "
-            f"(p = {a['p_value']:.2g}) at the LM estimate; {what}"]
+    return [f"the model does not fit the records down to their noise: {misfit_words(a)} at the LM estimate; {what}"]
 
 
-def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int = 0, workers: int = 1,
+def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, seed: int = 0, workers: int = 1,
            priors: dict | None = None, out=None, resume: bool = False, residual: str = "output",
            discrepancy: bool = True, max_steps: int = 20000, progress: bool = True, context: dict | None = None,
            on_replace=None):
     """The posterior (a :class:`bwuq.results.Posterior`) by emcee on the residual the LM
-    used, started around ``fit`` (identified here when None). In memory by default; with
+    used, started around ``fit`` (identified here when None); ``walkers`` None:
+    sampling.default_walkers (32, or twice the sampled coordinates). In memory by default; with
     ``out``, the chain is kept in ``out/chain.h5`` with the fingerprint of its records and
     likelihood, and ``resume`` continues it only if they match (the folder is locked
     meanwhile). ``priors``: {name: Prior or "uniform(a, b)"} over the defaults
@@ -134,16 +154,19 @@ def sample(exp, fit=None, walkers: int = 32, steps: int | None = None, seed: int
     formula, viscous = int(fit.settings["formula"]), bool(fit.settings["viscous"])
     offset, nz = "F0" in fit.names, exp.M if fit.settings.get("z0") is not None else 0
     pri = priors_from_manifest({k: str(v) for k, v in (priors or {}).items()},
-                               default_priors(exp, fit.params, formula, viscous, offset, nz))
+                               default_priors(exp, fit.params, formula, viscous, offset, nz, tuple(fit.test_offsets)))
     logpost = LogPosterior(exp, fit.params, kind=residual, formula=formula, viscous=viscous, priors=pri,
                            offset=offset, discrepancy=discrepancy, z0=fit.settings.get("z0"),
-                           substeps=fit.settings["substeps"], fixed=fit.settings.get("fixed") or {})
+                           substeps=fit.settings["substeps"], fixed=fit.settings.get("fixed") or {},
+                           offsets=fit.test_offsets)
     q, se = sampling.lm_start(fit, logpost.coords)
+    walkers = sampling.default_walkers(logpost.ndim) if walkers is None else walkers
     st = sampling.Settings(nwalkers=walkers, steps=steps, max_steps=max_steps, seed=seed, workers=workers,
                            progress=progress)
     lik = likelihood_settings(exp, fit, residual, discrepancy, walkers, pri)
     fp = fingerprint(exp.files, lik)
-    settings = {**lik, **(context or {}), "offset_reason": fit.settings.get("offset_reason"), "steps": steps,
+    settings = {**lik, **(context or {}), "offset_reason": fit.settings.get("offset_reason"),
+                "offsets": fit.settings.get("offsets"), "steps": steps,
                 "max_steps": max_steps, "seed": seed, "workers": workers,
                 "noise": {"known_tests": int(logpost.known.sum()), "sampled_scales": list(logpost.scale_names)},
                 "lm": fit.params.as_dict(viscous=viscous, offset=offset), "files": resolved(exp.files),
@@ -181,9 +204,11 @@ def engineering_summary(exp, dt, seed: int = 0, draws: int = 200, substeps: int 
     return summarize(exp, P, seed=seed, noise_scale=flat.get("delta"), draws=draws, substeps=substeps)
 
 
-def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0):
+def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0, zero="rest"):
     """The response from rest along a record (bwuq.prediction.predict) from a Fit, a
-    Posterior, an identify JSON or a sample folder; the 90 % band from a posterior."""
+    Posterior, an identify JSON or a sample folder; the 90 % band from a posterior. The
+    record's force sensor ``zero``: "rest" (measured over its leading rest, if any), a
+    number, or None (bwuq.prediction.record_zero)."""
     from .fitting import Fit
     from .prediction import fit_source, load_source, posterior_source, predict as run
     from .results import Posterior
@@ -195,7 +220,8 @@ def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0):
                                draws, seed, "posterior")
     else:
         src = load_source(source, draws=draws, seed=seed)
-    return run(src, np.asarray(t, dtype=float), np.asarray(signal, dtype=float), measured=measured, seed=seed)
+    return run(src, np.asarray(t, dtype=float), np.asarray(signal, dtype=float), measured=measured, seed=seed,
+               zero=zero)
 
 
 def report(exp, fit, posterior, out, draws: int = 200, seed: int = 0):

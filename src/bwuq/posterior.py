@@ -95,7 +95,8 @@ def parse_prior(text) -> Prior:
 class Coordinates:
     """The sampled model coordinates: the formula's (b, alpha, beta, gamma, n; formula 2,
     b, alpha, beta1, gamma1, n, eqs. 24-25; formula 3, the normalised b, alpha, z_m,
-    sigma, n), c with a viscous term, F0 with an offset, and z(0) of each test (the
+    sigma, n), c with a viscous term, F0 with an offset, the force offsets F0[j] of the
+    tests ``offsets`` that have one of their own (bwuq.offsets), and z(0) of each test (the
     time-domain residual's nuisance) with ``z0`` > 0."""
 
     formula: int = 1
@@ -103,6 +104,7 @@ class Coordinates:
     offset: bool = False
     z0: int = 0
     fixed: tuple = ()  # ((name, value), ...): held at the value, not sampled (--fix)
+    offsets: tuple = ()  # the tests with a force offset F0_j of their own
 
     def __post_init__(self):
         bad = [k for k, _ in self.fixed if k not in self.model_names]
@@ -114,7 +116,7 @@ class Coordinates:
         """Every model coordinate, the fixed ones included."""
         bg = {1: ("beta", "gamma"), 2: ("beta1", "gamma1"), 3: ("z_m", "sigma")}[self.formula]
         return (("b", "alpha", *bg, "n") + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
-                + tuple(f"z0[{j}]" for j in range(self.z0)))
+                + tuple(f"F0[{j}]" for j in self.offsets) + tuple(f"z0[{j}]" for j in range(self.z0)))
 
     @property
     def free_index(self) -> list[int]:
@@ -126,10 +128,13 @@ class Coordinates:
         """The sampled coordinates."""
         return tuple(self.model_names[i] for i in self.free_index)
 
-    def from_params(self, params: BoucWen, z0=None) -> np.ndarray:
+    def from_params(self, params: BoucWen, z0=None, offsets=None) -> np.ndarray:
+        """The coordinates of ``params``, the per-test offsets ``offsets`` ({test: F0_j},
+        default 0) and z(0) ``z0`` (default 0)."""
         q = {1: lambda: [params.b, params.alpha, params.beta, params.gamma, params.n],
              2: lambda: list(params.to_formula2()), 3: lambda: list(params.to_normalised())}[self.formula]()
         q += ([params.c] if self.viscous else []) + ([params.F0] if self.offset else [])
+        q += [float((offsets or {}).get(j, 0.0)) for j in self.offsets]
         q += list(np.zeros(self.z0) if z0 is None else z0)
         return np.array(q, dtype=float)[self.free_index]
 
@@ -144,7 +149,7 @@ class Coordinates:
         return out
 
     def to_p(self, q) -> np.ndarray:
-        """Coordinates -> p = (b, alpha, beta, gamma, n, c, F0[, z0...]) (eqs. 24-25 for formula 2)."""
+        """Coordinates -> p = (b, alpha, beta, gamma, n, c, F0[, F0_j...][, z0...]) (eqs. 24-25 for formula 2)."""
         q = self.full(q)
         b, alpha, beta, gamma, n = (float(v) for v in q[:5])  # Python floats: an overflow is inf, unwarned
         if self.formula == 2:
@@ -158,7 +163,8 @@ class Coordinates:
         i += self.viscous
         F0 = q[i] if self.offset else 0.0
         i += self.offset
-        return np.concatenate([[b, alpha, beta, gamma, n, c, F0], np.asarray(q[i : i + self.z0], dtype=float)])
+        tail = len(self.offsets) + self.z0
+        return np.concatenate([[b, alpha, beta, gamma, n, c, F0], np.asarray(q[i : i + tail], dtype=float)])
 
 
 def coordinate_names(formula: int = 1, viscous: bool = False, offset: bool = False) -> tuple[str, ...]:
@@ -175,14 +181,15 @@ def to_params_array(q, formula: int, viscous: bool, offset: bool = False) -> np.
 
 
 def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool = False,
-                   offset: bool = False, z0: int = 0) -> dict[str, Prior]:
+                   offset: bool = False, z0: int = 0, offsets=()) -> dict[str, Prior]:
     """Defaults scaled to the data (K stiffness, see identify.data_scales), following the physics:
 
     b ~ U(-10 K, 10 K), alpha ~ U(0, 100 K), beta, gamma (or beta1, gamma1) ~ U(-B, B) with
     B = 100 (|beta_LM| + |gamma_LM|) or 100 K / F when that is zero (F the median force
     amplitude); normalised: z_m ~ U(0, 100 F_max), sigma ~ U(0, 100 max(1, sigma_LM));
     n ~ U(N_RANGE), c ~ U(0, 10 K / w) (a dashpot dissipates: c >= 0) with w the
-    median test frequency, F0 ~ N(0, F) (an offset is centred on none), z0 ~ N(0, F).
+    median test frequency, F0 ~ N(0, F) (an offset is centred on none), F0[j] ~ N(0, F_j)
+    (test j's force amplitude), z0 ~ N(0, F).
     """
     K, _ = data_scales(exp)
     q = to_coordinates(lm, formula, False)
@@ -205,6 +212,8 @@ def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool
         pri["c"] = Prior("uniform", 0.0, 10 * K / w)
     if offset:
         pri["F0"] = Prior("normal", 0.0, F)
+    for j in offsets:
+        pri[f"F0[{j}]"] = Prior("normal", 0.0, float(exp.force_amplitude[j]))
     for j in range(z0):
         pri[f"z0[{j}]"] = Prior("normal", 0.0, F)
     return pri
@@ -246,26 +255,37 @@ class LogPosterior:
 
     def __init__(self, exp: Experiment, lm: BoucWen, kind: str = "output", formula: int = 1,
                  viscous: bool = False, priors: dict[str, Prior] | None = None, substeps: int = 2,
-                 offset: bool = False, discrepancy: bool = False, z0=None, fixed: dict | None = None):
+                 offset: bool = False, discrepancy: bool = False, z0=None, fixed: dict | None = None,
+                 offsets: dict | None = None):
         from .evaluators import make_residual
 
         self.exp, self.kind, self.discrepancy = exp, kind, bool(discrepancy)
         nz = 0 if z0 is None else exp.M
-        self.coords = Coordinates(formula, viscous, offset, nz, tuple(sorted((fixed or {}).items())))
+        tests = tuple(sorted(offsets or {}))
+        self.priors = priors or default_priors(exp, lm, formula, viscous, offset, nz, tests)
+        # per-test offsets enter the output and time-domain residuals linearly: integrated out
+        # exactly (normal priors) rather than sampled; the equation residual's z holds them
+        self.offset_tests = tests
+        self.lm_offsets = {j: float(offsets[j]) for j in tests}  # the LM estimate's F0_j
+        self.marginal = bool(tests) and kind != "equation" and all(
+            self.priors[f"F0[{j}]"].kind == "normal" for j in tests)
+        self.coords = Coordinates(formula, viscous, offset, nz, tuple(sorted((fixed or {}).items())),
+                                  () if self.marginal else tests)
         self.formula, self.viscous, self.offset = formula, viscous, offset
         self.names = self.coords.names
-        self.priors = priors or default_priors(exp, lm, formula, viscous, offset, nz)
-        self.residual = make_residual(exp, kind, "unit", substeps, fit_z0=nz > 0)
+        self.residual = make_residual(exp, kind, "unit", substeps, fit_z0=nz > 0, offsets=tests)
         if kind != "time":
             self.residual.tol = 1e-10  # r to ~1e-10 relative: far below any noise, and fewer Newton passes
-        self.lm_theta = self.coords.from_params(lm, z0)
-        p_lm = self.coords.to_p(self.lm_theta)
+        self.lm_theta = self.coords.from_params(lm, z0, offsets)
+        p_lm = self.full_p(self.coords.to_p(self.lm_theta)[None, :], [offsets.get(j, 0.0) for j in tests]
+                           if offsets else None)[0]
         self.residual.anchor(p_lm)
         noise = noise_model(exp, kind, self.residual)
         self.noise = noise
         self.rows, self.c, self.d = noise.rows, noise.c, noise.d
         self.known, self.s2 = noise.known, noise.s2
         self.unknown = np.flatnonzero(~noise.known)
+        self._offset_columns = self._columns(p_lm) if self.marginal else []
         r2_lm = noise.r2(self.residual(p_lm))[0]
         rms_lm = np.sqrt(r2_lm / self.rows)
         floor = 1e-12 * max(float(np.max(np.abs(exp.output()[0]))), 1e-300)
@@ -275,6 +295,44 @@ class LogPosterior:
         self.scale_names = tuple(f"log_s[{j}]" for j in self.unknown)
         self.log_s_lm = centre
         self.delta_lm = self._delta_start(r2_lm)
+
+    def full_p(self, ps, offsets=None) -> np.ndarray:
+        """Rows of p as the residual takes them (W, 7 + per-test offsets + z(0)): the
+        integrated-out offsets put in at ``offsets`` (default 0, where the marginal is taken)."""
+        ps = np.atleast_2d(ps)
+        if not self.marginal:
+            return ps
+        k = len(self.offset_tests)
+        vals = np.zeros(k) if offsets is None else np.asarray(offsets, dtype=float)
+        return np.concatenate([ps[:, :7], np.broadcast_to(vals, (ps.shape[0], k)), ps[:, 7:]], axis=1)
+
+    def _columns(self, p_lm) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(entries, dr/dF0_j there) of each integrated-out offset: constant (r is linear in it)."""
+        J = self.residual.jacobian(p_lm)
+        out = []
+        for i in range(len(self.offset_tests)):
+            g = J[:, 7 + i]
+            idx = np.flatnonzero(g)
+            out.append((idx, g[idx]))
+        return out
+
+    def offset_marginal(self, r, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The per-test offsets integrated out of the likelihood, for residual rows ``r`` (W,
+        size) taken at F0_j = 0 and variances ``v`` (W, M): r_k(F0_j) = r_k + F0_j g_k on test
+        j's entries, entry k ~ N(0, c_k v_j), prior F0_j ~ N(mu, A^2). With a = sum g^2 / (c v)
+        + 1/A^2 and b = sum g r / (c v) - mu/A^2, the integral adds ``b^2/(2a) - mu^2/(2A^2) -
+        log(a A^2)/2`` to the log-likelihood, and F0_j given the rest is N(-b/a, 1/a).
+        Returns (added log-likelihood, conditional mean, conditional sd), each (W, offsets)."""
+        W, k = r.shape[0], len(self.offset_tests)
+        add, mean, sd = np.zeros((W, k)), np.zeros((W, k)), np.zeros((W, k))
+        for i, (j, (idx, g)) in enumerate(zip(self.offset_tests, self._offset_columns)):
+            pr = self.priors[f"F0[{j}]"]
+            gc = g / self.c[idx]
+            a = float(g @ gc) / v[:, j] + 1.0 / pr.b ** 2
+            b = (r[:, idx] @ gc) / v[:, j] - pr.a / pr.b ** 2
+            add[:, i] = 0.5 * b ** 2 / a - 0.5 * (pr.a / pr.b) ** 2 - 0.5 * np.log(a * pr.b ** 2)
+            mean[:, i], sd[:, i] = -b / a, 1.0 / np.sqrt(a)
+        return add, mean, sd
 
     def _delta_start(self, r2_lm) -> float:
         """The relative discrepancy that explains the LM misfit beyond the noise (a floor of 1e-3)."""
@@ -345,9 +403,13 @@ class LogPosterior:
         res = np.full(len(thetas), -math.inf)
         if not np.any(ok):
             return res
-        r2 = self.noise.r2(self.residual.batch(ps[ok]))  # (W_ok, M)
+        r = self.residual.batch(self.full_p(ps[ok]))
+        r2 = self.noise.r2(r)  # (W_ok, M)
         v = self.variances(thetas[ok])
         ll = -0.5 * (r2 / v).sum(axis=1) - 0.5 * (self.rows * np.log(v)).sum(axis=1)
+        if self.marginal:
+            with np.errstate(invalid="ignore", over="ignore"):
+                ll = ll + self.offset_marginal(r, v)[0].sum(axis=1)
         res[ok] = np.where(np.isfinite(ll), out[ok] + ll, -math.inf)
         return res
 
@@ -370,13 +432,20 @@ class LogPosterior:
         variances, ``-1/2 [r^2 / (c_k v_j) + log(2 pi c_k v_j)]`` (constants included, unlike
         :meth:`batch`): (W, M, 2N+1) for the harmonic residuals; (W, M) for the time-domain
         one, summed over each test's samples. Its sum over the entries of a row is
-        ``batch(row) - log_prior(row)`` plus the constant ``-1/2 sum log(2 pi c)``.
+        ``batch(row) - log_prior(row)`` plus the constant ``-1/2 sum log(2 pi c)``. A test's
+        integrated-out offset (:meth:`offset_marginal`) adds its term to the test's first
+        entry it moves (the DC component).
 
         predicted output (with ``predict``, output residual only, else None): the simulated
         output harmonics (W, M, 2N+1), measured - r / sqrt(w_j) (the residual is measured
-        minus simulated, see bwuq.residuals). Rows outside the prior or whose simulation
-        fails give NaN.
+        minus simulated, see bwuq.residuals), integrated-out offsets at their conditional
+        means. Rows outside the prior or whose simulation fails give NaN.
         """
+        return self.evaluate_offsets(thetas, predict)[:2]
+
+    def evaluate_offsets(self, thetas, predict: bool = True):
+        """:meth:`evaluate`'s (log-likelihood, predicted output), and the integrated-out per-test
+        offsets' conditional mean and sd given each row (W, offsets; empty without them)."""
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         W, M = thetas.shape[0], self.exp.M
         k = len(self.names)
@@ -384,8 +453,10 @@ class LogPosterior:
         K = 2 * self.exp.N + 1
         ll = np.full((W, M, K) if harmonic else (W, M), np.nan)
         pred = np.full((W, M, K), np.nan) if predict and self.kind == "output" else None
+        n_off = len(self.offset_tests) if self.marginal else 0
+        off_mean, off_sd = np.full((W, n_off), np.nan), np.full((W, n_off), np.nan)
         if not W:
-            return ll, pred
+            return ll, pred, off_mean, off_sd
         prior = np.array([self.log_prior(t) for t in thetas])
         ps = np.array([self.coords.to_p(t[:k]) for t in thetas])
         ok = np.isfinite(prior) & np.all(np.isfinite(ps), axis=1) & (ps[:, 4] > 0)
@@ -402,16 +473,26 @@ class LogPosterior:
         step = max(1, min(self.EVAL_ROWS, self.EVAL_ENTRIES // max(int(self.residual.size), 1)))
         for a in range(0, rows.size, step):
             idx = rows[a : a + step]
-            r = np.asarray(self.residual.batch(ps[idx]), dtype=float)
+            r = np.asarray(self.residual.batch(self.full_p(ps[idx])), dtype=float)
             vi = v[idx]
+            add = np.zeros((idx.size, 0))
+            if n_off:
+                add, off_mean[idx], off_sd[idx] = self.offset_marginal(r, vi)
+                r_at = r.copy()  # the residual at the offsets' conditional means
+                for i, (cols, g) in enumerate(self._offset_columns):
+                    r_at[:, cols] += off_mean[idx, i][:, None] * g
             if harmonic:
                 r = r.reshape(len(idx), M, K)
                 ll[idx] = -0.5 * (r ** 2 / (c[None] * vi[:, :, None]) + logc[None] + np.log(vi)[:, :, None])
+                for i, (j, (cols, _)) in enumerate(zip(self.offset_tests, self._offset_columns[:n_off])):
+                    ll[idx, j, cols[0] - j * K] += add[:, i]
                 if pred is not None:
-                    pred[idx] = y[None] - r / sqrtw[None, :, None]
+                    pred[idx] = y[None] - (r_at.reshape(r.shape) if n_off else r) / sqrtw[None, :, None]
             else:
                 ll[idx] = -0.5 * (self.noise.r2(r) / vi + self.rows[None] * np.log(vi) + logc_test[None])
-        return ll, pred
+                for i, j in enumerate(self.offset_tests[:n_off]):
+                    ll[idx, j] += add[:, i]
+        return ll, pred, off_mean, off_sd
 
     def log_likelihood_pointwise(self, thetas) -> np.ndarray:
         """The pointwise log-likelihood of :meth:`evaluate`."""

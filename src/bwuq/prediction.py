@@ -164,6 +164,12 @@ class Prediction:
     control: str
     draws: int
     failed: int  # draws whose simulation failed
+    zero: "RecordZero" = None  # the zeros subtracted from the record's force and displacement (record_zero)
+
+    @property
+    def zero_note(self) -> str:
+        """How the record's zeros were set, in words (the CSV's first line)."""
+        return "no sensor zero applied" if self.zero is None else self.zero.note
 
     @property
     def output_name(self) -> str:
@@ -195,10 +201,13 @@ class Prediction:
         return cols
 
     def to_csv(self, path) -> Path:
+        """The columns as CSV, after a comment line on the force sensor's zero (bwuq's record
+        reader skips it)."""
         from .records import write_atomic
         cols = self.columns()
         data = np.column_stack(list(cols.values()))
-        return write_atomic(path, lambda p: np.savetxt(p, data, fmt="%.10g", delimiter=",", header=",".join(cols),
+        head = f"# {self.zero_note}\n" + ",".join(cols)
+        return write_atomic(path, lambda p: np.savetxt(p, data, fmt="%.10g", delimiter=",", header=head,
                                                        comments=""))
 
     def plot(self, title: str = "", units: dict | None = None):
@@ -255,8 +264,55 @@ def mixture_quantile(means, sd, q: float, shape=None, iterations: int = 60) -> n
     return 0.5 * (lo + hi)
 
 
-def predict(source: Source, t, signal, measured=None, seed: int = 0) -> Prediction:
-    """The response to a record's prescribed ``signal`` at times ``t`` (uniformly spaced)."""
+@dataclasses.dataclass(frozen=True)
+class RecordZero:
+    """A new record's zeros: ``force`` off its force, ``displacement`` off its displacement
+    (its position at rest, the device's force-free origin), and how they were set."""
+
+    force: float = 0.0
+    displacement: float = 0.0
+    note: str = "no sensor zero applied"
+
+
+def record_zero(source: Source, t, signal, measured=None, zero="rest") -> RecordZero:
+    """The zeros of a new record: ``zero`` "rest" measures them over the record's leading
+    rest (conditioning.zeros_at_rest, as the fitted records had theirs; none when it does
+    not start at rest), a number gives the force's (the displacement's left as recorded),
+    None applies none. The force is the measured output under displacement control, the
+    prescribed input under force control."""
+    force = measured if source.control == "displacement" else signal
+    disp = signal if source.control == "displacement" else measured
+    if zero is None or force is None:
+        return RecordZero(note="no sensor zero applied" + ("" if force is not None else " (no force in the record)"))
+    if zero != "rest":
+        value = float(zero)
+        if not math.isfinite(value):
+            raise ModelError(f"the sensor zero must be a finite number (got {zero!r})")
+        return RecordZero(value, 0.0, f"sensor zero {value:.6g} given, subtracted from the record's force")
+    from .conditioning import zeros_at_rest
+    if disp is None:  # force control without a measured displacement: rest is judged on the force
+        value, se, _, n = zeros_at_rest(t, force, force)
+        x0 = 0.0
+    else:
+        value, se, x0, n = zeros_at_rest(t, signal, force, disp)
+    if not n:
+        return RecordZero(note="no sensor zero applied (the record does not start at rest; give one with --offset "
+                               "VALUE)")
+    return RecordZero(value, x0, f"sensor zero {value:.6g} +/- {se:.2g} measured at rest (the first {n} samples, to "
+                                 f"t = {float(np.asarray(t)[n - 1]):.6g}), subtracted from the record's force; the "
+                                 f"displacement there ({x0:.6g}) is its origin")
+
+
+def predict(source: Source, t, signal, measured=None, seed: int = 0, zero="rest") -> Prediction:
+    """The response to a record's prescribed ``signal`` at times ``t`` (uniformly spaced up
+    to the rounding of their printed digits: bwuq.signals.uniform_grid). The record's force
+    and displacement lose their zeros first (:func:`record_zero`); the signals kept in the
+    Prediction are those, less them. The fit's own per-test offsets are not carried (they
+    were the fitted records' zeros)."""
+    rz = record_zero(source, t, signal, measured, zero)
+    off = (rz.displacement, rz.force) if source.control == "displacement" else (rz.force, rz.displacement)
+    signal = np.asarray(signal, dtype=float) - off[0]
+    measured = None if measured is None else np.asarray(measured, dtype=float) - off[1]
     sims = simulate_record(source.params, source.control, t, signal, source.mass)
     good = np.all(np.isfinite(sims), axis=1)
     if not good.any():
@@ -271,4 +327,4 @@ def predict(source: Source, t, signal, measured=None, seed: int = 0) -> Predicti
         lower, upper = (mixture_quantile(sims_ok, sd, q, source.shape) for q in BAND)
     return Prediction(np.asarray(t, dtype=float), np.asarray(signal, dtype=float), median, lower, upper,
                       None if measured is None else np.asarray(measured, dtype=float), source.control,
-                      int(good.sum()), int((~good).sum()))
+                      int(good.sum()), int((~good).sum()), rz)

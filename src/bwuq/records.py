@@ -262,8 +262,9 @@ def progress(items, desc):
 
 
 def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
-                  keep_aperiodic: bool = False) -> tuple[Manifest, list[TestData]]:
-    """Manifest and the TestData of each of its tests (conditioning.prepare_test).
+                  keep_aperiodic: bool = False, zero_at_rest: bool = True) -> tuple[Manifest, list[TestData]]:
+    """Manifest and the TestData of each of its tests (conditioning.prepare_test; the sensor
+    zero measured at rest subtracted, unless ``zero_at_rest`` is False).
 
     A record not periodic enough for the harmonic residuals is left out with a warning,
     or, with ``keep_aperiodic`` (the time-domain residual, which needs no periodicity),
@@ -284,7 +285,8 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
                     f"{spec.period_samples:g} --harmonics N (up to {int(spec.period_samples // 4)}), and start with "
                     "--start linear --residual output --viscous (README: Records)"), stacklevel=2)
         try:
-            td = prepare_test(t, x, F, frequency=frequency, N=N, L=L, file=str(spec.file), max_periods=max_periods)
+            td = prepare_test(t, x, F, frequency=frequency, N=N, L=L, file=str(spec.file), max_periods=max_periods,
+                              zero_at_rest=zero_at_rest)
         except ValueError as e:
             raise RecordError(spec.file, str(e)) from None
         if not td.periodic:
@@ -304,11 +306,11 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
     return manifest, data
 
 
-def load_experiment(path, N: int, L: int = 256, keep_aperiodic: bool = False):
+def load_experiment(path, N: int, L: int = 256, keep_aperiodic: bool = False, zero_at_rest: bool = True):
     """(Manifest, Experiment) of an isolator.toml (or its folder): load_isolator's tests
     stacked (bwuq.experiment.Experiment), with the manifest's units."""
     from .experiment import Experiment
-    m, tests = load_isolator(path, N=N, L=L, keep_aperiodic=keep_aperiodic)
+    m, tests = load_isolator(path, N=N, L=L, keep_aperiodic=keep_aperiodic, zero_at_rest=zero_at_rest)
     return m, Experiment.from_tests(tests, m.control, m.mass, L=L, units=m.units)
 
 

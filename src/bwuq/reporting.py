@@ -300,10 +300,15 @@ def _engineering(f) -> list:
 def _adequacy(f) -> list:
     a = f.summary.get("lack_of_fit") or f.ident.get("lack_of_fit") or {}
     out = [("h2", "Model adequacy")]
-    if a.get("chi2_per_dof") is not None:
-        out.append(("p", f"At the LM estimate, under the measured noise: chi-square per degree of freedom "
-                         f"{_g(a['chi2_per_dof'])} over {_g(a.get('dof'), '.0f')} degrees of freedom, p = "
-                         f"{_g(a.get('p_value'), '.3g')} (F test: the noise is itself estimated)."))
+    if a.get("p_value") is not None:
+        from .adequacy import MISFIT_DEFINITION, REJECT_P, misfit_words
+        words = misfit_words(a)
+        out.append(("p", f"At the LM estimate, under the measured noise: {words[0].upper() + words[1:]}, over "
+                         f"{_g(a.get('dof'), '.0f')} degrees of freedom (misfit above the noise: {MISFIT_DEFINITION}). "
+                         "Each test's F test compares its residual, the directions the fitted parameters move it "
+                         "along removed, with its own measured noise (itself estimated, from the periods or from the "
+                         "harmonics above N); the p-value combines them (Stouffer, weighted by the root of each "
+                         f"test's degrees of freedom); the model is rejected below p = {REJECT_P:g}."))
     out.append(("warn" if f.flagged else "p", "Verdict: " + f.verdict))
     if a.get("rejected"):
         disc = "delta" in f.flat
@@ -313,11 +318,14 @@ def _adequacy(f) -> list:
                      "sampled without the discrepancy term, the intervals are too narrow.")))
     tests = a.get("tests") or [{}] * f.exp.M
     nrmse = (a.get("harmonic_nrmse") or {}).get("tests")
-    head = ["test", "chi2/dof", "p", "NRMSE harmonics 1-7", "raw samples inside the band", "misfit at harmonics"]
+    head = ["test", "misfit above noise", "chi2/dof", "p", "NRMSE harmonics 1-7", "raw samples inside the band",
+            "misfit at harmonics"]
     rows = []
     for j in range(f.exp.M):
         t = tests[j] if j < len(tests) else {}
-        rows.append([f.files[j], _g(t.get("chi2_per_dof"), ".3g"), _g(t.get("p_value"), ".2g"),
+        above = t.get("misfit_above_noise")
+        rows.append([f.files[j], "-" if above is None else f"{100 * above:+.0f} %", _g(t.get("chi2_per_dof"), ".3g"),
+                     _g(t.get("p_value"), ".2g"),
                      _g(nrmse[j], ".3f") if nrmse and j < len(nrmse) else "-",
                      f"{100 * f.panels[j]['inside']:.0f} %" if f.panels else "-",
                      ", ".join(map(str, f.flagged.get(f.files[j], []))) or "-"])
@@ -379,14 +387,17 @@ def _data(f) -> tuple[list, dict]:
         dropped = ", ".join(f"{k} {r}" for r, k in c.get("dropped_by_reason", {}).items() if k) or "-"
         trend = _g(c.get("trend_range"), ".3g") if c.get("detrended") else "-"
         rows.append([f.files[j], _g(f.freq[j], ".4g"), _g(exp.amplitude[j], ".4g"),
-                     f"{int(n_per[j])}/{c.get('periods_total', '?')}", dropped, trend, noise,
+                     f"{int(n_per[j])}/{c.get('periods_total', '?')}", dropped, trend, _zero_text(c), noise,
                      "records" if known[j] else "sampled"])
     out_name = "force" if exp.control == "displacement" else "displacement"
     head = ["test", "frequency (Hz)", _label(U, "displacement", "amplitude"), "periods kept", "dropped",
-            _label(U, "displacement", "trend removed"), _label(U, out_name, "noise (harmonics)"), "likelihood scale"]
+            _label(U, "displacement", "trend removed"), _label(U, "force", "sensor zero at rest"),
+            _label(U, out_name, "noise (harmonics)"), "likelihood scale"]
     blocks = [("h2", "Data"),
               ("p", f"Conditioning (bwuq inspect): whole periods kept of those in the record, the others dropped by "
-                    f"reason, and the range of the displacement trend removed. Noise: the square root of the mean "
+                    f"reason, the range of the displacement trend removed, and the sensor zero: the mean force over "
+                    f"the record's leading rest ± its standard error, subtracted ('-': no rest). Noise: the square "
+                    f"root of the mean "
                     f"variance of the period-averaged {out_name} harmonics ('sampled' when a test has fewer than 2 "
                     f"periods and its scale is a sampled coordinate)."),
               ("table", head, rows, "data")]
@@ -401,6 +412,33 @@ def _data(f) -> tuple[list, dict]:
             figs.append(("figure", name, f"{f.files[j]}: the record, its periods kept (green) or dropped by reason."))
         blocks.append(("details", f"The {exp.M} records, period by period", figs))
     return blocks, images
+
+
+def _zero_text(selection: dict) -> str:
+    """A test's sensor zero measured at rest, 'value ± se', or '-' without a rest segment."""
+    rest = (selection.get("sensor_zero") or {}).get("at_rest")
+    return f"{_g(rest['force'])} ± {_g(rest['se'], '.2g')}" if rest else "-"
+
+
+def _offsets(f) -> list:
+    """What was done about the force offsets and why (bwuq.offsets), each test's, and the
+    posterior of each per-test offset F0_j (a nuisance: predictions do not carry it)."""
+    off = f.st.get("offsets") or {}
+    if not off:
+        return []
+    out = [("h2", "Force offsets"), ("p", f"{off.get('reason', '').capitalize()}.")]
+    for w in off.get("warnings") or []:
+        out.append(("p", w))
+    post = f.summary.get("offsets") or {}
+    rows = []
+    for j, t in enumerate(off.get("tests") or []):
+        q = post.get(f"F0[{j}]")
+        lo, hi = (q["hdi_90"] if q else (None, None))
+        rows.append([t.get("file"), t.get("how"), _g(t.get("zero")), _g(q["median"]) if q else "-",
+                     f"{_g(lo)} to {_g(hi)}" if q else "-"])
+    out.append(("table", ["test", "force zero", _label(f.units, "force", "zero at rest"),
+                          _label(f.units, "force", "F0_j, median"), "F0_j, 90 % HDI"], rows))
+    return out
 
 
 def _lm(f) -> list:
@@ -498,7 +536,7 @@ def _make_report(manifest, exp, out_dir, summary, ident, dt, max_draws, seed):
     images = _images(f)
     data_blocks, record_images = _data(f)
     images.update(record_images)
-    blocks = _blocks(f) + data_blocks + _lm(f) + _sampler(f) + _reproduce(f)
+    blocks = _blocks(f) + data_blocks + _offsets(f) + _lm(f) + _sampler(f) + _reproduce(f)
     return _write(f, images, blocks)
 
 
@@ -532,8 +570,9 @@ def _sample_command(settings, out_dir) -> str:
            "--formula", {v: k for k, v in FORMULA_NAMES.items()}.get(int(settings.get("formula", 1)), "1")]
     if settings.get("viscous"):
         cmd.append("--viscous")
-    if "offset" in settings:
-        cmd.append("--offset" if settings["offset"] else "--no-offset")
+    if "offset" in settings:  # a mode (auto, none, global, per-test), or a bool in folders of before the modes
+        mode = settings["offset"]
+        cmd += ["--offset", {True: "global", False: "none"}.get(mode, str(mode))]
     if settings.get("discrepancy", "off") != "on":
         cmd += ["--discrepancy", str(settings.get("discrepancy", "off"))]
     if settings.get("z0", "rest") != "rest":

@@ -9,7 +9,9 @@ Two kinds share one harmonic layout (eqs. 8-9, ``K = 2N + 1`` numbers per test):
   for force control); Jacobian by sensitivity equations.
 
 Both return ``r`` of length ``M K`` and ``J = dr/dp`` of shape ``(M K, 7)`` over
-``p = (b, alpha, beta, gamma, n, c, F0)``; the objective is ``g = r.r`` (eq. 18).
+``p = (b, alpha, beta, gamma, n, c, F0)``; the objective is ``g = r.r`` (eq. 18). With
+``offsets`` (the tests that have a force offset of their own, bwuq.offsets), p carries
+their F0_j after the seven, and test j's force offset is F0 + F0_j.
 """
 
 from __future__ import annotations
@@ -65,8 +67,13 @@ class Evaluator:
     kind = ""
     always_jac = False  # the sensitivities ride along with the simulation: keep J for the next call
 
-    def __init__(self, exp: Experiment, weights_scheme: str, substeps: int, tol: float, L: int | None):
+    def __init__(self, exp: Experiment, weights_scheme: str, substeps: int, tol: float, L: int | None,
+                 offsets=()):
         self.exp, self.weights_scheme = exp, weights_scheme
+        self.offsets = np.asarray(offsets, dtype=np.int64).reshape(-1)
+        if self.offsets.size and (exp.control != "displacement" or np.any(self.offsets >= exp.M)):
+            raise ModelError("per-test offsets are the force sensor's, under displacement control, one per test")
+        self.n_params = kernels.NP + self.offsets.size
         self.substeps, self.tol = int(substeps), float(tol)
         self.w = weights(exp, weights_scheme)
         self.sqrtw = np.sqrt(self.w)
@@ -84,8 +91,9 @@ class Evaluator:
 
     def _eval(self, p, jac):
         p = np.asarray(p, dtype=float)
-        if p.shape != (kernels.NP,):
-            raise ModelError(f"parameter vector must have {kernels.NP} entries ({', '.join(ALL_NAMES)})")
+        if p.shape != (self.n_params,):
+            extra = f" and the offsets of tests {', '.join(map(str, self.offsets))}" if self.offsets.size else ""
+            raise ModelError(f"parameter vector must have {self.n_params} entries ({', '.join(ALL_NAMES)}{extra})")
         key = p.tobytes()
         if self._cache is not None and self._cache[0] == key and (self._cache[2] is not None or not jac):
             return self._cache[1].copy(), (None if self._cache[2] is None else self._cache[2].copy())
@@ -97,6 +105,25 @@ class Evaluator:
     def _compute(self, p, jac):
         raise NotImplementedError
 
+    def test_force_offsets(self, ps) -> np.ndarray:
+        """(W, M) force offset of every test, F0 + F0_j, for parameter rows ``ps`` (W, n_params)."""
+        ps = np.atleast_2d(ps)
+        f = np.repeat(ps[:, 6:7], self.exp.M, axis=1)
+        f[:, self.offsets] += ps[:, kernels.NP:]
+        return f
+
+    def with_offset_columns(self, J) -> np.ndarray:
+        """J (size, 7) -> (size, n_params): the column of each per-test offset F0_j is the F0
+        column on test j's rows (dr_j/dF0_j = dr_j/dF0), zero elsewhere."""
+        if not self.offsets.size:
+            return J
+        K = 2 * self.exp.N + 1
+        out = np.zeros((J.shape[0], self.n_params))
+        out[:, : kernels.NP] = J
+        for i, j in enumerate(self.offsets):
+            out[j * K : (j + 1) * K, kernels.NP + i] = J[j * K : (j + 1) * K, 6]
+        return out
+
     def uncached(self, p, jac: bool = True):
         """(r, J) computed afresh, the cache bypassed: what one evaluation costs (benchmarks)."""
         return self._compute(np.asarray(p, dtype=float), jac or self.always_jac)
@@ -105,7 +132,7 @@ class Evaluator:
         """Make the residual a function of p alone (no state here: it is one already)."""
 
     def batch(self, ps) -> np.ndarray:
-        """Residuals of many parameter vectors ``ps`` (W, 7): (W, M K)."""
+        """Residuals of many parameter vectors ``ps`` (W, n_params): (W, M K)."""
         return np.array([self(p) for p in np.atleast_2d(np.asarray(ps, dtype=float))])
 
     def __call__(self, p) -> np.ndarray:
@@ -126,8 +153,8 @@ class EquationResidual(Evaluator):
 
     kind = "equation"
 
-    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None):
-        super().__init__(exp, weights_scheme, substeps, tol, L)
+    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None, offsets=()):
+        super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
         self._sig = tuple(np.ascontiguousarray(self._synth(h, d)) for h, d in (
             (exp.x, 0), (exp.x, 1), (exp.x, 2), (exp.x, 3), (exp.F, 0), (exp.F, 1)))
         self.v = v_rel * exp.force_amplitude
@@ -136,18 +163,23 @@ class EquationResidual(Evaluator):
         exp = self.exp
         r = np.empty(self.size)
         J = np.empty((self.size if jac else 0, kernels.NP))
+        sig = self._sig
+        if self.offsets.size:  # z = F - F0 - F0_j - ...: test j's force less its own offset, at the global F0
+            shift = self.test_force_offsets(p)[0] - p[6]
+            sig = sig[:4] + (np.ascontiguousarray(sig[4] - shift[:, None]),) + sig[5:]
+            p = np.ascontiguousarray(p[: kernels.NP])
         if not self.fft:
-            kernels.equation_residual(p, exp.mass, *self._sig, self.v, self.P, self.sqrtw, r, J)
-            return r, J
+            kernels.equation_residual(p, exp.mass, *sig, self.v, self.P, self.sqrtw, r, J)
+            return r, self.with_offset_columns(J) if jac else J
         N, L, K = exp.N, self.L, 2 * exp.N + 1
         G = np.empty((L if jac else 0, kernels.NP))
         for j in range(exp.M):
             D = np.empty(L)
-            kernels.determining_function(p, exp.mass, *(a[j] for a in self._sig), self.v[j], D, G)
+            kernels.determining_function(p, exp.mass, *(a[j] for a in sig), self.v[j], D, G)
             r[j * K:(j + 1) * K] = self.sqrtw[j] * harmonics(D, N)
             if jac:
                 J[j * K:(j + 1) * K] = self.sqrtw[j] * harmonics(G.T, N).T
-        return r, J
+        return r, self.with_offset_columns(J) if jac else J
 
 
 class ShootingResidual(Evaluator):
@@ -162,8 +194,8 @@ class ShootingResidual(Evaluator):
     kind = "output"
     always_jac = True
 
-    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None):
-        super().__init__(exp, weights_scheme, substeps, tol, L)
+    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None, offsets=()):
+        super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
         dt = 2 * np.pi / exp.omega / (self.substeps * self.L)
         if exp.control == "displacement":
             # the velocity (driving z and the dashpot) keeps the drift the conditioning took out of x;
@@ -190,7 +222,8 @@ class ShootingResidual(Evaluator):
             self.state[:] = self._anchor[1] + self._anchor[2] @ (p[:5] - self._anchor[0])
         elif self._last is not None:  # first-order prediction of the periodic start z(0)
             self.state += self._dz0dp @ (p[:5] - self._last)
-        pp = np.ascontiguousarray(np.broadcast_to(p[:, None], (kernels.NP, exp.M)))
+        pp = np.repeat(p[: kernels.NP, None], exp.M, axis=1)  # a fresh (NP, M) array, column j test j
+        pp[6] = self.test_force_offsets(p)[0]  # test j's offset F0 + F0_j
         yh, _ = exp.output()
         if exp.control == "displacement":
             ok = kernels.output_residual_disp(pp, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
@@ -206,7 +239,7 @@ class ShootingResidual(Evaluator):
             self.state[...] = 0.0  # restart the shooting from rest next time
             r[:] = np.nan
             J[:] = np.nan
-        return r, J
+        return r, self.with_offset_columns(J)
 
     def anchor(self, p) -> None:
         """Start every later shooting from the first-order prediction about the fixed point at p.
@@ -237,15 +270,16 @@ class ShootingResidual(Evaluator):
         return self._tiles
 
     def batch(self, ps) -> np.ndarray:
-        """Residuals of many parameter vectors ``ps`` (W, 7) at once: (W, M K), NaN rows where
-        no steady state was found; all W x M tests in one vectorised pass (a sampler's walkers)."""
+        """Residuals of many parameter vectors ``ps`` (W, n_params) at once: (W, M K), NaN rows
+        where no steady state was found; all W x M tests in one vectorised pass (a sampler's walkers)."""
         ps = np.atleast_2d(np.asarray(ps, dtype=float))
         exp = self.exp
         if exp.control == "force" and np.any(ps[:, 5] != 0.0):
             raise ModelError("force control with a viscous term needs mass > 0")
         W, M = ps.shape[0], exp.M
         t = self._tiled(W)
-        pp = np.ascontiguousarray(np.repeat(ps.T, M, axis=1))  # column w M + j: walker w, test j
+        pp = np.ascontiguousarray(np.repeat(ps[:, : kernels.NP].T, M, axis=1))  # column w M + j: walker w, test j
+        pp[6] = self.test_force_offsets(ps).ravel()
         if self._anchor is not None:
             z0 = (self._anchor[1][None, :] + (ps[:, :5] - self._anchor[0]) @ self._anchor[2].T).ravel()
         else:
@@ -273,8 +307,8 @@ class MassResidual(Evaluator):
     kind = "output"
     always_jac = True
 
-    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None):
-        super().__init__(exp, weights_scheme, substeps, tol, L)
+    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None, offsets=()):
+        super().__init__(exp, weights_scheme, substeps, tol, L, offsets)  # force control: no offsets
         self.dt = 2 * np.pi / exp.omega / (self.substeps * self.L)
         self.in_half = np.ascontiguousarray(self._half(exp.F, 0))
         self.state = np.zeros((exp.M, 3))
@@ -325,24 +359,25 @@ class MassResidual(Evaluator):
 
 
 def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit", substeps: int = 2,
-             v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None) -> Evaluator:
+             v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None, offsets=()) -> Evaluator:
     """r(p) and J(p) of one experiment, residual kind and weighting (eqs. 11-18): the
     evaluator of that mode (:class:`EquationResidual`, :class:`ShootingResidual`,
     :class:`MassResidual`), all behind the :class:`Evaluator` interface.
 
     ``substeps``: RK4 steps per sample interval of the output residual's simulation;
     ``v_rel``: the equation residual's regularisation width (eq. 16); ``L``: points of the
-    time grid per period (default: the records' resampling); ``tol``: the shooting tolerance.
+    time grid per period (default: the records' resampling); ``tol``: the shooting tolerance;
+    ``offsets``: the tests with a force offset F0_j of their own (after p's seven entries).
     """
     if kind not in RESIDUALS:
         raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
     if kind == "equation":
-        return EquationResidual(exp, weights_scheme, substeps, v_rel, tol, L)
+        return EquationResidual(exp, weights_scheme, substeps, v_rel, tol, L, offsets)
     mass = exp.control == "force" and exp.mass > 0.0
     if (2 * exp.N + 1) * (exp.L if L is None else int(L)) > FFT_ABOVE and not mass:
         raise ModelError(f"{2 * exp.N + 1} x {exp.L if L is None else L} harmonic projection: the output residual "
                          f"with this many harmonics is implemented for force control with mass only")
-    return (MassResidual if mass else ShootingResidual)(exp, weights_scheme, substeps, v_rel, tol, L)
+    return (MassResidual if mass else ShootingResidual)(exp, weights_scheme, substeps, v_rel, tol, L, offsets)
 
 
 @contextlib.contextmanager

@@ -237,14 +237,30 @@ class Settings:
     progress: bool = True
 
 
+DEFAULT_WALKERS = 32  # emcee walkers, when the sampled coordinates are at most half as many
+
+
+def default_walkers(ndim: int) -> int:
+    """The ensemble's default size: DEFAULT_WALKERS, or 2 ndim + 2 (even) when that is larger.
+
+    Examples
+    --------
+    >>> default_walkers(8), default_walkers(20)
+    (32, 42)
+    """
+    return max(DEFAULT_WALKERS, 2 * ndim + 2)
+
+
 def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
     """The LM optimum in the sampled coordinates (:class:`bwuq.posterior.Coordinates`) and
     its standard errors (relative errors carried over to beta1, gamma1 for formula 2; 1e-3
     relative where the SE is not finite; z(0) from the fit's settings)."""
     z0 = fit.settings.get("z0") if coords.z0 else None
-    q = coords.from_params(fit.params, z0)
+    q = coords.from_params(fit.params, z0, fit.test_offsets)
     names = NAMES + (("c",) if coords.viscous else ()) + (("F0",) if coords.offset else ())
-    se = np.array([fit.standard_errors.get(n, np.nan) for n in names] + [np.nan] * coords.z0, dtype=float)
+    off_se = fit.test_offset_errors
+    se = np.array([fit.standard_errors.get(n, np.nan) for n in names] + [off_se.get(j, np.nan) for j in coords.offsets]
+                  + [np.nan] * coords.z0, dtype=float)
     if coords.formula == 2:
         se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(q[2])
         se[3] = se[3] / max(abs(fit.params.gamma), 1e-300) * abs(q[3])
@@ -259,7 +275,8 @@ def posterior_draws(exp, fit, kind: str = "output", nwalkers: int | None = None,
     ``nwalkers`` defaults to max(16, 2 x the sampled coordinates)."""
     import tempfile
 
-    logpost = LogPosterior(exp, fit.params, kind=kind, formula=formula, discrepancy=discrepancy)
+    logpost = LogPosterior(exp, fit.params, kind=kind, formula=formula, discrepancy=discrepancy,
+                           offset="F0" in fit.names, offsets=fit.test_offsets)
     nwalkers = nwalkers or max(16, 2 * logpost.ndim)
     q, se = lm_start(fit, logpost.coords)
     st = Settings(nwalkers=nwalkers, steps=steps, seed=seed, progress=False)
@@ -575,7 +592,11 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     inp = "F" if out == "x" else "x"
     y_obs, _ = exp.output()
     thetas = chain.reshape(-1, chain.shape[2])
-    ll, pred = logpost.evaluate(thetas, predict=logpost.kind == "output")
+    ll, pred, off_mean, off_sd = logpost.evaluate_offsets(thetas, predict=logpost.kind == "output")
+    if logpost.marginal:  # integrated out of the likelihood: drawn from their conditionals given each draw
+        rng = np.random.default_rng([settings.seed, 3])
+        for i, j in enumerate(logpost.offset_tests):
+            post[f"F0[{j}]"] = (off_mean[:, i] + off_sd[:, i] * rng.standard_normal(off_sd.shape[0])).reshape(shape)
     data = {
         "posterior": post,
         "sample_stats": {"lp": lp, "acceptance_fraction": np.broadcast_to(accepted[:, None], shape).copy()},
@@ -602,7 +623,7 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
         data["posterior_predictive"] = {out: pp.reshape(*shape, *pp.shape[1:]).astype(np.float32)}
         attrs["posterior_predictive"] = {"seed": int(settings.seed), "seed_sequence": "numpy default_rng([seed, 2])",
                                          "noise": "N(0, c_k v_j) of the likelihood"}
-    shape = misfit_shape(exp, BoucWen.from_array(logpost.coords.to_p(logpost.lm_theta)))
+    shape = misfit_shape(exp, BoucWen.from_array(logpost.coords.to_p(logpost.lm_theta)), logpost.lm_offsets)
     if shape is not None:
         data["constant_data"]["misfit_quantiles"] = shape
         data["constant_data"]["misfit_probability"] = SHAPE_PROBS
@@ -681,7 +702,8 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
             "moves": {name: weight for name, weight in MOVES}}
     zq = {"mean": float(zm.mean()), "sd": float(zm.std(ddof=1)), "median": float(np.median(zm)),
           "hdi_90": shortest_interval(zm, 0.9), "finite_fraction": float(zm.size / max(np.size(post["z_m"]), 1))}
-    return json_safe({"parameters": params,
+    offsets = {f"F0[{j}]": stats(f"F0[{j}]") for j in logpost.offset_tests if f"F0[{j}]" in post}
+    return json_safe({"parameters": params, "offsets": offsets,
                        "correlation": {"names": list(logpost.names), "matrix": corr.tolist()},
                        "derived": {"z_m": zq}, "diagnostics": diag, "settings": extra})
 

@@ -18,7 +18,7 @@ from scipy.interpolate import make_interp_spline
 from . import kernels
 from .errors import ModelError
 from .model import BoucWen
-from .signals import half_steps, synthesize
+from .signals import half_steps, synthesize, uniform_grid
 
 DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)  # the built-in example (bwuq demo)
 DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)  # Hz
@@ -100,19 +100,20 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
 def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: int = 8):
     """Response from rest (x = xdot = z = 0 at t[0]) to a sampled input u(t).
 
-    ``t`` must be uniformly spaced. Returns ``(x, F, z)`` at the instants ``t``; the input
-    is interpolated by a quintic spline between samples.
+    ``t`` must be uniformly spaced, up to the rounding of its printed digits
+    (:func:`bwuq.signals.uniform_grid`, whose fitted grid is used in its place). Returns
+    ``(x, F, z)`` at the instants ``t``; the input is interpolated by a quintic spline
+    between samples.
     """
     _check_control(control, mass, params)
     t = np.asarray(t, dtype=float)
     u = np.asarray(u, dtype=float)
     if t.ndim != 1 or t.shape != u.shape or t.size < 6:
         raise ModelError("t and u must be 1-D arrays of equal length (>= 6 samples)")
-    dts = np.diff(t)
-    if not np.all(dts > 0) or np.ptp(dts) > 1e-6 * dts.mean():
-        raise ModelError("transient simulation needs uniformly spaced, increasing time")
+    t0, step = uniform_grid(t)  # ModelError naming the largest deviation from the grid
+    t = t0 + step * np.arange(t.size)
     s = int(substeps)
-    dt = dts.mean() / s
+    dt = step / s
     tau = t[0] + np.arange((t.size - 1) * 2 * s + 1) * (dt / 2)
     spl = make_interp_spline(t, u, k=5)
     p = params.to_array()

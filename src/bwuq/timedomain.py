@@ -12,7 +12,8 @@ Displacement control integrates z along the displacement path (:func:`bwuq.kerne
 the samples and the turning points between them, RK4 or exponential Rosenbrock-Euler steps
 in x to a local error ``ZTOL`` of the force range); force control with mass integrates
 eq. (7) by RK4 in time (:func:`bwuq.kernels.mass_pass`, ``substeps`` steps per sample). Jacobians by forward
-sensitivities. Parameter vector: p = (b, alpha, beta, gamma, n, c, F0) then, with
+sensitivities. Parameter vector: p = (b, alpha, beta, gamma, n, c, F0), then the force
+offsets F0_j of the tests ``offsets`` that have one of their own (bwuq.offsets), then, with
 ``fit_z0``, one z(0) per test.
 """
 
@@ -24,26 +25,62 @@ from scipy.interpolate import PPoly, make_interp_spline
 from . import kernels
 from .errors import ModelError
 from .residuals import weights
+from .signals import uniform_grid
 
 ZTOL = 1e-7  # local error of z per integration step, relative to the record's force range
 
 
-def uniform_time(t, name="record") -> float:
-    """The sampling interval of a uniformly sampled record; ModelError otherwise."""
+MIN_SAMPLES = 6  # the quintic spline through a record's samples needs 6
+
+
+def sampling_grid(t, name=None) -> tuple[np.ndarray, float]:
+    """The uniform grid fitted to a record's time column, which the integration uses in its place.
+
+    Parameters
+    ----------
+    t : array_like
+        The time column (at least ``MIN_SAMPLES`` values).
+    name : str, optional
+        Prefixed to the error's message (the record's file).
+
+    Returns
+    -------
+    (numpy.ndarray, float)
+        The instants ``t0 + i dt`` and the step ``dt`` (:func:`bwuq.signals.uniform_grid`:
+        a column printed with few digits is accepted, gaps and jitter are not).
+
+    Raises
+    ------
+    ModelError
+        Too few samples, or time not uniformly spaced (the largest deviation and where).
+
+    Examples
+    --------
+    >>> t, dt = sampling_grid([round(i / 3, 3) for i in range(300)])  # 3 Hz written with 3 decimals
+    >>> round(1 / dt, 4), round(float(t[-1]), 4)  # the column's last value is 99.667
+    (3.0, 99.6667)
+    """
     t = np.asarray(t, dtype=float)
-    dts = np.diff(t)
-    if t.size < 6 or not np.all(dts > 0) or np.ptp(dts) > 1e-6 * dts.mean():
-        raise ModelError(f"{name}: the time-domain residual needs uniformly spaced time and at least 6 samples")
-    return float(dts.mean())
+    try:
+        if t.ndim != 1 or t.size < MIN_SAMPLES:
+            raise ModelError(f"the time-domain integration needs at least {MIN_SAMPLES} samples (got {t.size})")
+        t0, dt = uniform_grid(t)
+    except ModelError as e:
+        raise ModelError(f"{name}: {e}" if name else str(e)) from None
+    return t0 + dt * np.arange(t.size), dt
 
 
-def displacement_path(t, x):
+def uniform_time(t, name=None) -> float:
+    """The sampling interval of a uniformly sampled record (:func:`sampling_grid`); ModelError otherwise."""
+    return sampling_grid(t, name)[1]
+
+
+def displacement_path(t, x, name=None):
     """(nodes, at, xdot, xddot) of a displacement record: the samples with every turning
     point of the quintic spline through them inserted (the law is rate independent, so a
     monotone stretch needs only its end points), the node of each sample, and the
-    spline's first and second derivatives at the samples."""
-    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
-    uniform_time(t)
+    spline's first and second derivatives at the samples. ``name`` prefixes an error."""
+    t, x = sampling_grid(t, name)[0], np.asarray(x, dtype=float)
     spl = make_interp_spline(t, x, k=5)
     turns = PPoly.from_spline(spl.derivative()).roots(extrapolate=False)
     turns = np.unique(turns[np.isfinite(turns) & (turns > t[0]) & (turns < t[-1])])
@@ -55,9 +92,10 @@ def displacement_path(t, x):
     return np.ascontiguousarray(nodes), at.astype(np.int64), spl(t, 1), spl(t, 2)
 
 
-def force_half_steps(t, F, substeps: int):
+def force_half_steps(t, F, substeps: int, name=None):
     """(F on the half-step grid of ``substeps`` RK4 steps per sample interval, step dt)."""
-    dt = uniform_time(t) / substeps
+    t, step = sampling_grid(t, name)
+    dt = step / substeps
     spl = make_interp_spline(t, F, k=5)
     return spl(t[0] + np.arange((t.size - 1) * 2 * substeps + 1) * (dt / 2)), dt
 
@@ -67,7 +105,7 @@ class TimeResidual:
 
     kind = "time"
 
-    def __init__(self, exp, weights_scheme: str = "unit", substeps: int = 2, fit_z0: bool = False):
+    def __init__(self, exp, weights_scheme: str = "unit", substeps: int = 2, fit_z0: bool = False, offsets=()):
         if not exp.records:
             raise ModelError("the time-domain residual needs the raw records (load them from a manifest)")
         if exp.control == "force" and exp.mass == 0.0:
@@ -77,13 +115,18 @@ class TimeResidual:
         self.w = weights(exp, weights_scheme)
         self.sqrtw = np.sqrt(self.w)
         self.extra = exp.M if fit_z0 else 0
+        self.offsets = np.asarray(offsets, dtype=np.int64).reshape(-1)  # tests with a force offset of their own
+        if self.offsets.size and (exp.control != "displacement" or np.any(self.offsets >= exp.M)):
+            raise ModelError("per-test offsets are the force sensor's, under displacement control, one per test")
         lengths = [rec[0].size for rec in exp.records]
         self.start = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
         self.size = int(self.start[-1])
-        self.zcol = (kernels.NP + np.arange(exp.M) if fit_z0 else np.full(exp.M, -1)).astype(np.int64)
+        z_first = kernels.NP + self.offsets.size
+        self.zcol = (z_first + np.arange(exp.M) if fit_z0 else np.full(exp.M, -1)).astype(np.int64)
         self.ok = np.ones(exp.M, dtype=np.bool_)
+        names = [str(f) for f in exp.files] if exp.files else [f"test {j + 1}" for j in range(exp.M)]
         if exp.control == "displacement":
-            parts = [displacement_path(t, x) for t, x, _ in exp.records]
+            parts = [displacement_path(t, x, name) for (t, x, _), name in zip(exp.records, names)]
             self.X = np.ascontiguousarray(np.concatenate([p[0] for p in parts]))
             self.node0 = np.concatenate([[0], np.cumsum([p[0].size for p in parts])]).astype(np.int64)
             self.at = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
@@ -93,24 +136,28 @@ class TimeResidual:
             # local error of z per step: ZTOL of each record's force range
             self.ztol = np.array([ZTOL * max(np.ptp(F), 1e-300) for _, _, F in exp.records])
         else:
-            self._half = [force_half_steps(t, F, self.substeps) for t, _, F in exp.records]
+            self._half = [force_half_steps(t, F, self.substeps, name) for (t, _, F), name in zip(exp.records, names)]
             self.measured = np.concatenate([x for _, x, _ in exp.records])
         self._cache = None
 
     @property
     def n_params(self) -> int:
-        return kernels.NP + self.extra
+        """7 model parameters, the per-test offsets F0_j, then z(0) of each test (with fit_z0)."""
+        return kernels.NP + self.offsets.size + self.extra
 
     def _split(self, p):
         p = np.asarray(p, dtype=float)
         if p.shape != (self.n_params,):
             raise ModelError(f"parameter vector must have {self.n_params} entries (7 model parameters"
+                             + (f", the offsets of tests {', '.join(map(str, self.offsets))}" if self.offsets.size
+                                else "")
                              + (f" and z(0) of each of the {self.exp.M} tests)" if self.extra else ")"))
-        z0 = p[kernels.NP:] if self.extra else np.zeros(self.exp.M)
-        return np.ascontiguousarray(p[: kernels.NP]), np.ascontiguousarray(z0)
+        k = kernels.NP + self.offsets.size
+        z0 = p[k:] if self.extra else np.zeros(self.exp.M)
+        return np.ascontiguousarray(p[: kernels.NP]), p[kernels.NP : k], np.ascontiguousarray(z0)
 
     def _compute(self, p, jac):
-        q, z0 = self._split(p)
+        q, F0j, z0 = self._split(p)
         r = np.empty(self.size)
         J = np.empty((self.size if jac else 0, self.n_params))
         if self.exp.control == "displacement":
@@ -118,6 +165,11 @@ class TimeResidual:
                                        self.measured, self.start, self.sqrtw, z0, self.ztol, r, J, self.zcol, self.ok)
         else:
             self._mass(q, z0, r, J, jac)
+        for i, j in enumerate(self.offsets):  # test j's force offset F0 + F0_j: linear, dr/dF0_j = dr/dF0 there
+            rows = self.test_rows(j)
+            r[rows] -= self.sqrtw[j] * F0j[i]
+            if jac:
+                J[rows, kernels.NP + i] = J[rows, 6]
         return r, J
 
     def _mass(self, q, z0, r, J, jac):
@@ -135,7 +187,7 @@ class TimeResidual:
                 J[a:e] = 0.0
                 J[a:e, : kernels.NP] = -w * S[:, 9 : 9 + kernels.NP]
                 if self.extra:
-                    J[a:e, kernels.NP + j] = -w * S[:, 2]
+                    J[a:e, self.zcol[j]] = -w * S[:, 2]
 
     def _eval(self, p, jac):
         key = np.asarray(p, dtype=float).tobytes()
