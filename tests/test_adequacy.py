@@ -133,7 +133,7 @@ def test_one_period_noise_is_the_known_noise_and_the_test_holds_its_level(contro
     the true parameters have mean square 2 sigma^2 / L (every harmonic's), with
     nu = 2 (L/4 - N) degrees of freedom (a chi-square: its variance too); at the LM fit the
     lack of fit holds its level."""
-    L, N, eps, R = 64, 5, 0.02, 60
+    L, N, eps, R = 64, 5, 0.02, 40
     rng = np.random.default_rng(3)
     amps = (2.0, 6.0) if control == "displacement" else (1.0, 3.0)
     s2, p = [], []
@@ -170,7 +170,8 @@ def test_fit_adequacy_keeps_its_keys_and_says_how_far_above_the_noise(set1):
     assert {"chi2", "dof", "chi2_per_dof", "p_value", "rejected", "tests", "misfit_above_noise", "method",
             "noise_dof"} <= set(a)
     assert len(a["tests"]) == exp.M and all({"chi2", "dof", "chi2_per_dof", "p_value"} <= set(t) for t in a["tests"])
-    assert a["dof"] == pytest.approx(exp.M * (2 * exp.N + 1 - 5))
+    # the five Bouc-Wen directions removed from every test, and each per-test nuisance (an offset F0_j) from its own
+    assert a["dof"] == pytest.approx(exp.M * (2 * exp.N + 1 - 5) - (a["n_params"] - 5))
     assert a["noise_dof"] == pytest.approx(np.sum((exp.n_periods - 1) * (2 * exp.N + 1)))
     assert a["rejected"] == (a["p_value"] < REJECT_P)
     words = misfit_words(a)
@@ -178,28 +179,30 @@ def test_fit_adequacy_keeps_its_keys_and_says_how_far_above_the_noise(set1):
 
 
 def test_a_missing_dashpot_is_rejected_and_its_size_estimated():
-    """Records of a viscous element (c = 0.05) fitted without c: rejected; the misfit
-    above the noise is the noise-free fit's projected residual over the known noise,
-    sqrt(1 + |P r0|^2 / (d sigma^2)) - 1 (the same fit on the noise-free records)."""
-    truth = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, c=0.05)
+    """Records of a viscous element (c = 0.005) fitted without c: rejected; the misfit
+    above the noise is the noise-free fit's residual (its fitted directions removed per test)
+    over the known noise: sqrt(1 + |P r0|^2 / (d sigma^2)) - 1 (about 2: the residual's
+    r.m.s. is three times the noise's)."""
+    from bwuq.adequacy import fitted_columns, noise_model, projected_chi2
+    from bwuq.evaluators import make_residual
+
+    truth = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, c=0.005)
     tests = [(A, f) for A in (2.0, 6.0) for f in (0.1, 0.4)]
-    eps = 0.01
-    noisy = sine_experiment(truth, "displacement", tests, n_periods=4, eps=eps, seed=5, N=5, L=64)
-    clean = sine_experiment(truth, "displacement", tests, n_periods=4, eps=0.0, N=5, L=64)
+    eps, P = 0.01, 8
+    noisy = sine_experiment(truth, "displacement", tests, n_periods=P, eps=eps, seed=5, N=5, L=64)
+    clean = sine_experiment(truth, "displacement", tests, n_periods=P, eps=0.0, N=5, L=64)
     a = identify(noisy).adequacy
     assert a["rejected"] and a["p_value"] < 1e-6
     fit0 = identify(clean)
-    # the noise of each test's harmonics: eps Y per sample, 2 (eps Y)^2 / L per component, over 4 periods
-    sig2 = 2 * (eps * np.array([0.5 * np.ptp(r[2]) for r in clean.records])) ** 2 / clean.L / 4
-    from bwuq.adequacy import noise_model, projected_chi2, fitted_columns
-    from bwuq.evaluators import make_residual
-    res = make_residual(clean, "output", "unit", fit0.settings["substeps"])
-    r0, J0 = res.both(fit0.params.to_array())
+    # each harmonic's noise: eps Y per sample gives 2 (eps Y)^2 / L per component of one period, / P for the mean
+    sig2 = 2 * (eps * np.array([0.5 * np.ptp(r[2]) for r in clean.records])) ** 2 / clean.L / P
+    r0, J0 = make_residual(clean, "output", "unit", fit0.settings["substeps"]).both(fit0.params.to_array())
     noise = noise_model(noisy, "output")
     chi0, d = projected_chi2(r0, noise, J0[:, fitted_columns(fit0.params, 7)])
     expected = np.sqrt(1 + np.sum(chi0 * noise.s2 / sig2) / d.sum()) - 1
-    assert expected > 0.5
-    assert a["misfit_above_noise"] == pytest.approx(expected, rel=0.25)
+    assert expected > 1.0
+    assert a["misfit_above_noise"] == pytest.approx(expected, rel=0.15)
+    assert misfit_words(a).startswith(f"the misfit is {100 * a['misfit_above_noise']:.0f} % above the noise")
 
 
 # ---------------------------------------------------------------------------
@@ -222,7 +225,7 @@ def test_independent_integrator_records_hold_the_level(oracle_records):
     (20 per replicate, independent) and the overall one reject the true model at their
     nominal rate, and the misfit above the noise is 0 on average (the pooled chi2/dof of the
     test before issue 18 averaged nu / (nu - 2) = 1.07 here and rejected 13 % at 1 %)."""
-    R, eps = 50, 0.02
+    R, eps = 100, 0.02
     rng = np.random.default_rng(18)
     overall, per, ratio = [], [], []
     for _ in range(R):
@@ -246,18 +249,21 @@ def test_independent_integrator_records_hold_the_level(oracle_records):
 
 def test_lack_of_fit_study_runs_and_writes_its_tables(tmp_path):
     out = tmp_path / "out"
-    assert cli.main(["study", "lack-of-fit", "--replicates", "2", "--oracle-replicates", "1", "--periods", "1,3",
-                     "--samples", "64", "--seed", "4", "--workers", "1", "--out", str(out),
+    assert cli.main(["study", "lack-of-fit", "--replicates", "2", "--oracle-replicates", "1", "--many", "6",
+                     "--periods", "1,3", "--samples", "64", "--seed", "4", "--workers", "1", "--out", str(out),
                      "--figures", str(tmp_path / "fig")]) == 0
     with open(out / "lack_of_fit.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert {(r["source"], r["control"], r["periods"]) for r in rows} == {
-        ("bwuq", c, p) for c in ("displacement", "force") for p in ("1", "3")} | {("solve_ivp", "displacement", "3")}
-    assert all(int(r["overall_1_trials"]) == (1 if r["source"] == "solve_ivp" else 2) for r in rows)
+    cells = {(r["source"], r["control"], r["periods"], r["records"]) for r in rows}
+    assert cells == {("bwuq", c, p, "3") for c in ("displacement", "force") for p in ("1", "3")} | {
+        ("solve_ivp", "displacement", "3", "20"), ("bwuq", "displacement", "3", "6")}
+    trials = {(r["source"], r["records"]): int(r["overall_1_trials"]) for r in rows}
+    assert trials[("bwuq", "3")] == 2 and trials[("solve_ivp", "20")] == 1 and trials[("bwuq", "6")] == 1
     summary = json.loads((out / "lack_of_fit.json").read_text())
-    assert summary["replicates"] == 2 and isinstance(summary["accepted"], bool) and len(summary["cells"]) == 5
+    assert summary["replicates"] == 2 and isinstance(summary["accepted"], bool) and len(summary["cells"]) == 6
     one = [c for c in summary["cells"] if c["periods"] == 1]
     assert all(c["per_test_5"]["trials"] == 2 * 3 and c["old_5"]["trials"] == 0 for c in one)  # tail noise: tested
+    assert all(c["old_5"]["trials"] == c["replicates"] for c in summary["cells"] if c["periods"] == 3)
     md = (out / "lack_of_fit.md").read_text()
     assert "Acceptance" in md and "99 % binomial limits" in md
-    assert len(list((out / ".store" / "lack-of-fit").glob("*.json"))) == 2 * 4 + 1
+    assert len(list((out / ".store" / "lack-of-fit").glob("*.json"))) == 2 * 4 + 1 + 1

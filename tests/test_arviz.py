@@ -127,7 +127,9 @@ def test_plot_ppc_dist_runs(saved):
 
 def test_pointwise_log_likelihood_against_numpy_oracle(saved):
     """Each entry: the normal log-density of the plain-NumPy residual under v_j = s_j^2 + delta^2 d_j;
-    summed over the entries: lp - log prior (the sampler's lp drops the constants -1/2 log 2 pi c_k)."""
+    summed over the entries: lp - log prior (the sampler's lp drops the constants -1/2 log 2 pi c_k).
+    A test with an offset of its own (no rest: every test here) has it integrated out: its DC
+    entry, r - 2 F0_j with F0_j ~ N(0, A_j^2), is N(0, c_0 v_j + 4 A_j^2) at F0_j = 0."""
     exp, fit, post, dt = saved
     K = 2 * exp.N + 1
     c = np.r_[2.0, np.ones(K - 1)]
@@ -143,7 +145,10 @@ def test_pointwise_log_likelihood_against_numpy_oracle(saved):
         delta = float(pd["delta"][i, j])
         r = ref.output_residual(to_params_array(q, 1, False), exp).reshape(exp.M, K)
         v = s2 + delta ** 2 * d
-        expect = stats.norm.logpdf(r, scale=np.sqrt(c[None, :] * v[:, None]))
+        var = c[None, :] * v[:, None]
+        for t in fit.test_offsets:
+            var[t, 0] += 4 * exp.force_amplitude[t] ** 2
+        expect = stats.norm.logpdf(r, scale=np.sqrt(var))
         np.testing.assert_allclose(ll[i, j], expect, rtol=1e-7, atol=1e-7)
         log_prior = sum(stats.uniform(priors[n].a, priors[n].b - priors[n].a).logpdf(x) for n, x in zip(names, q))
         # log delta's log-uniform prior enters lp as 0 inside its bounds (unnormalised)
@@ -160,7 +165,7 @@ def test_posterior_predictive_is_seeded_and_centred_on_the_data(saved):
     assert int(pp.attrs["seed"]) == SEED and "default_rng([seed, 2])" in pp.attrs["seed_sequence"]
     y = np.asarray(pp["F"])  # (chain, draw, M, K)
     logpost = LogPosterior(exp, fit.params, discrepancy=True, substeps=fit.settings["substeps"],
-                           offset="F0" in fit.names, viscous=bool(fit.settings["viscous"]))
+                           offset="F0" in fit.names, viscous=bool(fit.settings["viscous"]), offsets=fit.test_offsets)
     th = thetas_of(dt, logpost.all_names)
     pred = logpost.predicted_output(th)
     noise = logpost.noise_draw(th, np.random.default_rng([SEED, 2]))
@@ -179,7 +184,8 @@ def test_posterior_predictive_is_seeded_and_centred_on_the_data(saved):
 
 def test_time_domain_residual_per_test_and_no_predictive(set1):
     """The time-domain residual: one log-likelihood per test (the sum over its samples), no
-    posterior_predictive; az.loo runs."""
+    posterior_predictive; az.loo runs. A test's own offset F0_j ~ N(0, A_j^2), on every
+    sample, integrated out: the test's samples are jointly N(0, v I + A_j^2 1 1^T)."""
     import arviz as az
     exp, fit = set1
     post = bwuq.sample(exp, fit, steps=40, walkers=12, seed=2, progress=False, residual="time")
@@ -204,7 +210,9 @@ def test_time_domain_residual_per_test_and_no_predictive(set1):
         z = ref.path_z(p, nodes, at, 0.0, ZTOL * np.ptp(F))
         r = F - ref.time_force(p, 0.0, t, x, z)
         v = s2[j] + delta ** 2 * exp.force_amplitude[j] ** 2
-        assert float(ll[0, -1, j]) == pytest.approx(stats.norm.logpdf(r, scale=np.sqrt(v)).sum(), rel=1e-6)  # float32
+        cov = v * np.eye(r.size) + (exp.force_amplitude[j] ** 2 if j in fit.test_offsets else 0.0)
+        want = stats.multivariate_normal(np.zeros(r.size), cov).logpdf(r)
+        assert float(ll[0, -1, j]) == pytest.approx(want, rel=1e-6)  # float32
 
 
 def test_test_labels_are_the_manifest_entries(tmp_path, monkeypatch):

@@ -23,45 +23,67 @@ def series_a(tmp_path_factory):
 
 
 def test_series_a_identifies_without_hand_tuning(series_a):
-    """Issue 10's acceptance, measured: all 10 records, converged, force-harmonic NRMSE over
-    harmonics 1-7 of 0.131 (the target 0.12 is below what r = F0 + b x + c xdot + z can reach
-    on these records: a global search over it ends at 0.1356 fitting harmonics 1-15 and at
-    0.1205 fitting harmonics 1-7 alone)."""
+    """Issue 10's acceptance, measured again with issue 18's offsets: all 10 records,
+    converged, force-harmonic NRMSE over harmonics 1-7 of 0.133 (0.131 with one global F0;
+    the target 0.12 is below what r = F0 + b x + c xdot + z can reach on these records). The
+    sensor zero is measured at rest in the 7 records that start at rest; 3 or 4 of them hold
+    a force at rest (their loops lie off it by 16-54 N, in both directions; ensaio_A_4 by 5
+    standard errors, at the edge), so they and the 3 without rest get an offset of their own."""
     d = series_a
     assert len(d["tests"]) == 10 and d["converged"]
-    assert "F0" in d["parameters"] and d["settings"]["offset"] is True  # auto: the load cell's offset
+    off = d["settings"]["offsets"]
+    assert off["mode"] == "auto" and "F0" not in d["parameters"]
+    rest = {Path(t["file"]).name: t["selection"]["sensor_zero"]["at_rest"] for t in d["tests"]}
+    assert sorted(k for k, v in rest.items() if v is None) == ["ensaio_A_3.csv", "ensaio_A_8.csv", "ensaio_A_9.csv"]
+    for name, v in rest.items():  # the load cell reads 85-175 N at rest, to a fraction of a newton
+        assert v is None or (85 < v["force"] < 175 and 0 < v["se"] < 1 and v["samples"] >= 50)
+    per_test = sorted(v["test"] for v in off["fitted"].values())
+    no_rest = [j for j, t in enumerate(d["tests"]) if rest[Path(t["file"]).name] is None]
+    assert per_test == sorted(no_rest + off["held_at_rest"]) and off["asymmetric"] == []
+    held = {Path(d["tests"][j]["file"]).name for j in off["held_at_rest"]}
+    assert {"ensaio_A_5.csv", "ensaio_A_6.csv", "ensaio_A_7.csv"} <= held <= {"ensaio_A_4.csv", "ensaio_A_5.csv",
+                                                                             "ensaio_A_6.csv", "ensaio_A_7.csv"}
     nrmse = d["lack_of_fit"]["harmonic_nrmse"]
-    assert nrmse["band"] == [1, 7] and nrmse["pooled"] < 0.135
-    assert d["parameters"]["c"] > 0 and 100 < d["parameters"]["F0"] < 160
+    assert nrmse["band"] == [1, 7] and nrmse["pooled"] < 0.14
+    assert d["parameters"]["c"] > 0
     # the model does not fit the records down to their noise, and says so
     assert d["lack_of_fit"]["rejected"] and d["lack_of_fit"]["chi2_per_dof"] > 100
     sel = {Path(t["file"]).name: t["selection"] for t in d["tests"]}
     assert sel["ensaio_A_3.csv"]["detrended"] and sel["ensaio_A_3.csv"]["trend_range"] > 5
 
 
-def test_sample_report_and_predict_a_record_left_out(tmp_path, capsys):
-    """A short chain on four records, its report, and the prediction of a fifth."""
+def test_held_out_records_from_rest_with_the_new_offsets(tmp_path, capsys):
+    """Issue 18, item 4: sample on 8 records with the auto offsets, report, and predict the
+    2 left out (records 1 and 6, which start at rest: their zeros are measured there) from
+    rest along their measured displacement."""
     iso = tmp_path / "iso"
     iso.mkdir()
-    names = ["ensaio_A_2.csv", "ensaio_A_5.csv", "ensaio_A_8.csv", "ensaio_A_10.csv"]
+    out_names = ["ensaio_A_1.csv", "ensaio_A_6.csv"]
+    names = [f"ensaio_A_{k}.csv" for k in range(1, 11) if f"ensaio_A_{k}.csv" not in out_names]
     for n in names:
         shutil.copy(DATA / n, iso / n)
-    (iso / "isolator.toml").write_text('name = "MR series A, four records"\nmass = 0.0\ncontrol = "displacement"\n'
+    (iso / "isolator.toml").write_text('name = "MR series A, eight records"\nmass = 0.0\ncontrol = "displacement"\n'
                                        + "".join(f'\n[[tests]]\nfile = "{n}"\n' for n in names))
     post = tmp_path / "post"
-    assert main(["sample", str(iso), "--out", str(post), "--viscous", "--steps", "300", "--walkers", "20",
-                 "--quiet", "--harmonics", "10"]) == 0
+    assert main(["sample", str(iso), "--out", str(post), "--viscous", "--steps", "200", "--quiet",
+                 "--harmonics", "10", "--formula", "normalised"]) == 0
     s = json.loads((post / "summary.json").read_text())
-    assert s["settings"]["offset"] and "delta" in s["parameters"]
+    assert s["settings"]["offset"] == "auto" and "delta" in s["parameters"]
+    # ensaio_A_3, 8, 9 have no rest; 5 and 7 (and 4, at the edge) hold a force at rest: each an offset of its own
+    assert sorted(s["offsets"]) == [f"F0[{j}]" for j in s["settings"]["offset_tests"]] and len(s["offsets"]) in (5, 6)
     assert 0.05 < s["parameters"]["delta"]["median"] < 0.25  # ~10 % discrepancy, far above the noise
     assert any("does not fit the records down to their noise" in w for w in s["diagnostics"]["warnings"])
     assert main(["report", str(iso), "--out", str(post), "--draws", "12"]) == 0
-    assert (post / "report.html").stat().st_size > 0
-    capsys.readouterr()
-    assert main(["predict", str(post), "--input", str(DATA / "ensaio_A_6.csv"), "--out", str(tmp_path / "p6.csv"),
-                 "--draws", "40"]) == 0
-    out = capsys.readouterr().out
-    data = np.loadtxt(tmp_path / "p6.csv", delimiter=",", skiprows=1)
-    cover = np.mean((data[:, 5] >= data[:, 3]) & (data[:, 5] <= data[:, 4]))
-    nrmse = np.sqrt(np.mean((data[:, 2] - data[:, 5]) ** 2)) / np.std(data[:, 5])
-    assert 0.75 <= cover <= 0.99 and nrmse < 0.25, out
+    html = (post / "report.html").read_text()
+    assert "Force offsets" in html and "F0_j" in html
+    for n in out_names:
+        capsys.readouterr()
+        assert main(["predict", str(post), "--input", str(DATA / n), "--out", str(tmp_path / f"{n}.pred.csv"),
+                     "--draws", "40"]) == 0
+        out = capsys.readouterr().out
+        assert "measured at rest" in out
+        rows = [r for r in (tmp_path / f"{n}.pred.csv").read_text().splitlines()[2:]]
+        data = np.array([[float(v) for v in r.split(",")] for r in rows])
+        cover = np.mean((data[:, 5] >= data[:, 3]) & (data[:, 5] <= data[:, 4]))
+        nrmse = np.sqrt(np.mean((data[:, 2] - data[:, 5]) ** 2)) / np.std(data[:, 5])
+        assert 0.75 <= cover <= 0.99 and nrmse < 0.25, (n, out)

@@ -50,10 +50,19 @@ def test_start_up_periods_are_dropped_and_named(fits):
         assert not td.detrended and td.trend_range < 1e-6  # a constant offset is no trend
 
 
-def test_offset_is_kept_as_a_dc_term(fits):
+def test_the_rest_position_is_the_origin_and_the_raw_offset_a_dc_term(fits):
+    """The record starts at rest at x = 0.3 A, where the device (b = 2) pushes with b x: the
+    zeros at rest are that position and that force, and come off; with zero_at_rest False
+    the displacement's offset stays a DC term."""
     raw, _, _ = fits
+    rng = np.random.default_rng(7)
     for A, td in zip(AMPS, raw):
-        assert td.x[0] / 2 == pytest.approx(0.3 * A, rel=1e-3)  # the mean is F0 / 2 in the layout
+        assert td.rest[2] == pytest.approx(0.3 * A, rel=1e-9)
+        assert td.force_zero == pytest.approx(TRUTH.b * 0.3 * A, abs=5 * td.force_zero_se)
+        assert abs(td.x[0] / 2) < 1e-3 * A  # the mean is F0 / 2 in the layout
+        t, x, F = raw_record(A, rng)
+        kept = prepare_test(t, x, F, frequency=F0, N=10, L=256, zero_at_rest=False)
+        assert kept.x[0] / 2 == pytest.approx(0.3 * A, rel=1e-3) and not kept.zero_measured
 
 
 def test_raw_records_give_the_clean_parameters(fits):
@@ -115,7 +124,8 @@ def test_inspect_reports_the_dropped_periods(rig_folder, tmp_path, capsys):
     assert "19/31" in text and "periods 0-9: at rest; periods 10-11: ramp-up" in text and "not periodic: left out" in text
     rep = json.loads((tmp_path / "insp" / "inspect.json").read_text())
     t1 = rep["tests"][0]
-    assert t1["periods_kept"] == 19 and t1["offset"]["displacement"] == pytest.approx(0.3 * 0.6, rel=1e-2)
+    assert t1["periods_kept"] == 19 and t1["sensor_zero"]["at_rest"]["displacement"] == pytest.approx(0.3 * 0.6, rel=1e-9)
+    assert abs(t1["offset"]["displacement"]) < 1e-3  # the rest position is the origin
     assert t1["snr_db_per_harmonic"][0] > 30 and rep["tests"][2]["status"].startswith("not periodic")
     for name in ("t1", "t2", "chirp"):
         assert (tmp_path / "insp" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"

@@ -34,33 +34,41 @@ def oracle_errors(exp, fit, known=True):
     residual (tests/reference.py, unweighted), its Jacobian by central differences in p,
     each entry divided by sqrt(c_k v_j), v_j = s_j^2 + delta^2 Y_j^2 / (N + 1/2) (s_j^2
     the measured noise of the harmonics, delta the misfit beyond it) or, without measured
-    noise, v_j = test j's sum r^2 / c over its entries less its share of the 5 parameters;
-    cov = (J_w^T J_w)^-1."""
+    noise, v_j = test j's sum r^2 / c over its entries less its share of the parameters;
+    cov = (J_w^T J_w)^-1. A test's own force offset F0_j (the auto rule: no rest segment)
+    moves only its DC entry, twice the mean: r_j0 - 2 F0_j, a column of -2 there."""
     K, M, s = 2 * exp.N + 1, exp.M, fit.settings["substeps"]
     c = np.r_[2.0, np.ones(K - 1)]
     p = fit.params.to_array()
+    offsets = fit.test_offsets
+    dc = np.zeros(M * K)
+    for j, value in offsets.items():
+        dc[j * K] = -2.0 * value
 
     def residual(q):
-        return ref.output_residual(q, exp, substeps=s)
+        return ref.output_residual(q, exp, substeps=s) + dc
 
     r = residual(p).reshape(M, K)
     r2 = np.sum(r ** 2 / c, axis=1)
+    n_par = 5 + len(offsets)
     if known:
         s2 = np.mean(exp.F_var / c, axis=1)
         d = exp.force_amplitude ** 2 / (exp.N + 0.5)
         delta2 = max(np.mean((r2 / K - s2) / d), 0.0)
         v = s2 + delta2 * d
     else:
-        v = r2 / (K - 5 / M)  # each test's share of the 5 parameters: K / (M K) of them
-    J = np.empty((M * K, 5))
+        v = r2 / (K - n_par / M)  # each test's share of the parameters: K / (M K) of them
+    J = np.zeros((M * K, n_par))
     for i in range(5):
         h = 1e-6 * abs(p[i])
         up, down = p.copy(), p.copy()
         up[i] += h
         down[i] -= h
         J[:, i] = (residual(up) - residual(down)) / (2 * h)
+    for i, j in enumerate(offsets):
+        J[j * K, 5 + i] = -2.0
     Jw = J / np.sqrt(np.tile(c, M) * np.repeat(v, K))[:, None]
-    return np.sqrt(np.diag(np.linalg.inv(Jw.T @ Jw)))
+    return np.sqrt(np.diag(np.linalg.inv(Jw.T @ Jw)))[:5]
 
 
 def test_noise_errors_equal_a_numpy_gauss_newton_oracle(spread):
@@ -93,9 +101,11 @@ def test_one_discrepancy_formula_for_the_fit_and_the_posterior(spread):
     """adequacy.misfit_discrepancy is the posterior's starting delta (floored there) and the
     delta of the fit's error model."""
     exp, fit = spread
-    lp = LogPosterior(exp, fit.params, discrepancy=True, substeps=fit.settings["substeps"])
+    lp = LogPosterior(exp, fit.params, discrepancy=True, substeps=fit.settings["substeps"], offsets=fit.test_offsets)
     noise = noise_model(exp, "output")
-    r = make_residual(exp, "output", "unit", fit.settings["substeps"])(fit.params.to_array())
+    offs = fit.test_offsets
+    r = make_residual(exp, "output", "unit", fit.settings["substeps"], offsets=tuple(offs))(
+        np.r_[fit.params.to_array(), list(offs.values())])
     delta = misfit_discrepancy(noise.r2(r)[0], noise)
     assert lp.delta_lm == pytest.approx(np.clip(delta, 1e-3, 0.5 * DISCREPANCY_BOUNDS[1]), rel=1e-9)
     assert f"delta = {delta:.3g}" in fit.error_model

@@ -282,8 +282,9 @@ def tail_order(exp, j: int) -> int:
 
 def _record_tail(exp, j: int, H: int) -> np.ndarray | None:
     """Test j's output harmonics to order H from its raw record, over its one kept period,
-    or None when they cannot be recomputed as the conditioning took them (their first N
-    must be the experiment's: the same resampling, nothing detrended or cut)."""
+    or None when they cannot be recomputed as the conditioning took them (their harmonics
+    1..N must be the experiment's: the same resampling, nothing detrended or cut; the DC
+    term may differ by a sensor zero subtracted, which the tail does not see)."""
     from .signals import harmonics, resample_periods
 
     if not exp.records or not exp.selection:
@@ -296,8 +297,8 @@ def _record_tail(exp, j: int, H: int) -> np.ndarray | None:
     if len(kept) != 1 or sel.get("detrended"):
         return None
     h = harmonics(periods[kept[0]], H)
-    N, y = exp.N, exp.output()[0][j]
-    low = h[np.r_[0 : N + 1, H + 1 : H + 1 + N]]
+    N, y = exp.N, exp.output()[0][j][1:]
+    low = h[np.r_[1 : N + 1, H + 1 : H + 1 + N]]
     return h if np.allclose(low, y, rtol=0.0, atol=1e-9 * max(float(np.abs(y).max()), 1e-300)) else None
 
 

@@ -237,8 +237,7 @@ class Fit:
     @property
     def test_offsets(self) -> dict:
         """{test index: F0_j} of the tests with a force offset of their own (bwuq.offsets); {} for none."""
-        fitted = (self.settings.get("offsets") or {}).get("fitted") or {}
-        return {int(v["test"]): float(v["value"]) for v in fitted.values()}
+        return fitted_offsets(self.settings)
 
     @property
     def test_offset_errors(self) -> dict:
@@ -305,6 +304,13 @@ class Fit:
 
 def _num(v):
     return float(v) if np.isfinite(v) else None
+
+
+def fitted_offsets(settings: dict) -> dict:
+    """{test index: F0_j} of a fit's settings (an identify JSON's included): the tests with a
+    force offset of their own, in the order of the parameter vector; {} for none."""
+    fitted = (settings.get("offsets") or {}).get("fitted") or {}
+    return {int(v["test"]): float(v["value"]) for v in fitted.values()}
 
 
 def data_scales(exp: Experiment) -> tuple[float, float]:

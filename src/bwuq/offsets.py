@@ -8,12 +8,13 @@ over all the tests of an experiment (:func:`plan_offsets`, the ``auto`` rule):
 * **no rest segment**: the sensor zero is unknown, and the test gets its own offset
   F0_j, a nuisance parameter (in LM and in the posterior, prior N(0, the test's force
   amplitude)); predictions do not carry it;
-* **loops centred off the zero at rest, in the same direction in every such test**: the
-  device's own mean (a direction-dependent strength, as a friction damper's), not the
-  sensor's: no offset is fitted, and the asymmetric model class is the one for it;
+* **loops centred off the zero at rest, in the same direction in every test whose centre
+  lies off it beyond its errors**: the device's own mean (a direction-dependent strength,
+  as a friction damper's), not the sensor's: no offset is fitted, and the asymmetric model
+  class is the one for it;
 * **off-centre in opposite directions**: the force at rest is not a clean zero (a force
-  the device held since its last motion, a friction stuck); those tests get their own
-  offset too.
+  the device held since its last motion, a friction stuck); the tests off by a practical
+  margin get their own offset too.
 
 A global F0 (the model's r = F0 + b x + c xdot + z, carried into predictions) only when
 asked for (``offset="global"``). Under force control the prescribed force's mean is the
@@ -170,11 +171,18 @@ def plan_offsets(exp, offset=None) -> OffsetPlan:
 
 
 def _auto(exp) -> OffsetPlan:
+    from .conditioning import ASYMMETRY_SE
     measured = exp.zero_measured()
     off = measured & (np.zeros(exp.M, dtype=bool) if exp.off_centre is None else exp.off_centre)
     flagged = np.flatnonzero(off)
-    signs = np.sign(exp.centres[flagged, 0]) if flagged.size else np.empty(0)
-    same_way = bool(np.all(signs == signs[0])) if signs.size else True
+    # the way the loops lie off their zeros, over every test whose centre is off it beyond its errors
+    # (not only those off by a practical margin): one way, an asymmetric device; both, forces held at rest
+    if flagged.size:
+        c, se = exp.centres[:, 0], exp.centres[:, 1]
+        signs = np.sign(c[measured & (np.abs(c) > ASYMMETRY_SE * se)])
+        same_way = bool(np.all(signs == signs[0]))
+    else:
+        same_way = True
     asymmetric = tuple(int(j) for j in flagged) if same_way else ()
     held = () if same_way else tuple(int(j) for j in flagged)
     tests = tuple(int(j) for j in np.flatnonzero(~measured | np.isin(np.arange(exp.M), held)))

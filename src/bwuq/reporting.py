@@ -109,14 +109,23 @@ def _units(exp, st: dict):
 
 
 def _draws(dt, max_draws: int, seed: int):
-    """(flat {name: all draws}, the parameter rows P (D, 7) of a seeded subset)."""
+    """(flat {name: all draws}, the parameter rows P (D, 7) of a seeded subset, its indices)."""
     from .reportstats import select_draws
     post = dt["posterior"].to_dataset()
     flat = {k: np.asarray(post[k]).reshape(-1) for k in post.data_vars}
     n_total = flat["n"].size
     idx = select_draws(n_total, max_draws, seed)
     P = np.column_stack([flat[k][idx] if k in flat else np.zeros(idx.size) for k in ALL_NAMES])
-    return flat, P
+    return flat, P, idx
+
+
+def _test_rows(P, flat, idx, j):
+    """The parameter rows of test j: its own force offset F0_j added where it has one."""
+    if f"F0[{j}]" not in flat:
+        return P
+    Pj = P.copy()
+    Pj[:, 6] += flat[f"F0[{j}]"][idx]
+    return Pj
 
 
 def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> SimpleNamespace:
@@ -124,12 +133,13 @@ def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> Simpl
     from .engineering import steady_loops
     from .reportstats import loop_panel, misfit_verdict, residual_harmonics, ridge
     st = summary["settings"]
-    flat, P = _draws(dt, max_draws, seed)
+    flat, P, idx = _draws(dt, max_draws, seed)
     lm = {k: float(v) for k, v in ident["parameters"].items()}
     lm.setdefault("c", 0.0)
     lm.setdefault("F0", 0.0)
     files = [Path(f).name for f in exp.files] if exp.files else [f"test {j + 1}" for j in range(exp.M)]
-    loops = [steady_loops(P, exp, j, exp.L, int(st.get("substeps") or 2)) for j in range(exp.M)]
+    loops = [steady_loops(_test_rows(P, flat, idx, j), exp, j, exp.L, int(st.get("substeps") or 2))
+             for j in range(exp.M)]
     panels = ([loop_panel(exp, j, *(loops[j] if exp.control == "displacement" else loops[j][::-1]))
                for j in range(exp.M)] if exp.records else [])
     rh = residual_harmonics(exp, _lm_residual(exp, lm, ident))
@@ -143,11 +153,15 @@ def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> Simpl
 
 
 def _lm_residual(exp, lm, ident):
-    """The output residual at the LM estimate (unweighted; the adequacy section's)."""
+    """The output residual at the LM estimate, its per-test offsets included (unweighted;
+    the adequacy section's)."""
     from .evaluators import make_residual
+    from .fitting import fitted_offsets
     from .model import BoucWen
     s = int(ident.get("settings", {}).get("substeps", 2))
-    return make_residual(exp, "output", "unit", s)(BoucWen(**{k: lm[k] for k in ALL_NAMES}).to_array())
+    offs = fitted_offsets(ident.get("settings", {}))
+    res = make_residual(exp, "output", "unit", s, offsets=tuple(offs))
+    return res(np.r_[BoucWen(**{k: lm[k] for k in ALL_NAMES}).to_array(), list(offs.values())])
 
 
 # --------------------------------------------------------------------------- figures
