@@ -119,6 +119,25 @@ def test_rounded_synthetic_record_gives_the_answers_of_the_exact_one(case, tmp_p
     assert d_res < TOL and d_pred < TOL
 
 
+def test_the_harmonic_path_conditions_a_rounded_record_on_its_fitted_grid(tmp_path):
+    """Conditioning resamples the periods on the fitted uniform grid too: identify gives the
+    parameters of the exact copy (on the rounded times themselves they moved by 4e-4)."""
+    from bwuq.records import write_isolator as write_folder
+    from bwuq.simulation import sine_test
+    rng = np.random.default_rng(0)
+    tests = [(f"t{k}.csv", None, *sine_test(BoucWen(0.1, 1.0, 0.5, 0.5, 1.5), "displacement", A, 1.0,
+                                                   n_periods=6, fs=1024.0, eps=0.02, rng=rng))
+             for k, A in enumerate((2.0, 4.0, 6.0))]
+    rounded = [(n, f, np.array([float(f"{v:.5g}") for v in t]), x, F) for n, f, t, x, F in tests]
+    assert np.max(np.abs(rounded[0][2] - tests[0][2])) * 1024 > GRID_JITTER  # the rounding bound accepts it
+    exps = [bwuq.load(write_folder(tmp_path / tag, "x", 0.0, "displacement", recs), harmonics=5)
+            for tag, recs in (("exact", tests), ("rounded", rounded))]
+    for k in ("x", "F", "F_var", "omega"):  # (x_var is rounding: the displacement is noise-free)
+        assert rel(getattr(exps[1], k), getattr(exps[0], k)) < 1e-6, k
+    exact, got = (bwuq.identify(e, offset="none").params.to_array()[:5] for e in exps)
+    assert np.max(np.abs(got - exact) / np.abs(exact)) < 1e-6
+
+
 @pytest.mark.parametrize("case", ROUNDINGS)
 def test_rounded_force_controlled_record_with_mass(case, tmp_path, sources):
     """Force control with mass: RK4 in time on the fitted grid's half steps."""

@@ -1,0 +1,22 @@
+"""The examples in the docstrings run and print what they say (every bwuq module that has one)."""
+
+import doctest
+import importlib
+import pkgutil
+
+import pytest
+
+import bwuq
+
+MODULES = [m.name for m in pkgutil.iter_modules(bwuq.__path__, "bwuq.")
+           if ">>>" in (importlib.util.find_spec(m.name).loader.get_source(m.name) or "")]
+
+
+def test_some_modules_have_examples():
+    assert {"bwuq.conditioning", "bwuq.offsets", "bwuq.signals"} <= set(MODULES)
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_examples_run(name):
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0, result
