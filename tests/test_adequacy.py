@@ -4,15 +4,13 @@ the study that measures it end to end at a tiny size."""
 
 import csv
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.stats import binom, chi2, f as f_dist, kstest
 
 from bwuq import cli
-from bwuq.adequacy import (NoiseModel, REJECT_P, fit_adequacy, lack_of_fit, mean_square_ratio, misfit_words,
-                           stouffer, tail_noise)
+from bwuq.adequacy import NoiseModel, REJECT_P, lack_of_fit, mean_square_ratio, misfit_words, stouffer, tail_noise
 from bwuq.conditioning import prepare_test
 from bwuq.experiment import Experiment
 from bwuq.fitting import identify
@@ -202,7 +200,8 @@ def test_a_missing_dashpot_is_rejected_and_its_size_estimated():
     expected = np.sqrt(1 + np.sum(chi0 * noise.s2 / sig2) / d.sum()) - 1
     assert expected > 1.0
     assert a["misfit_above_noise"] == pytest.approx(expected, rel=0.15)
-    assert misfit_words(a).startswith(f"the misfit is {100 * a['misfit_above_noise']:.0f} % above the noise")
+    assert misfit_words(a).startswith(f"the misfit is {1 + a['misfit_above_noise']:.3g} times the noise (p = ")
+    assert misfit_words({**a, "misfit_above_noise": 0.123}).startswith("the misfit is 12 % above the noise (p = ")
 
 
 # ---------------------------------------------------------------------------
@@ -230,7 +229,8 @@ def test_independent_integrator_records_hold_the_level(oracle_records):
     overall, per, ratio = [], [], []
     for _ in range(R):
         tests = [prepare_test(t, x, F + eps * 0.5 * np.ptp(F) * rng.standard_normal(F.size), frequency=f, N=15,
-                              L=256, file=f"t{k}") for k, ((t, x, F), (_, f)) in enumerate(zip(oracle_records, ORACLE_TESTS))]
+                              L=256, file=f"t{k}")
+                 for k, ((t, x, F), (_, f)) in enumerate(zip(oracle_records, ORACLE_TESTS))]
         a = identify(Experiment.from_tests(tests, "displacement", 0.0, L=256)).adequacy
         overall.append(a["p_value"])
         per += [t["p_value"] for t in a["tests"]]

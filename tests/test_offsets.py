@@ -363,3 +363,12 @@ def test_inspect_shows_the_zero_and_the_plan(tmp_path, capsys):
     rows = [line for line in out.splitlines() if line.startswith("t") and ".csv" in line]
     zeros = [float(line.split("+/-")[0].split()[-1]) for line in rows]
     assert zeros == pytest.approx([0.2, 0.25, 0.3, 0.1], abs=0.01)
+
+
+def test_a_noisy_displacement_that_never_rests_has_no_rest_segment():
+    """Force control: the measured displacement's noise (2 %) is larger than the motion that
+    would end a rest; a record that starts moving has no rest segment (and no crash)."""
+    for seed in ([0, 1, 3, 256, 3, 30], 0, 1):  # the first one's noise once made the rest's end ambiguous
+        exp = sine_experiment(SET1, "force", [(A, 1 / (2 * np.pi)) for A in (1, 2, 3)], n_periods=3, eps=0.02,
+                              seed=seed, N=5, L=256)
+        assert not exp.zero_measured().any()

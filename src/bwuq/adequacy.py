@@ -240,18 +240,21 @@ def lack_of_fit(r, noise: NoiseModel, directions) -> dict:
 
 
 def misfit_words(a: dict) -> str:
-    """The lack of fit in an engineer's words, e.g. "the misfit is 12 % above the noise
-    (p = 0.003)"; "" when there is no test. ``a``: :func:`lack_of_fit`'s dict."""
+    """The lack of fit in an engineer's words: "the misfit is 12 % above the noise (p =
+    0.003)", from twice the noise on "the misfit is 22 times the noise (p = 0)" (the r.m.s.
+    ratio, misfit_above_noise + 1); "" when there is no test. ``a``: :func:`lack_of_fit`'s dict."""
     m, p = a.get("misfit_above_noise"), a.get("p_value")
     if p is None:
         return ""
     if m is None:
         return f"p = {p:.2g}"
+    if m >= 1.0:
+        return f"the misfit is {1 + m:.3g} times the noise (p = {p:.2g})"
     return f"the misfit is {abs(100 * m):.0f} % {'above' if m >= 0 else 'below'} the noise (p = {p:.2g})"
 
 
 MISFIT_DEFINITION = ("the r.m.s. of the residual, its fitted-parameter directions removed, over the measured "
-                     "noise's, minus one; its square estimated without bias")
+                     "noise's (its square estimated without bias): 12 % above the noise is a ratio of 1.12")
 
 
 def harmonic_nrmse(exp, r, band=(1, 7)) -> dict:

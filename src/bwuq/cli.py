@@ -239,7 +239,7 @@ def cmd_identify(args) -> int:
                           f"offsets: {data['settings']['offset_reason']}"))
     if fit.adequacy.get("rejected"):
         from .adequacy import misfit_words
-        print(f"warning: the model is rejected by its lack of fit ({misfit_words(fit.adequacy)}): the standard "
+        print(f"warning: the model is rejected by its lack of fit: {misfit_words(fit.adequacy)}; the standard "
               "errors assume a model that fits; the posterior's discrepancy term (bwuq sample) widens the intervals",
               file=sys.stderr)
     if args.json:

@@ -365,6 +365,8 @@ def rest_samples(t, x, amplitude: float, frequency: float) -> int:
     step = np.diff(base)  # the sensor's noise from sample to sample (a slow drift does not count as noise)
     level, noise = float(np.median(base)), 1.4826 * float(np.median(np.abs(step - np.median(step)))) / math.sqrt(2)
     moved = np.flatnonzero(np.abs(x[: first + 1] - level) > max(REST_MOTION * amplitude, 5.0 * noise))
+    if not moved.size:  # the departure is within the noise: no rest to tell apart from the motion
+        return 0
     fs = (t.size - 1) / (t[-1] - t[0])
     end = int(moved[0]) - max(1, math.ceil(REST_GUARD * fs / frequency))
     return end if end >= REST_MIN_SAMPLES else 0

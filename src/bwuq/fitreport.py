@@ -24,7 +24,7 @@ def adequacy_lines(a: dict) -> list[str]:
                    else "consistent with the measured noise")
         out.append(f"lack of fit ({a['residual']} residual, measured noise): {misfit_words(a)}, over {a['dof']:.0f} "
                    f"dof (F test per test, combined): {verdict}")
-        out.append(f"  misfit above the noise: {MISFIT_DEFINITION}")
+        out.append(f"  misfit against the noise: {MISFIT_DEFINITION}")
     elif a:
         out.append("lack of fit: the noise is not measured (one period and no harmonics above N, or noise-free "
                    "records): no test")

@@ -318,7 +318,8 @@ def _adequacy(f) -> list:
         from .adequacy import MISFIT_DEFINITION, REJECT_P, misfit_words
         words = misfit_words(a)
         out.append(("p", f"At the LM estimate, under the measured noise: {words[0].upper() + words[1:]}, over "
-                         f"{_g(a.get('dof'), '.0f')} degrees of freedom (misfit above the noise: {MISFIT_DEFINITION}). "
+                         f"{_g(a.get('dof'), '.0f')} degrees of freedom (the misfit against the noise: "
+                         f"{MISFIT_DEFINITION}). "
                          "Each test's F test compares its residual, the directions the fitted parameters move it "
                          "along removed, with its own measured noise (itself estimated, from the periods or from the "
                          "harmonics above N); the p-value combines them (Stouffer, weighted by the root of each "

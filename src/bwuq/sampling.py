@@ -264,6 +264,8 @@ def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
     if coords.formula == 2:
         se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(q[2])
         se[3] = se[3] / max(abs(fit.params.gamma), 1e-300) * abs(q[3])
+    elif coords.formula == 3:  # z_m and sigma: the fit's errors are of beta and gamma, not theirs (fallback below)
+        se[2] = se[3] = np.nan
     se = se[coords.free_index]
     return q, np.where(np.isfinite(se), se, 1e-3 * np.abs(q) + 1e-3 * float(np.median(np.abs(q[:2]))))
 
@@ -286,21 +288,36 @@ def posterior_draws(exp, fit, kind: str = "output", nwalkers: int | None = None,
     return chain.reshape(-1, chain.shape[-1]), tau
 
 
+BALL_TRIES = 8  # initial_ball: redraws of a walker whose log-posterior is not finite, each half as far out
+
+
 def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
     """Walkers around the LM optimum: coordinates + 0.5 SE N(0, 1), log_delta + 0.5 N(0, 1),
-    noise scales + 0.05 N(0, 1)."""
+    noise scales + 0.05 N(0, 1). A walker where the log-posterior is not finite (outside a
+    prior, no periodic steady state) is drawn again, half as far out each time (BALL_TRIES),
+    so that the ensemble starts where the posterior is."""
     rng = np.random.default_rng([seed, 1])
     k = len(lm_coords)
     se = np.maximum(np.abs(lm_se), 1e-4 * np.abs(lm_coords) + 1e-12)
-    p0 = np.empty((nwalkers, logpost.ndim))
-    p0[:, :k] = lm_coords + 0.5 * se * rng.standard_normal((nwalkers, k))
-    for i, name in enumerate(logpost.names):
-        pr = logpost.priors[name]
-        p0[:, i] = [pr.clip(v) for v in p0[:, i]]
     extra = logpost.initial_extra()
-    if extra.size:
-        spread = np.r_[[0.5] if logpost.discrepancy else [], np.full(logpost.unknown.size, 0.05)]
-        p0[:, k:] = extra + spread * rng.standard_normal((nwalkers, extra.size))
+    spread = np.r_[[0.5] if logpost.discrepancy else [], np.full(logpost.unknown.size, 0.05)]
+
+    def draw(n, scale):
+        p = np.empty((n, logpost.ndim))
+        p[:, :k] = lm_coords + scale * 0.5 * se * rng.standard_normal((n, k))
+        for i, name in enumerate(logpost.names):
+            pr = logpost.priors[name]
+            p[:, i] = [pr.clip(v) for v in p[:, i]]
+        if extra.size:
+            p[:, k:] = extra + scale * spread * rng.standard_normal((n, extra.size))
+        return p
+
+    p0 = draw(nwalkers, 1.0)
+    for attempt in range(1, BALL_TRIES + 1):
+        bad = np.flatnonzero(~np.isfinite(logpost.batch(p0)))
+        if not bad.size:
+            break
+        p0[bad] = draw(bad.size, 0.5 ** attempt)
     return p0
 
 
