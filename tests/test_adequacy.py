@@ -77,11 +77,39 @@ def test_per_test_and_overall_verdicts_hold_their_level_with_unequal_noise():
         assert _inside(int(np.sum(overall < level)), R, level), (level, np.mean(overall < level))
         for j in range(len(sigma)):
             assert _inside(int(np.sum(per[:, j] < level)), R, level), (level, j, np.mean(per[:, j] < level))
-    assert kstest(overall, "uniform").pvalue > 1e-3 and kstest(per[:, 0], "uniform").pvalue > 1e-3
+    within = np.array([a["p_value_within"] for a, _, _ in reps])
+    between = np.array([a["between_tests"]["p_value"] for a, _, _ in reps])
+    assert all(a["between_tests"]["dof"] == 3 * 5 - 5 for a, _, _ in reps[:3])  # each test's 5 directions, less 5 shared
+    for q in (within, between, per[:, 0]):  # the parts are uniform (the overall, twice the smaller, is not)
+        assert kstest(q, "uniform").pvalue > 1e-3
+    for level in (0.01, 0.05):
+        assert _inside(int(np.sum(between < level)), R, level), (level, np.mean(between < level))
     # the statistic as it was: chi2_j of the whole residual over K - k M_share dof
     d = 11 - 5 / 3
     whole = np.array([f_dist.sf(noise.r2(r)[0][0] / noise.s2[0] / d, d, noise.nu[0]) for _, r, noise in reps])
     assert not _inside(int(np.sum(whole < 0.05)), R, 0.05) and np.mean(whole < 0.05) > 0.2
+
+
+def test_tests_that_need_parameters_of_their_own_are_rejected_between_tests():
+    """Each test moved along its own parameters' directions (as a global offset over records
+    of different sensor zeros, or an amplitude dependence, would): the per-test statistics
+    cannot see it (they remove those directions), the between-tests part does."""
+    rng = np.random.default_rng(9)
+    M, K, k = 3, 11, 5
+    c = np.tile(np.r_[2.0, np.ones(K - 1)], M)
+    J = rng.standard_normal((M * K, k))
+    shift = np.concatenate([J[j * K:(j + 1) * K] @ rng.standard_normal(k) * (j - 1) for j in range(M)]) * 1.5
+    H = J @ np.linalg.pinv(J)
+    rejected = []
+    for _ in range(50):
+        e = shift + np.sqrt(c) * rng.standard_normal(M * K)
+        noise = NoiseModel(np.full(M, float(K)), c, chi2.rvs(22, size=M, random_state=rng) / 22, np.ones(M, dtype=bool),
+                           np.ones(M), np.full(M, 22.0))
+        a = lack_of_fit(e - H @ e, noise, J)
+        rejected.append((a["p_value_within"] < 0.01, a["between_tests"]["rejected"], a["rejected"]))
+    within, between, overall = np.mean(rejected, axis=0)
+    assert within < 0.1 and between > 0.9 and overall > 0.9, (within, between, overall)
+    assert "between the tests: one set of parameters does not fit them all" in misfit_words(a)
 
 
 def test_pooled_chi2_per_dof_is_biased_by_jensen_and_the_ratio_is_not():

@@ -5,19 +5,14 @@ the files left before and after compared."""
 import json
 import os
 import shutil
-import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from bwuq import cli, records
-from bwuq.outputs import FolderLock, clean_stale
-
-H = ("--harmonics", "5")
+from cliruns import H, chain_steps, refused, run, sample_args, tree
 
 
 @pytest.fixture(scope="module")
@@ -34,100 +29,26 @@ def work(iso, tmp_path):
     return tmp_path
 
 
-def tree(root) -> dict:
-    """Every file under root: relative path -> (size, content hash)."""
-    import hashlib
-    root = Path(root)
-    if not root.exists():
-        return {}
-    return {str(p.relative_to(root)): (p.stat().st_size, hashlib.sha256(p.read_bytes()).hexdigest())
-            for p in sorted(root.rglob("*")) if p.is_file()}
+@pytest.fixture(scope="module")
+def sampled(iso, tmp_path_factory):
+    """A finished `bwuq sample` of the issue's folder (150 steps), made once: the tests that
+    start from a finished run get a copy (``done``) and read ``iso`` only."""
+    out = tmp_path_factory.mktemp("sampled") / "s"
+    assert cli.main([str(a) for a in sample_args(iso, out, 150)]) == 0
+    return out
 
 
-def run(argv, capfd) -> tuple[int, list[str]]:
-    """main(argv) in this process: (exit code, stderr lines); no traceback ever."""
-    capfd.readouterr()
-    try:
-        code = cli.main([str(a) for a in argv])
-    except SystemExit as e:  # argparse
-        code = e.code
-    err = capfd.readouterr().err
-    assert "Traceback" not in err, err
-    return code, [line for line in err.splitlines() if line.strip()]
-
-
-def refused(argv, capfd, root, names) -> str:
-    """Runs argv, expects exit 2 with one error line naming one of ``names``, and no file
-    under ``root`` changed. Returns the line."""
-    before = tree(root)
-    code, err = run(argv, capfd)
-    errors = [line for line in err if "error:" in line]
-    assert code == 2, err
-    assert len(errors) == 1 and err[-1] == errors[0], err
-    assert any(str(n) in errors[0] for n in names), (errors[0], names)
-    assert tree(root) == before
-    return errors[0]
-
-
-def sample_args(iso, out, steps=200, *extra):
-    return ["sample", iso, "--out", out, *H, "--steps", steps, "--quiet", "--discrepancy", "off", *extra]
-
-
-def bwuq_process(argv, **kw):
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen([sys.executable, "-m", "bwuq.cli", *map(str, argv)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, env=env, **kw)
-
-
-def wait_for(cond, timeout=120.0):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return False
-
-
-def chain_steps(path) -> int:
-    import h5py
-    try:
-        with h5py.File(path, "r", locking=False) as f:
-            return int(f["mcmc"].attrs["iteration"])
-    except (OSError, KeyError):
-        return -1
-
-
-def posterior(path):
-    import arviz as az
-    dt = az.from_netcdf(str(path / "posterior.nc"))
-    return {k: np.asarray(v) for k, v in dt["posterior"].to_dataset().data_vars.items()}
+@pytest.fixture()
+def done(sampled, tmp_path):
+    """A copy of the finished run, this test's own to damage or extend."""
+    return Path(shutil.copytree(sampled, tmp_path / "s"))
 
 
 # ------------------------------------------------------------------ data lost or mixed
 
-def test_a_second_sample_on_the_same_out_is_refused_and_the_first_is_intact(work, capfd):
-    """Two real processes on one --out: the second exits 2 naming the holder's PID; the
-    first finishes with the chain an undisturbed run gives."""
-    out = work / "s"
-    first = bwuq_process(sample_args(work / "iso", out, 600))
-    assert wait_for(lambda: (out / ".bwuq.lock").exists() and (out / ".bwuq.lock").read_text().strip())
-    second = bwuq_process(sample_args(work / "iso", out, 600))
-    _, err2 = second.communicate(timeout=120)
-    assert second.returncode == 2, err2
-    lines = err2.strip().splitlines()
-    assert len(lines) == 1 and f"is in use by process {first.pid}" in lines[0] and str(out) in lines[0]
-    _, err1 = first.communicate(timeout=300)
-    assert first.returncode == 0, err1
-    assert run(sample_args(work / "iso", work / "alone", 600), capfd)[0] == 0
-    a, b = posterior(out), posterior(work / "alone")
-    assert all(np.array_equal(a[k], b[k]) for k in ("b", "alpha", "n"))
-    assert chain_steps(out / "chain.h5") == 600
-
-
-def test_resume_and_report_refuse_other_data_or_settings(work, capfd):
-    iso, out = work / "iso", work / "s"
-    assert run(sample_args(iso, out, 200), capfd)[0] == 0
-    two = work / "two"
+def test_resume_and_report_refuse_other_data_or_settings(iso, done, tmp_path, capfd):
+    out = done  # a finished run of iso (150 steps)
+    two = tmp_path / "two"
     shutil.copytree(iso, two)
     text = (two / "isolator.toml").read_text()
     (two / "isolator.toml").write_text("[[tests]]".join(text.split("[[tests]]")[:3]))
@@ -143,8 +64,8 @@ def test_resume_and_report_refuse_other_data_or_settings(work, capfd):
     shutil.copy(iso / "t02.csv", f)
     line = refused(["report", two, "--out", out], capfd, out, [two / "isolator.toml"])
     assert "records" in line
-    # the manifest is optional: the run's own
-    assert run(["report", "--out", out], capfd)[0] == 0
+    # the manifest is optional: the run's own (20 predictive draws: the figures' count is not what is tested)
+    assert run(["report", "--out", out, "--draws", "20"], capfd)[0] == 0
     assert (out / "report.html").is_file()
     # the matching data resume fine
     assert run(sample_args(iso, out, 400, "--resume"), capfd)[0] == 0
@@ -153,19 +74,17 @@ def test_resume_and_report_refuse_other_data_or_settings(work, capfd):
 
 @pytest.mark.parametrize("bad", [("--steps", "0"), ("--steps", "-5"), ("--max-steps", "0"), ("--workers", "0"),
                                  ("--seed", "-1"), ("--walkers", "3")])
-def test_a_fresh_sample_with_bad_options_touches_nothing(work, capfd, bad):
-    iso, out = work / "iso", work / "s"
-    assert run(sample_args(iso, out, 150), capfd)[0] == 0
+def test_a_fresh_sample_with_bad_options_touches_nothing(iso, done, capfd, bad):
+    out = done  # a finished run of iso
     argv = ["sample", iso, "--out", out, *H, "--quiet", *bad]
     refused(argv, capfd, out, [bad[0]])
 
 
-def test_a_fresh_chain_replaces_the_old_only_once_written(work, capfd, monkeypatch):
+def test_a_fresh_chain_replaces_the_old_only_once_written(iso, done, capfd, monkeypatch):
     """Interrupted before its first chunk, a fresh run leaves the old chain and its outputs
     whole; once its chain has steps, the old run's outputs go with the old chain."""
     from bwuq import sampling
-    iso, out = work / "iso", work / "s"
-    assert run(sample_args(iso, out, 150), capfd)[0] == 0
+    out = done  # a finished run of iso (seed 0)
     before = tree(out)
 
     def interrupted(*a, **k):
@@ -210,10 +129,10 @@ def _mount_tmpfs(where: Path, size: int) -> bool:
                           capture_output=True).returncode == 0
 
 
-def test_a_full_disk_while_writing_the_posterior_is_a_clean_error(work, capfd):
-    """A real full file system: a tmpfs that holds the chain but not posterior.nc."""
-    ref = work / "ref"
-    assert run(sample_args(work / "iso", ref, 300), capfd)[0] == 0
+def test_a_full_disk_while_writing_the_posterior_is_a_clean_error(iso, sampled, tmp_path, capfd):
+    """A real full file system: a tmpfs that holds the chain but not posterior.nc (sized
+    from the finished run of the same settings, 150 steps)."""
+    ref, work = sampled, tmp_path
     chain, post = (ref / "chain.h5").stat().st_size, (ref / "posterior.nc").stat().st_size
     disk = work / "disk"
     if not _mount_tmpfs(disk, chain + post // 2 + 64 * 1024):
@@ -221,13 +140,13 @@ def test_a_full_disk_while_writing_the_posterior_is_a_clean_error(work, capfd):
     try:
         (disk / "earlier.json").write_text(json.dumps({"bwuq": "0", "settings": {}, "parameters": {}}))
         before = (disk / "earlier.json").read_bytes()
-        code, err = run(sample_args(work / "iso", disk / "s", 300), capfd)
+        code, err = run(sample_args(iso, disk / "s", 150), capfd)
         assert code == 2 and len(err) == 1, err
         assert "posterior.nc" in err[0] and "No space left on device" in err[0]
         left = sorted(p.name for p in (disk / "s").iterdir())
         assert left == [".bwuq.lock", "chain.h5"], left  # no temporary file, nothing half-written
         assert (disk / "earlier.json").read_bytes() == before
-        assert chain_steps(disk / "s" / "chain.h5") == 300  # the chain is whole: --resume can finish the job
+        assert chain_steps(disk / "s" / "chain.h5") == 150  # the chain is whole: --resume can finish the job
     finally:
         subprocess.run(["umount", str(disk)], check=False)
 
@@ -251,11 +170,12 @@ def test_an_injected_enospc_removes_the_temporary_and_keeps_the_old_file(work, c
 
 # ------------------------------------------------------------------ crashes owed a clean error
 
-def test_more_workers_than_the_proposals_allow_run_capped(work, capfd):
+def test_more_workers_than_the_proposals_allow_run_capped(iso, tmp_path, capfd):
+    """10 walkers (the fewest for the 5 coordinates) propose 5 at a time: 2 workers."""
     from bwuq import sampling
-    code, err = run(sample_args(work / "iso", work / "s", 100, "--workers", "12", "--walkers", "16"), capfd)
+    code, err = run(sample_args(iso, tmp_path / "s", 20, "--workers", "12", "--walkers", "10"), capfd)
     assert code == 0, err
-    assert any("capped at 4" in line for line in err)
+    assert any("capped at 2" in line for line in err)
     assert sampling.max_workers(32) == 8
 
 
@@ -267,7 +187,7 @@ def test_empty_proposal_batches_are_skipped(iso):
     fit = identify(exp)
     lp = LogPosterior(exp, fit.params, discrepancy=False)
     theta = sampling.lm_start(fit, lp.coords)[0][None, :]
-    fn = sampling._Vectorised(lp, 3)  # noqa: SLF001 - the helper pool itself
+    fn = sampling._Vectorised(lp, 2)  # noqa: SLF001 - the helper pool itself
     try:
         assert np.allclose(fn(theta), lp.batch(theta))
         assert fn(theta[:0]).shape == (0,)
@@ -304,9 +224,8 @@ def _chain_variant(path, kind):
 
 
 @pytest.mark.parametrize("kind", ["not-bwuq", "nan-row", "iteration-past-data", "not-hdf5", "empty", "truncated"])
-def test_resume_from_a_damaged_chain_is_refused(work, capfd, kind):
-    iso, out = work / "iso", work / "s"
-    assert run(sample_args(iso, out, 150), capfd)[0] == 0
+def test_resume_from_a_damaged_chain_is_refused(iso, done, capfd, kind):
+    out = done  # a finished run of iso
     chain = out / "chain.h5"
     if kind == "not-hdf5":
         chain.write_bytes(b"not a chain at all")
@@ -321,9 +240,8 @@ def test_resume_from_a_damaged_chain_is_refused(work, capfd, kind):
 
 @pytest.mark.parametrize("case", ["garbage-nc", "summary-{}", "summary-[]", "identify-text", "identify-nan",
                                   "no-summary"])
-def test_report_on_damaged_outputs_is_refused(work, capfd, case):
-    iso, out = work / "iso", work / "s"
-    assert run(sample_args(iso, out, 150), capfd)[0] == 0
+def test_report_on_damaged_outputs_is_refused(iso, done, capfd, case):
+    out = done  # a finished run of iso
     name = {"garbage-nc": "posterior.nc", "no-summary": "summary.json"}.get(case, case.split("-")[0] + ".json")
     f = out / name
     if case == "garbage-nc":
@@ -339,20 +257,6 @@ def test_report_on_damaged_outputs_is_refused(work, capfd, case):
     else:
         f.unlink()
     refused(["report", iso, "--out", out], capfd, out, [f])
-
-
-def test_ctrl_c_with_workers_is_one_line_and_resumable(work, capfd):
-    iso, out = work / "iso", work / "s"
-    proc = bwuq_process(sample_args(iso, out, 20000, "--workers", "2"))
-    assert wait_for(lambda: chain_steps(out / "chain.h5") >= 100)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["bwuq: interrupted"], err
-    done = chain_steps(out / "chain.h5")
-    assert 100 <= done < 20000
-    assert sorted(p.name for p in out.iterdir()) == [".bwuq.lock", "chain.h5"]
-    assert run(sample_args(iso, out, done + 100, "--resume"), capfd)[0] == 0
 
 
 def _rewrite(csv: Path, fn):
@@ -401,46 +305,15 @@ def test_a_bad_input_leaves_no_new_folders(work, capfd):
     assert not (work / "s2").exists()
 
 
-def test_stale_temporaries_of_dead_processes_are_cleaned(work, capfd):
-    out = work / "s"
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    out.mkdir()
-    for name in (f".posterior.nc.{dead.pid}.tmp", f".chain.h5.{dead.pid}.tmp", f".summary.json.{dead.pid}.tmp"):
-        (out / name).write_bytes(b"half")
-    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
-    mine = out / f".summary.json.{live.pid}.tmp"  # a live process's: kept
-    mine.write_bytes(b"live")
-    try:
-        assert run(sample_args(work / "iso", out, 100), capfd)[0] == 0
-    finally:
-        live.kill()
-        live.wait()
-    names = sorted(p.name for p in out.iterdir())
-    assert names == [".bwuq.lock", mine.name, "chain.h5", "identify.json", "posterior.nc", "summary.json"]
-
-
-def test_folder_lock_is_released_when_its_holder_dies(tmp_path):
-    code = f"from bwuq.outputs import FolderLock; import time\nwith FolderLock({str(tmp_path)!r}): time.sleep(60)"
-    proc = subprocess.Popen([sys.executable, "-c", code])
-    assert wait_for(lambda: (tmp_path / ".bwuq.lock").exists() and (tmp_path / ".bwuq.lock").read_text().strip())
-    with pytest.raises(records.RecordError, match=f"in use by process {proc.pid}"):
-        with FolderLock(tmp_path):
-            pass
-    proc.kill()
-    proc.wait()
-    with FolderLock(tmp_path):
-        pass
-    assert clean_stale(tmp_path) == []
-
-
 # ------------------------------------------------------------------ silently accepted input
 
 def test_a_prior_excluding_the_lm_optimum_warns(work, capfd):
     iso = work / "iso"
     man = iso / "isolator.toml"
     man.write_text(man.read_text().replace("[[tests]]", '[priors]\nb = "uniform(100, 200)"\n\n[[tests]]', 1))
-    code, err = run(sample_args(iso, work / "s", 300), capfd)
+    # every walker starts with b clipped to 100 and no move can change a coordinate the
+    # whole ensemble shares: b's sd is 0 however long the chain, so 60 steps tell as 300 did
+    code, err = run(sample_args(iso, work / "s", 60), capfd)
     assert code == 0
     assert any("lies outside its prior uniform(100, 200)" in line for line in err), err
     assert any("b did not move" in line for line in err), err
@@ -521,49 +394,6 @@ def test_many_records_show_a_progress_bar(work, capfd, monkeypatch):
     code, err = run(["inspect", work / "iso"], capfd)
     assert code == 0
     assert any("reading records" in line for line in err)
-
-
-# ------------------------------------------------------------------ kill -9 and resume
-
-KILLS = 20
-
-
-def test_kill_9_at_20_random_moments_then_resume_gives_the_uninterrupted_chain(tmp_path, capfd):
-    """A run killed (SIGKILL) 20 times at random moments, resumed each time, then finished:
-    its chain is bit-identical to an uninterrupted run's, and no temporary file survives.
-    A quarter of the kills fall at a random moment of the start (options checked, folder
-    taken, LM fit), the others at a random moment of the sampling (after the chain grew)."""
-    import emcee
-    iso, steps = tmp_path / "small", 3000
-    assert cli.main(["simulate", "--out", str(iso), "--preset", "set1", "--eps", "0.02", "--periods", "3",
-                     "--samples-per-period", "64", "--seed", "4"]) == 0
-    args = lambda out, *extra: ["sample", iso, "--out", out, *H, "--samples-per-period", "64", "--walkers", "16",
-                                "--steps", steps, "--quiet", "--discrepancy", "off", *extra]
-    assert run(args(tmp_path / "full"), capfd)[0] == 0
-    out = tmp_path / "cut"
-    lock = out / ".bwuq.lock"
-    rng = np.random.default_rng(2026)
-    progress, during = [], 0
-    for k in range(KILLS):
-        before = max(chain_steps(out / "chain.h5"), 0)
-        proc = bwuq_process(args(out, "--resume"))
-        assert wait_for(lambda: lock.exists() and lock.read_text().strip() == str(proc.pid))
-        if rng.random() < 0.25:
-            time.sleep(float(rng.uniform(0.0, 1.0)))
-        elif wait_for(lambda: chain_steps(out / "chain.h5") > before or proc.poll() is not None):
-            time.sleep(float(rng.uniform(0.0, 0.6)))
-            during += proc.poll() is None
-        proc.send_signal(signal.SIGKILL)
-        proc.communicate()
-        progress.append(max(chain_steps(out / "chain.h5"), 0))
-    assert during >= 10, (during, progress)  # killed in the middle of sampling, many times
-    assert run(args(out, "--resume"), capfd)[0] == 0
-    a = emcee.backends.HDFBackend(str(tmp_path / "full" / "chain.h5"), read_only=True)
-    b = emcee.backends.HDFBackend(str(out / "chain.h5"), read_only=True)
-    assert a.iteration == b.iteration == steps
-    assert np.array_equal(a.get_chain(), b.get_chain()) and np.array_equal(a.get_log_prob(), b.get_log_prob())
-    left = sorted(p.name for p in out.iterdir())
-    assert left == [".bwuq.lock", "chain.h5", "identify.json", "posterior.nc", "summary.json"], left
 
 
 @pytest.mark.parametrize("case", ["chain-is-a-folder", "out-under-a-file", "json-is-a-folder", "out-is-a-file"])

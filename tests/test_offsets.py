@@ -150,7 +150,9 @@ def test_different_zeros_per_record_truth_within_3se_and_global_offset_is_not(tm
     glob = bwuq.identify(raw, viscous=True, offset="global")
     se_g = glob.noise_stderr
     z_g = {k: (getattr(glob.params, k) - getattr(TRUTH, k)) / se_g[k] for k in ("b", "alpha", "beta", "gamma", "n")}
-    assert glob.adequacy["rejected"] or max(abs(v) for v in z_g.values()) > 3, z_g
+    assert max(abs(v) for v in z_g.values()) > 3, z_g
+    # one F0 cannot hold the four zeros: the lack of fit says so, between the tests too
+    assert glob.adequacy["rejected"] and glob.adequacy["between_tests"]["rejected"]
 
 
 def test_no_rest_gives_every_test_its_own_offset(tmp_path):

@@ -44,8 +44,9 @@ REJECT_P = 0.01  # a model whose lack-of-fit p-value is below this is rejected (
 NOISE_FLOOR = 1e-6  # a measured noise below this part of the output amplitude is numerics (simulated data)
 TAIL_FRACTION = 0.5  # one-period noise: harmonics N+1 .. TAIL_FRACTION min(L, raw samples per period) / 2
 RANK_TOL = 1e-10  # singular values of a test's unit-norm Jacobian columns below this (relative) are not directions
-METHOD = ("per-test F tests of the residual with its fitted-parameter directions removed, F(d_j, nu_j); "
-          "overall: Stouffer's combination of their p-values weighted by sqrt(d_j)")
+METHOD = ("per-test F tests of the residual with its fitted-parameter directions removed, F(d_j, nu_j), "
+          "Stouffer-combined (weights sqrt(d_j)); between tests: what one set of parameters cannot fit across them "
+          "(a Chow test, F(d_B, sum d_j)); overall: twice the smaller of the two p-values (Bonferroni)")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -163,6 +164,32 @@ def projected_chi2(r, noise: NoiseModel, directions) -> tuple[np.ndarray, np.nda
     return chi, dof
 
 
+def between_tests(r, noise: NoiseModel, directions, within, within_dof) -> tuple[float, float]:
+    """(chi2_B, d_B): what one set of parameters cannot fit across the tests, which the
+    per-test statistics cannot see (they remove each test's own fitted directions).
+
+    On the tests whose noise is known, every entry divided by sqrt(c_k s2_j) (whitened): the
+    residual with the span of all tests' fitted directions together removed is white noise
+    of n - rank(A) degrees of freedom whatever the fit's weighting, and its part beyond the
+    per-test projections ``within`` (their chi2_j, of ``within_dof`` d_j) lies in the span the tests' own
+    directions add to the shared ones: chi2_B = |(I - P_A) e|^2 - sum chi2_j with d_B =
+    sum rank(A_j) - rank(A) degrees of freedom, independent of the per-test parts (a Chow
+    test of the same parameters for every test). d_B = 0 for one test."""
+    r = np.asarray(r, dtype=float)
+    D = np.asarray(directions, dtype=float).reshape(r.size, -1)
+    known = noise.known & np.isfinite(within)
+    rows = np.repeat(known, noise.rows.astype(int))
+    w = 1.0 / np.sqrt(noise.c * np.repeat(noise.s2, noise.rows.astype(int)))
+    e, A = (r * w)[rows], (D * w[:, None])[rows]
+    norms = np.linalg.norm(A, axis=0)
+    A = A[:, norms > 0] / norms[norms > 0]
+    U, sv, _ = np.linalg.svd(A, full_matrices=False)
+    U = U[:, sv > RANK_TOL * sv.max()] if sv.size else U
+    e_joint = e - U @ (U.T @ e)
+    ranks = noise.rows[known] - np.asarray(within_dof, dtype=float)[known]
+    return max(float(e_joint @ e_joint) - float(np.sum(within[known])), 0.0), float(np.sum(ranks) - U.shape[1])
+
+
 def f_p_values(chi, dof, nu) -> np.ndarray:
     """P(F(d_j, nu_j) > chi2_j / d_j) per test; NaN where d_j or nu_j is not positive."""
     from scipy.stats import f as f_dist
@@ -231,26 +258,77 @@ def lack_of_fit(r, noise: NoiseModel, directions) -> dict:
         return {**head, "chi2": None, "dof": None, "noise_dof": None, "chi2_per_dof": None, "p_value": None,
                 "rejected": None, "misfit_above_noise": None, "tests": tests}
     total, d = float(chi[tested].sum()), float(dof[tested].sum())
-    p_all = stouffer(p[tested], np.sqrt(dof[tested]))
+    p_within = stouffer(p[tested], np.sqrt(dof[tested]))
     fine = tested & np.isfinite(ratio)
     pooled = float(np.sum(dof[fine] * ratio[fine]) / np.sum(dof[fine])) if fine.any() else math.nan
+    between = between_verdict(r, noise, directions, np.where(tested, chi, np.nan), dof, total, d)
+    p_all = p_within if between is None else bonferroni([p_within, between["p_value"]])
     return {**head, "chi2": total, "dof": d, "noise_dof": float(nu[tested].sum()), "chi2_per_dof": total / d,
             "p_value": p_all, "rejected": bool(p_all < REJECT_P), "misfit_above_noise": above_noise(pooled),
-            "tests": tests}
+            "p_value_within": p_within, "between_tests": between, "tests": tests}
+
+
+def between_verdict(r, noise, directions, chi, dof, within: float, within_dof: float) -> dict | None:
+    """The between-tests part (:func:`between_tests`) as a test: (chi2_B / d_B) over the
+    per-test parts' mean square (within / within_dof: the same whitening, so the noise
+    estimates' scale cancels) against F(d_B, within_dof); its misfit above the noise in the
+    same words. None with fewer than two tested tests or nothing to test (d_B = 0)."""
+    from scipy.stats import f as f_dist
+
+    if np.sum(np.isfinite(chi)) < 2 or not within_dof > 0:
+        return None
+    chi_b, d_b = between_tests(r, noise, directions, chi, dof)
+    if not d_b > 0 or not within > 0:
+        return None
+    ratio = (chi_b / d_b) / (within / within_dof)
+    p = float(f_dist.sf(ratio, d_b, within_dof))
+    return {"chi2": chi_b, "dof": d_b, "chi2_per_dof": chi_b / d_b, "p_value": p, "rejected": bool(p < REJECT_P),
+            "misfit_above_noise": above_noise(ratio)}
+
+
+def bonferroni(p) -> float:
+    """The combined p-value of k tests, k min p_j (at most 1): at level alpha it rejects with
+    probability at most alpha whatever their dependence, and nearly alpha when they depend
+    negatively (the per-test and between-tests verdicts share the within mean square:
+    when one is large by chance the other is small).
+
+    Examples
+    --------
+    >>> bonferroni([0.004, 0.3]), bonferroni([0.8, 0.9])
+    (0.008, 1.0)
+    """
+    p = [float(v) for v in p if v is not None and np.isfinite(v)]
+    return min(1.0, len(p) * min(p)) if p else math.nan
 
 
 def misfit_words(a: dict) -> str:
     """The lack of fit in an engineer's words: "the misfit is 12 % above the noise (p =
     0.003)", from twice the noise on "the misfit is 22 times the noise (p = 0)" (the r.m.s.
-    ratio, misfit_above_noise + 1); "" when there is no test. ``a``: :func:`lack_of_fit`'s dict."""
+    ratio, misfit_above_noise + 1); when the tests disagree (the between-tests part
+    rejects), "..., and 11 times the noise between the tests: one set of parameters does
+    not fit them all"; "" when there is no test. ``a``: :func:`lack_of_fit`'s dict.
+
+    Examples
+    --------
+    >>> misfit_words({"misfit_above_noise": 0.12, "p_value": 0.003})
+    'the misfit is 12 % above the noise (p = 0.003)'
+    """
     m, p = a.get("misfit_above_noise"), a.get("p_value")
     if p is None:
         return ""
+    b = a.get("between_tests") or {}
+    apart = (f", and {_size(b['misfit_above_noise'])} between the tests: one set of parameters does not fit them all"
+             if b.get("rejected") and b.get("misfit_above_noise") is not None else "")
     if m is None:
-        return f"p = {p:.2g}"
+        return f"p = {p:.2g}{apart}"
+    return f"the misfit is {_size(m)} (p = {p:.2g}){apart}"
+
+
+def _size(m: float) -> str:
+    """misfit_above_noise in words: "12 % above the noise", "22 times the noise"."""
     if m >= 1.0:
-        return f"the misfit is {1 + m:.3g} times the noise (p = {p:.2g})"
-    return f"the misfit is {abs(100 * m):.0f} % {'above' if m >= 0 else 'below'} the noise (p = {p:.2g})"
+        return f"{1 + m:.3g} times the noise"
+    return f"{abs(100 * m):.0f} % {'above' if m >= 0 else 'below'} the noise"
 
 
 MISFIT_DEFINITION = ("the r.m.s. of the residual, its fitted-parameter directions removed, over the measured "
