@@ -261,18 +261,20 @@ def lack_of_fit(r, noise: NoiseModel, directions) -> dict:
     p_within = stouffer(p[tested], np.sqrt(dof[tested]))
     fine = tested & np.isfinite(ratio)
     pooled = float(np.sum(dof[fine] * ratio[fine]) / np.sum(dof[fine])) if fine.any() else math.nan
-    between = between_verdict(r, noise, directions, np.where(tested, chi, np.nan), dof, total, d)
+    between = between_verdict(r, noise, directions, np.where(tested, chi, np.nan), dof, total, d,
+                              float(np.mean(nu[tested])))
     p_all = p_within if between is None else bonferroni([p_within, between["p_value"]])
     return {**head, "chi2": total, "dof": d, "noise_dof": float(nu[tested].sum()), "chi2_per_dof": total / d,
             "p_value": p_all, "rejected": bool(p_all < REJECT_P), "misfit_above_noise": above_noise(pooled),
             "p_value_within": p_within, "between_tests": between, "tests": tests}
 
 
-def between_verdict(r, noise, directions, chi, dof, within: float, within_dof: float) -> dict | None:
+def between_verdict(r, noise, directions, chi, dof, within: float, within_dof: float, nu: float) -> dict | None:
     """The between-tests part (:func:`between_tests`) as a test: (chi2_B / d_B) over the
     per-test parts' mean square (within / within_dof: the same whitening, so the noise
-    estimates' scale cancels) against F(d_B, within_dof); its misfit above the noise in the
-    same words. None with fewer than two tested tests or nothing to test (d_B = 0)."""
+    estimates' scale cancels) against F(d_B, within_dof); its misfit above the noise (chi2_B
+    is in units of the noise: :func:`mean_square_ratio` with the tests' mean ``nu``). None
+    with fewer than two tested tests or nothing to test (d_B = 0)."""
     from scipy.stats import f as f_dist
 
     if np.sum(np.isfinite(chi)) < 2 or not within_dof > 0:
@@ -283,7 +285,7 @@ def between_verdict(r, noise, directions, chi, dof, within: float, within_dof: f
     ratio = (chi_b / d_b) / (within / within_dof)
     p = float(f_dist.sf(ratio, d_b, within_dof))
     return {"chi2": chi_b, "dof": d_b, "chi2_per_dof": chi_b / d_b, "p_value": p, "rejected": bool(p < REJECT_P),
-            "misfit_above_noise": above_noise(ratio)}
+            "misfit_above_noise": above_noise(float(mean_square_ratio(chi_b, d_b, nu)))}
 
 
 def bonferroni(p) -> float:
