@@ -178,6 +178,7 @@ def replicate(job) -> dict:
     a = fit.adequacy
     m = a["misfit_above_noise"]
     row.update(status="ok", p_value=a["p_value"], misfit_above_noise=m,
+               between_p=(a.get("between_tests") or {}).get("p_value"),
                mean_square_ratio=None if m is None else (1 + m) ** 2,
                chi2_per_dof=a["chi2_per_dof"], dof=a["dof"], noise_dof=a["noise_dof"],
                test_p=[t["p_value"] for t in a["tests"] if t["p_value"] is not None],
@@ -223,10 +224,11 @@ def statistics(rows) -> list[dict]:
             tag = f"{round(100 * level)}"
             cell[f"overall_{tag}"] = rejections([r["p_value"] for r in rr], level)
             cell[f"per_test_{tag}"] = rejections([p for r in rr for p in r["test_p"]], level)
+            cell[f"between_{tag}"] = rejections([r.get("between_p") for r in rr], level)
             for old in ("old_p", "pooled_p", "unprojected_p"):
                 cell[f"{old[:-2]}_{tag}"] = rejections([r.get(old) for r in rr], level)
         cell["inside"] = all(cell[f"{w}_{round(100 * a)}"]["inside"] is not False
-                             for w in ("overall", "per_test") for a in LEVELS)
+                             for w in ("overall", "per_test", "between") for a in LEVELS)
         out.append(cell)
     return sorted(out, key=lambda s: (s["records"] > 20, s["source"], s["control"], s["periods"], s["L"]))
 
@@ -254,17 +256,19 @@ def markdown(stats, meta, rows=()) -> str:
              f"{ORACLE['samples_per_period']} raw samples per period, L = {ORACLE['L']}). Wall time "
              f"{meta['wall_seconds']:.0f} s on {meta['workers']} processes.", "",
              "Each rate: rejections / tests made (in brackets the count and its 99 % binomial limits under a test "
-             "that holds its level). Overall: the verdict (Stouffer's combination of the per-test F tests); per "
-             "test: every test's own F test. `misfit above noise`: its mean over the replicates (sqrt of an "
+             "that holds its level). Overall: the verdict (twice the smaller p-value of the per-test part, the "
+             "Stouffer combination of the per-test F tests, and the between-tests part); per test: every test's own "
+             "F test; between tests: the Chow test of one set of parameters for all tests. `misfit above noise`: its mean over the replicates (sqrt of an "
              "unbiased mean-square ratio, less one: slightly negative on average under the true model), and the "
              "mean of that mean-square ratio, (1 + misfit)^2, whose expectation under the true model is 1. "
              "**Acceptance: every cell inside its limits: " + ("yes" if ok else "NO") + ".**", "",
              "| source | control | records | periods | L | overall at 1 % | overall at 5 % | per test at 1 % "
-             "| per test at 5 % | inside | misfit above noise | (1 + misfit)^2 |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
+             "| per test at 5 % | between at 1 % | between at 5 % | inside | misfit above noise | (1 + misfit)^2 |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
     for s in stats:
         lines.append(f"{_cell(s)} {_rate(s['overall_1'])} | {_rate(s['overall_5'])} | {_rate(s['per_test_1'])} | "
-                     f"{_rate(s['per_test_5'])} | {'yes' if s['inside'] else 'NO'} | "
+                     f"{_rate(s['per_test_5'])} | {_rate(s['between_1'])} | {_rate(s['between_5'])} | "
+                     f"{'yes' if s['inside'] else 'NO'} | "
                      f"{_f(s['mean_misfit_above_noise'], '+.3f')} | {_f(s['mean_square_ratio'])} |")
     lines += ["", "## The older statistics on the same replicates (records of 3 and 8 periods)", "",
               "`old`: the pooled chi2/dof against F(sum dof, sum nu), the fitted parameters' dof shared over the "
