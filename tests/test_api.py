@@ -81,7 +81,7 @@ def test_sample_in_memory_then_save_load_predict_report(fitted, tmp_path):
     assert pred.lower is not None and 0.0 < pred.coverage() <= 1.0 and np.isfinite(pred.nrmse())
     lm = bwuq.predict(fit, t, x, measured=F)
     assert lm.lower is None and abs(lm.nrmse() - pred.nrmse()) < 0.05
-    html, md = bwuq.report(exp, fit, post, tmp_path / "r")
+    html, md = bwuq.report(exp, fit, post, tmp_path / "r", draws=20)  # 20 predictive draws: the files are the test
     assert html.is_file() and md.is_file()
 
 

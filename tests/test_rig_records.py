@@ -112,5 +112,5 @@ def test_sample_and_predict_with_the_time_domain_residual(rig_isolator, tmp_path
         assert s["parameters"][k]["median"] == pytest.approx(getattr(TRUTH, k), rel=0.05)
     rec = rig_isolator.parent / "t04.csv"
     assert main(["predict", str(out), "--input", str(rec), "--out", str(tmp_path / "p.csv"), "--draws", "30"]) == 0
-    data = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1)
+    data = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=2)  # the zero note, the header
     assert np.mean((data[:, 5] >= data[:, 3]) & (data[:, 5] <= data[:, 4])) > 0.8

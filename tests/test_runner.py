@@ -110,7 +110,7 @@ def _rows(csv_path):
 def test_study_command_local_pool_and_dask_agree_and_rerun_skips(tmp_path):
     pytest.importorskip("distributed", reason="the dask extra (pip install 'bwuq[dask]') is not installed")
     from bwuq import cli
-    common = ["--replicates", "3", "--seed", "5", "--steps", "100", "--walkers", "16", "--workers", "2"]
+    common = ["--replicates", "3", "--seed", "5", "--steps", "40", "--walkers", "16", "--workers", "2"]  # equal tables
     assert cli.main(["study", "calibration", *common, "--out", str(tmp_path / "a"), "--figures", str(tmp_path / "fa")]) == 0
     assert cli.main(["study", "calibration", *common, "--scheduler", "local", "--out", str(tmp_path / "b"),
                      "--figures", str(tmp_path / "fb")]) == 0

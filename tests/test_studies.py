@@ -1,5 +1,8 @@
 """The studies of studies/: each end to end at a reduced size on the local pool and on a
-dask LocalCluster (same numbers), a killed study resumed, and the committed tables."""
+dask LocalCluster (same numbers), a killed study resumed, and the committed tables.
+
+The four dask runs share one LocalCluster, given to `bwuq study` by its address (the
+`--scheduler local` path, which starts a cluster of its own, is run by test_runner.py)."""
 
 import csv
 import json
@@ -32,9 +35,9 @@ def _table(path):
         return list(csv.DictReader(fh))
 
 
-def _run(name, out, extra=()):
-    return cli.main(["study", name, *REDUCED[name], "--seed", "4", "--workers", "2", "--out", str(out / "out"),
-                     "--figures", str(out / "fig"), *extra])
+def _run(name, out, extra=(), workers=2):
+    return cli.main(["study", name, *REDUCED[name], "--seed", "4", "--workers", str(workers), "--out",
+                     str(out / "out"), "--figures", str(out / "fig"), *extra])
 
 
 @pytest.fixture(scope="module")
@@ -46,10 +49,19 @@ def pool_runs(tmp_path_factory):
     return base
 
 
-@pytest.mark.parametrize("name", list(REDUCED))
-def test_study_on_dask_gives_the_local_pool_numbers(name, pool_runs, tmp_path):
+@pytest.fixture(scope="module")
+def scheduler():
+    """The address of a dask LocalCluster of 2 single-threaded worker processes (the
+    cluster `--scheduler local --workers 2` starts), shared by the studies' dask runs."""
     pytest.importorskip("distributed", reason="the dask extra (pip install 'bwuq[dask]') is not installed")
-    assert _run(name, tmp_path, ("--scheduler", "local")) == 0
+    from dask.distributed import LocalCluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        yield cluster.scheduler_address
+
+
+@pytest.mark.parametrize("name", list(REDUCED))
+def test_study_on_dask_gives_the_local_pool_numbers(name, pool_runs, scheduler, tmp_path):
+    assert _run(name, tmp_path, ("--scheduler", scheduler)) == 0
     a, b = _table(pool_runs / name / "out" / f"{name}.csv"), _table(tmp_path / "out" / f"{name}.csv")
     assert len(a) > 0 and a == b
     for png in (pool_runs / name / "fig").glob("*.png"):
@@ -85,7 +97,7 @@ def test_killed_noise_study_resumes_to_the_same_table(pool_runs, tmp_path):
     n_done = len(list(store.glob("*.json")))
     assert 4 <= n_done < 24, n_done
     assert not (out / "noise.csv").exists()
-    assert _run("noise", tmp_path) == 0
+    assert _run("noise", tmp_path, workers=1) == 0  # resumed in this process: the pool's table still
     assert _table(out / "noise.csv") == _table(pool_runs / "noise" / "out" / "noise.csv")
     meta = json.loads((out / "noise.json").read_text())
     assert meta["stored"] == n_done

@@ -1,0 +1,94 @@
+"""Compile bwuq's numba kernels into their on-disk cache before the tests start.
+
+    python tests/warm_kernels.py harmonic|force
+
+In a fresh clone the cache (src/bwuq/__pycache__/*.nbi, *.nbc) is empty and every process
+compiles the kernels it calls (20 overloads, about a minute of CPU in all): both
+pytest-xdist workers compile the same ones at once, and so do the `bwuq` processes, pools
+and dask workers the tests start before the cache holds them. conftest.py runs the two
+parts of this script side by side before the workers start (`make test`); afterwards
+every process loads the kernels from the cache. Tiny problems: what is compiled is the
+kernels' types, not their sizes. A part that fails only leaves its kernels to be
+compiled where first used.
+"""
+
+import sys
+import traceback
+
+import numpy as np
+
+
+def _tries(*fns) -> int:
+    failed = 0
+    for fn in fns:
+        try:
+            fn()
+        except Exception:  # noqa: BLE001 - a warm-up never fails the tests
+            traceback.print_exc()
+            failed += 1
+    return failed
+
+
+def harmonic() -> int:
+    """Displacement control (equation and output residuals, LM, posterior, steady state),
+    the time-domain residual, a transient with mass (its pass alone: the parts take about
+    the same time)."""
+    from bwuq.fitting import identify
+    from bwuq.model import SET1
+    from bwuq.simulation import sine_experiment, steady_state, transient
+
+    f = 1 / (2 * np.pi)
+
+    def displacement():
+        from bwuq.posterior import LogPosterior
+        exp = sine_experiment(SET1, "displacement", [(2.0, f), (4.0, f)], n_periods=2, eps=0.02, seed=0, N=5, L=64)
+        fit = identify(exp)
+        LogPosterior(exp, fit.params, discrepancy=False).batch(np.tile(fit.params.to_array()[:5], (2, 1)))
+
+    def steady():
+        steady_state(SET1, "displacement", np.array([0.0, 2.0, 0.0]), L=64, substeps=4)
+
+    def time_domain():
+        from bwuq.experiment import Experiment
+        from bwuq.simulation import Rig, rig_test
+        from bwuq.timedomain import TimeResidual
+        t, x, F = rig_test(SET1, "displacement", 2.0, 1.0, Rig(ramp_periods=1), n_periods=2, fs=40.0)
+        z = np.zeros((1, 3))
+        exp = Experiment("displacement", 0.0, np.ones(1), z, z, z, z, np.array([np.ptp(x) / 2]),
+                         np.array([np.ptp(F) / 2]), np.full(1, 2), L=8, records=((t, x, F),),
+                         noise_sd=np.full((1, 2), 0.01))
+        R = TimeResidual(exp, fit_z0=True)
+        p = np.r_[SET1.to_array(), 0.0]
+        R.jacobian(p)
+
+    def transient_with_mass():
+        t = np.arange(65) * 0.1
+        transient(SET1, "force", t, np.sin(t), mass=0.05, substeps=2)
+
+    return _tries(displacement, steady, time_domain, transient_with_mass)
+
+
+def force() -> int:
+    """Force control, quasi-static and with mass: the output residual and its Jacobian,
+    steady states (the equation residual is the other part's)."""
+    from bwuq.model import SET1, BoucWen
+    from bwuq.residuals import Residual
+    from bwuq.simulation import sine_experiment, steady_state
+
+    f = 1 / (2 * np.pi)
+    light = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, c=0.05)
+
+    def residual(params, mass):
+        exp = sine_experiment(params, "force", [(1.0, f), (2.0, f)], mass=mass, n_periods=2, seed=0, N=5, L=64)
+        R = Residual(exp, "output")
+        p = params.to_array()
+        R(p)
+        R.jacobian(p)
+
+    return _tries(lambda: residual(SET1, 0.0), lambda: residual(light, 0.05),
+                  lambda: steady_state(SET1, "force", np.array([0.0, 1.0, 0.0]), L=64, substeps=4),
+                  lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4))
+
+
+if __name__ == "__main__":
+    sys.exit({"harmonic": harmonic, "force": force}[sys.argv[1]]())
