@@ -18,6 +18,9 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 NP = 7  # b, alpha, beta, gamma, n, c, F0
+# Shooting iterations of the residual kernels (callers pass it: a constant written inside a
+# kernel would be typed as a literal, and every kernel it calls compiled a second time)
+MAXIT = 50
 TINY = 1e-300
 
 # Compilation: no ZeroDivisionError checks (a branch that keeps loops from vectorising)
@@ -463,7 +466,7 @@ def _project_jac(P, G, w, J, row0):
 
 
 @njit(**_JIT)
-def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, status, dz0dp):
+def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, maxit, r, J, status, dz0dp):
     """Measured force harmonics minus simulated ones, displacement control, M tests.
 
     ``x, xd, xdd``: (M, L) input at the sample instants; ``u``: (2 s L + 1, M) xdot dt on
@@ -478,7 +481,7 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
     Z = np.empty((L + 1, M))
     S0 = np.empty((L + 1, M))
     S = np.empty((L + 1 if jac else 0, 6, M))
-    ok = periodic_displacement(pp, u, s, z0, tol, 50, Z, S0, S, status, dz0dp)
+    ok = periodic_displacement(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
     Ft = np.empty((L, M))
     for i in range(L):
         for j in range(M):
@@ -501,7 +504,7 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, r, J, s
 
 
 @njit(**_JIT)
-def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, dz0dp):
+def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, maxit, r, J, status, dz0dp):
     """Measured displacement harmonics minus simulated, quasi-static force control.
 
     x = (F - F0 - z) / b; ``F``: (M, L) input force at the sample instants, ``u``: Fdot dt
@@ -512,7 +515,7 @@ def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, r, J, status, d
     Z = np.empty((L + 1, M))
     S0 = np.empty((L + 1, M))
     S = np.empty((L + 1 if jac else 0, 6, M))
-    ok = periodic_force_qs(pp, u, s, z0, tol, 50, Z, S0, S, status, dz0dp)
+    ok = periodic_force_qs(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
     xt = np.empty((L, M))
     for i in range(L):
         for j in range(M):
@@ -682,7 +685,7 @@ def mass_periodic(p, m, F_half, dt, s, y0, tol, maxit, Y, S):
 
 
 @njit(**_JIT)
-def output_residual_mass(p, m, F_half, dt, s, xh, P, sqrtw, y0, tol, r, J, status):
+def output_residual_mass(p, m, F_half, dt, s, xh, P, sqrtw, y0, tol, maxit, r, J, status):
     """Measured displacement harmonics minus simulated, force control with mass.
 
     ``F_half``: (M, 2 s L + 1) force on the half-step grid; ``dt``: (M,) RK4 steps;
@@ -696,7 +699,7 @@ def output_residual_mass(p, m, F_half, dt, s, xh, P, sqrtw, y0, tol, r, J, statu
     xt = np.empty(L)
     G = np.empty((L, NP))
     for j in range(M):
-        status[j] = mass_periodic(p, m, F_half[j], dt[j], s, y0[j], tol, 50, Y, S)
+        status[j] = mass_periodic(p, m, F_half[j], dt[j], s, y0[j], tol, maxit, Y, S)
         for i in range(L):
             xt[i] = Y[i, 0]
         w = sqrtw[j]

@@ -228,12 +228,13 @@ class ShootingResidual(Evaluator):
         if exp.control == "displacement":
             ok = kernels.output_residual_disp(pp, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
                                               self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
-                                              r, J, self.status, self._dz0dp)
+                                              kernels.MAXIT, r, J, self.status, self._dz0dp)
         else:
             if p[5] != 0.0:
                 raise ModelError("force control with a viscous term needs mass > 0")
             ok = kernels.output_residual_force_qs(pp, self.F_t, self.in_half, self.substeps, yh, self.P,
-                                                  self.sqrtw, self.state, self.tol, r, J, self.status, self._dz0dp)
+                                                  self.sqrtw, self.state, self.tol, kernels.MAXIT, r, J, self.status,
+                                                  self._dz0dp)
         self._last = p[:5].copy() if ok else None
         if not ok:
             self.state[...] = 0.0  # restart the shooting from rest next time
@@ -290,10 +291,10 @@ class ShootingResidual(Evaluator):
         dz0dp = np.zeros((W * M, 5))
         if exp.control == "displacement":
             kernels.output_residual_disp(pp, exp.mass, t[1], t[2], t[3], t[4], self.substeps, t[5], self.P, t[6],
-                                         z0, self.tol, r, J, status, dz0dp)
+                                         z0, self.tol, kernels.MAXIT, r, J, status, dz0dp)
         else:
             kernels.output_residual_force_qs(pp, t[1], t[2], self.substeps, t[3], self.P, t[4], z0, self.tol,
-                                             r, J, status, dz0dp)
+                                             kernels.MAXIT, r, J, status, dz0dp)
         r = r.reshape(W, self.size)
         r[np.any(status.reshape(W, M) < 0, axis=1)] = np.nan
         return r
@@ -325,7 +326,7 @@ class MassResidual(Evaluator):
         else:
             yh, _ = exp.output()
             kernels.output_residual_mass(p, exp.mass, self.in_half, self.dt, self.substeps, yh, self.P,
-                                         self.sqrtw, self.state, self.tol, r, J, self.status)
+                                         self.sqrtw, self.state, self.tol, kernels.MAXIT, r, J, self.status)
             ok = bool(np.all(self.status >= 0))
         if not ok:
             self.state[...] = 0.0  # restart the shooting from rest next time
@@ -340,7 +341,7 @@ class MassResidual(Evaluator):
         ok = True
         for j in range(exp.M):
             self.status[j] = kernels.mass_periodic(p, exp.mass, self.in_half[j], self.dt[j], self.substeps,
-                                                   self.state[j], self.tol, 50, Y, S)
+                                                   self.state[j], self.tol, kernels.MAXIT, Y, S)
             ok &= self.status[j] >= 0
             r[j * K:(j + 1) * K] = self.sqrtw[j] * (exp.x[j] - harmonics(Y[:L, 0], N))
             J[j * K:(j + 1) * K] = -self.sqrtw[j] * harmonics(S[:L, 9:9 + kernels.NP].T, N).T
