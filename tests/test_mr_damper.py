@@ -53,26 +53,25 @@ def test_series_a_identifies_without_hand_tuning(series_a):
 
 
 def test_held_out_records_from_rest_with_the_new_offsets(tmp_path, capsys):
-    """Issue 18, item 4: sample on 5 records with the auto offsets (2 and 10 zeroed at rest,
-    3 without a rest, 5 and 7 holding a force at rest), report, and predict 2 records the fit
-    never saw (1 and 6, which start at rest: their zeros are measured there) from rest along
-    their measured displacement. Five of the ten records keep the test to a minute; the
-    ten-fold study (studies/output/mr_loo*.md) holds out every record."""
+    """Issue 18, item 4: sample on 8 records with the auto offsets, report, and predict the
+    2 left out (records 1 and 6, which start at rest: their zeros are measured there) from
+    rest along their measured displacement. The folds of all ten records: `bwuq study
+    mr-loo --leave 2` (studies/output/mr_loo-l2o.md)."""
     iso = tmp_path / "iso"
     iso.mkdir()
     out_names = ["ensaio_A_1.csv", "ensaio_A_6.csv"]
-    names = [f"ensaio_A_{k}.csv" for k in (2, 3, 5, 7, 10)]
+    names = [f"ensaio_A_{k}.csv" for k in range(1, 11) if f"ensaio_A_{k}.csv" not in out_names]
     for n in names:
         shutil.copy(DATA / n, iso / n)
-    (iso / "isolator.toml").write_text('name = "MR series A, five records"\nmass = 0.0\ncontrol = "displacement"\n'
+    (iso / "isolator.toml").write_text('name = "MR series A, eight records"\nmass = 0.0\ncontrol = "displacement"\n'
                                        + "".join(f'\n[[tests]]\nfile = "{n}"\n' for n in names))
     post = tmp_path / "post"
     assert main(["sample", str(iso), "--out", str(post), "--viscous", "--steps", "120", "--quiet",
                  "--harmonics", "10", "--formula", "normalised"]) == 0
     s = json.loads((post / "summary.json").read_text())
     assert s["settings"]["offset"] == "auto" and "delta" in s["parameters"]
-    # ensaio_A_3 has no rest; 5 and 7 hold a force at rest: each an offset of its own
-    assert s["settings"]["offset_tests"] == [1, 2, 3] and sorted(s["offsets"]) == ["F0[1]", "F0[2]", "F0[3]"]
+    # ensaio_A_3, 8, 9 have no rest; 5 and 7 (and 4, at the edge) hold a force at rest: each an offset of its own
+    assert sorted(s["offsets"]) == [f"F0[{j}]" for j in s["settings"]["offset_tests"]] and len(s["offsets"]) in (5, 6)
     assert 0.05 < s["parameters"]["delta"]["median"] < 0.25  # ~10 % discrepancy, far above the noise
     assert any("does not fit the records down to their noise" in w for w in s["diagnostics"]["warnings"])
     assert main(["report", str(iso), "--out", str(post), "--draws", "12"]) == 0

@@ -33,7 +33,7 @@ from scipy.integrate import solve_ivp
 from bwuq.errors import ModelError
 from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen
 from bwuq.records import load_isolator, read_record
-from bwuq.simulation import add_noise, steady_state, synthetic_isolator, transient
+from bwuq.simulation import add_noise, steady_state, steady_states, synthetic_isolator, transient
 
 L = 256
 
@@ -436,3 +436,28 @@ def test_fig1_set2_displacement_vs_scipy():
     assert rel(ss.F, Fr) <= 1e-6
     _, Fr1, _ = disp_case("set1-A2")
     assert np.max(np.abs(Fr1 - Fr)) / np.ptp(np.r_[Fr, Fr1]) == pytest.approx(0.0711, rel=0.01)
+
+
+@pytest.mark.parametrize("control, mass", [("displacement", 0.0), ("displacement", 0.3), ("force", 0.0),
+                                           ("force", 0.05)])
+def test_steady_states_side_by_side_are_the_row_by_row_ones(control, mass):
+    """bwuq.simulation.steady_states (all rows in one kernel call) against steady_state row
+    by row: the same numbers, and NaN exactly where a row raises (no steady state for n = 0
+    rows; a viscous row under quasi-static force control)."""
+    rng = np.random.default_rng(7)
+    P = SET1.to_array() * rng.uniform(0.7, 1.3, (12, 7))
+    P[:, 5] = np.where(np.arange(12) % 2 == 0, 0.0, 0.05)
+    P[3, 4] = 0.0  # n = 0: |z|^n is 1, no steady state in reach of the shooting
+    h = np.array([0.1, 2.0, 0.3, 0.0, 0.5])
+    X, F = steady_states(P, control, h, 1.3, mass, L=64, substeps=8)
+    failed = 0
+    for d, p in enumerate(P):
+        try:
+            ss = steady_state(BoucWen.from_array(p), control, h, 1.3, mass, L=64, substeps=8)
+        except ModelError:
+            assert np.isnan(X[d]).all() and np.isnan(F[d]).all(), d
+            failed += 1
+            continue
+        np.testing.assert_array_equal(ss.F, F[d])
+        np.testing.assert_array_equal(ss.x, X[d])
+    assert failed == (6 if control == "force" and mass == 0.0 else 1)  # the viscous rows (3 among them), row 3

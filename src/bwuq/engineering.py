@@ -45,11 +45,11 @@ import math
 import numpy as np
 
 from .errors import ModelError
-from .model import BoucWen, z_max
+from .model import z_max
 from .records import json_safe
 from .sampling import shortest_interval
 from .signals import harmonics
-from .simulation import steady_state
+from .simulation import steady_states
 
 __all__ = ["QUANTITIES", "KEYS", "KD_TRAVEL", "KD_LEVELS", "SUBSTEPS", "MAX_SUBSTEPS", "BAND", "DEFINITIONS",
            "loop_quantities", "kept_periods", "record_periods", "kept_samples", "record_quantities", "raw_record", "measured", "steady_loops",
@@ -273,16 +273,9 @@ def _substeps(P, amplitude: float, L: int) -> int:
 
 
 def _steady_rows(P, control: str, h_in, omega: float, mass: float, L: int, substeps: int):
-    """(x, F), each (D, L): the steady state of each parameter row at the input h_in; NaN
-    rows where there is none (ModelError)."""
-    X, F = np.full((len(P), L), np.nan), np.full((len(P), L), np.nan)
-    for d, p in enumerate(P):
-        try:
-            ss = steady_state(BoucWen.from_array(p), control, h_in, omega, mass, L=L, substeps=substeps)
-        except ModelError:
-            continue
-        X[d], F[d] = ss.x, ss.F
-    return X, F
+    """(x, F), each (D, L): the steady state of each parameter row at the input h_in, all
+    rows at once (bwuq.simulation.steady_states); NaN rows where there is none."""
+    return steady_states(P, control, h_in, omega, mass, L=L, substeps=substeps)
 
 
 def _drop_runaways(X, F, control: str, limit: float) -> None:

@@ -97,6 +97,62 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
     return Periodic(t, x, F, z)
 
 
+def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, L: int = 256,
+                  substeps: int | None = None, tol: float = 1e-14) -> tuple[np.ndarray, np.ndarray]:
+    """The periodic steady states of many parameter rows at one input, side by side.
+
+    ``P`` is (D, 7) rows ``[b, alpha, beta, gamma, n, c, F0]``; returns (x, F), each
+    (D, L), as :func:`steady_state` gives them row by row, with NaN rows where it raises
+    :class:`~bwuq.errors.ModelError` (no steady state; a viscous row under quasi-static force
+    control). Without mass the rows are the columns of one kernel call (the shooting of
+    eqs. 8-9 for all at once); force control with mass goes row by row.
+
+    Examples
+    --------
+    >>> from bwuq.model import SET1
+    >>> P = np.array([SET1.to_array(), SET1.to_array() * [2, 1, 1, 1, 1, 1, 1]])
+    >>> x, F = steady_states(P, "displacement", np.array([0.0, 2.0, 0.0]), L=64, substeps=8)
+    >>> x.shape, bool(np.allclose(F[0], steady_state(SET1, "displacement", [0, 2, 0], L=64, substeps=8).F))
+    ((2, 64), True)
+    """
+    P = np.atleast_2d(np.asarray(P, dtype=float))
+    D = len(P)
+    X, F = np.full((D, L), np.nan), np.full((D, L), np.nan)
+    if D == 0:
+        return X, F
+    if control == "force" and mass > 0.0:
+        for d, p in enumerate(P):
+            try:
+                ss = steady_state(BoucWen.from_array(p), control, h_in, omega, mass, L=L, substeps=substeps, tol=tol)
+            except ModelError:
+                continue
+            X[d], F[d] = ss.x, ss.F
+        return X, F
+    _check_control(control, mass, BoucWen.from_array(np.r_[P[0, :5], 0.0, 0.0]))
+    h_in = np.asarray(h_in, dtype=float)
+    s = int(substeps) if substeps is not None else max(1, -(-32768 // L))
+    dt = 2 * np.pi / omega / (s * L)
+    u = np.ascontiguousarray(np.tile(half_steps(h_in, L, s, omega=omega, deriv=1)[:, None] * dt, (1, D)))
+    Z, status = np.empty((L + 1, D)), np.zeros(D, dtype=np.int64)
+    periodic = kernels.periodic_displacement if control == "displacement" else kernels.periodic_force_qs
+    periodic(np.ascontiguousarray(P.T), u, s, np.zeros(D), tol, 200, Z, np.empty((L + 1, D)), np.empty((0, 6, D)),
+             status, np.empty((D, 5)))
+    ok = status >= 0
+    if control == "force":
+        ok &= P[:, 5] == 0.0
+    b, c, F0 = P[:, 0:1], P[:, 5:6], P[:, 6:7]
+    z = Z[:L].T
+    if control == "displacement":
+        x = synthesize(h_in, L, omega)
+        X[ok] = x
+        F[ok] = (mass * synthesize(h_in, L, omega, 2) + F0 + b * x + c * synthesize(h_in, L, omega, 1) + z)[ok]
+    else:
+        Fin = synthesize(h_in, L, omega)
+        F[ok] = Fin
+        X[ok] = ((Fin - F0 - z) / b)[ok]
+    return X, F
+
+
 def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: int = 8):
     """Response from rest (x = xdot = z = 0 at t[0]) to a sampled input u(t).
 
