@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	@test -x $(PY) || "$$(.ci/find-python)" -m venv $(VENV)
 	$(PY) -m pip install -q --no-compile -e '.[test]'
-	$(PY) -m compileall -q -j 0 $(VENV)/lib >/dev/null  # the bytecode on every core: pip compiles on one (28 s of 41)
+	$(PY) -m compileall -q -j 0 $(VENV)/lib src >/dev/null  # bytecode on every core (pip compiles on one: 28 s of 41)
 	@touch $(STAMP)
 
 demo: $(STAMP)
