@@ -285,6 +285,8 @@ def test_sampled_offsets_are_in_the_posterior_and_summary(tmp_path):
         assert abs(v.mean() - value) < 5 * v.std() + 1e-9
         assert summ["offsets"][f"F0[{j}]"]["hdi_90"][0] < value < summ["offsets"][f"F0[{j}]"]["hdi_90"][1]
     assert summ["settings"]["offset"] == "auto" and summ["settings"]["offset_tests"] == [0, 1, 2]
+    html = bwuq.report(exp, fit, post, tmp_path / "report", draws=12)[0].read_text(encoding="utf-8")
+    assert "Force offsets" in html and all(f"F0[{j}]" in html for j in fit.test_offsets)
 
 
 # --------------------------------------------------------------------------- predict
