@@ -273,3 +273,16 @@ def test_simulate_input_bad_input_exits_2(case, tmp_path, capsys):
     assert code == 2 and len(err) == 1 and "Traceback" not in err[0]
     assert ("out.csv" if case == "exists" else "in.csv") in err[0]
     assert (out.read_text() == "keep me\n") if case == "exists" else not out.exists()
+
+
+def test_every_help_page_prints(capsys):
+    """bwuq --help and each command's --help exit 0 and print their usage (a bare % in a
+    help text, as "90 % band", made argparse raise on bwuq --help)."""
+    from bwuq.cli import build_parser
+    commands = list(build_parser()._subparsers._group_actions[0].choices)
+    assert {"identify", "sample", "predict", "report"} <= set(commands)
+    for argv in (["--help"], *([c, "--help"] for c in commands)):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 0, argv
+        assert "usage: bwuq" in capsys.readouterr().out, argv

@@ -769,7 +769,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--seed", type=int, default=0, help="seed of the draw subset")
     rp.set_defaults(func=cmd_report)
 
-    pr = sub.add_parser("predict", help="predict the response to another record (from rest), with a 90 % band "
+    pr = sub.add_parser("predict", help="predict the response to another record (from rest), with a 90 %% band "
                                         "from a posterior")
     pr.add_argument("source", help="an identify JSON (bwuq identify --json) or a bwuq sample folder")
     pr.add_argument("--input", required=True, help="CSV record: time and the prescribed signal (and the measured "
