@@ -207,6 +207,7 @@ def run_identify(manifest_path, args):
     manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
     start = getattr(args, "start", "paper")
+    resolve_model(args, manifest)
     resolve_offset(args, exp)  # a plan the records cannot have is an error before any work
     fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
                    constraint=args.constraint, viscous=args.viscous, offset=args.offset, fixed=fixed_args(args),
@@ -442,6 +443,7 @@ def cmd_sample(args) -> int:
         check_writable(out / name, inputs, args.force)
     manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
+    resolve_model(args, manifest)
     plan = resolve_offset(args, exp)
     nz = exp.M if args.z0 == "fit" else 0
     names = coordinate_names(args.formula, args.viscous, plan.global_F0) + tuple(f"z0[{j}]" for j in range(nz))
@@ -591,6 +593,44 @@ def cmd_study(args) -> int:
     return int(module.main(args.args) or 0)
 
 
+def models_text(describe: dict) -> str:
+    """One model class in words: name, equations, parameters (symbol, unit, bounds, prior),
+    states, residuals, derived quantities (bwuq models)."""
+    d = describe
+    rows = [f"{d['name']}: {d['title']}", *(f"    {e}" for e in d["equations"]),
+            f"  {'parameter':<10} {'symbol':<7} {'unit':<26} {'bounds':<14} default prior"]
+    for p in d["parameters"]:
+        lo = "-inf" if p["bounds"][0] is None else f"{p['bounds'][0]:g}"
+        hi = "inf" if p["bounds"][1] is None else f"{p['bounds'][1]:g}"
+        rows.append(f"  {p['name']:<10} {p['symbol']:<7} {p['unit']:<26} {f'[{lo}, {hi}]':<14} {p['prior']}"
+                    f"  ({p['description']})")
+    rows.append("  states: " + ", ".join(f"{s['name']} ({s['unit']}, {s['description']})" for s in d["states"]))
+    rows.append("  residuals: " + ", ".join(d["residuals"]))
+    if d["derived"]:
+        rows.append("  derived: " + ", ".join(f"{q['name']} ({q['unit']}): {q['description']}" for q in d["derived"]))
+    return "\n".join(rows)
+
+
+def cmd_models(args) -> int:
+    import json
+
+    from . import models
+    described = [models.get(name).describe() for name in models.names()]
+    print(json.dumps(described, indent=2, ensure_ascii=False) if args.json else
+          "\n\n".join(models_text(d) for d in described))
+    return 0
+
+
+def resolve_model(args, manifest) -> str:
+    """The model class of a run: --model, else the manifest's ``model``; only Bouc-Wen has
+    kernels yet (ModelError for another registered class)."""
+    from .models import DEFAULT
+    name = getattr(args, "model", None) or manifest.model
+    if name != DEFAULT:
+        raise ModelError(f"model {name!r} is registered but bwuq's kernels run only {DEFAULT} so far")
+    return name
+
+
 def cmd_demo(args) -> int:
     """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth): identify, sample, report."""
     from .model import WIRE_CABLE
@@ -638,6 +678,9 @@ def add_model_options(p) -> None:
     g.add_argument("--no-offset", dest="offset", action="store_const", const="none", help="no force offset (none)")
     p.add_argument("--fix", type=_fix, action="append", metavar="NAME=VALUE",
                    help="hold a parameter at a value in LM and the posterior, e.g. --fix n=1 (repeatable)")
+    from .models import names
+    p.add_argument("--model", choices=names(), default=None,
+                   help="the model class (bwuq models lists them; default: the manifest's, else boucwen)")
     p.add_argument("--z0", choices=Z0, default="rest",
                    help="time-domain residual: z(0) = 0 (rest, default) or a nuisance parameter per test (fit)")
 
@@ -769,7 +812,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--seed", type=int, default=0, help="seed of the draw subset")
     rp.set_defaults(func=cmd_report)
 
-    pr = sub.add_parser("predict", help="predict the response to another record (from rest), with a 90 % band "
+    pr = sub.add_parser("predict", help="predict the response to another record (from rest), with a 90 %% band "
                                         "from a posterior")
     pr.add_argument("source", help="an identify JSON (bwuq identify --json) or a bwuq sample folder")
     pr.add_argument("--input", required=True, help="CSV record: time and the prescribed signal (and the measured "
@@ -783,6 +826,9 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--force", action="store_true", help="write over files that are not bwuq outputs")
     pr.set_defaults(func=cmd_predict)
 
+    m = sub.add_parser("models", help="the registered model classes: parameters (symbols, units), states, residuals")
+    m.add_argument("--json", action="store_true", help="as JSON")
+    m.set_defaults(func=cmd_models)
     d = sub.add_parser("demo", help="the main job on the built-in synthetic wire-cable isolator")
     d.add_argument("--out", default="demo-output")
     d.add_argument("--seed", type=int, default=2024)

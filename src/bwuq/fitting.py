@@ -265,7 +265,10 @@ class Fit:
 
     @classmethod
     def from_json(cls, data: dict) -> "Fit":
-        """The Fit of :meth:`to_json` (a ``bwuq identify --json`` file, read)."""
+        """The Fit of :meth:`to_json` (a ``bwuq identify --json`` file, read); a JSON without
+        ``"model"`` is Bouc-Wen's, one naming an unknown model a RecordError."""
+        from .models import named_in
+        model = named_in(data, "the identify JSON")
         keys = tuple(data["parameters"])
         params = BoucWen(**{k: float(v) for k, v in data["parameters"].items()})
         nan = float("nan")
@@ -278,14 +281,24 @@ class Fit:
         noise = data.get("standard_errors_noise") or {}
         nse = {k: nan if noise.get(k) is None else float(noise[k]) for k in keys} if noise else {}
         return cls(params, se, corr, keys, nan if data.get("cost") is None else float(data["cost"]),
-                   bool(data["converged"]), starts, dict(data["settings"]), dict(data.get("lack_of_fit") or {}),
+                   bool(data["converged"]), starts, {**data["settings"], "model": model},
+                   dict(data.get("lack_of_fit") or {}),
                    nse, str(data.get("error_model") or ""))
 
+    @property
+    def model(self) -> str:
+        """The model class's name (bwuq.models) the fit was made with."""
+        from .models import DEFAULT
+        return str(self.settings.get("model", DEFAULT))
+
     def to_json(self) -> dict:
+        from .models import get
         keys = self.names
         p = {k: getattr(self.params, k) for k in keys}
         corr = [[None if not np.isfinite(v) else float(v) for v in row] for row in self.correlation_matrix]
         return {
+            "model": self.model,
+            "model_parameters": list(get(self.model).parameter_names),
             "parameters": p,
             "standard_errors": {k: _num(self.standard_errors[k]) for k in keys},
             "standard_errors_noise": {k: _num(self.noise_errors[k]) for k in keys if k in self.noise_errors},
@@ -744,7 +757,8 @@ def _stage_offsets(F0s, results, par1, tests):
 
 
 def _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, substeps, history, N_equation):
-    return {"residual": residual, "weights": weights, "formula": formula, "constraint": constraint,
+    from .models import DEFAULT
+    return {"model": DEFAULT, "residual": residual, "weights": weights, "formula": formula, "constraint": constraint,
             "viscous": viscous, "offset": offset, "fit_z0": fit_z0, "harmonics": exp.N,
             "samples_per_period": exp.L, "substeps": substeps,
             "discretisation_check": [{"substeps": k, "change": c} for k, c in history],

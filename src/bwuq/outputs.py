@@ -225,7 +225,10 @@ def mismatch(stored: dict, current: dict) -> str:
         else:
             changed = [Path(f["file"]).name for f, g in zip(b, a) if f["sha256"] != g["sha256"]]
             diffs.append("records differ: " + ", ".join(changed[:5]) + (" ..." if len(changed) > 5 else ""))
-    sa, sb = stored.get("settings", {}), current.get("settings", {})
+    from .models import DEFAULT
+    sa, sb = dict(stored.get("settings", {})), current.get("settings", {})
+    if "model" in sb:
+        sa.setdefault("model", DEFAULT)  # a fingerprint from before the model classes is Bouc-Wen's
     for k in sorted(set(sa) | set(sb)):
         u, v = sb.get(k), sa.get(k)
         if u == v:

@@ -85,7 +85,7 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
 def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int, priors: dict) -> dict:
     """The settings that define a posterior's likelihood (stored in its fingerprint: a chain
     made with others is another run's)."""
-    return {"residual": residual, "formula": int(fit.settings["formula"]), "viscous": bool(fit.settings["viscous"]),
+    return {"model": fit.model, "residual": residual, "formula": int(fit.settings["formula"]), "viscous": bool(fit.settings["viscous"]),
             "offset": offset_mode(fit), "offset_tests": sorted(fit.test_offsets),
             "discrepancy": "on" if discrepancy else "off",
             "z0": "fit" if fit.settings.get("z0") is not None else "rest", "harmonics": exp.N,
@@ -181,8 +181,10 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
             backend = sampling.run(logpost, q, se, out, st, resume=resume, fingerprint=fp, on_replace=on_replace)
     dt = sampling.build_datatree(logpost, backend, st, settings)
     dt.attrs["bwuq_fingerprint"] = json.dumps(fp)
+    dt.attrs["bwuq_model"] = fit.model
     summary = sampling.summarize(dt, logpost, backend, st, settings)
     summary["fingerprint"] = fp
+    summary["model"] = fit.model
     summary["lack_of_fit"] = fit.to_json()["lack_of_fit"]
     summary["diagnostics"]["warnings"] += fit_warnings(fit, discrepancy)
     summary["engineering"] = engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]))

@@ -24,6 +24,7 @@ import numpy as np
 from . import kernels
 from .errors import ModelError, RecordError
 from .model import ALL_NAMES, BoucWen
+from .models import named_in
 from .timedomain import ZTOL, displacement_path, force_half_steps
 
 BAND = (0.05, 0.95)
@@ -61,6 +62,7 @@ def _identify_source(path: Path) -> Source:
     par = data.get("parameters")
     if not isinstance(st, dict) or not isinstance(par, dict) or "control" not in st:
         raise RecordError(path, "not a bwuq identify JSON (no parameters and settings with the control mode)")
+    named_in(data, path)
     try:
         p = BoucWen(**{k: float(par[k]) for k in ALL_NAMES if k in par}).to_array()
         mass = float(st.get("mass", 0.0))
@@ -100,7 +102,9 @@ def _posterior_source(folder: Path, draws: int, seed: int) -> Source:
     nc, summ = folder / "posterior.nc", folder / "summary.json"
     if not nc.is_file() or not summ.is_file():
         raise RecordError(folder, "not a bwuq sample folder (posterior.nc and summary.json missing)")
-    st = _read_json(summ).get("settings", {})
+    summary = _read_json(summ)
+    named_in(summary, summ)
+    st = summary.get("settings", {})
     try:
         return posterior_source(az.from_netcdf(str(nc)), str(st.get("control", "displacement")),
                                 float(st.get("mass", 0.0)), draws, seed, str(folder))

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RecordError, RecordWarning
+from .models import DEFAULT as DEFAULT_MODEL, named_in
 from .conditioning import TestData, prepare_test
 from .signals import check_order
 from .units import BASES as UNIT_KEYS, Units
@@ -61,9 +62,10 @@ class Manifest:
     tests: tuple[TestSpec, ...]
     priors: dict  # raw [priors] table, {} when absent
     units: Units = Units()  # the [units] table; every unit None when absent
+    model: str = DEFAULT_MODEL  # the model class (bwuq.models), `model = "..."`; Bouc-Wen when absent
 
 
-MANIFEST_KEYS = ("name", "mass", "control", "tests", "priors", "units")
+MANIFEST_KEYS = ("name", "mass", "control", "tests", "priors", "units", "model")
 TEST_KEYS = ("file", "frequency", "period_samples")
 
 
@@ -151,7 +153,7 @@ def load_manifest(path) -> Manifest:
     priors = raw.get("priors", {})
     if not isinstance(priors, dict):
         raise RecordError(path, "priors is not a table")
-    return Manifest(path, name, float(mass), control, tuple(tests), priors, units)
+    return Manifest(path, name, float(mass), control, tuple(tests), priors, units, named_in(raw, path))
 
 
 def _units(path, table) -> Units:

@@ -1,0 +1,45 @@
+"""The Bouc-Wen model (paper eq. 3) as a registered class: r = F0 + b x + c xdot + z,
+zdot = alpha xdot - beta |xdot| z |z|^(n-1) - gamma xdot |z|^n.
+
+Its numerics (the hand-tuned kernels, formulas 1, 2 and normalised, z_m, the starts and
+the default priors) are those of :mod:`bwuq.model`, :mod:`bwuq.kernels`,
+:mod:`bwuq.fitting` and :mod:`bwuq.posterior`; this module declares them.
+
+Examples
+--------
+>>> from bwuq.models.boucwen import MODEL
+>>> [p.symbol for p in MODEL.parameters]
+['b', 'α', 'β', 'γ', 'n', 'c', 'F₀']
+>>> MODEL.residuals
+('output', 'equation', 'time')
+"""
+
+from __future__ import annotations
+
+from ..choices import SAMPLED_RESIDUALS
+from ..model import ALL_NAMES, N_RANGE, symbol
+from .base import Model, Parameter, State
+
+__all__ = ["MODEL"]
+
+_DESCRIPTIONS = {  # name -> (description, bounds, default prior in words)
+    "b": ("post-yield (elastic) stiffness", (None, None), "U(-10 K, 10 K), K the data's stiffness"),
+    "alpha": ("hysteretic stiffness", (0.0, None), "U(0, 100 K)"),
+    "beta": ("shape of the loop (with gamma: z_m, eq. 6)", (None, None),
+             "U(-B, B), B = 100 (|beta_LM| + |gamma_LM|)"),
+    "gamma": ("shape of the loop (with beta)", (None, None), "U(-B, B)"),
+    "n": ("smoothness of the yield", N_RANGE, f"U{N_RANGE}"),
+    "c": ("viscous coefficient (--viscous)", (0.0, None), "U(0, 10 K / w), w the median test frequency"),
+    "F0": ("force offset (--offset global)", (None, None), "N(0, F), F the median force amplitude"),
+}
+
+MODEL = Model(
+    name="boucwen",
+    title="Bouc-Wen",
+    equations=("r = F0 + b x + c xdot + z",
+               "zdot = alpha xdot - beta |xdot| z |z|^(n-1) - gamma xdot |z|^n"),
+    parameters=tuple(Parameter(k, symbol(k), k, *_DESCRIPTIONS[k]) for k in ALL_NAMES),
+    states=(State("z", "z", "force", "hysteretic force"),),
+    residuals=SAMPLED_RESIDUALS,  # the equation residual reads z = F - F0 - b x - c xdot - m xddot
+    derived=(Parameter("z_m", "z_m", "z_m", "the largest |z| of a loop, [alpha / (beta + gamma)]^(1/n) (eq. 6)"),),
+)
