@@ -121,7 +121,7 @@ def test_kill_9_at_20_random_moments_then_resume_gives_the_uninterrupted_chain(t
     moments before it takes the folder's lock (imports) are not among those drawn."""
     import emcee
     ctx, forked_cli = forked
-    iso, steps = tmp_path / "small", 3000
+    iso, steps = tmp_path / "small", 2000  # ~1,000 steps go by in the 20 kills: the chain outlasts them
     assert cli.main(["simulate", "--out", str(iso), "--preset", "set1", "--eps", "0.02", "--periods", "3",
                      "--samples-per-period", "64", "--seed", "4"]) == 0
     args = lambda out, *extra: ["sample", iso, "--out", out, *H, "--samples-per-period", "64", "--walkers", "16",
