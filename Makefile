@@ -7,18 +7,21 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || "$$(.ci/find-python)" -m venv $(VENV)
-	$(PY) -m pip install -q --no-compile -e '.[test]'
-	$(PY) -m compileall -q -j 0 $(VENV)/lib src >/dev/null  # bytecode on every core (pip compiles on one: 28 s of 41)
+	$(PY) -m pip install -q --no-compile -e '.[test]'  # no bytecode now: 13 s instead of 41
 	@touch $(STAMP)
 
+# Python writes the bytecode of what is imported, once, even where PYTHONDONTWRITEBYTECODE
+# is set (every process the tests start would compile its imports anew)
+RUN := env -u PYTHONDONTWRITEBYTECODE
+
 demo: $(STAMP)
-	$(VENV)/bin/bwuq demo --out demo-output
+	$(RUN) $(VENV)/bin/bwuq demo --out demo-output
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadfile  # two processes (the 2-core CI machine), a test file each
+	$(RUN) $(PY) -m pytest -q -n 2 --dist loadfile  # two processes (the 2-core CI machine), a test file each
 
 bench: $(STAMP)
-	$(PY) -m benchmarks.run
+	$(RUN) $(PY) -m benchmarks.run
 
 clean:
 	rm -rf $(VENV) demo-output

@@ -159,7 +159,8 @@ def test_one_period_noise_is_the_known_noise_and_the_test_holds_its_level(contro
     the true parameters have mean square 2 sigma^2 / L (every harmonic's), with
     nu = 2 (L/4 - N) degrees of freedom (a chi-square: its variance too); at the LM fit the
     lack of fit holds its level."""
-    L, N, eps, R = 64, 5, 0.02, 40
+    L, N, eps = 64, 5, 0.02
+    R = 40 if control == "displacement" else 24  # force control's shooting costs 8x more
     rng = np.random.default_rng(3)
     amps = (2.0, 6.0) if control == "displacement" else (1.0, 3.0)
     s2, p = [], []

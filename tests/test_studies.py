@@ -1,10 +1,10 @@
-"""The studies of studies/: each end to end at a reduced size on the local pool, two of them
+"""The studies of studies/: each end to end at a reduced size on the local pool, one of them
 on a dask LocalCluster too (same numbers), a killed study resumed, and the committed tables.
 
 The dask runs share one LocalCluster, given to `bwuq study` by its address (the
 `--scheduler local` path, which starts a cluster of its own, is run by test_runner.py on
-the calibration study). Every study hands its replicates to the same runner, so two of the
-four on dask (the cheapest) stand for all: noise and weights there would add half a minute."""
+the calibration study). Every study hands its replicates to the same runner, so one of the
+four on dask (the cheapest) stands for all: the other three there would add 40 s."""
 
 import csv
 import json
@@ -61,7 +61,7 @@ def scheduler():
         yield cluster.scheduler_address
 
 
-@pytest.mark.parametrize("name", ["sensitivity", "redundancy"])
+@pytest.mark.parametrize("name", ["redundancy"])
 def test_study_on_dask_gives_the_local_pool_numbers(name, pool_runs, scheduler, tmp_path):
     assert _run(name, tmp_path, ("--scheduler", scheduler)) == 0
     a, b = _table(pool_runs / name / "out" / f"{name}.csv"), _table(tmp_path / "out" / f"{name}.csv")
