@@ -22,6 +22,7 @@ from .signals import half_steps, synthesize, uniform_grid
 
 DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)  # the built-in example (bwuq demo)
 DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)  # Hz
+MAXIT = 200  # Newton shooting iterations of a steady state (the residuals' kernels.MAXIT is for warm starts)
 
 from .choices import NOISE_MODELS  # noqa: E402 - one source, re-exported
 
@@ -72,7 +73,7 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
         status = np.zeros(1, dtype=np.int64)
         u = np.ascontiguousarray((half(1) * dt)[:, None])
         periodic = kernels.periodic_displacement if mode == 0 else kernels.periodic_force_qs
-        ok = periodic(p[:, None].copy(), u, s, np.zeros(1), tol, 200, Z, np.empty((L + 1, 1)),
+        ok = periodic(p[:, None].copy(), u, s, np.zeros(1), tol, MAXIT, Z, np.empty((L + 1, 1)),
                       np.empty((0, 6, 1)), status, np.empty((1, 5)))
         it = status[0] if ok else -1
         z = Z[:L, 0]
@@ -89,7 +90,7 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
         S = np.empty((L + 1, kernels.MASS_NS))
         y0 = np.zeros(3)
         Fh = half(0)
-        it = kernels.mass_periodic(p, mass, Fh, dt, s, y0, tol, 200, Y, S)
+        it = kernels.mass_periodic(p, mass, Fh, dt, s, y0, tol, MAXIT, Y, S)
         x, z = Y[:L, 0], Y[:L, 2]
         F = synthesize(h_in, L, omega)
     if it < 0:
@@ -135,7 +136,7 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
     u = np.ascontiguousarray(np.tile(half_steps(h_in, L, s, omega=omega, deriv=1)[:, None] * dt, (1, D)))
     Z, status = np.empty((L + 1, D)), np.zeros(D, dtype=np.int64)
     periodic = kernels.periodic_displacement if control == "displacement" else kernels.periodic_force_qs
-    periodic(np.ascontiguousarray(P.T), u, s, np.zeros(D), tol, 200, Z, np.empty((L + 1, D)), np.empty((0, 6, D)),
+    periodic(np.ascontiguousarray(P.T), u, s, np.zeros(D), tol, MAXIT, Z, np.empty((L + 1, D)), np.empty((0, 6, D)),
              status, np.empty((D, 5)))
     ok = status >= 0
     if control == "force":
