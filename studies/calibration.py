@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq import sampling
+from bwuq import sampling, stats
 from bwuq.fitting import identify
 from bwuq.model import NAMES, SET1
 from bwuq.records import write_atomic, write_table
@@ -54,7 +54,7 @@ def replicate(job) -> dict:
         lm = fit.params.to_array()[:5]
         flat, tau = sampling.posterior_draws(exp, fit, kind, walkers, steps, seed=index, discrepancy=discrepancy)
         for i, name in enumerate(NAMES):
-            lo, hi = sampling.shortest_interval(flat[:, i], 0.9)
+            lo, hi = stats.shortest_interval(flat[:, i], 0.9)
             truth = getattr(SET1, name)
             rows.append({"replicate": index, "seed": f"{seed}:{index}", "residual": kind, "parameter": name,
                          "truth": truth, "lm": float(lm[i]), "median": float(np.median(flat[:, i])),

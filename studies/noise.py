@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq import sampling
+from bwuq import sampling, stats
 from bwuq.errors import ModelError
 from bwuq.fitting import IdentificationError, identify
 from bwuq.model import NAMES, SET1, SET2
@@ -107,7 +107,7 @@ def replicate(job) -> dict:
         except ModelError as e:  # e.g. no periodic steady state at that estimate
             why = f"failed from {method}: {e}"[:200]
             continue
-        hdi = np.array([sampling.shortest_interval(flat[:, i], 0.9) for i in range(5)])
+        hdi = np.array([stats.shortest_interval(flat[:, i], 0.9) for i in range(5)])
         rows += _rows("posterior", np.median(flat[:, :5], axis=0), hdi[:, 0], hdi[:, 1], truth,
                       {**base, "seconds": time.perf_counter() - t0, "status": "ok", "start": method,
                        "tau_max": float(np.max(tau)), "steps": job["steps"], "walkers": job["walkers"]})

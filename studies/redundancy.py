@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq import sampling
+from bwuq import sampling, stats
 from bwuq.fitting import identify
 from bwuq.model import SET1, SET2
 from bwuq.records import write_atomic, write_table
@@ -49,7 +49,7 @@ def replicate(job) -> dict:
         with np.errstate(all="ignore"):
             zm = (a / (be + ga)) ** (1.0 / n)
         pick = np.random.default_rng(seed).choice(flat.shape[0], min(KEEP, flat.shape[0]), replace=False)
-        hdi = {k: sampling.shortest_interval(v, 0.9) for k, v in (("beta", be), ("gamma", ga), ("z_m", zm))}
+        hdi = {k: stats.shortest_interval(v, 0.9) for k, v in (("beta", be), ("gamma", ga), ("z_m", zm))}
         out["sets"][str(s)] = {
             "lm": {"beta": fit.params.beta, "gamma": fit.params.gamma, "z_m": fit.params.z_m},
             "median": {"beta": float(np.median(be)), "gamma": float(np.median(ga)), "z_m": float(np.nanmedian(zm))},

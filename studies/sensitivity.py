@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq import sampling
+from bwuq import sampling, stats
 from bwuq.errors import ModelError
 from bwuq.fitting import Parameterization, identify
 from bwuq.model import WIRE_CABLE
@@ -95,7 +95,7 @@ def replicate(job) -> dict:
                                              seed=int(np.random.SeedSequence(seed + [formula]).generate_state(1)[0]),
                                              formula=formula)
         n = flat[:, 4]
-        lo, hi = sampling.shortest_interval(n, 0.9)
+        lo, hi = stats.shortest_interval(n, 0.9)
         post[formula] = {"median": float(np.median(n)), "lo": lo, "hi": hi, "tau_max": float(np.max(tau)),
                          "hist": np.histogram(n, bins=NBINS)[0].tolist()}
     return {"key": job["key"], "rows": rows, "posterior": post, "lm_n": float(fit.params.n),

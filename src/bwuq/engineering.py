@@ -47,9 +47,9 @@ import numpy as np
 from .errors import ModelError
 from .model import z_max
 from .records import json_safe
-from .sampling import shortest_interval
 from .signals import harmonics
 from .simulation import steady_states
+from .stats import shortest_interval
 
 __all__ = ["QUANTITIES", "KEYS", "KD_TRAVEL", "KD_LEVELS", "SUBSTEPS", "MAX_SUBSTEPS", "BAND", "DEFINITIONS",
            "loop_quantities", "kept_periods", "record_periods", "kept_samples", "record_quantities", "raw_record", "measured", "steady_loops",

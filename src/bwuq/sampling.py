@@ -28,6 +28,7 @@ from .model import NAMES, BoucWen, z_max
 from .posterior import LogPosterior
 from .records import json_safe
 from .runner import single_threaded_children
+from .stats import shortest_interval
 
 TAU_MULTIPLE = 50
 RHAT_MAX = 1.01
@@ -751,17 +752,6 @@ def stuck_warnings(logpost: LogPosterior, params: dict) -> list[str]:
             out.append(f"{name} did not move (posterior sd {sd:.3g} against a prior of scale {scale:.3g}): stuck at "
                        f"a prior bound or a degenerate likelihood; its ESS and R-hat mean nothing")
     return out
-
-
-def shortest_interval(v, prob=0.9) -> list[float]:
-    """The shortest interval holding a fraction prob of the samples v."""
-    v = np.sort(np.asarray(v, dtype=float).ravel())
-    m = int(math.ceil(prob * v.size))
-    if m < 1 or m > v.size:
-        return [math.nan, math.nan]
-    widths = v[m - 1:] - v[: v.size - m + 1]
-    i = int(np.argmin(widths))
-    return [float(v[i]), float(v[i + m - 1])]
 
 
 def _f(ds, name):
