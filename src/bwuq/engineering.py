@@ -272,12 +272,6 @@ def _substeps(P, amplitude: float, L: int) -> int:
     return int(2 ** np.clip(np.ceil(np.log2(max(need, 1.0))), np.log2(SUBSTEPS), np.log2(MAX_SUBSTEPS)))
 
 
-def _steady_rows(P, control: str, h_in, omega: float, mass: float, L: int, substeps: int):
-    """(x, F), each (D, L): the steady state of each parameter row at the input h_in, all
-    rows at once (bwuq.simulation.steady_states); NaN rows where there is none."""
-    return steady_states(P, control, h_in, omega, mass, L=L, substeps=substeps)
-
-
 def _drop_runaways(X, F, control: str, limit: float) -> None:
     """NaN (in place) the rows whose output's range exceeds ``limit``: RK4 steps too few for
     that row's stiffness."""
@@ -294,7 +288,7 @@ def steady_loops(P, exp, test: int, L: int = 256, substeps: int | None = None) -
     of that discretisation), more if the rows' stiffness needs them (from SUBSTEPS)."""
     P = np.atleast_2d(np.asarray(P, dtype=float))
     s = max(int(substeps or 0), _substeps(P, float(exp.amplitude[test]), L))
-    X, F = _steady_rows(P, exp.control, _input(exp, test), float(exp.omega[test]), exp.mass, L, s)
+    X, F = steady_states(P, exp.control, _input(exp, test), float(exp.omega[test]), exp.mass, L=L, substeps=s)
     y_meas = float(exp.force_amplitude[test] if exp.control == "displacement" else exp.amplitude[test])
     _drop_runaways(X, F, exp.control, 2 * RUNAWAY * y_meas)
     return X, F
@@ -374,7 +368,7 @@ def amplitude_curves(P, control: str, mass: float, amplitudes, frequency: float,
     for a, amp in enumerate(A):
         reach = amp if control == "displacement" else amp / max(float(np.median(P[:, 0])), 1e-300)  # x <= F / b
         s = max(int(substeps or 0), _substeps(P, reach, L))
-        X, F = _steady_rows(P, control, [0.0, amp, 0.0], 2 * np.pi * frequency, mass, L, s)
+        X, F = steady_states(P, control, [0.0, amp, 0.0], 2 * np.pi * frequency, mass, L=L, substeps=s)
         with np.errstate(all="ignore"):
             typical = np.nanmedian(np.ptp(F if control == "displacement" else X, axis=1))
         _drop_runaways(X, F, control, RUNAWAY * typical)

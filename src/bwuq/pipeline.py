@@ -85,7 +85,8 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
 def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int, priors: dict) -> dict:
     """The settings that define a posterior's likelihood (stored in its fingerprint: a chain
     made with others is another run's)."""
-    return {"model": fit.model, "residual": residual, "formula": int(fit.settings["formula"]), "viscous": bool(fit.settings["viscous"]),
+    return {"model": fit.model, "residual": residual, "formula": int(fit.settings["formula"]),
+            "viscous": bool(fit.settings["viscous"]),
             "offset": offset_mode(fit), "offset_tests": sorted(fit.test_offsets),
             "discrepancy": "on" if discrepancy else "off",
             "z0": "fit" if fit.settings.get("z0") is not None else "rest", "harmonics": exp.N,

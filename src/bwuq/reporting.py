@@ -614,7 +614,8 @@ def read_sample_folder(out_dir) -> tuple[dict, dict, object]:
             raise RecordError(p, MISSING)
     summary, ident = _read_json(sj), _read_json(ij)
     from .models import named_in
-    named_in(summary, sj), named_in(ident, ij)
+    named_in(summary, sj)
+    named_in(ident, ij)
     try:
         st = summary["settings"]
         int(st["harmonics"]), int(st["samples_per_period"]), list(summary["correlation"]["names"])

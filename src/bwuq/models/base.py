@@ -104,7 +104,7 @@ class Model:
         def row(p):
             out = {"name": p.name, "symbol": p.symbol, "unit": u.unit(p.dimension) or "dimensionless",
                    "description": p.description}
-            if hasattr(p, "bounds"):
+            if isinstance(p, Parameter):
                 out.update(bounds=list(p.bounds), prior=p.prior)
             return out
 
