@@ -81,11 +81,17 @@ def test_a_fingerprint_without_a_model_is_boucwens():
     assert "model" in mismatch(stored, {"files": [], "settings": {"model": "dahl", "residual": "output"}})
 
 
-def test_a_registered_class_without_kernels_is_refused_in_one_line(set1_folder, capsys, monkeypatch):
-    """A class registered (one line: register) but not Bouc-Wen: the kernels cannot run it
-    yet, so identify says so in one line (exit 2) instead of fitting Bouc-Wen under its name."""
-    monkeypatch.setitem(models.REGISTRY, "toy", "bwuq.models.boucwen:MODEL")
+LAWLESS = None  # set by the test below: a class registered with no rate and force
+
+
+def test_a_registered_class_without_a_law_is_refused_in_one_line(set1_folder, capsys, monkeypatch):
+    """A class registered (one line: register) that declares no state derivative and force:
+    nothing can simulate it, so identify says so in one line (exit 2)."""
+    import dataclasses
+    import dahl_model
+    monkeypatch.setitem(globals(), "LAWLESS", dataclasses.replace(dahl_model.MODEL, name="toy", rate=None, force=None))
+    monkeypatch.setitem(models.REGISTRY, "toy", f"{__name__}:LAWLESS")
     assert "toy" in models.names()
     assert main(["identify", str(set1_folder), "--model", "toy"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["bwuq identify: error: model 'toy' is registered but bwuq's kernels run only boucwen so far"]
+    assert err == ["bwuq identify: error: model toy declares no rate and force functions: it cannot be simulated"]

@@ -414,7 +414,7 @@ def tail_noise(exp, params, substeps: int = 2) -> tuple[np.ndarray, np.ndarray]:
         inp = _padded((one.x if exp.control == "displacement" else one.F)[0], H)[None]
         x, F = (inp, h[None]) if exp.control == "displacement" else (h[None], inp)
         ex = dataclasses.replace(one, x=x, F=F, x_var=np.zeros_like(x), F_var=np.zeros_like(F))
-        r = make_residual(ex, "output", "unit", substeps)(params.to_array())
+        r = make_residual(ex, "output", "unit", substeps, model=params.model)(params.to_array())
         tail = np.r_[r[exp.N + 1 : H + 1], r[H + 1 + exp.N :]]
         s2[j], nu[j] = float(np.mean(tail ** 2)), 2.0 * (H - exp.N)
     return s2, nu
@@ -436,12 +436,14 @@ def with_tail_noise(noise: NoiseModel, exp, params, substeps: int = 2) -> NoiseM
 
 
 def fitted_columns(params, n_columns: int) -> np.ndarray:
-    """The Jacobian columns (over p = (b, alpha, beta, gamma, n, c, F0), then the residual's
-    own extra parameters) a fit can move: the five Bouc-Wen ones, c and F0 where non-zero,
-    every extra one. Removing a direction a fit held fixed keeps the test exact (one
-    degree of freedom less)."""
-    base = [0, 1, 2, 3, 4] + ([5] if params.c != 0.0 else []) + ([6] if params.F0 != 0.0 else [])
-    return np.array(base + list(range(7, n_columns)), dtype=int)
+    """The Jacobian columns (over the model's p, then the residual's own extra parameters) a
+    fit can move: the model's parameters, its optional ones (c, F0) where non-zero, every
+    extra one. Removing a direction a fit held fixed keeps the test exact (one degree of
+    freedom less)."""
+    from .models import get
+    spec = get(params.model)
+    base = [i for i, k in enumerate(spec.parameter_names) if k not in spec.optional or getattr(params, k) != 0.0]
+    return np.array(base + list(range(len(spec.parameters), n_columns)), dtype=int)
 
 
 def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=None, F0j=None) -> dict:
@@ -456,7 +458,7 @@ def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=No
 
     kind = "output" if kind == "pipeline" else kind
     F0j = dict(F0j or {})
-    res = make_residual(exp, kind, "unit", substeps, fit_z0=z0 is not None, offsets=tuple(F0j))
+    res = make_residual(exp, kind, "unit", substeps, fit_z0=z0 is not None, offsets=tuple(F0j), model=params.model)
     p = np.r_[params.to_array(), list(F0j.values()), [] if z0 is None else z0]
     noise = noise_model(exp, kind, res)
     if kind == "output":
@@ -468,7 +470,7 @@ def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=No
     if periodic.size:
         ep = exp if periodic.size == exp.M else exp.subset(periodic)
         for s in (substeps, 4 * substeps, 16 * substeps):  # a stiff loop may need more than the fit's
-            rr = make_residual(ep, "output", "unit", s)(params.to_array())
+            rr = make_residual(ep, "output", "unit", s, model=params.model)(params.to_array())
             if np.all(np.isfinite(rr)):
                 out["harmonic_nrmse"] = harmonic_nrmse(ep, rr)
                 break

@@ -189,11 +189,13 @@ def check_order_args(args):
 
 def identify_json(manifest, exp, fit, seconds: float, start: str = "paper") -> dict:
     """The identify JSON: the fit (Fit.to_json) with the run's manifest, files and tests."""
+    from .models import get as get_model
     data = fit.to_json()
     data["settings"].update({"manifest": str(Path(manifest.path).resolve()), "isolator": manifest.name,
                              "files": resolved(exp.files), "seconds": round(seconds, 3), "start": start,
                              "units": manifest.units.as_dict()})
-    data["units"] = {k: manifest.units.unit(k) for k in data["parameters"]}  # each parameter's, from [units]
+    spec = get_model(fit.model)
+    data["units"] = {k: manifest.units.unit(spec.dimension(k)) for k in data["parameters"]}  # from [units]
     data["tests"] = [{"file": f, "frequency": float(om / (2 * np.pi)), "amplitude": float(a), "periods": int(p),
                       "selection": sel}
                      for f, om, a, p, sel in zip(exp.files, exp.omega, exp.amplitude, exp.n_periods, exp.selection)]
@@ -207,11 +209,11 @@ def run_identify(manifest_path, args):
     manifest, exp = load_experiment(manifest_path, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
     start = getattr(args, "start", "paper")
-    resolve_model(args, manifest)
+    model = resolve_model(args, manifest, "identify")
     resolve_offset(args, exp)  # a plan the records cannot have is an error before any work
     fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
                    constraint=args.constraint, viscous=args.viscous, offset=args.offset, fixed=fixed_args(args),
-                   starts=start, z0=getattr(args, "z0", "rest"))
+                   starts=start, z0=getattr(args, "z0", "rest"), model=model)
     return manifest, fit, identify_json(manifest, exp, fit, time.perf_counter() - t0, start)
 
 
@@ -443,7 +445,7 @@ def cmd_sample(args) -> int:
         check_writable(out / name, inputs, args.force)
     manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
-    resolve_model(args, manifest)
+    resolve_model(args, manifest, "sample")
     plan = resolve_offset(args, exp)
     nz = exp.M if args.z0 == "fit" else 0
     names = coordinate_names(args.formula, args.viscous, plan.global_F0) + tuple(f"z0[{j}]" for j in range(nz))
@@ -621,13 +623,14 @@ def cmd_models(args) -> int:
     return 0
 
 
-def resolve_model(args, manifest) -> str:
-    """The model class of a run: --model, else the manifest's ``model``; only Bouc-Wen has
-    kernels yet (ModelError for another registered class)."""
+def resolve_model(args, manifest, stage: str) -> str:
+    """The model class of a run: --model, else the manifest's ``model``. Identify runs every
+    registered class; ``sample`` Bouc-Wen only so far (ModelError for another, naming it)."""
     from .models import DEFAULT
     name = getattr(args, "model", None) or manifest.model
-    if name != DEFAULT:
-        raise ModelError(f"model {name!r} is registered but bwuq's kernels run only {DEFAULT} so far")
+    if name != DEFAULT and stage == "sample":
+        raise ModelError(f"model {name!r}: bwuq sample runs {DEFAULT} only so far (bwuq identify runs every "
+                         f"registered class)")
     return name
 
 

@@ -105,7 +105,7 @@ def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
             row = (f"{k:<10}{v:>13.6g}{se:>13.3g}{_relative(v, se):>11}"
                    + (f"{ne:>13.3g}{_relative(v, ne):>11}" if noise else ""))
         lines.append(row + (f"{truth.get(k, 0.0):>13.6g}" if truth else ""))
-    lines.append(f"z_m = {fit.params.z_m:.6g} (eq. 6); cost = {fit.cost:.6g}; converged = {fit.converged}")
+    lines.append("; ".join(filter(None, [_derived(fit), f"cost = {fit.cost:.6g}", f"converged = {fit.converged}"])))
     corr = _correlations(fit)
     if corr:
         lines.append("correlations above 0.1: " + ", ".join(f"{a}-{b} {c:+.3f}" for a, b, c in corr))
@@ -113,6 +113,11 @@ def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
     lines += error_lines(fit)
     lines += adequacy_lines(fit.adequacy)
     return (f"{name}\n" if name else "") + "\n".join(lines)
+
+
+def _derived(fit) -> str:
+    from .models import get
+    return get(fit.model).derived_text(fit.params)
 
 
 def fit_repr(fit) -> str:
@@ -132,6 +137,7 @@ def fit_html(fit) -> str:
     extra = "".join(f"<p>{e(line)}</p>" for line in offset_lines(fit) + error_lines(fit) + adequacy_lines(fit.adequacy))
     return ("<table><tr><th>parameter</th><th>estimate</th><th>std. error</th><th>relative</th>"
             + ("<th>noise s.e.</th>" if noise else "") + f"</tr>{rows}</table>"
-            f"<p>cost {fit.cost:.6g}; converged {fit.converged}; z_m = {fit.params.z_m:.6g}</p>{extra}"
+            f"<p>cost {fit.cost:.6g}; converged {fit.converged}{'; ' + e(_derived(fit)) if _derived(fit) else ''}"
+            f"</p>{extra}"
             f"<details><summary>{len(fit.starts)} starts</summary><table><tr><th>start</th><th>stage</th>"
             f"<th>cost</th><th>status</th></tr>{starts}</table></details>")

@@ -107,6 +107,20 @@ class Parameterization:
         """The model parameters this parameterisation identifies, in the order of ALL_NAMES."""
         return NAMES + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
 
+    @property
+    def p_names(self) -> tuple[str, ...]:
+        """The model's entries of p, in order (the nuisance entries follow)."""
+        return ALL_NAMES
+
+    @property
+    def staged(self) -> tuple[str, ...]:
+        """Parameters held at their start in a first LM stage (:func:`run_start`)."""
+        return ("n",)
+
+    def classify(self, params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
+        """A start's status (:func:`classify`)."""
+        return classify(params, cost, exp, ok)
+
     def _slots(self, th):
         """(beta', gamma') of the formula and d(beta', gamma')/d(slot values)."""
         c = self.constraint
@@ -267,14 +281,15 @@ class Fit:
     def from_json(cls, data: dict) -> "Fit":
         """The Fit of :meth:`to_json` (a ``bwuq identify --json`` file, read); a JSON without
         ``"model"`` is Bouc-Wen's, one naming an unknown model a RecordError."""
-        from .models import named_in
+        from .models import get, named_in
         model = named_in(data, "the identify JSON")
         keys = tuple(data["parameters"])
-        params = BoucWen(**{k: float(v) for k, v in data["parameters"].items()})
+        spec = get(model)
+        params = spec.params(**{k: float(v) for k, v in data["parameters"].items()})
         nan = float("nan")
         corr = np.array([[nan if v is None else v for v in row] for row in data["correlation"]], dtype=float)
         starts = tuple(StartResult({**s.get("start", {}), "stage": s.get("stage"), "index": s.get("index")},
-                                   None if s.get("parameters") is None else BoucWen(**s["parameters"]),
+                                   None if s.get("parameters") is None else spec.params(**s["parameters"]),
                                    nan if s.get("cost") is None else float(s["cost"]), s["status"], "", 0)
                        for s in data.get("starts", []))
         se = {k: nan if data["standard_errors"].get(k) is None else float(data["standard_errors"][k]) for k in keys}
@@ -508,10 +523,10 @@ def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict,
         return StartResult(label, None, np.inf, "failed", str(e), 0)
     nfev = 0
     free = par.free
+    held = [par.names.index(k) for k in par.staged if k not in dict(par.fixed)]
     try:
-        if staged and "n" not in dict(par.fixed):
-            i_n = par.names.index("n")
-            theta0, sol = _lm(res, par, theta0, max_nfev, [i for i in free if i != i_n])
+        if staged and held:
+            theta0, sol = _lm(res, par, theta0, max_nfev, [i for i in free if i not in held])
             nfev = sol.nfev
         theta, sol = _lm(res, par, theta0, max_nfev, free)
         nfev += sol.nfev
@@ -522,7 +537,7 @@ def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict,
     except ModelError as e:
         return StartResult(label, None, np.inf, "failed", str(e), nfev)
     cost = float(sol.cost)
-    status = classify(params, cost, res.exp, sol.status > 0)
+    status = par.classify(params, cost, res.exp, sol.status > 0)
     return StartResult(label, params, cost, status, sol.message, nfev, theta)
 
 
@@ -534,8 +549,8 @@ def _covariance(J, T, par: Parameterization, s2: float = 1.0) -> tuple[dict, np.
     scale[~(scale > 0)] = 1.0
     Js = J / scale
     cov_t = s2 * np.linalg.pinv(Js.T @ Js) / np.outer(scale, scale)
-    keys = par.reported
-    idx = [ALL_NAMES.index(n) for n in keys]
+    keys, P = par.reported, len(par.p_names)
+    idx = [par.p_names.index(n) for n in keys]
     full = T @ cov_t @ T.T
     cov = full[np.ix_(idx, idx)]
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
@@ -544,7 +559,7 @@ def _covariance(J, T, par: Parameterization, s2: float = 1.0) -> tuple[dict, np.
     corr[~np.isfinite(corr)] = np.nan
     se = dict(zip(keys, sd))
     for i, j in enumerate(par.offsets):  # the per-test offsets' errors too (no correlations reported)
-        se[f"F0[{j}]"] = float(np.sqrt(max(full[len(ALL_NAMES) + i, len(ALL_NAMES) + i], 0.0)))
+        se[f"F0[{j}]"] = float(np.sqrt(max(full[P + i, P + i], 0.0)))
     return se, corr
 
 
@@ -810,28 +825,87 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
         good = [best1]
     settings = _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, res.substeps,
                          history, N_equation)
-    settings["fixed"] = fixed
+    return _finish(exp, kind, res, par, good, results, {**settings, "fixed": fixed})
+
+
+def _finish(exp, kind, res, par, good, results, settings) -> Fit:
+    """The Fit of the lowest-cost usable start ``good`` on its residual ``res``: standard
+    errors both ways, the per-test offsets (and fitted z(0)) into ``settings``, the lack of fit."""
     if not good:
         tried = "; ".join(f"{s.start.get('index')} ({s.start.get('stage')}): {s.status}" for s in results)
-        raise IdentificationError(f"no start converged ({len(results)} tried, residual {residual}: {tried}); check the "
-                                  f"records' columns, units and control mode with bwuq inspect", results)
+        raise IdentificationError(f"no start converged ({len(results)} tried, residual {settings['residual']}: "
+                                  f"{tried}); check the records' columns, units and control mode with bwuq inspect",
+                                  results)
     best = min(good, key=lambda s: s.cost)
     se, corr = uncertainty(res, par, best.theta)
     noise_se, _, error_model = noise_uncertainty(res, par, best.theta)
-    tail = par.to_p(best.theta)[0][len(ALL_NAMES):]
+    tail = par.to_p(best.theta)[0][len(par.p_names):]
     F0j = dict(zip(par.offsets, (float(v) for v in tail[: len(par.offsets)])))
-    z0 = tail[len(par.offsets):] if fit_z0 else None
-    if fit_z0:
+    z0 = tail[len(par.offsets):] if par.extra else None
+    if par.extra:
         settings["z0"] = [float(v) for v in z0]
     settings["offsets"] = {"per_test": list(par.offsets), "fitted": {
         f"F0[{j}]": {"test": j, "value": v, "se": float(se.pop(f"F0[{j}]"))} for j, v in F0j.items()}}
     for j in F0j:
         noise_se.pop(f"F0[{j}]", None)
     # the time-domain fit's NRMSE on the periodic steady states: at substeps that resolve a stiff loop
-    adequacy = fit_adequacy(exp, kind, best.params, len(par.names) - len(fixed), res.substeps if kind != "time" else 16,
-                            z0, F0j)
+    adequacy = fit_adequacy(exp, kind, best.params, len(par.names) - len(par.fixed),
+                            res.substeps if kind != "time" else 16, z0, F0j)
     return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings,
                adequacy, noise_se, error_model)
+
+
+def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weights: str = "unit",
+                   viscous: bool = False, starts=None, substeps: int = 2, max_nfev: int = 2000, offset: bool = False,
+                   fixed: dict | None = None, offsets=()) -> Fit:
+    """Identify the parameters of a registered model class other than Bouc-Wen (bwuq.models)
+    on its output residual (the ``pipeline``), from its starts (the loops' geometry) or
+    ``starts`` (its Params); the RK4 substeps refined as :func:`identify` does, standard
+    errors both ways, the lack of fit. ``viscous``, ``offset``, ``fixed``, ``offsets`` as
+    :func:`identify`.
+
+    Examples
+    --------
+    >>> identify_class(None, "boucwen", residual="equation")
+    Traceback (most recent call last):
+    ...
+    bwuq.errors.ModelError: model boucwen supports the output residual here, not equation
+    """
+    from .models import get
+    from .models.base import Coordinates
+    spec = get(model)
+    if spec.rate is None or spec.force is None:
+        raise ModelError(f"model {model} declares no rate and force functions: it cannot be simulated")
+    if starts is None and spec.starts is None:
+        raise ModelError(f"model {model} declares no starts: give them (starts=)")
+    if residual not in ("pipeline", "output"):
+        raise ModelError(f"model {model} supports the output residual here, not {residual}")
+    if exp.control not in spec.controls:
+        raise ModelError(f"model {model} supports {' and '.join(spec.controls)} control, not {exp.control} control")
+    fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in (fixed or {}).items()}
+    par = Coordinates(model, viscous, offset, 0, tuple(sorted(fixed.items())), tuple(int(j) for j in offsets))
+    switch = {k: 0.0 for k, on in (("c", viscous), ("F0", offset)) if not on and k in spec.parameter_names}
+    pairs = [(o, s.replace(**switch)) for o, s in (spec.starts(exp) if starts is None else
+                                                   [("given", s) for s in starts])]
+    tail = (test_offsets(exp) if par.offsets else np.zeros(exp.M))[list(par.offsets)]
+
+    def rebuild(s):
+        return make_residual(exp, "output", weights, s, offsets=par.offsets, model=model)
+
+    res = rebuild(substeps)
+    results = [run_start(res, par, s, _label(i, s, o, "output"), max_nfev, staged=False,
+                         theta0=par.from_params(s, tail)) for i, (o, s) in enumerate(pairs)]
+    good, history = _usable(results), []
+    if good:
+        best0 = min(good, key=lambda s: s.cost)
+        best1, res, history = check_discretisation(res, par, best0, max_nfev, rebuild)
+        results += [best1] if best1 is not best0 else []
+        good = [best1]
+    settings = {"model": model, "residual": residual, "weights": weights, "viscous": viscous, "offset": offset,
+                "fit_z0": False, "harmonics": exp.N, "samples_per_period": exp.L, "substeps": res.substeps,
+                "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
+                "control": exp.control, "mass": exp.mass, "tests": exp.M, "fixed": fixed}
+    return _finish(exp, "output", res, par, good, results, settings)
 
 
 class IdentificationError(ModelError):

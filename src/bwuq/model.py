@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from .errors import ModelError
+from .models import DEFAULT
 
 NAMES = ("b", "alpha", "beta", "gamma", "n")
 ALL_NAMES = NAMES + ("c", "F0")  # the order of the kernels' parameter vector p
@@ -74,6 +75,8 @@ class BoucWen:
         if self.n <= 0:
             raise ModelError(f"exponent n = {self.n} must be positive")
 
+    model = DEFAULT  # the registered class (bwuq.models) these are the parameters of
+
     # --- array form used by the kernels: (b, alpha, beta, gamma, n, c, F0)
     def to_array(self) -> np.ndarray:
         return np.array([getattr(self, k) for k in ALL_NAMES])
@@ -83,6 +86,10 @@ class BoucWen:
         """From (b, alpha, beta, gamma, n[, c[, F0]]); entries past F0 (nuisance) are ignored."""
         p = [float(v) for v in p[: len(ALL_NAMES)]]
         return cls(*p[:5], c=p[5] if len(p) > 5 else 0.0, F0=p[6] if len(p) > 6 else 0.0)
+
+    def replace(self, **named) -> "BoucWen":
+        """A copy with some values changed (as :meth:`bwuq.models.base.Params.replace`)."""
+        return dataclasses.replace(self, **named)
 
     def as_dict(self, viscous: bool | None = None, offset: bool | None = None) -> dict:
         """The parameters by name; c and F0 when asked for (default: when non-zero)."""

@@ -56,7 +56,7 @@ def _starts(exp, starts, viscous):
 
 def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, constraint: str = "none",
              viscous: bool = False, offset=None, fixed: dict | None = None, starts="paper",
-             z0: str = "rest"):
+             z0: str = "rest", model: str | None = None):
     """The LM estimate (bwuq.fitting.identify) with the CLI's defaults: ``offset`` None is
     auto (bwuq.offsets: the sensor zero measured at rest, an offset of its own for a test
     without a rest segment), "none", "global" (one F0) or "per-test"; ``starts`` "paper"
@@ -64,7 +64,10 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     {name: value} held at those values (LM and, through the fit, the posterior); ``z0``
     "rest" or "fit" (the time-domain residual's z(0)). The plan's warnings (a device whose
     loops are not centred on its zero at rest) are issued as RecordWarning; what was done
-    and why is ``settings["offsets"]``."""
+    and why is ``settings["offsets"]``. ``model``: a registered class (bwuq.models; None:
+    Bouc-Wen), another than Bouc-Wen identified on its output residual from its own starts
+    (bwuq.fitting.identify_class; ``formula``, ``constraint``, ``starts`` and ``z0`` are
+    Bouc-Wen's)."""
     import warnings
 
     from .errors import RecordWarning
@@ -74,9 +77,15 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     plan = resolve_offset(offset, exp)
     for w in plan.warnings(exp):
         warnings.warn(RecordWarning(w), stacklevel=2)
-    result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint, viscous=viscous,
-                 starts=_starts(exp, starts, viscous), offset=plan.global_F0, fit_z0=z0 == "fit", fixed=fixed,
-                 offsets=plan.tests)
+    from .models import DEFAULT
+    if model not in (None, DEFAULT):
+        from .fitting import identify_class
+        result = identify_class(exp, model, residual, weights, viscous, offset=plan.global_F0, fixed=fixed,
+                                offsets=plan.tests)
+    else:
+        result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint,
+                     viscous=viscous, starts=_starts(exp, starts, viscous), offset=plan.global_F0,
+                     fit_z0=z0 == "fit", fixed=fixed, offsets=plan.tests)
     result.settings["offset_reason"] = plan.reason
     result.settings["offsets"] = {**plan.summary(exp), "fitted": result.settings["offsets"]["fitted"]}
     return result

@@ -24,7 +24,7 @@ import numpy as np
 from . import kernels
 from .errors import ModelError, RecordError
 from .model import ALL_NAMES, BoucWen
-from .models import named_in
+from .models import DEFAULT, get, named_in
 from .timedomain import ZTOL, displacement_path, force_half_steps
 
 BAND = (0.05, 0.95)
@@ -44,6 +44,7 @@ class Source:
     mass: float
     units: dict
     shape: np.ndarray | None = None  # standardized quantiles of the fit's own errors at adequacy.SHAPE_PROBS
+    model: str = DEFAULT  # the model class (bwuq.models) whose parameter rows these are
 
 
 def _read_json(path: Path) -> dict:
@@ -62,20 +63,20 @@ def _identify_source(path: Path) -> Source:
     par = data.get("parameters")
     if not isinstance(st, dict) or not isinstance(par, dict) or "control" not in st:
         raise RecordError(path, "not a bwuq identify JSON (no parameters and settings with the control mode)")
-    named_in(data, path)
+    model = named_in(data, path)
     try:
-        p = BoucWen(**{k: float(par[k]) for k in ALL_NAMES if k in par}).to_array()
+        p = get(model).params(**{k: float(v) for k, v in par.items()}).to_array()
         mass = float(st.get("mass", 0.0))
-    except (TypeError, ValueError, KeyError) as e:
+    except (TypeError, ValueError, KeyError, ModelError) as e:
         raise RecordError(path, f"unusable parameters ({e})") from None
-    return Source(str(path), "identify", p[None, :], None, math.nan, str(st["control"]), mass, {})
+    return Source(str(path), "identify", p[None, :], None, math.nan, str(st["control"]), mass, {}, model=model)
 
 
 def fit_source(fit) -> Source:
     """A prediction source from an LM fit (bwuq.fitting.Fit): its point estimate."""
     st = fit.settings
     return Source("fit", "identify", fit.params.to_array()[None, :], None, math.nan, str(st["control"]),
-                  float(st.get("mass", 0.0)), {})
+                  float(st.get("mass", 0.0)), {}, model=fit.model)
 
 
 def posterior_source(dt, control: str, mass: float, draws: int, seed: int, where: str) -> Source:
@@ -127,14 +128,24 @@ def load_source(path, draws: int = 200, seed: int = 0) -> Source:
     return src
 
 
-def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8):
+def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8, model: str = DEFAULT):
     """The output along a record from rest for each parameter row of p (D, 7): the force
     under displacement control (z along the displacement path by kernels.path_z, to a
     local error ZTOL of the z range), the displacement under force control with mass (RK4,
-    ``substeps`` per sample). NaN rows where a simulation failed."""
+    ``substeps`` per sample). NaN rows where a simulation failed. Another model class
+    (``model``, rows in its parameter order): its transient from rest (bwuq.simulation)."""
     P = np.atleast_2d(np.asarray(p, dtype=float))
     t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
     out = np.full((P.shape[0], t.size), np.nan)
+    if model != DEFAULT:
+        from .simulation import transient
+        spec = get(model)
+        for d, q in enumerate(P):
+            try:
+                out[d] = transient(spec.params(q), control, t, u, mass, substeps)[1]
+            except ModelError:
+                pass
+        return out
     if control == "displacement":
         nodes, at, xd, xdd = displacement_path(t, u)
         Z = np.empty(t.size)
@@ -317,7 +328,7 @@ def predict(source: Source, t, signal, measured=None, seed: int = 0, zero="rest"
     off = (rz.displacement, rz.force) if source.control == "displacement" else (rz.force, rz.displacement)
     signal = np.asarray(signal, dtype=float) - off[0]
     measured = None if measured is None else np.asarray(measured, dtype=float) - off[1]
-    sims = simulate_record(source.params, source.control, t, signal, source.mass)
+    sims = simulate_record(source.params, source.control, t, signal, source.mass, model=source.model)
     good = np.all(np.isfinite(sims), axis=1)
     if not good.any():
         raise ModelError("no draw could be simulated along this record")

@@ -66,6 +66,8 @@ class Evaluator:
 
     kind = ""
     always_jac = False  # the sensitivities ride along with the simulation: keep J for the next call
+    names = ALL_NAMES  # the model's entries of p (Bouc-Wen's unless a subclass says otherwise)
+    f0 = ALL_NAMES.index("F0")  # where the force offset sits in p
 
     def __init__(self, exp: Experiment, weights_scheme: str, substeps: int, tol: float, L: int | None,
                  offsets=()):
@@ -73,7 +75,8 @@ class Evaluator:
         self.offsets = np.asarray(offsets, dtype=np.int64).reshape(-1)
         if self.offsets.size and (exp.control != "displacement" or np.any(self.offsets >= exp.M)):
             raise ModelError("per-test offsets are the force sensor's, under displacement control, one per test")
-        self.n_params = kernels.NP + self.offsets.size
+        self.n_model = len(self.names)
+        self.n_params = self.n_model + self.offsets.size
         self.substeps, self.tol = int(substeps), float(tol)
         self.w = weights(exp, weights_scheme)
         self.sqrtw = np.sqrt(self.w)
@@ -93,7 +96,7 @@ class Evaluator:
         p = np.asarray(p, dtype=float)
         if p.shape != (self.n_params,):
             extra = f" and the offsets of tests {', '.join(map(str, self.offsets))}" if self.offsets.size else ""
-            raise ModelError(f"parameter vector must have {self.n_params} entries ({', '.join(ALL_NAMES)}{extra})")
+            raise ModelError(f"parameter vector must have {self.n_params} entries ({', '.join(self.names)}{extra})")
         key = p.tobytes()
         if self._cache is not None and self._cache[0] == key and (self._cache[2] is not None or not jac):
             return self._cache[1].copy(), (None if self._cache[2] is None else self._cache[2].copy())
@@ -108,20 +111,20 @@ class Evaluator:
     def test_force_offsets(self, ps) -> np.ndarray:
         """(W, M) force offset of every test, F0 + F0_j, for parameter rows ``ps`` (W, n_params)."""
         ps = np.atleast_2d(ps)
-        f = np.repeat(ps[:, 6:7], self.exp.M, axis=1)
-        f[:, self.offsets] += ps[:, kernels.NP:]
+        f = np.repeat(ps[:, self.f0 : self.f0 + 1], self.exp.M, axis=1)
+        f[:, self.offsets] += ps[:, self.n_model :]
         return f
 
     def with_offset_columns(self, J) -> np.ndarray:
-        """J (size, 7) -> (size, n_params): the column of each per-test offset F0_j is the F0
-        column on test j's rows (dr_j/dF0_j = dr_j/dF0), zero elsewhere."""
+        """J (size, model's P) -> (size, n_params): the column of each per-test offset F0_j is
+        the F0 column on test j's rows (dr_j/dF0_j = dr_j/dF0), zero elsewhere."""
         if not self.offsets.size:
             return J
-        K = 2 * self.exp.N + 1
+        K, nm = 2 * self.exp.N + 1, self.n_model
         out = np.zeros((J.shape[0], self.n_params))
-        out[:, : kernels.NP] = J
+        out[:, :nm] = J
         for i, j in enumerate(self.offsets):
-            out[j * K : (j + 1) * K, kernels.NP + i] = J[j * K : (j + 1) * K, 6]
+            out[j * K : (j + 1) * K, nm + i] = J[j * K : (j + 1) * K, self.f0]
         return out
 
     def uncached(self, p, jac: bool = True):
@@ -359,8 +362,62 @@ class MassResidual(Evaluator):
         self._cache = None
 
 
+class ModelResidual(Evaluator):
+    """The output residual of any registered model class (bwuq.models) under displacement
+    control, by the kernels generated for it (bwuq.numerics.generic): the measured force
+    harmonics minus those of the periodic steady state, found by Newton shooting on the
+    states' y(0), with its Jacobian from the variational equations. Each evaluation starts
+    the shooting from the last one's y(0), or, once anchored, from the anchor's."""
+
+    kind = "output"
+    always_jac = True
+
+    def __init__(self, exp, model, weights_scheme="unit", substeps=2, tol=1e-11, L=None, offsets=()):
+        from .numerics.generic import compiled
+        if exp.control not in model.controls:
+            raise ModelError(f"model {model.name} supports {' and '.join(model.controls)} control, "
+                             f"not {exp.control} control")
+        self.model, self.names, self.f0 = model, model.parameter_names, model.offset_index
+        super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
+        self.kern = compiled(model)
+        self.h = 2 * np.pi / exp.omega / (self.substeps * self.L)
+        vd = (np.zeros(exp.M) if exp.drift_velocity is None else exp.drift_velocity)[:, None]
+        c = np.ascontiguousarray
+        self.x_t, self.xd_t, self.xdd_t = c(self._synth(exp.x, 0)), c(self._synth(exp.x, 1) + vd), c(self._synth(exp.x, 2))
+        self.x_half, self.xd_half = c(self._half(exp.x, 0)), c(self._half(exp.x, 1) + vd)
+        self.state = np.zeros((exp.M, len(model.states)))
+        self.status = np.zeros(exp.M, dtype=np.int64)
+        self._anchor = None
+
+    def _compute(self, p, jac):
+        exp = self.exp
+        r, J = np.empty(self.size), np.empty((self.size, self.n_model))
+        if self._anchor is not None:
+            self.state[...] = self._anchor
+        pm = np.ascontiguousarray(np.repeat(p[None, : self.n_model], exp.M, axis=0))
+        pm[:, self.f0] = self.test_force_offsets(p)[0]  # test j's offset F0 + F0_j
+        yh, _ = exp.output()
+        ok = self.kern.output_disp(pm, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.x_half, self.xd_half, self.h,
+                                   self.substeps, yh, self.P, self.sqrtw, self.state, self.tol, kernels.MAXIT, r, J,
+                                   self.status)
+        if not ok:
+            self.state[...] = 0.0  # restart the shooting from rest next time
+            r[:], J[:] = np.nan, np.nan
+        return r, self.with_offset_columns(J)
+
+    def anchor(self, p) -> None:
+        """Start every later shooting from the steady state at p: the residual becomes a
+        function of p alone (identical numbers whatever the order of the evaluations)."""
+        self._anchor, self._cache = None, None
+        self.state[...] = 0.0
+        self._compute(np.asarray(p, dtype=float), True)
+        if not np.all(self.status >= 0):
+            raise ModelError("no periodic steady state at the anchor parameters")
+        self._anchor, self._cache = self.state.copy(), None
+
+
 def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit", substeps: int = 2,
-             v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None, offsets=()) -> Evaluator:
+             v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None, offsets=(), model=None) -> Evaluator:
     """r(p) and J(p) of one experiment, residual kind and weighting (eqs. 11-18): the
     evaluator of that mode (:class:`EquationResidual`, :class:`ShootingResidual`,
     :class:`MassResidual`), all behind the :class:`Evaluator` interface.
@@ -369,9 +426,17 @@ def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit"
     ``v_rel``: the equation residual's regularisation width (eq. 16); ``L``: points of the
     time grid per period (default: the records' resampling); ``tol``: the shooting tolerance;
     ``offsets``: the tests with a force offset F0_j of their own (after p's seven entries).
+    ``model``: a registered class's name (default Bouc-Wen, by its hand-tuned kernels); any
+    other runs through :class:`ModelResidual` on the residuals it supports.
     """
     if kind not in RESIDUALS:
         raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
+    from . import models
+    if model is not None and model != models.DEFAULT:
+        spec = models.get(model)
+        if kind not in spec.residuals or kind != "output":
+            raise ModelError(f"model {model} supports the {' and '.join(spec.residuals)} residual, not {kind}")
+        return ModelResidual(exp, spec, weights_scheme, substeps, tol, L, offsets)
     if kind == "equation":
         return EquationResidual(exp, weights_scheme, substeps, v_rel, tol, L, offsets)
     mass = exp.control == "force" and exp.mass > 0.0
@@ -386,7 +451,7 @@ def counting():
     """Count the residual evaluations made while the block runs (benchmarks): yields
     {kind: [residual evaluations, Jacobian evaluations, seconds spent in them]}."""
     counts: dict = {}
-    classes = (EquationResidual, ShootingResidual, MassResidual)
+    classes = (EquationResidual, ShootingResidual, MassResidual, ModelResidual)
     originals = {c: c._compute for c in classes}
 
     def counted(orig):

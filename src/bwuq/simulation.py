@@ -18,6 +18,7 @@ from scipy.interpolate import make_interp_spline
 from . import kernels
 from .errors import ModelError
 from .model import BoucWen
+from .models import DEFAULT
 from .signals import half_steps, synthesize, uniform_grid
 
 DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)  # the built-in example (bwuq demo)
@@ -42,8 +43,12 @@ def _check_control(control, mass, params):
         raise ModelError(f"unknown control mode {control!r}; expected displacement or force")
     if mass < 0:
         raise ModelError(f"mass {mass} must be >= 0")
-    if control == "force" and mass == 0.0 and params.c != 0.0:
+    if control == "force" and mass == 0.0 and getattr(params, "c", 0.0) != 0.0:
         raise ModelError("force control with a viscous term needs mass > 0")
+    from .models import get
+    spec = get(params.model)
+    if control not in spec.controls:
+        raise ModelError(f"model {spec.name} supports {' and '.join(spec.controls)} control, not {control} control")
 
 
 def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: float = 0.0,
@@ -67,6 +72,8 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
     def half(d):
         return np.ascontiguousarray(half_steps(h_in, L, s, omega=omega, deriv=d))
 
+    if params.model != DEFAULT:
+        return _class_steady_state(params, h_in, omega, mass, L, s, tol, half)
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
         Z = np.empty((L + 1, 1))
@@ -96,6 +103,24 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
     if it < 0:
         raise ModelError("no periodic steady state found (the shooting did not converge)")
     return Periodic(t, x, F, z)
+
+
+def _class_steady_state(params, h_in, omega, mass, L, s, tol, half) -> Periodic:
+    """:func:`steady_state` of a model class other than Bouc-Wen (displacement control), by
+    its generated shooting kernel (bwuq.numerics.generic); ``z`` its first state."""
+    from .models import get
+    from .numerics.generic import compiled
+    spec = get(params.model)
+    S, P = len(spec.states), len(spec.parameters)
+    Y = np.empty((L + 1, S))
+    it = compiled(spec).periodic(params.to_array(), half(0), half(1), 2 * np.pi / omega / (s * L), s, np.zeros(S),
+                                 tol, MAXIT, False, Y, np.empty((L + 1, S, S)), np.empty((0, S, P)))
+    if it < 0:
+        raise ModelError("no periodic steady state found (the shooting did not converge)")
+    x, xd, xdd = (np.ascontiguousarray(synthesize(h_in, L, omega, d)) for d in (0, 1, 2))
+    F = np.empty(L)
+    compiled(spec).forces(params.to_array(), x, xd, np.ascontiguousarray(Y[:L]), F)
+    return Periodic(np.arange(L) * (2 * np.pi / omega / L), x, mass * xdd + F, Y[:L, 0])
 
 
 def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, L: int = 256,
@@ -175,6 +200,8 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     spl = make_interp_spline(t, u, k=5)
     p = params.to_array()
     n = t.size
+    if params.model != DEFAULT:
+        return _class_transient(params, t, u, mass, s, spl, tau, dt)
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
         Z = np.empty((n, 1))
@@ -191,6 +218,21 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     Y = np.empty((n, 3))
     kernels.mass_pass(p, mass, spl(tau), dt, s, np.zeros(3), False, Y, np.empty((0, kernels.MASS_NS)))
     return Y[:, 0], u, Y[:, 2]
+
+
+def _class_transient(params, t, u, mass, s, spl, tau, dt):
+    """:func:`transient` of a model class other than Bouc-Wen (displacement control): its
+    generated kernel (bwuq.numerics.generic), RK4 at ``s`` steps of ``dt`` per sample on the
+    spline's x and xdot. Returns (x, F, states (n,) or (n, S))."""
+    from .models import get
+    from .numerics.generic import compiled
+    spec = get(params.model)
+    c = np.ascontiguousarray
+    Y, F = np.empty((t.size, len(spec.states))), np.empty(t.size)
+    if not compiled(spec).transient(params.to_array(), c(spl(tau)), c(spl(tau, 1)), dt, s, c(u), c(spl(t, 1)),
+                                    np.zeros(len(spec.states)), Y, F):
+        raise ModelError(f"model {spec.name}: the state became non-finite along the record")
+    return u, mass * spl(t, 2) + F, Y[:, 0] if Y.shape[1] == 1 else Y
 
 
 def add_noise(y, eps: float, model: str, rng: np.random.Generator, amplitude: float | None = None):
@@ -354,7 +396,8 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
             meta.append({"file": fname, "frequency": f, "amplitude": A})
             k += 1
     manifest = write_isolator(folder, name, mass, control, tests)
-    info = {"truth": params.as_dict(viscous=params.c != 0.0), "control": control, "mass": mass,
+    info = {"model": params.model, "truth": params.as_dict(viscous=getattr(params, "c", 0.0) != 0.0),
+            "control": control, "mass": mass,
             "noise": noise, "eps": eps, "seed": seed, "n_periods": n_periods,
             "rig": dataclasses.asdict(rig) if rig is not None else None,
             "samples_per_period": samples_per_period if fs is None else None, "fs": fs, "tests": meta}

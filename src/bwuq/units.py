@@ -58,6 +58,11 @@ DIMENSIONS = {
     "Qd": "{force}",
     "EDC": "{force}·{displacement}",
     "xi_eq": "",
+    # generic dimensions for the parameters of other model classes (bwuq.models)
+    "stiffness": "{force}/{displacement}",
+    "damping": "{force}·{time}/{displacement}",
+    "inverse_displacement": "1/{displacement}",
+    "dimensionless": "",
 }
 
 

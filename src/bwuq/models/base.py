@@ -1,5 +1,18 @@
 """What a hysteresis model class declares: its parameters, internal states, output force,
-the residuals it supports and its derived quantities (:class:`Model`).
+the residuals it supports and its derived quantities (:class:`Model`); the values of its
+parameters (:class:`Params`) and the coordinates LM steps in (:class:`Coordinates`).
+
+A class other than Bouc-Wen (whose hand-tuned kernels are its fast path) runs through the
+generic kernels of :mod:`bwuq.numerics.generic`, compiled for it on first use from the two
+inline numba functions it declares:
+
+- ``rate(p, x, xd, y, f, fy, fp)``: the state derivative dy/dt into ``f`` (S,), and its
+  derivatives dF/dy into ``fy`` (S, S) and d f/dp into ``fp`` (S, P);
+- ``force(p, x, xd, y, fy, fp)``: the restoring force r, its derivatives dr/dy into ``fy``
+  (S,) and dr/dp into ``fp`` (P,).
+
+``p`` is the parameter vector in the order of ``parameters``; every class has a force offset
+``F0`` among them (r includes it), which the per-test offsets (bwuq.offsets) shift.
 
 Examples
 --------
@@ -11,10 +24,15 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import math
+from typing import Callable
 
+import numpy as np
+
+from ..errors import ModelError
 from ..units import DIMENSIONS, Units
 
-__all__ = ["Model", "Parameter", "State"]
+__all__ = ["Coordinates", "Model", "Parameter", "Params", "State"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,6 +53,7 @@ class Parameter:
     description: str
     bounds: tuple[float | None, float | None] = (None, None)
     prior: str = ""
+    equation: str = ""  # where the paper defines it ("eq. 6"), for a derived quantity
 
     def __post_init__(self):
         if self.dimension not in DIMENSIONS:
@@ -89,11 +108,70 @@ class Model:
     states: tuple[State, ...]
     residuals: tuple[str, ...]
     derived: tuple[Parameter, ...] = ()
+    rate: Callable | None = None  # inline numba: the state derivative (module docstring)
+    force: Callable | None = None  # inline numba: the restoring force
+    starts: Callable | None = None  # starts(exp) -> [(origin, Params)], from the loops' geometry
+    runaway: Callable | None = None  # runaway(params, exp) -> True for a start that ran away
+    controls: tuple[str, ...] = ("displacement",)
+    optional: tuple[str, ...] = ("c", "F0")  # parameters switched on by --viscous and --offset global
+    make: Callable | None = None  # the class's own parameter dataclass (Bouc-Wen's), else Params
+    example: tuple = ()  # ((name, value), ...): a typical device (the contract tests' truth, simulate's default)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
         """The parameters' names, in order."""
         return tuple(p.name for p in self.parameters)
+
+    def dimension(self, name: str) -> str:
+        """The dimension (a key of :data:`bwuq.units.DIMENSIONS`) of a parameter or derived
+        quantity of this class; a name it does not declare is its own key.
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> models.get().dimension("alpha")
+        'alpha'
+        """
+        return {p.name: p.dimension for p in self.parameters + self.derived}.get(name, name)
+
+    def derived_text(self, params) -> str:
+        """The derived quantities at ``params``, as a report prints them ("z_m = 30.2 (eq. 6)").
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> m = models.get()
+        >>> m.derived_text(m.params(b=1.0, alpha=2.0, beta=0.5, gamma=0.5, n=1.0))
+        'z_m = 2 (eq. 6)'
+        """
+        return "; ".join(f"{d.name} = {getattr(params, d.name):.6g}" + (f" ({d.equation})" if d.equation else "")
+                         for d in self.derived)
+
+    @property
+    def offset_index(self) -> int:
+        """Where the force offset F0 sits in the parameter vector."""
+        return self.parameter_names.index("F0")
+
+    def params(self, values=None, **named) -> "Params":
+        """The :class:`Params` of this class: from an array in parameter order, or by name
+        (a name not given is 0).
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> models.get().params(b=1.0, alpha=2.0, beta=0.5, gamma=0.5, n=1.0).alpha
+        2.0
+        """
+        names = self.parameter_names
+        if values is not None:
+            v = [float(a) for a in np.asarray(values, dtype=float).reshape(-1)[: len(names)]]
+            named = dict(zip(names, v + [0.0] * (len(names) - len(v))))
+        unknown = sorted(set(named) - set(names))
+        if unknown:
+            raise ModelError(f"model {self.name} has no parameter {', '.join(unknown)} (it has {', '.join(names)})")
+        if self.make is not None:
+            return self.make(**{k: float(named.get(k, 0.0)) for k in names})
+        return Params(self.name, tuple((k, float(named.get(k, 0.0))) for k in names))
 
     def describe(self, units: Units | None = None) -> dict:
         """JSON-able: name, title, equations, parameters (name, symbol, unit, bounds, prior),
@@ -111,3 +189,171 @@ class Model:
         return {"name": self.name, "title": self.title, "equations": list(self.equations),
                 "parameters": [row(p) for p in self.parameters], "states": [row(s) for s in self.states],
                 "residuals": list(self.residuals), "derived": [row(p) for p in self.derived]}
+
+
+@dataclasses.dataclass(frozen=True)
+class Params:
+    """Parameter values of a model class, read by name (``params.k``) as the model names them.
+
+    Examples
+    --------
+    >>> q = Params("dahl", (("k", 2.0), ("F0", 0.0)))
+    >>> q.k, q.to_array().tolist(), q.as_dict()
+    (2.0, [2.0, 0.0], {'k': 2.0})
+    """
+
+    model: str
+    values: tuple[tuple[str, float], ...]
+
+    def __post_init__(self):
+        for k, v in self.values:
+            if not math.isfinite(v):
+                raise ModelError(f"parameter {k} = {v} is not finite")
+
+    def __getattr__(self, name):
+        for k, v in object.__getattribute__(self, "values"):
+            if k == name:
+                return v
+        raise AttributeError(name)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(k for k, _ in self.values)
+
+    def to_array(self) -> np.ndarray:
+        """The vector in the model's parameter order (what its kernels take)."""
+        return np.array([v for _, v in self.values])
+
+    def replace(self, **named) -> "Params":
+        """A copy with some values changed."""
+        unknown = sorted(set(named) - set(self.names))
+        if unknown:
+            raise ModelError(f"model {self.model} has no parameter {', '.join(unknown)}")
+        return Params(self.model, tuple((k, float(named.get(k, v))) for k, v in self.values))
+
+    def as_dict(self, viscous: bool | None = None, offset: bool | None = None) -> dict:
+        """The parameters by name; c and F0 when asked for (default: when non-zero)."""
+        switch = {"c": viscous, "F0": offset}
+        return {k: v for k, v in self.values if k not in switch or (v != 0.0 if switch[k] is None else switch[k])}
+
+
+@dataclasses.dataclass(frozen=True)
+class Coordinates:
+    """The free vector theta LM steps in, for a model class other than Bouc-Wen: a parameter
+    bounded below by 0 as its logarithm (LM cannot step it through zero), any other as itself;
+    the optional ones (c, F0) only when switched on; then the nuisance entries (the per-test
+    force offsets F0_j of the tests ``offsets``, then ``extra`` more), passed through.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> c = Coordinates(models.get().name, viscous=True)
+    >>> c.names
+    ('b', 'alpha', 'beta', 'gamma', 'n', 'c')
+    """
+
+    model: str
+    viscous: bool = False
+    offset: bool = False
+    extra: int = 0
+    fixed: tuple = ()  # ((name, value), ...)
+    offsets: tuple = ()
+
+    def __post_init__(self):
+        for k, v in self.fixed:
+            if k not in self.fixable:
+                raise ModelError(f"cannot fix {k!r}: the model's parameters are {', '.join(self.fixable)}")
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ModelError(f"fixed {k} must be a finite number (got {v!r})")
+
+    @property
+    def spec(self) -> Model:
+        from . import get
+        return get(self.model)
+
+    @property
+    def p_names(self) -> tuple[str, ...]:
+        """The model's entries of p, in order (the nuisance entries follow)."""
+        return self.spec.parameter_names
+
+    @property
+    def reported(self) -> tuple[str, ...]:
+        """The parameters this fit identifies, in the model's order."""
+        on = {"c": self.viscous, "F0": self.offset}
+        return tuple(k for k in self.p_names if k not in self.spec.optional or on.get(k, True))
+
+    @property
+    def fixable(self) -> tuple[str, ...]:
+        return self.reported
+
+    @property
+    def tail(self) -> int:
+        return len(self.offsets) + self.extra
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.reported + tuple(f"F0[{j}]" for j in self.offsets) + tuple(f"z0[{j}]" for j in range(self.extra))
+
+    @property
+    def staged(self) -> tuple[str, ...]:
+        """Parameters held at their start in a first LM stage (none for a generic class)."""
+        return ()
+
+    @property
+    def free(self) -> list[int]:
+        held = dict(self.fixed)
+        return [i for i, k in enumerate(self.names) if k not in held]
+
+    def _logged(self) -> np.ndarray:
+        bounds = {p.name: p.bounds for p in self.spec.parameters}
+        return np.array([bounds[k][0] == 0.0 and bounds[k][1] is None for k in self.reported])
+
+    def to_p(self, theta):
+        """p (the model's entries, then the nuisance ones) and dp/dtheta."""
+        th = np.asarray(theta, dtype=float)
+        k, nr = th.size, len(self.reported)
+        logged = self._logged()
+        with np.errstate(over="ignore"):
+            vals = np.where(logged, np.exp(th[:nr]), th[:nr])
+        idx = [self.p_names.index(n) for n in self.reported]
+        P = len(self.p_names)
+        p = np.zeros(P + self.tail)
+        p[idx] = vals
+        p[P:] = th[nr:]
+        T = np.zeros((P + self.tail, k))
+        T[idx, np.arange(nr)] = np.where(logged, vals, 1.0)
+        T[P:, nr:] = np.eye(self.tail)
+        return p, T
+
+    def from_params(self, params: Params, nuisance=None) -> np.ndarray:
+        """theta of the given parameters (a logged one must be > 0), nuisance default zeros."""
+        logged = self._logged()
+        vals = np.array([getattr(params, k) for k in self.reported])
+        bad = [k for k, l, v in zip(self.reported, logged, vals) if l and not v > 0]
+        if bad:
+            raise ModelError(f"a start needs {', '.join(bad)} > 0")
+        th = np.where(logged, np.log(np.where(logged, vals, 1.0)), vals)
+        tail = np.zeros(self.tail) if nuisance is None else np.asarray(nuisance, dtype=float).reshape(self.tail)
+        return np.concatenate([th, tail])
+
+    def hold(self, theta) -> np.ndarray:
+        """theta with the fixed parameters' entries set to their values."""
+        theta = np.asarray(theta, dtype=float)
+        if not self.fixed:
+            return theta
+        held = self.from_params(self.params(theta).replace(**dict(self.fixed)))
+        if self.tail:
+            held[-self.tail:] = theta[-self.tail:]
+        return held
+
+    def params(self, theta) -> Params:
+        return self.spec.params(self.to_p(theta)[0])
+
+    def classify(self, params, cost: float, exp, ok: bool) -> str:
+        """converged | not-converged | runaway (the model's own rule, and a penalised cost) | failed."""
+        from ..fitting import PENALTY
+        if params is None or not np.isfinite(cost):
+            return "failed"
+        if cost >= 0.5 * PENALTY or (self.spec.runaway is not None and self.spec.runaway(params, exp)):
+            return "runaway"
+        return "converged" if ok else "not-converged"

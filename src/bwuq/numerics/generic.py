@@ -1,0 +1,94 @@
+"""Kernels for any registered model class, generated and compiled for each on first use.
+
+A model declares its state derivative and restoring force as numba functions
+(:mod:`bwuq.models.base`). :func:`compiled` writes :mod:`bwuq.numerics.template` out with
+the import of the class's two functions and its sizes, and imports it: the RK4 pass with its
+variational equations, the periodic shooting, the output residual of a displacement-
+controlled experiment and the transient from rest along a record, specialised at compile
+time (the model's functions are constants of each kernel, which LLVM inlines: never a
+function pointer in the loops). Being a real file, numba caches it: a class compiles once
+per machine, not once per process. Layout as :mod:`bwuq.kernels`: inputs on the half-step
+grid (``2 s L + 1`` points for one period), harmonic vectors by the projection matrix ``P``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = ["compiled", "kernel_dir"]
+
+_LOADED: dict = {}
+BEGIN, END = "# MODEL BEGIN\n", "# MODEL END\n"
+
+
+def kernel_dir() -> Path:
+    """Where the generated kernel modules are written: ``$BWUQ_KERNEL_DIR``, else
+    ``$XDG_CACHE_HOME/bwuq/kernels`` (``~/.cache/bwuq/kernels``).
+
+    Examples
+    --------
+    >>> kernel_dir().name
+    'kernels'
+    """
+    given = os.environ.get("BWUQ_KERNEL_DIR")
+    if given:
+        return Path(given)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "bwuq" / "kernels"
+
+
+def source(model) -> str:
+    """The template's source with ``model``'s law and sizes in place of Bouc-Wen's."""
+    if model.rate is None or model.force is None:
+        raise ValueError(f"model {model.name} declares no rate and force functions")
+    text = (Path(__file__).with_name("template.py")).read_text()
+    head, rest = text.split(BEGIN)
+    _, tail = rest.split(END)
+    mods = {f.__module__ for f in (model.rate, model.force)}
+    law = "".join(f"from {f.__module__} import {getattr(f, 'py_func', f).__name__} as {alias}\n"
+                  for f, alias in ((model.rate, "rate"), (model.force, "force")))
+    sizes = f"\nS, NPm = {len(model.states)}, {len(model.parameters)}  # states, parameters ({', '.join(sorted(mods))})\n"
+    return head + BEGIN + law + sizes + END + tail
+
+
+def compiled(model):
+    """The generated kernel module of ``model``: ``periodic``, ``output_disp``, ``transient``
+    (:mod:`bwuq.numerics.template`), compiled on their first call and cached by numba.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> compiled(models.get("boucwen")).S
+    1
+    """
+    text = source(model)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    if digest not in _LOADED:
+        _LOADED[digest] = _load(f"bwuq_kernels_{model.name.replace('-', '_')}_{digest}", text)
+    return _LOADED[digest]
+
+
+def _load(name: str, text: str):
+    """Import ``text`` as module ``name`` from a file of the kernel directory (written
+    atomically; a temporary directory when that one is not writable)."""
+    for folder in (kernel_dir(), Path(tempfile.gettempdir()) / "bwuq-kernels"):
+        path = folder / f"{name}.py"
+        try:
+            if not path.exists() or path.read_text() != text:
+                folder.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+                with os.fdopen(fd, "w") as f:
+                    f.write(text)
+                os.replace(tmp, path)
+            break
+        except OSError:
+            continue
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # numba's cache finds the module again by its name
+    spec.loader.exec_module(module)
+    return module
