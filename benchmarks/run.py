@@ -28,7 +28,8 @@ from tests import reference  # noqa: E402 - the NumPy oracle lives with the test
 from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
 from bwuq.fitting import Parameterization, default_starts, identify  # noqa: E402
 from bwuq.model import WIRE_CABLE  # noqa: E402
-from bwuq.residuals import Residual, counting  # noqa: E402
+from bwuq import models  # noqa: E402
+from bwuq.residuals import ModelResidual, Residual, counting  # noqa: E402
 from bwuq.simulation import synthetic_isolator  # noqa: E402
 
 N, L = 5, 256
@@ -109,6 +110,11 @@ def main():
     t_out_same = best_of(lambda: out.uncached(p))  # bypasses the cache: one Newton pass
     rows.append(("output residual + Jacobian, same p again (one shooting pass)", t_out_same,
                  "NumPy reference residual", t_out_ref, None))
+    # the kernels generated for any model class (bwuq.numerics.generic), run on Bouc-Wen
+    gen = ModelResidual(exp, models.get(), tol=out.tol)
+    gen.both(p)
+    rows.append(("output residual + Jacobian, generic kernel (any class) on Bouc-Wen, same p again",
+                 best_of(lambda: gen.uncached(p)), "hand-tuned Bouc-Wen kernel, same p again", t_out_same, None))
 
     starts = default_starts(exp)
     t_ref = {"equation": t_eq_ref, "output": t_out_ref}

@@ -8,12 +8,12 @@ import pytest
 
 import bwuq
 
-MODULES = [m.name for m in pkgutil.iter_modules(bwuq.__path__, "bwuq.")
+MODULES = [m.name for m in pkgutil.walk_packages(bwuq.__path__, "bwuq.")
            if ">>>" in (importlib.util.find_spec(m.name).loader.get_source(m.name) or "")]
 
 
 def test_some_modules_have_examples():
-    assert {"bwuq.conditioning", "bwuq.offsets", "bwuq.signals"} <= set(MODULES)
+    assert {"bwuq.conditioning", "bwuq.offsets", "bwuq.signals", "bwuq.models.base", "bwuq.numerics.generic"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)

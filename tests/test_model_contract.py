@@ -159,3 +159,21 @@ def test_the_generic_boucwen_matches_the_hand_tuned_kernels(tmp_path):
     assert np.abs(r1 - r2).max() <= 1e-12 * F
     assert np.abs(J1 - J2).max() <= 1e-12 * np.abs(J1).max()
     assert compiled(spec).S == 1
+
+
+def test_simulate_writes_a_class_records_that_identify_reads_back(tmp_path, capsys):
+    """bwuq simulate --model NAME --params name=value,...: the manifest names the class, so
+    identify fits that class without --model; a name the class lacks exits 2 in one line."""
+    out = tmp_path / "dahl"
+    assert main(["simulate", "--model", "dahl", "--params", "k=2,sigma=10,rho=3", "--out", str(out),
+                 "--amplitudes", "1,2", "--frequencies", "1", "--periods", "3"]) == 0
+    assert 'model = "dahl"' in (out / "isolator.toml").read_text()
+    fit_json = tmp_path / "fit.json"
+    assert main(["identify", str(out / "isolator.toml"), "--json", str(fit_json)]) == 0
+    data = json.loads(fit_json.read_text())
+    assert data["model"] == "dahl"
+    assert abs(data["parameters"]["rho"] - 3.0) < 1e-4 * 3.0 and abs(data["parameters"]["sigma"] - 10.0) < 1e-3
+    capsys.readouterr()
+    assert main(["simulate", "--model", "dahl", "--params", "k=2,alpha=1", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["bwuq simulate: error: model dahl has no parameter alpha (it has k, c, sigma, rho, F0)"]

@@ -30,6 +30,29 @@ def _floats(text):
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
+def _params(text):
+    """--params: comma-separated numbers (Bouc-Wen's b,alpha,beta,gamma,n[,c]) or NAME=VALUE pairs."""
+    return _fix(text) if "=" in text else _floats(text)
+
+
+def simulation_params(args):
+    """The parameters of ``bwuq simulate``: --model's class (default boucwen) with --params
+    (NAME=VALUE pairs of its parameters, the others 0; for Bouc-Wen also 5 or 6 numbers), else
+    Bouc-Wen's --preset or another class's example device. ModelError for a name it lacks."""
+    from .model import BoucWen
+    from .models import DEFAULT, get
+    spec = get(getattr(args, "model", None) or DEFAULT)
+    if isinstance(args.params, dict):
+        return spec.params(**args.params)
+    if args.params is not None:
+        if spec.name != DEFAULT:
+            raise BwuqError(f"--params for model {spec.name} takes NAME=VALUE pairs of {', '.join(spec.parameter_names)}")
+        if len(args.params) not in (5, 6):
+            raise BwuqError("--params takes 5 or 6 numbers: b,alpha,beta,gamma,n[,c] (or NAME=VALUE pairs)")
+        return BoucWen.from_array(args.params)
+    return _preset(args.preset) if spec.name == DEFAULT else spec.params(**dict(spec.example))
+
+
 def _fix(text):
     """--fix NAME=VALUE[,NAME=VALUE...] -> {name: value}."""
     out = {}
@@ -90,19 +113,13 @@ def manifest_inputs(path) -> list[Path]:
 # --------------------------------------------------------------------------- simulate
 
 def cmd_simulate(args) -> int:
-    from .model import BoucWen
     from .simulation import synthetic_isolator
     if args.input:
         return simulate_input(args)
     out = Path(args.out)
     if (out / "isolator.toml").exists() and not args.force:
         raise RecordError(out / "isolator.toml", "already exists (use --force to overwrite)")
-    if args.params is not None:
-        if len(args.params) not in (5, 6):
-            raise BwuqError("--params takes 5 or 6 numbers: b,alpha,beta,gamma,n[,c]")
-        params = BoucWen.from_array(args.params)
-    else:
-        params = _preset(args.preset)
+    params = simulation_params(args)
     freqs = args.frequencies if args.frequencies else [1.0 / (2 * np.pi)]
     rig = rig_options(args)
     manifest = synthetic_isolator(out, params, args.control, args.amplitudes, freqs, mass=args.mass,
@@ -127,7 +144,6 @@ def rig_options(args):
 
 def simulate_input(args) -> int:
     """``bwuq simulate --input FILE``: the response from rest to a recorded input signal."""
-    from .model import BoucWen
     from .records import read_record, write_table
     from .simulation import transient
     out = Path(args.out)
@@ -135,9 +151,7 @@ def simulate_input(args) -> int:
         raise RecordError(out, "is a folder: with --input, --out names the CSV file to write")
     if out.exists() and not args.force:
         raise RecordError(out, "already exists (use --force to overwrite)")
-    if args.params is not None and len(args.params) not in (5, 6):
-        raise BwuqError("--params takes 5 or 6 numbers: b,alpha,beta,gamma,n[,c]")
-    params = BoucWen.from_array(args.params) if args.params is not None else _preset(args.preset)
+    params = simulation_params(args)
     check_writable(out)
     t, u = read_record(args.input, ("time", args.control))
     try:  # transient checks the time column (uniform up to the rounding of its digits, 6 samples at least)
@@ -730,7 +744,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--substeps", type=int, default=8, help="with --input: RK4 steps per sample (default 8)")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--preset", choices=PRESETS, default="set1", help="parameter set (default set1)")
-    g.add_argument("--params", type=_floats, help="b,alpha,beta,gamma,n[,c]")
+    g.add_argument("--params", type=_params, help="NAME=VALUE,... of --model's parameters (the others 0), or "
+                                                  "Bouc-Wen's b,alpha,beta,gamma,n[,c]")
+    from .models import names
+    s.add_argument("--model", choices=names(), default=None,
+                   help="the model class to simulate (bwuq models lists them; default boucwen; another "
+                        "class without --params: its example device)")
     s.add_argument("--control", choices=CONTROLS, default="displacement")
     s.add_argument("--amplitudes", type=_floats, default=[2.0, 4.0, 6.0], help="input amplitudes (default 2,4,6)")
     s.add_argument("--frequencies", type=_floats, default=None, help="Hz (default 1/(2 pi): omega = 1)")

@@ -874,12 +874,12 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     from .models import get
     from .models.base import Coordinates
     spec = get(model)
+    if residual not in ("pipeline", "output"):
+        raise ModelError(f"model {model} supports the output residual here, not {residual}")
     if spec.rate is None or spec.force is None:
         raise ModelError(f"model {model} declares no rate and force functions: it cannot be simulated")
     if starts is None and spec.starts is None:
         raise ModelError(f"model {model} declares no starts: give them (starts=)")
-    if residual not in ("pipeline", "output"):
-        raise ModelError(f"model {model} supports the output residual here, not {residual}")
     if exp.control not in spec.controls:
         raise ModelError(f"model {model} supports {' and '.join(spec.controls)} control, not {exp.control} control")
     fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in (fixed or {}).items()}

@@ -23,7 +23,8 @@ import numpy as np
 from .errors import ModelError
 from .adequacy import noise_model
 from .fitting import data_scales
-from .model import N_RANGE, BoucWen, formula2_scale
+from .model import N_RANGE, NAMES, BoucWen, formula2_scale
+from .models import DEFAULT, get as get_model
 from .experiment import Experiment
 
 PRIOR_KINDS = ("uniform", "normal", "lognormal")
@@ -97,7 +98,9 @@ class Coordinates:
     b, alpha, beta1, gamma1, n, eqs. 24-25; formula 3, the normalised b, alpha, z_m,
     sigma, n), c with a viscous term, F0 with an offset, the force offsets F0[j] of the
     tests ``offsets`` that have one of their own (bwuq.offsets), and z(0) of each test (the
-    time-domain residual's nuisance) with ``z0`` > 0."""
+    time-domain residual's nuisance) with ``z0`` > 0. Another model class than Bouc-Wen
+    (``model``): its parameters as they are (c and F0 when switched on), then the same
+    nuisance coordinates; ``formula`` is Bouc-Wen's."""
 
     formula: int = 1
     viscous: bool = False
@@ -105,6 +108,7 @@ class Coordinates:
     z0: int = 0
     fixed: tuple = ()  # ((name, value), ...): held at the value, not sampled (--fix)
     offsets: tuple = ()  # the tests with a force offset F0_j of their own
+    model: str = DEFAULT
 
     def __post_init__(self):
         bad = [k for k, _ in self.fixed if k not in self.model_names]
@@ -112,11 +116,38 @@ class Coordinates:
             raise ModelError(f"cannot fix {', '.join(bad)} in these coordinates ({', '.join(self.model_names)})")
 
     @property
+    def generic(self) -> bool:
+        """True for a model class other than Bouc-Wen."""
+        return self.model != DEFAULT
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """The model's identified parameters, in its order (c and F0 when switched on)."""
+        if self.generic:
+            spec = get_model(self.model)
+            on = {"c": self.viscous, "F0": self.offset}
+            return tuple(k for k in spec.parameter_names if k not in spec.optional or on.get(k, True))
+        return NAMES + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
+
+    @property
     def model_names(self) -> tuple[str, ...]:
         """Every model coordinate, the fixed ones included."""
+        tail = tuple(f"F0[{j}]" for j in self.offsets) + tuple(f"z0[{j}]" for j in range(self.z0))
+        if self.generic:
+            return self.parameter_names + tail
         bg = {1: ("beta", "gamma"), 2: ("beta1", "gamma1"), 3: ("z_m", "sigma")}[self.formula]
-        return (("b", "alpha", *bg, "n") + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
-                + tuple(f"F0[{j}]" for j in self.offsets) + tuple(f"z0[{j}]" for j in range(self.z0)))
+        return ("b", "alpha", *bg, "n") + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ()) + tail
+
+    def admissible(self, ps) -> np.ndarray:
+        """(W,) rows of p the model can simulate: Bouc-Wen's n > 0; a class's parameters
+        within their bounds."""
+        if not self.generic:
+            return ps[:, 4] > 0
+        ok = np.ones(ps.shape[0], dtype=bool)
+        for i, par in enumerate(get_model(self.model).parameters):
+            lo, hi = par.bounds
+            ok &= (ps[:, i] >= lo if lo is not None else True) & (ps[:, i] <= hi if hi is not None else True)
+        return ok
 
     @property
     def free_index(self) -> list[int]:
@@ -131,6 +162,11 @@ class Coordinates:
     def from_params(self, params: BoucWen, z0=None, offsets=None) -> np.ndarray:
         """The coordinates of ``params``, the per-test offsets ``offsets`` ({test: F0_j},
         default 0) and z(0) ``z0`` (default 0)."""
+        if self.generic:
+            q = [getattr(params, k) for k in self.parameter_names]
+            q += [float((offsets or {}).get(j, 0.0)) for j in self.offsets]
+            q += list(np.zeros(self.z0) if z0 is None else z0)
+            return np.array(q, dtype=float)[self.free_index]
         q = {1: lambda: [params.b, params.alpha, params.beta, params.gamma, params.n],
              2: lambda: list(params.to_formula2()), 3: lambda: list(params.to_normalised())}[self.formula]()
         q += ([params.c] if self.viscous else []) + ([params.F0] if self.offset else [])
@@ -149,8 +185,15 @@ class Coordinates:
         return out
 
     def to_p(self, q) -> np.ndarray:
-        """Coordinates -> p = (b, alpha, beta, gamma, n, c, F0[, F0_j...][, z0...]) (eqs. 24-25 for formula 2)."""
+        """Coordinates -> p = (b, alpha, beta, gamma, n, c, F0[, F0_j...][, z0...]) (eqs. 24-25 for formula 2);
+        another class's p in its order, then the same tail."""
         q = self.full(q)
+        if self.generic:
+            spec = get_model(self.model)
+            p = np.zeros(len(spec.parameters))
+            k = len(self.parameter_names)
+            p[[spec.parameter_names.index(n) for n in self.parameter_names]] = q[:k]
+            return np.concatenate([p, np.asarray(q[k:], dtype=float)])
         b, alpha, beta, gamma, n = (float(v) for v in q[:5])  # Python floats: an overflow is inf, unwarned
         if self.formula == 2:
             f = formula2_scale(alpha, n)
@@ -189,8 +232,10 @@ def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool
     amplitude); normalised: z_m ~ U(0, 100 F_max), sigma ~ U(0, 100 max(1, sigma_LM));
     n ~ U(N_RANGE), c ~ U(0, 10 K / w) (a dashpot dissipates: c >= 0) with w the
     median test frequency, F0 ~ N(0, F) (an offset is centred on none), F0[j] ~ N(0, F_j)
-    (test j's force amplitude), z0 ~ N(0, F).
+    (test j's force amplitude), z0 ~ N(0, F). Another model class: :func:`class_priors`.
     """
+    if lm.model != DEFAULT:
+        return class_priors(exp, lm, viscous, offset, offsets)
     K, _ = data_scales(exp)
     q = to_coordinates(lm, formula, False)
     F = float(np.median(exp.force_amplitude))
@@ -216,6 +261,43 @@ def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool
         pri[f"F0[{j}]"] = Prior("normal", 0.0, float(exp.force_amplitude[j]))
     for j in range(z0):
         pri[f"z0[{j}]"] = Prior("normal", 0.0, F)
+    return pri
+
+
+def class_priors(exp: Experiment, lm, viscous: bool = False, offset: bool = False, offsets=()) -> dict[str, Prior]:
+    """Default priors of a model class other than Bouc-Wen, wide around its LM estimate ``lm``
+    (its Params): c ~ U(0, 10 K / w) and F0 ~ N(0, F) as Bouc-Wen's; a parameter bounded
+    below by 0 ~ U(0, 100 |lm|), with both bounds U(low, high), any other U(-100 |lm|, 100 |lm|)
+    (|lm| floored at 1e-6 of the largest); F0[j] ~ N(0, F_j). A class's ``priors(exp, lm)``
+    replaces these.
+
+    Examples
+    --------
+    >>> class_priors.__name__
+    'class_priors'
+    """
+    spec = get_model(lm.model)
+    coords = Coordinates(viscous=viscous, offset=offset, model=lm.model)
+    K, _ = data_scales(exp)
+    F = float(np.median(exp.force_amplitude))
+    big = max(float(np.max(np.abs(lm.to_array()))), 1e-300)
+    bounds = {p.name: p.bounds for p in spec.parameters}
+    pri = {}
+    for k in coords.parameter_names:
+        scale = 100.0 * max(abs(getattr(lm, k)), 1e-6 * big)
+        lo, hi = bounds[k]
+        if k == "c":
+            pri[k] = Prior("uniform", 0.0, 10 * K / float(np.median(exp.omega)))
+        elif k == "F0":
+            pri[k] = Prior("normal", 0.0, F)
+        elif lo is not None and hi is not None:
+            pri[k] = Prior("uniform", lo, hi)
+        elif lo == 0.0:
+            pri[k] = Prior("uniform", 0.0, scale)
+        else:
+            pri[k] = Prior("uniform", -scale, scale)
+    for j in offsets:
+        pri[f"F0[{j}]"] = Prior("normal", 0.0, float(exp.force_amplitude[j]))
     return pri
 
 
@@ -270,10 +352,11 @@ class LogPosterior:
         self.marginal = bool(tests) and kind != "equation" and all(
             self.priors[f"F0[{j}]"].kind == "normal" for j in tests)
         self.coords = Coordinates(formula, viscous, offset, nz, tuple(sorted((fixed or {}).items())),
-                                  () if self.marginal else tests)
+                                  () if self.marginal else tests, lm.model)
         self.formula, self.viscous, self.offset = formula, viscous, offset
         self.names = self.coords.names
-        self.residual = make_residual(exp, kind, "unit", substeps, fit_z0=nz > 0, offsets=tests)
+        self.n_model = len(get_model(lm.model).parameters)  # p's model entries, before the offsets
+        self.residual = make_residual(exp, kind, "unit", substeps, fit_z0=nz > 0, offsets=tests, model=lm.model)
         if kind != "time":
             self.residual.tol = 1e-10  # r to ~1e-10 relative: far below any noise, and fewer Newton passes
         self.lm_theta = self.coords.from_params(lm, z0, offsets)
@@ -304,14 +387,15 @@ class LogPosterior:
             return ps
         k = len(self.offset_tests)
         vals = np.zeros(k) if offsets is None else np.asarray(offsets, dtype=float)
-        return np.concatenate([ps[:, :7], np.broadcast_to(vals, (ps.shape[0], k)), ps[:, 7:]], axis=1)
+        m = self.n_model
+        return np.concatenate([ps[:, :m], np.broadcast_to(vals, (ps.shape[0], k)), ps[:, m:]], axis=1)
 
     def _columns(self, p_lm) -> list[tuple[np.ndarray, np.ndarray]]:
         """(entries, dr/dF0_j there) of each integrated-out offset: constant (r is linear in it)."""
         J = self.residual.jacobian(p_lm)
         out = []
         for i in range(len(self.offset_tests)):
-            g = J[:, 7 + i]
+            g = J[:, self.n_model + i]
             idx = np.flatnonzero(g)
             out.append((idx, g[idx]))
         return out
@@ -399,7 +483,7 @@ class LogPosterior:
         k = len(self.names)
         out = np.array([self.log_prior(t) for t in thetas])
         ps = np.array([self.coords.to_p(t[:k]) for t in thetas])
-        ok = np.isfinite(out) & np.all(np.isfinite(ps), axis=1) & (ps[:, 4] > 0)
+        ok = np.isfinite(out) & np.all(np.isfinite(ps), axis=1) & self.coords.admissible(ps)
         res = np.full(len(thetas), -math.inf)
         if not np.any(ok):
             return res
@@ -459,7 +543,7 @@ class LogPosterior:
             return ll, pred, off_mean, off_sd
         prior = np.array([self.log_prior(t) for t in thetas])
         ps = np.array([self.coords.to_p(t[:k]) for t in thetas])
-        ok = np.isfinite(prior) & np.all(np.isfinite(ps), axis=1) & (ps[:, 4] > 0)
+        ok = np.isfinite(prior) & np.all(np.isfinite(ps), axis=1) & self.coords.admissible(ps)
         v = self.variances(thetas)  # (W, M)
         logc = np.log(2 * np.pi * self.c)  # per entry
         if harmonic:

@@ -376,14 +376,17 @@ def _toml_str(s: str) -> str:
     return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007F")  # JSON strings are TOML basic strings
 
 
-def write_isolator(folder, name: str, mass: float, control: str, tests, units: Units | None = None) -> Path:
+def write_isolator(folder, name: str, mass: float, control: str, tests, units: Units | None = None,
+                   model: str | None = None) -> Path:
     """Write isolator.toml and one CSV per (filename, frequency|None, t, x, F), and a [units]
-    table of the units given (none when ``units`` is None or gives none); returns the manifest path."""
+    table of the units given (none when ``units`` is None or gives none); returns the manifest
+    path. ``model``: the model class the records are of (a ``model`` key; None: none)."""
     folder = Path(folder)
     if control not in CONTROLS:
         raise ValueError(f"unknown control mode {control!r} (expected displacement or force)")
     folder.mkdir(parents=True, exist_ok=True)
     out = [f"name = {_toml_str(str(name))}", f"mass = {float(mass)!r}", f"control = {_toml_str(control)}"]
+    out += [f"model = {_toml_str(model)}"] if model is not None else []
     if units is not None and units.given:
         out += ["", "[units]"] + [f"{k} = {_toml_str(v)}" for k, v in units.as_dict().items() if v is not None]
     for filename, freq, t, x, F in tests:

@@ -258,7 +258,7 @@ def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
     relative where the SE is not finite; z(0) from the fit's settings)."""
     z0 = fit.settings.get("z0") if coords.z0 else None
     q = coords.from_params(fit.params, z0, fit.test_offsets)
-    names = NAMES + (("c",) if coords.viscous else ()) + (("F0",) if coords.offset else ())
+    names = coords.parameter_names
     off_se = fit.test_offset_errors
     se = np.array([fit.standard_errors.get(n, np.nan) for n in names] + [off_se.get(j, np.nan) for j in coords.offsets]
                   + [np.nan] * coords.z0, dtype=float)

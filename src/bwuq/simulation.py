@@ -395,7 +395,7 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
             tests.append((fname, f if write_frequency else None, t, x, F))
             meta.append({"file": fname, "frequency": f, "amplitude": A})
             k += 1
-    manifest = write_isolator(folder, name, mass, control, tests)
+    manifest = write_isolator(folder, name, mass, control, tests, model=None if params.model == DEFAULT else params.model)
     info = {"model": params.model, "truth": params.as_dict(viscous=getattr(params, "c", 0.0) != 0.0),
             "control": control, "mass": mass,
             "noise": noise, "eps": eps, "seed": seed, "n_periods": n_periods,

@@ -40,7 +40,7 @@ def rate(p, x, xd, y, f, fy, fp):
     Examples
     --------
     >>> f, fy, fp = np.empty(1), np.empty((1, 1)), np.empty((1, 7))
-    >>> rate.py_func(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0]), 0.0, 1.0, np.array([0.0]), f, fy, fp)
+    >>> rate(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0]), 0.0, 1.0, np.array([0.0]), f, fy, fp)
     >>> float(f[0])
     2.0
     """
@@ -69,7 +69,7 @@ def force(p, x, xd, y, fy, fp):
     Examples
     --------
     >>> fy, fp = np.empty(1), np.empty(7)
-    >>> force.py_func(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 3.0]), 2.0, 0.0, np.array([1.0]), fy, fp)
+    >>> float(force(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 3.0]), 2.0, 0.0, np.array([1.0]), fy, fp))
     6.0
     """
     fy[0] = 1.0
