@@ -145,6 +145,28 @@ def test_identify_and_predict_run_through_the_command_line(tmp_path, name, capsy
     assert nrmse < 0.01  # 1 % noise of the half range: the record's own class predicts it to its noise
 
 
+@pytest.mark.parametrize("name", CLASSES)
+def test_sample_and_report_run_through_the_command_line(tmp_path, name, capsys):
+    """A short chain and its report for every class: the posterior names its class, samples
+    the class's parameters, and the report shows them (and Bouc-Wen's own figures only for it)."""
+    spec, params, man = class_records(tmp_path, name, eps=0.01, n_periods=4)
+    out = tmp_path / "post"
+    viscous = ["--viscous"] if params.c != 0.0 else []
+    assert main(["sample", str(man), "--model", name, "--offset", "global", *viscous, "--steps", "60", "--walkers",
+                 "16", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["model"] == name
+    reported = [k for k in spec.parameter_names if k not in spec.optional or getattr(params, k) != 0.0 or k == "F0"]
+    assert list(summary["parameters"])[: len(reported)] == reported
+    assert set(summary["derived"]) == {d.name for d in spec.derived}
+    assert main(["report", "--out", str(out)]) == 0
+    capsys.readouterr()
+    md = (out / "report.md").read_text()
+    assert f"# {spec.title} identification" in md
+    assert ("beta_gamma.png" in md) == ("beta_gamma" in spec.figures)
+    assert all(f"| {spec.symbol(k)} |" in md for k in reported)
+
+
 def test_the_generic_boucwen_matches_the_hand_tuned_kernels(tmp_path):
     """The generated kernels run Bouc-Wen too: residual and Jacobian equal the tuned ones to
     1e-12 of the force (the tuned ones stay Bouc-Wen's fast path)."""

@@ -389,7 +389,7 @@ def _sample_fit(args, exp):
         residual = args.residual
     try:
         return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous, offset=args.offset,
-                        fixed=fixed_args(args), starts=args.start, z0=args.z0)
+                        fixed=fixed_args(args), starts=args.start, z0=args.z0, model=getattr(args, "model", None))
     except IdentificationError as e:
         raise RecordError(args.manifest, str(e)) from None
 
@@ -459,10 +459,11 @@ def cmd_sample(args) -> int:
         check_writable(out / name, inputs, args.force)
     manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
-    resolve_model(args, manifest, "sample")
+    args.model = resolve_model(args, manifest, "sample")
     plan = resolve_offset(args, exp)
     nz = exp.M if args.z0 == "fit" else 0
-    names = coordinate_names(args.formula, args.viscous, plan.global_F0) + tuple(f"z0[{j}]" for j in range(nz))
+    names = (coordinate_names(args.formula, args.viscous, plan.global_F0, args.model)
+             + tuple(f"z0[{j}]" for j in range(nz)))
     sampled = names + (plan.names if args.residual == "equation" else ())  # elsewhere F0_j are integrated out
     walkers = default_walkers(len(sampled)) if args.walkers is None else args.walkers
     if walkers < 2 * len(sampled):
@@ -638,13 +639,15 @@ def cmd_models(args) -> int:
 
 
 def resolve_model(args, manifest, stage: str) -> str:
-    """The model class of a run: --model, else the manifest's ``model``. Identify runs every
-    registered class; ``sample`` Bouc-Wen only so far (ModelError for another, naming it)."""
-    from .models import DEFAULT
+    """The model class of a run: --model, else the manifest's ``model``; a class other than
+    Bouc-Wen on a residual it supports (ModelError otherwise, naming them)."""
+    from .models import DEFAULT, get
     name = getattr(args, "model", None) or manifest.model
-    if name != DEFAULT and stage == "sample":
-        raise ModelError(f"model {name!r}: bwuq sample runs {DEFAULT} only so far (bwuq identify runs every "
-                         f"registered class)")
+    residual = {"pipeline": "output"}.get(getattr(args, "residual", "output"), getattr(args, "residual", "output"))
+    spec = get(name)
+    if name != DEFAULT and (residual not in spec.residuals or residual != "output"):
+        raise ModelError(f"model {name} supports the {' and '.join(spec.residuals)} residual, not {residual} "
+                         f"(bwuq {stage} --residual)")
     return name
 
 

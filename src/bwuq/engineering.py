@@ -46,6 +46,7 @@ import numpy as np
 
 from .errors import ModelError
 from .model import z_max
+from .models import DEFAULT
 from .records import json_safe
 from .signals import harmonics
 from .simulation import steady_states
@@ -261,10 +262,12 @@ def _input(exp, test: int) -> np.ndarray:
     return exp.x[test] if exp.control == "displacement" else exp.F[test]
 
 
-def _substeps(P, amplitude: float, L: int) -> int:
+def _substeps(P, amplitude: float, L: int, model: str = DEFAULT) -> int:
     """RK4 substeps that keep the steepest decay rate n alpha / z_m of the median row times the
     largest displacement step 2 pi A / (L s) below 1 (fitting.stiff_substeps' rule), a power
-    of two from SUBSTEPS to MAX_SUBSTEPS."""
+    of two from SUBSTEPS to MAX_SUBSTEPS; SUBSTEPS for another model class."""
+    if model != DEFAULT:
+        return SUBSTEPS
     with np.errstate(all="ignore"):
         lam = P[:, 4] * P[:, 1] / z_max(P[:, 1], P[:, 2], P[:, 3], P[:, 4])
     lam = lam[np.isfinite(lam)]
@@ -280,15 +283,18 @@ def _drop_runaways(X, F, control: str, limit: float) -> None:
     X[runaway], F[runaway] = np.nan, np.nan
 
 
-def steady_loops(P, exp, test: int, L: int = 256, substeps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def steady_loops(P, exp, test: int, L: int = 256, substeps: int | None = None,
+                 model: str = DEFAULT) -> tuple[np.ndarray, np.ndarray]:
     """(x, F), each (D, L): the steady-state loop of every parameter row of P (D, 7) at the
     test's measured input; NaN rows where there is none (ModelError) or where the RK4 steps
     ran away (an output beyond RUNAWAY times the measured one: a loop stiffer than its
     steps). ``substeps`` RK4 steps per sample at least (the likelihood's: the posterior is
-    of that discretisation), more if the rows' stiffness needs them (from SUBSTEPS)."""
+    of that discretisation), more if the rows' stiffness needs them (from SUBSTEPS). Rows of
+    another model class (``model``) in its parameter order."""
     P = np.atleast_2d(np.asarray(P, dtype=float))
-    s = max(int(substeps or 0), _substeps(P, float(exp.amplitude[test]), L))
-    X, F = steady_states(P, exp.control, _input(exp, test), float(exp.omega[test]), exp.mass, L=L, substeps=s)
+    s = max(int(substeps or 0), _substeps(P, float(exp.amplitude[test]), L, model))
+    X, F = steady_states(P, exp.control, _input(exp, test), float(exp.omega[test]), exp.mass, L=L, substeps=s,
+                         model=model)
     y_meas = float(exp.force_amplitude[test] if exp.control == "displacement" else exp.amplitude[test])
     _drop_runaways(X, F, exp.control, 2 * RUNAWAY * y_meas)
     return X, F
@@ -358,17 +364,18 @@ def predictive(P, exp, tests, rng, noise_scale=None, L: int = 256, substeps: int
 
 
 def amplitude_curves(P, control: str, mass: float, amplitudes, frequency: float, L: int = 256,
-                     substeps: int | None = None) -> dict:
+                     substeps: int | None = None, model: str = DEFAULT) -> dict:
     """Loop quantities {q: (D, A)} against the amplitude of a pure sine input (displacement
     x = A cos wt, or force F = A cos wt under force control) for each parameter row of P;
-    "amplitude" is the resulting displacement amplitude, "input_amplitude" (A,) the inputs."""
+    "amplitude" is the resulting displacement amplitude, "input_amplitude" (A,) the inputs.
+    Rows of another model class (``model``) in its parameter order."""
     P = np.atleast_2d(np.asarray(P, dtype=float))
     A = np.asarray(amplitudes, dtype=float).ravel()
     out = {q: np.full((len(P), A.size), np.nan) for q in KEYS}
     for a, amp in enumerate(A):
         reach = amp if control == "displacement" else amp / max(float(np.median(P[:, 0])), 1e-300)  # x <= F / b
-        s = max(int(substeps or 0), _substeps(P, reach, L))
-        X, F = steady_states(P, control, [0.0, amp, 0.0], 2 * np.pi * frequency, mass, L=L, substeps=s)
+        s = max(int(substeps or 0), _substeps(P, reach, L, model))
+        X, F = steady_states(P, control, [0.0, amp, 0.0], 2 * np.pi * frequency, mass, L=L, substeps=s, model=model)
         with np.errstate(all="ignore"):
             typical = np.nanmedian(np.ptp(F if control == "displacement" else X, axis=1))
         _drop_runaways(X, F, control, RUNAWAY * typical)
@@ -384,11 +391,11 @@ def _finite(v):
 
 
 def summarize(exp, P, seed: int = 0, noise_scale=None, draws: int = 200, L: int = 256,
-              substeps: int | None = None) -> dict:
+              substeps: int | None = None, model: str = DEFAULT) -> dict:
     """JSON-able table of every test: for each quantity the posterior median and 90 % HDI
     (:func:`simulated`), the 90 % predictive band (:func:`predictive`) and the measured value
     with its standard error (:func:`measured`). At most ``draws`` rows of P (and of
-    ``noise_scale``) are used, chosen with ``seed``."""
+    ``noise_scale``) are used, chosen with ``seed``; rows of ``model``'s class."""
     rng = np.random.default_rng(seed)
     P = np.atleast_2d(np.asarray(P, dtype=float))
     scale = None if noise_scale is None else np.broadcast_to(np.asarray(noise_scale, dtype=float), (len(P),))
@@ -396,7 +403,7 @@ def summarize(exp, P, seed: int = 0, noise_scale=None, draws: int = 200, L: int 
         idx = np.sort(rng.choice(len(P), size=draws, replace=False))
         P, scale = P[idx], None if scale is None else scale[idx]
     tests = list(range(exp.M))
-    loops = [steady_loops(P, exp, j, L, substeps) for j in tests]
+    loops = [steady_loops(P, exp, j, L, substeps, model) for j in tests]
     sim, pred, meas = _quantities(loops), _predict(loops, exp, tests, rng, scale), measured(exp)
     rows = []
     for c, j in enumerate(tests):

@@ -362,8 +362,9 @@ def fig_record(t, x, F, td, title="", x_label="displacement (units not given)", 
     return fig
 
 
-def fig_diagnostics(lp, n, discard=0, max_points=500, stride=1):
-    """Traces per walker of lp and n, arrays (chains, draws); the walkers' median in black."""
+def fig_diagnostics(lp, n, discard=0, max_points=500, stride=1, ylabel="n (dimensionless)"):
+    """Traces per walker of lp and n (or another parameter, ``ylabel``), arrays (chains,
+    draws); the walkers' median in black."""
     import matplotlib.pyplot as plt
     lp, n = np.atleast_2d(np.asarray(lp, dtype=float)), np.atleast_2d(np.asarray(n, dtype=float))
     thin = max(1, lp.shape[1] // max_points)
@@ -380,7 +381,7 @@ def fig_diagnostics(lp, n, discard=0, max_points=500, stride=1):
         lo, hi = np.quantile(fin, 0.005), fin.max()
         a1.set_ylim(lo - 0.05 * (hi - lo) - 1e-12, hi + 0.05 * (hi - lo) + 1e-12)
     a1.set_ylabel("log posterior lp (nats)")
-    a2.set_ylabel("n (dimensionless)")
+    a2.set_ylabel(ylabel)
     a2.set_xlabel("step (sampler iterations)")
     a1.legend(fontsize=8, loc="lower right")
     a1.set_title(f"walker traces ({lp.shape[0]} walkers, first {discard} steps discarded"

@@ -94,7 +94,7 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
 def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int, priors: dict) -> dict:
     """The settings that define a posterior's likelihood (stored in its fingerprint: a chain
     made with others is another run's)."""
-    return {"model": fit.model, "residual": residual, "formula": int(fit.settings["formula"]),
+    return {"model": fit.model, "residual": residual, "formula": int(fit.settings.get("formula", 1)),
             "viscous": bool(fit.settings["viscous"]),
             "offset": offset_mode(fit), "offset_tests": sorted(fit.test_offsets),
             "discrepancy": "on" if discrepancy else "off",
@@ -161,7 +161,7 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     from .results import Posterior
     if fit is None:
         fit = identify(exp, residual={"output": "pipeline"}.get(residual, residual))
-    formula, viscous = int(fit.settings["formula"]), bool(fit.settings["viscous"])
+    formula, viscous = int(fit.settings.get("formula", 1)), bool(fit.settings["viscous"])
     offset, nz = "F0" in fit.names, exp.M if fit.settings.get("z0") is not None else 0
     pri = priors_from_manifest({k: str(v) for k, v in (priors or {}).items()},
                                default_priors(exp, fit.params, formula, viscous, offset, nz, tuple(fit.test_offsets)))
@@ -197,23 +197,29 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     summary["model"] = fit.model
     summary["lack_of_fit"] = fit.to_json()["lack_of_fit"]
     summary["diagnostics"]["warnings"] += fit_warnings(fit, discrepancy)
-    summary["engineering"] = engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]))
+    summary["engineering"] = engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]),
+                                                 model=fit.model)
     summary["units"] = exp.units.derived() if exp.units is not None else None
     return Posterior(dt, summary, fit)
 
 
-def engineering_summary(exp, dt, seed: int = 0, draws: int = 200, substeps: int | None = None) -> dict | None:
+def engineering_summary(exp, dt, seed: int = 0, draws: int = 200, substeps: int | None = None,
+                        model: str | None = None) -> dict | None:
     """K_eff, EDC, xi_eq, Qd and Kd of every test (bwuq.engineering.summarize) over ``draws``
     posterior draws chosen with ``seed``, their loops with the likelihood's RK4 ``substeps``
-    at least; None without the raw records (measured values)."""
+    at least; None without the raw records (measured values). ``model``: the posterior's
+    class (bwuq.models; None: Bouc-Wen)."""
     from .engineering import summarize
-    from .model import ALL_NAMES
+    from .models import get
     if not exp.records:
         return None
+    spec = get(model)
     post = dt["posterior"].to_dataset()
     flat = {k: np.asarray(post[k]).reshape(-1) for k in post.data_vars}
-    P = np.column_stack([flat[k] if k in flat else np.zeros(flat["n"].size) for k in ALL_NAMES])
-    return summarize(exp, P, seed=seed, noise_scale=flat.get("delta"), draws=draws, substeps=substeps)
+    size = flat[spec.traced].size
+    P = np.column_stack([flat[k] if k in flat else np.zeros(size) for k in spec.parameter_names])
+    return summarize(exp, P, seed=seed, noise_scale=flat.get("delta"), draws=draws, substeps=substeps,
+                     model=spec.name)
 
 
 def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0, zero="rest"):

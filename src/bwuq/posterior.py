@@ -210,8 +210,16 @@ class Coordinates:
         return np.concatenate([[b, alpha, beta, gamma, n, c, F0], np.asarray(q[i : i + tail], dtype=float)])
 
 
-def coordinate_names(formula: int = 1, viscous: bool = False, offset: bool = False) -> tuple[str, ...]:
-    return Coordinates(formula, viscous, offset).names
+def coordinate_names(formula: int = 1, viscous: bool = False, offset: bool = False,
+                     model: str = DEFAULT) -> tuple[str, ...]:
+    """The sampled model coordinates (:class:`Coordinates`) of a run.
+
+    Examples
+    --------
+    >>> coordinate_names(2, viscous=True)
+    ('b', 'alpha', 'beta1', 'gamma1', 'n', 'c')
+    """
+    return Coordinates(formula, viscous, offset, model=model).names
 
 
 def to_coordinates(params: BoucWen, formula: int, viscous: bool, offset: bool = False) -> np.ndarray:

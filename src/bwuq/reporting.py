@@ -22,6 +22,7 @@ import numpy as np
 
 from .errors import RecordError, RecordWarning
 from .model import ALL_NAMES, FORMULA_NAMES, NAMES, symbol, z_max
+from .models import DEFAULT, get as get_model
 
 __all__ = ["FIGURES", "make_report", "report_folder", "refresh_report", "read_sample_folder", "check_fingerprint"]
 
@@ -45,7 +46,8 @@ FIGURES = (
     ("n_sensitivity.png", "Left: posterior marginal of n. Right: output objective g(n) relative to its minimum with "
                           "the other parameters at the LM estimate, formula 1 (β, γ fixed) and formula 2 (β₁, γ₁ "
                           "fixed)."),
-    ("diagnostics.png", "Traces of the log-posterior and of n for every walker (after the discarded start)."),
+    ("diagnostics.png", "Traces of the log-posterior and of one parameter (n for Bouc-Wen, else the model's first) "
+                        "for every walker (after the discarded start)."),
 )
 MISSING = "missing: run `bwuq sample MANIFEST --out DIR` first"
 REPORT_FILES = ("report.html", "report.md", "report.json")
@@ -108,23 +110,24 @@ def _units(exp, st: dict):
     return exp.units if exp.units is not None and exp.units.given else Units.from_table(st.get("units") or {})
 
 
-def _draws(dt, max_draws: int, seed: int):
-    """(flat {name: all draws}, the parameter rows P (D, 7) of a seeded subset, its indices)."""
+def _draws(dt, max_draws: int, seed: int, spec):
+    """(flat {name: all draws}, the parameter rows P (D, the model's parameters) of a seeded
+    subset, its indices)."""
     from .reportstats import select_draws
     post = dt["posterior"].to_dataset()
     flat = {k: np.asarray(post[k]).reshape(-1) for k in post.data_vars}
-    n_total = flat["n"].size
+    n_total = flat[spec.traced].size
     idx = select_draws(n_total, max_draws, seed)
-    P = np.column_stack([flat[k][idx] if k in flat else np.zeros(idx.size) for k in ALL_NAMES])
+    P = np.column_stack([flat[k][idx] if k in flat else np.zeros(idx.size) for k in spec.parameter_names])
     return flat, P, idx
 
 
-def _test_rows(P, flat, idx, j):
+def _test_rows(P, flat, idx, j, spec):
     """The parameter rows of test j: its own force offset F0_j added where it has one."""
     if f"F0[{j}]" not in flat:
         return P
     Pj = P.copy()
-    Pj[:, 6] += flat[f"F0[{j}]"][idx]
+    Pj[:, spec.offset_index] += flat[f"F0[{j}]"][idx]
     return Pj
 
 
@@ -133,35 +136,34 @@ def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> Simpl
     from .engineering import steady_loops
     from .reportstats import loop_panel, misfit_verdict, residual_harmonics, ridge
     st = summary["settings"]
-    flat, P, idx = _draws(dt, max_draws, seed)
-    lm = {k: float(v) for k, v in ident["parameters"].items()}
-    lm.setdefault("c", 0.0)
-    lm.setdefault("F0", 0.0)
+    spec = get_model(summary.get("model") or st.get("model"))
+    flat, P, idx = _draws(dt, max_draws, seed, spec)
+    lm = {k: float(ident["parameters"].get(k, 0.0)) for k in spec.parameter_names}
     files = [Path(f).name for f in exp.files] if exp.files else [f"test {j + 1}" for j in range(exp.M)]
-    loops = [steady_loops(_test_rows(P, flat, idx, j), exp, j, exp.L, int(st.get("substeps") or 2))
+    loops = [steady_loops(_test_rows(P, flat, idx, j, spec), exp, j, exp.L, int(st.get("substeps") or 2), spec.name)
              for j in range(exp.M)]
     panels = ([loop_panel(exp, j, *(loops[j] if exp.control == "displacement" else loops[j][::-1]))
                for j in range(exp.M)] if exp.records else [])
-    rh = residual_harmonics(exp, _lm_residual(exp, lm, ident))
+    rh = residual_harmonics(exp, _lm_residual(exp, spec, lm, ident))
     verdict, flagged = misfit_verdict(rh, files)
     return SimpleNamespace(
-        manifest=manifest, exp=exp, out_dir=Path(out_dir), summary=summary, ident=ident, dt=dt, st=st,
+        manifest=manifest, exp=exp, out_dir=Path(out_dir), summary=summary, ident=ident, dt=dt, st=st, spec=spec,
         max_draws=max_draws, seed=seed, flat=flat, P=P, lm=lm, truth=_truth(manifest), files=files,
         units=_units(exp, st), loops=loops, panels=panels, rh=rh, verdict=verdict, flagged=dict(flagged),
         names=list(summary["correlation"]["names"]), freq=exp.omega / (2 * np.pi),
-        ridge=ridge(flat["beta"], flat["gamma"]), rate_free=exp.mass == 0 and not st.get("viscous"))
+        ridge=ridge(flat["beta"], flat["gamma"]) if "beta_gamma" in spec.figures else None,
+        rate_free=exp.mass == 0 and not st.get("viscous"))
 
 
-def _lm_residual(exp, lm, ident):
+def _lm_residual(exp, spec, lm, ident):
     """The output residual at the LM estimate, its per-test offsets included (unweighted;
     the adequacy section's)."""
     from .evaluators import make_residual
     from .fitting import fitted_offsets
-    from .model import BoucWen
     s = int(ident.get("settings", {}).get("substeps", 2))
     offs = fitted_offsets(ident.get("settings", {}))
-    res = make_residual(exp, "output", "unit", s, offsets=tuple(offs))
-    return res(np.r_[BoucWen(**{k: lm[k] for k in ALL_NAMES}).to_array(), list(offs.values())])
+    res = make_residual(exp, "output", "unit", s, offsets=tuple(offs), model=spec.name)
+    return res(np.r_[spec.params(**lm).to_array(), list(offs.values())])
 
 
 # --------------------------------------------------------------------------- figures
@@ -189,24 +191,43 @@ def _images(f) -> dict[str, bytes]:
                                                                    out_l, _label(U, "displacement", "displacement amplitude"),
                                                                    rate_independent=f.rate_free))
     samples = np.column_stack([f.flat[k] for k in f.names])
-    labels = [f"{symbol(k)}" for k in f.names]
-    img["corner.png"] = fg.png_bytes(fg.fig_corner(samples, f.names, to_coordinates(f.lm, f.names),
-                                                   to_coordinates(f.truth, f.names) if f.truth else None, labels))
-    img["beta_gamma.png"] = fg.png_bytes(fg.fig_beta_gamma(f.flat["beta"], f.flat["gamma"], (f.lm["beta"], f.lm["gamma"]),
-                                                           (f.truth["beta"], f.truth["gamma"]) if f.truth else None,
-                                                           ridge=f.ridge))
-    n_grid = np.linspace(0.6, 1.4, 41) * f.lm["n"]
-    g1, g2 = sensitivity_curves(exp, f.lm, n_grid)
-    hdi_n = f.summary["parameters"].get("n", {}).get("hdi_90")
-    img["n_sensitivity.png"] = fg.png_bytes(fg.fig_n_sensitivity(f.flat["n"], n_grid, g1, g2, f.lm["n"], hdi_n,
-                                                                 f.truth["n"] if f.truth else None))
+    labels = [_sym(f, k) for k in f.names]
+    bw = "beta_gamma" in f.spec.figures  # formula 2 and the normalised form: Bouc-Wen's coordinates
+    img["corner.png"] = fg.png_bytes(fg.fig_corner(samples, f.names, _coordinates(f, f.lm), _coordinates(f, f.truth)
+                                                   if f.truth else None, labels))
+    if bw:
+        img["beta_gamma.png"] = fg.png_bytes(fg.fig_beta_gamma(
+            f.flat["beta"], f.flat["gamma"], (f.lm["beta"], f.lm["gamma"]),
+            (f.truth["beta"], f.truth["gamma"]) if f.truth else None, ridge=f.ridge))
+    if "n_sensitivity" in f.spec.figures:
+        n_grid = np.linspace(0.6, 1.4, 41) * f.lm["n"]
+        g1, g2 = sensitivity_curves(exp, f.lm, n_grid)
+        hdi_n = f.summary["parameters"].get("n", {}).get("hdi_90")
+        img["n_sensitivity.png"] = fg.png_bytes(fg.fig_n_sensitivity(f.flat["n"], n_grid, g1, g2, f.lm["n"], hdi_n,
+                                                                     f.truth["n"] if f.truth else None))
     post = f.dt["posterior"].to_dataset()
     lp = np.asarray(f.dt["sample_stats"].to_dataset()["lp"])
     cd = f.dt["constant_data"]
     discard = int(np.asarray(cd["discard"]))
     stride = int(np.asarray(cd["thin"])) if "thin" in cd else 1  # posteriors from before the thinning: every step
-    img["diagnostics.png"] = fg.png_bytes(fg.fig_diagnostics(lp, np.asarray(post["n"]), discard, stride=stride))
+    k = f.spec.traced
+    img["diagnostics.png"] = fg.png_bytes(fg.fig_diagnostics(lp, np.asarray(post[k]), discard, stride=stride,
+                                                             ylabel=_label(U, f.spec.dimension(k), _sym(f, k))))
     return img
+
+
+def _sym(f, k) -> str:
+    """The symbol of a parameter as the run's model class names it (Bouc-Wen's table otherwise)."""
+    return symbol(k) if f.spec.name == DEFAULT else f.spec.symbol(k)
+
+
+def _coordinates(f, values: dict) -> np.ndarray:
+    """The sampled coordinates ``f.names`` of parameter values (Bouc-Wen's formula 2 and
+    normalised coordinates derived; another class's are its parameters)."""
+    from .reportstats import to_coordinates
+    if f.spec.name == DEFAULT:
+        return to_coordinates(values, f.names)
+    return np.array([float(values.get(k, 0.0)) for k in f.names])
 
 
 def _fig_engineering(f, x_label):
@@ -224,7 +245,7 @@ def _fig_engineering(f, x_label):
     for fr in (groups[:1] if rate_free else groups[:4]):
         c = amplitude_curves(P, exp.control, exp.mass, A if exp.control == "displacement" else
                              np.linspace(0.5, 1.1, 12) * exp.force_amplitude.max(), float(fr), L=128,
-                             substeps=2 * int(f.st.get("substeps") or 2))  # L = 128: twice the steps per sample
+                             substeps=2 * int(f.st.get("substeps") or 2), model=f.spec.name)  # L = 128: twice the steps per sample
         label = "every frequency (rate-independent)" if rate_free else f"{fr:.3g} Hz"
         amp = A if exp.control == "displacement" else np.nanmedian(c["amplitude"], axis=0)
         curves.append((label, amp, c["K_eff"], c["xi_eq"]))
@@ -248,14 +269,13 @@ def _answer(f) -> list:
             "LM s.e. (measured noise)"] + (["truth"] if f.truth else [])
     rows = []
     params = dict(S["parameters"])
-    if "z_m" in S.get("derived", {}):
-        params["z_m"] = S["derived"]["z_m"]
+    derived = S.get("derived", {})
+    params.update(derived)
+    lm_derived = {k: float(v[0]) for k, v in f.spec.derived_values([[f.lm[n] for n in f.spec.parameter_names]]).items()}
     for k, v in params.items():
         med, hdi = _interval(v["median"], *v["hdi_90"])
-        lm_v = ident["parameters"].get(k)
-        if k == "z_m":
-            lm_v = z_max(f.lm["alpha"], f.lm["beta"], f.lm["gamma"], f.lm["n"])
-        row = [symbol(k) + (" (fixed)" if k in (f.st.get("fixed") or {}) else ""), _unit(U, k),
+        lm_v = lm_derived[k] if k in derived else ident["parameters"].get(k)
+        row = [_sym(f, k) + (" (fixed)" if k in (f.st.get("fixed") or {}) else ""), _unit(U, f.spec.dimension(k)),
                med, hdi, _g(v["sd"], ".3g"), (_g(lm_v, _digits_of(med)) if "e" not in med else _g(lm_v, ".3g")), _g(se_noise.get(k), ".3g")]
         if f.truth:
             tv = _truth_value(f.truth, k)
@@ -265,7 +285,8 @@ def _answer(f) -> list:
     text = (f"LM: {_WEIGHTS.get(weights, weights)}. Its standard errors under the measured noise use the posterior's "
             f"noise model (each test's measured noise, and the model discrepancy beyond it), so they are comparable "
             f"with the posterior sd; they agree where the posterior is near Gaussian, and differ where the likelihood "
-            f"is curved (n, the β–γ ridge) or a prior bounds it. The least-squares standard errors of the weighted fit "
+            f"is curved{' (n, the β–γ ridge)' if 'beta_gamma' in f.spec.figures else ''} or a prior bounds it. The "
+            f"least-squares standard errors of the weighted fit "
             f"(noise from its own residual) are in the LM section below.")
     return [("table", head, rows, "parameters"), ("p", text)]
 
@@ -381,9 +402,11 @@ def _figures(f) -> list:
                          f"{r['correlation']:.2f}). Across it the records fix the combination {comb} "
                          f"to ± {r['sd'][1]:.2g} (sd); along it, β and γ trade off by ± {r['sd'][0]:.2g}. The dashed "
                          f"line keeps z_m constant at fixed α and n; it {follows}."))
+    own = {"beta_gamma.png": "beta_gamma", "n_sensitivity.png": "n_sensitivity"}  # Bouc-Wen's figures
     for name in ("engineering.png", "first_harmonic.png", "corner.png", "beta_gamma.png", "n_sensitivity.png",
                  "diagnostics.png"):
-        out.append(("figure", name, dict(FIGURES)[name]))
+        if name not in own or own[name] in f.spec.figures:
+            out.append(("figure", name, dict(FIGURES)[name]))
     return out
 
 
@@ -458,15 +481,15 @@ def _offsets(f) -> list:
 
 def _lm(f) -> list:
     ident = f.ident
-    pn = [k for k in ALL_NAMES if k in ident["parameters"]]
+    pn = [k for k in f.spec.parameter_names if k in ident["parameters"]]
     rows = []
     for s in ident.get("starts", []):
         par = s.get("parameters")
         rows.append([s.get("stage"), s.get("index")] + [(_g(par.get(k)) if par else "-") for k in pn]
                     + [_g(s.get("cost"), ".4g"), s.get("status")])
     se, sen = ident.get("standard_errors", {}), ident.get("standard_errors_noise") or {}
-    est = [[symbol(k), _unit(f.units, k), _g(ident["parameters"][k], ".6g"), _g(se.get(k), ".3g"), _g(sen.get(k), ".3g")]
-           for k in pn]
+    est = [[_sym(f, k), _unit(f.units, f.spec.dimension(k)), _g(ident["parameters"][k], ".6g"), _g(se.get(k), ".3g"),
+            _g(sen.get(k), ".3g")] for k in pn]
     weights = ident.get("settings", {}).get("weights", "unit")
     return [("details", "Levenberg-Marquardt estimate and every start", [
         ("p", f"{_WEIGHTS.get(weights, weights).capitalize()}; cost {_g(ident.get('cost'), '.6g')}, converged "
@@ -475,7 +498,7 @@ def _lm(f) -> list:
         ("table", ["parameter", "unit", "estimate", "s.e. (least squares)", "s.e. (measured noise)"], est),
         ("p", "Every start (equation residual from the data-scaled paper starts and the loops' geometry, then the "
               "output residual from the best):"),
-        ("table", ["stage", "index"] + [symbol(k) for k in pn] + ["cost", "status"], rows)])]
+        ("table", ["stage", "index"] + [_sym(f, k) for k in pn] + ["cost", "status"], rows)])]
 
 
 def _sampler(f) -> list:
@@ -486,7 +509,7 @@ def _sampler(f) -> list:
             ["steps per autocorrelation time", _g(d.get("steps_per_tau"), ".1f")],
             ["max R-hat", _g(d.get("r_hat_max"), ".4f")],
             ["min ESS bulk / tail", f"{_g(d.get('ess_bulk_min'), '.0f')} / {_g(d.get('ess_tail_min'), '.0f')}"]]
-    rows += [[f"R-hat / ESS bulk of {symbol(k)}", f"{_g(v['r_hat'], '.4f')} / {_g(v['ess_bulk'], '.0f')}"]
+    rows += [[f"R-hat / ESS bulk of {_sym(f, k)}", f"{_g(v['r_hat'], '.4f')} / {_g(v['ess_bulk'], '.0f')}"]
              for k, v in f.summary["parameters"].items()]
     return [("h2", "Sampler diagnostics"), ("table", ["quantity", "value"], rows, "sampler"),
             ("table", ["coordinate", "autocorrelation time (steps)"],
@@ -512,10 +535,11 @@ def _head(f) -> list:
     units = (", ".join(f"{k} in {v}" for k, v in U.as_dict().items() if v) if U.given
              else "units not given (add a [units] table to the manifest)")
     d = f.summary["diagnostics"]
-    B = [("h1", f"Bouc-Wen identification: {f.manifest.name}"),
+    form = f"formula {st.get('formula', 1)}" if f.spec.name == DEFAULT else f"the {f.spec.title} model class"
+    B = [("h1", f"{f.spec.title} identification: {f.manifest.name}"),
          ("p", f"{exp.M} tests, {exp.control} control, mass {exp.mass:g}; {units}. Posterior of {d.get('steps')} "
                f"steps x {d.get('walkers')} walkers on the {st.get('residual')} residual (N = {exp.N} harmonics, "
-               f"formula {st.get('formula', 1)}{', viscous' if st.get('viscous') else ''}), median and shortest "
+               f"{form}{', viscous' if st.get('viscous') else ''}), median and shortest "
                f"90 % interval (HDI)."
                + (" Synthetic data: the truth (generator.json) is shown." if f.truth else ""))]
     return B

@@ -24,7 +24,7 @@ import numpy as np
 from . import outputs
 from .errors import ModelError, RecordError
 from .adequacy import SHAPE_PROBS, misfit_shape, output_amplitude
-from .model import NAMES, BoucWen, z_max
+from .models import DEFAULT, get as get_model
 from .posterior import LogPosterior
 from .records import json_safe
 from .runner import single_threaded_children
@@ -602,7 +602,8 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
         post["gamma"] = p[:, 3].reshape(shape)
     for name, value in logpost.coords.fixed:  # held (--fix): constant, so every reader finds it
         post[name] = np.full(shape, float(value))
-    post["z_m"] = np.asarray(z_max(p[:, 1], p[:, 2], p[:, 3], p[:, 4])).reshape(shape)
+    for name, v in get_model(logpost.coords.model).derived_values(p[:, : logpost.n_model]).items():
+        post[name] = v.reshape(shape)  # z_m for Bouc-Wen (eq. 6)
     if logpost.discrepancy:
         post["delta"] = np.exp(post["log_delta"])
     accepted = backend.accepted / max(backend.iteration, 1)
@@ -641,7 +642,8 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
         data["posterior_predictive"] = {out: pp.reshape(*shape, *pp.shape[1:]).astype(np.float32)}
         attrs["posterior_predictive"] = {"seed": int(settings.seed), "seed_sequence": "numpy default_rng([seed, 2])",
                                          "noise": "N(0, c_k v_j) of the likelihood"}
-    shape = misfit_shape(exp, BoucWen.from_array(logpost.coords.to_p(logpost.lm_theta)), logpost.lm_offsets)
+    lm = get_model(logpost.coords.model).params(logpost.coords.to_p(logpost.lm_theta)[: logpost.n_model])
+    shape = misfit_shape(exp, lm, logpost.lm_offsets) if lm.model == DEFAULT else None  # the time domain: Bouc-Wen's
     if shape is not None:
         data["constant_data"]["misfit_quantiles"] = shape
         data["constant_data"]["misfit_probability"] = SHAPE_PROBS
@@ -684,8 +686,6 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
     params = {n: stats(n) for n in names}
     flat = np.column_stack([np.asarray(post[n]).ravel() for n in logpost.names])
     corr = np.corrcoef(flat, rowvar=False)
-    zm = np.asarray(post["z_m"]).ravel()
-    zm = zm[np.isfinite(zm)]
     tau = autocorr_time(backend)
     n = backend.iteration
     acc = backend.accepted / max(n, 1)
@@ -718,12 +718,20 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
             "ess_bulk_min": float(min(v["ess_bulk"] for v in params.values())),
             "ess_tail_min": float(min(v["ess_tail"] for v in params.values())), "warnings": warn,
             "moves": {name: weight for name, weight in MOVES}}
-    zq = {"mean": float(zm.mean()), "sd": float(zm.std(ddof=1)), "median": float(np.median(zm)),
-          "hdi_90": shortest_interval(zm, 0.9), "finite_fraction": float(zm.size / max(np.size(post["z_m"]), 1))}
+    derived = {d.name: derived_stats(np.asarray(post[d.name]).ravel())
+               for d in get_model(logpost.coords.model).derived if d.name in post}
     offsets = {f"F0[{j}]": stats(f"F0[{j}]") for j in logpost.offset_tests if f"F0[{j}]" in post}
     return json_safe({"parameters": params, "offsets": offsets,
                        "correlation": {"names": list(logpost.names), "matrix": corr.tolist()},
-                       "derived": {"z_m": zq}, "diagnostics": diag, "settings": extra})
+                       "derived": derived, "diagnostics": diag, "settings": extra})
+
+
+def derived_stats(v) -> dict:
+    """Mean, sd, median, 90 % shortest interval of a derived quantity's draws, and the
+    fraction of them that is finite (z_m is infinite where beta + gamma <= 0)."""
+    fin = v[np.isfinite(v)]
+    return {"mean": float(fin.mean()), "sd": float(fin.std(ddof=1)), "median": float(np.median(fin)),
+            "hdi_90": shortest_interval(fin, 0.9), "finite_fraction": float(fin.size / max(v.size, 1))}
 
 
 STUCK = 1e-8  # a coordinate whose posterior sd is below this part of its prior's scale has not moved

@@ -124,14 +124,15 @@ def _class_steady_state(params, h_in, omega, mass, L, s, tol, half) -> Periodic:
 
 
 def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, L: int = 256,
-                  substeps: int | None = None, tol: float = 1e-14) -> tuple[np.ndarray, np.ndarray]:
+                  substeps: int | None = None, tol: float = 1e-14, model: str = DEFAULT) -> tuple[np.ndarray, np.ndarray]:
     """The periodic steady states of many parameter rows at one input, side by side.
 
     ``P`` is (D, 7) rows ``[b, alpha, beta, gamma, n, c, F0]``; returns (x, F), each
     (D, L), as :func:`steady_state` gives them row by row, with NaN rows where it raises
     :class:`~bwuq.errors.ModelError` (no steady state; a viscous row under quasi-static force
     control). Without mass the rows are the columns of one kernel call (the shooting of
-    eqs. 8-9 for all at once); force control with mass goes row by row.
+    eqs. 8-9 for all at once); force control with mass goes row by row, as do the rows of
+    another model class (``model``, rows in its parameter order).
 
     Examples
     --------
@@ -146,10 +147,12 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
     X, F = np.full((D, L), np.nan), np.full((D, L), np.nan)
     if D == 0:
         return X, F
-    if control == "force" and mass > 0.0:
+    if (control == "force" and mass > 0.0) or model != DEFAULT:
+        from .models import get
+        spec = get(model)
         for d, p in enumerate(P):
             try:
-                ss = steady_state(BoucWen.from_array(p), control, h_in, omega, mass, L=L, substeps=substeps, tol=tol)
+                ss = steady_state(spec.params(p), control, h_in, omega, mass, L=L, substeps=substeps, tol=tol)
             except ModelError:
                 continue
             X[d], F[d] = ss.x, ss.F

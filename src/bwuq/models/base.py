@@ -116,6 +116,32 @@ class Model:
     optional: tuple[str, ...] = ("c", "F0")  # parameters switched on by --viscous and --offset global
     make: Callable | None = None  # the class's own parameter dataclass (Bouc-Wen's), else Params
     example: tuple = ()  # ((name, value), ...): a typical device (the contract tests' truth, simulate's default)
+    derive: Callable | None = None  # derive(P (D, parameters)) -> {derived name: (D,) values}
+    figures: tuple[str, ...] = ()  # the report's figures of this class alone ("beta_gamma", "n_sensitivity")
+    trace: str = ""  # the parameter the report's trace plot follows (default: the first)
+
+    @property
+    def traced(self) -> str:
+        """The parameter the report's trace plot follows."""
+        return self.trace or self.parameter_names[0]
+
+    def symbol(self, name: str) -> str:
+        """The symbol of a parameter of this class (its name for anything else)."""
+        return {p.name: p.symbol for p in self.parameters + self.derived}.get(name, name)
+
+    def derived_values(self, P) -> dict:
+        """{name: (D,) values} of the derived quantities at parameter rows ``P`` (D, parameters).
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> m = models.get()
+        >>> float(m.derived_values([[1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0]])["z_m"][0])
+        2.0
+        """
+        if self.derive is None:
+            return {}
+        return {k: np.asarray(v, dtype=float).reshape(-1) for k, v in self.derive(np.atleast_2d(P)).items()}
 
     @property
     def parameter_names(self) -> tuple[str, ...]:

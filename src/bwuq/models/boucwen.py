@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from ..choices import SAMPLED_RESIDUALS
-from ..model import ALL_NAMES, N_RANGE, WIRE_CABLE, BoucWen, symbol
+from ..model import ALL_NAMES, N_RANGE, WIRE_CABLE, BoucWen, symbol, z_max
 from .base import Model, Parameter, State
 
 __all__ = ["MODEL", "force", "rate"]
@@ -107,5 +107,8 @@ MODEL = Model(
     force=force,
     controls=("displacement", "force"),
     make=BoucWen,
+    derive=lambda P: {"z_m": z_max(P[:, 1], P[:, 2], P[:, 3], P[:, 4])},
+    figures=("beta_gamma", "n_sensitivity"),
+    trace="n",
     example=tuple(dataclasses.asdict(WIRE_CABLE).items()),
 )
