@@ -159,3 +159,22 @@ def test_force_control_with_mass_matches_the_oracle_and_differences():
     J = R.jacobian(p)
     Jfd = central_fd(R, p)
     assert np.abs(J - Jfd).max() <= 1e-6 * np.abs(J).max()
+
+
+def test_time_residual_is_an_evaluator_that_counting_counts(smooth_records):
+    """Behind the one Evaluator interface (issue 19): cached, refusing a vector of the wrong
+    size in words, its evaluations counted by residuals.counting as the others'."""
+    from bwuq.errors import ModelError
+    from bwuq.residuals import Evaluator, counting
+    exp = experiment(smooth_records)
+    R = TimeResidual(exp, fit_z0=True)
+    assert isinstance(R, Evaluator) and R.n_params == 7 + exp.M
+    p = np.r_[SMOOTH.to_array(), np.zeros(exp.M)]
+    with counting() as counts:
+        r = R(p)
+        R(p)  # cached: not computed again
+        R.jacobian(p)
+    assert counts["time"][:2] == [1, 1]
+    assert np.array_equal(R.uncached(p, jac=False)[0], r)
+    with pytest.raises(ModelError, match=r"must have 9 entries \(b, alpha, beta, gamma, n, c, F0 and z\(0\) of each"):
+        R(SMOOTH.to_array())

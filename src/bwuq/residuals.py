@@ -60,11 +60,13 @@ def weights(exp: Experiment, scheme: str = "unit") -> np.ndarray:
 
 
 class Evaluator:
-    """What every residual shares: the weights (eq. 18), the harmonic projection, a cache of
-    the last evaluation, and the interface ``r = res(p)``, ``res.jacobian(p)``,
-    ``res.both(p)``, ``res.batch(ps)``, ``res.anchor(p)``. Subclasses give ``_compute``."""
+    """What every residual shares: the weights (eq. 18), the per-test offsets, a cache of the
+    last evaluation, and the interface ``r = res(p)``, ``res.jacobian(p)``, ``res.both(p)``,
+    ``res.batch(ps)``, ``res.anchor(p)``; the harmonic ones (``harmonic``) the projection
+    too. Subclasses give ``_compute``."""
 
     kind = ""
+    harmonic = True  # r holds 2N+1 harmonic components per test (False: the time-domain residual's samples)
     always_jac = False  # the sensitivities ride along with the simulation: keep J for the next call
     names = ALL_NAMES  # the model's entries of p (Bouc-Wen's unless a subclass says otherwise)
     f0 = ALL_NAMES.index("F0")  # where the force offset sits in p
@@ -80,11 +82,13 @@ class Evaluator:
         self.substeps, self.tol = int(substeps), float(tol)
         self.w = weights(exp, weights_scheme)
         self.sqrtw = np.sqrt(self.w)
+        self._cache = None  # (p bytes, r, J or None) of the last evaluation
+        if not self.harmonic:
+            return
         self.L = exp.L if L is None else int(L)
         self.fft = (2 * exp.N + 1) * self.L > FFT_ABOVE
         self.P = np.empty((0, self.L)) if self.fft else projection_matrix(exp.N, self.L)
         self.size = exp.M * (2 * exp.N + 1)
-        self._cache = None  # (p bytes, r, J or None) of the last evaluation
 
     def _synth(self, h, deriv):
         return synthesize(h, self.L, omega=self.exp.omega[:, None], deriv=deriv)
@@ -95,8 +99,7 @@ class Evaluator:
     def _eval(self, p, jac):
         p = np.asarray(p, dtype=float)
         if p.shape != (self.n_params,):
-            extra = f" and the offsets of tests {', '.join(map(str, self.offsets))}" if self.offsets.size else ""
-            raise ModelError(f"parameter vector must have {self.n_params} entries ({', '.join(self.names)}{extra})")
+            raise ModelError(f"parameter vector must have {self.n_params} entries ({self.entries()})")
         key = p.tobytes()
         if self._cache is not None and self._cache[0] == key and (self._cache[2] is not None or not jac):
             return self._cache[1].copy(), (None if self._cache[2] is None else self._cache[2].copy())
@@ -104,6 +107,11 @@ class Evaluator:
         r, J = self._compute(p, jac)
         self._cache = (key, r, J if jac else None)
         return r.copy(), (J.copy() if jac else None)
+
+    def entries(self) -> str:
+        """The entries of p in words (for the error on a vector of another size)."""
+        extra = f" and the offsets of tests {', '.join(map(str, self.offsets))}" if self.offsets.size else ""
+        return f"{', '.join(self.names)}{extra}"
 
     def _compute(self, p, jac):
         raise NotImplementedError
@@ -450,8 +458,9 @@ def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit"
 def counting():
     """Count the residual evaluations made while the block runs (benchmarks): yields
     {kind: [residual evaluations, Jacobian evaluations, seconds spent in them]}."""
+    from .timedomain import TimeResidual
     counts: dict = {}
-    classes = (EquationResidual, ShootingResidual, MassResidual, ModelResidual)
+    classes = (EquationResidual, ShootingResidual, MassResidual, ModelResidual, TimeResidual)
     originals = {c: c._compute for c in classes}
 
     def counted(orig):

@@ -24,7 +24,7 @@ from scipy.interpolate import PPoly, make_interp_spline
 
 from . import kernels
 from .errors import ModelError
-from .residuals import weights
+from .residuals import Evaluator
 from .signals import uniform_grid
 
 ZTOL = 1e-7  # local error of z per integration step, relative to the record's force range
@@ -100,10 +100,13 @@ def force_half_steps(t, F, substeps: int, name=None):
     return spl(t[0] + np.arange((t.size - 1) * 2 * substeps + 1) * (dt / 2)), dt
 
 
-class TimeResidual:
-    """r(p) and J(p) of the time-domain output residual over all records of ``exp``."""
+class TimeResidual(Evaluator):
+    """r(p) and J(p) of the time-domain output residual over all records of ``exp``: the
+    measured output minus the response from rest (z(0) = 0, or fitted: ``fit_z0``), sample
+    by sample, behind the :class:`bwuq.residuals.Evaluator` interface."""
 
     kind = "time"
+    harmonic = False
 
     def __init__(self, exp, weights_scheme: str = "unit", substeps: int = 2, fit_z0: bool = False, offsets=()):
         if not exp.records:
@@ -111,13 +114,9 @@ class TimeResidual:
         if exp.control == "force" and exp.mass == 0.0:
             raise ModelError("the time-domain residual covers displacement control and force control with mass; "
                              "this experiment is quasi-static force control (mass 0)")
-        self.exp, self.weights_scheme, self.substeps = exp, weights_scheme, int(substeps)
-        self.w = weights(exp, weights_scheme)
-        self.sqrtw = np.sqrt(self.w)
+        super().__init__(exp, weights_scheme, substeps, 0.0, None, offsets)
         self.extra = exp.M if fit_z0 else 0
-        self.offsets = np.asarray(offsets, dtype=np.int64).reshape(-1)  # tests with a force offset of their own
-        if self.offsets.size and (exp.control != "displacement" or np.any(self.offsets >= exp.M)):
-            raise ModelError("per-test offsets are the force sensor's, under displacement control, one per test")
+        self.n_params += self.extra  # then z(0) of each test
         lengths = [rec[0].size for rec in exp.records]
         self.start = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
         self.size = int(self.start[-1])
@@ -138,20 +137,12 @@ class TimeResidual:
         else:
             self._half = [force_half_steps(t, F, self.substeps, name) for (t, _, F), name in zip(exp.records, names)]
             self.measured = np.concatenate([x for _, x, _ in exp.records])
-        self._cache = None
 
-    @property
-    def n_params(self) -> int:
-        """7 model parameters, the per-test offsets F0_j, then z(0) of each test (with fit_z0)."""
-        return kernels.NP + self.offsets.size + self.extra
+    def entries(self) -> str:
+        return super().entries() + (f" and z(0) of each of the {self.exp.M} tests" if self.extra else "")
 
     def _split(self, p):
         p = np.asarray(p, dtype=float)
-        if p.shape != (self.n_params,):
-            raise ModelError(f"parameter vector must have {self.n_params} entries (7 model parameters"
-                             + (f", the offsets of tests {', '.join(map(str, self.offsets))}" if self.offsets.size
-                                else "")
-                             + (f" and z(0) of each of the {self.exp.M} tests)" if self.extra else ")"))
         k = kernels.NP + self.offsets.size
         z0 = p[k:] if self.extra else np.zeros(self.exp.M)
         return np.ascontiguousarray(p[: kernels.NP]), p[kernels.NP : k], np.ascontiguousarray(z0)
@@ -188,32 +179,6 @@ class TimeResidual:
                 J[a:e, : kernels.NP] = -w * S[:, 9 : 9 + kernels.NP]
                 if self.extra:
                     J[a:e, self.zcol[j]] = -w * S[:, 2]
-
-    def _eval(self, p, jac):
-        key = np.asarray(p, dtype=float).tobytes()
-        if self._cache is not None and self._cache[0] == key and (self._cache[2] is not None or not jac):
-            return self._cache[1].copy(), (None if self._cache[2] is None else self._cache[2].copy())
-        r, J = self._compute(p, jac)
-        self._cache = (key, r, J if jac else None)
-        return r.copy(), (J.copy() if jac else None)
-
-    def __call__(self, p) -> np.ndarray:
-        return self._eval(p, False)[0]
-
-    def jacobian(self, p) -> np.ndarray:
-        return self._eval(p, True)[1]
-
-    def both(self, p):
-        return self._eval(p, True)
-
-    def batch(self, ps) -> np.ndarray:
-        """Residuals of many parameter vectors (W, n_params): (W, size), NaN rows where a
-        simulation failed."""
-        ps = np.atleast_2d(np.asarray(ps, dtype=float))
-        return np.array([self(p) for p in ps])
-
-    def anchor(self, p) -> None:
-        """Nothing to anchor: every evaluation starts from rest (a function of p alone)."""
 
     def test_rows(self, j) -> slice:
         return slice(int(self.start[j]), int(self.start[j + 1]))
