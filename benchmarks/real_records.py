@@ -29,9 +29,9 @@ from tests import reference  # noqa: E402 - the NumPy oracle lives with the test
 from benchmarks.run import alternating, best_of, print_table  # noqa: E402
 
 from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
-from bwuq.fitting import identify  # noqa: E402
-from bwuq.residuals import Residual  # noqa: E402
-from bwuq.timedomain import ZTOL, TimeResidual, displacement_path  # noqa: E402
+from bwuq.inference.fitting import identify  # noqa: E402
+from bwuq.inference.residuals import Residual  # noqa: E402
+from bwuq.inference.timedomain import ZTOL, TimeResidual, displacement_path  # noqa: E402
 
 
 def oracle_time(exp, p):

@@ -26,11 +26,11 @@ ROOT = Path(__file__).resolve().parents[1]
 from tests import reference  # noqa: E402 - the NumPy oracle lives with the tests
 
 from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
-from bwuq.fitting import Parameterization, default_starts, identify  # noqa: E402
+from bwuq.inference.fitting import Parameterization, default_starts, identify  # noqa: E402
 from bwuq.model import WIRE_CABLE  # noqa: E402
 from bwuq import models  # noqa: E402
-from bwuq.residuals import ModelResidual, Residual, counting  # noqa: E402
-from bwuq.simulation import synthetic_isolator  # noqa: E402
+from bwuq.inference.residuals import ModelResidual, Residual, counting  # noqa: E402
+from bwuq.response.simulation import synthetic_isolator  # noqa: E402
 
 N, L = 5, 256
 
@@ -70,7 +70,7 @@ def alternating(f, p):
 
 def count_calls(fn):
     """Residual evaluations per kind made by fn: {kind: (residual-only calls, Jacobian calls,
-    seconds spent in them)} (bwuq.residuals.counting)."""
+    seconds spent in them)} (bwuq.inference.residuals.counting)."""
     with counting() as counts:
         fn()
     return {k: tuple(v) for k, v in counts.items()}
@@ -140,8 +140,8 @@ def main():
 
     # second process: interpreter start, imports, loading the records, first compiled call (cache)
     snippet = ("import time; t0 = time.perf_counter(); import numpy as np; "
-               "from bwuq.pipeline import load_manifest_experiment as load_experiment; from bwuq.residuals import Residual; "
-               "from bwuq.fitting import default_starts; "
+               "from bwuq.pipeline import load_manifest_experiment as load_experiment; from bwuq.inference.residuals import Residual; "
+               "from bwuq.inference.fitting import default_starts; "
                f"_, e = load_experiment({str(manifest)!r}, {N}, {L}); "
                "[Residual(e, k).both(default_starts(e)[0].to_array()) for k in ('equation', 'output')]; "
                "print(time.perf_counter() - t0)")

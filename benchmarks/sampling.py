@@ -18,13 +18,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from tests import reference  # noqa: E402 - the NumPy oracle lives with the tests
 
-from bwuq import sampling  # noqa: E402
+from bwuq.inference import sampling  # noqa: E402
 from bwuq.pipeline import DEFAULT_HARMONICS, DEFAULT_SAMPLES, load_manifest_experiment as load_experiment  # noqa: E402
-from bwuq.simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES  # noqa: E402
-from bwuq.fitting import identify  # noqa: E402
+from bwuq.response.simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES  # noqa: E402
+from bwuq.inference.fitting import identify  # noqa: E402
 from bwuq.model import WIRE_CABLE  # noqa: E402
-from bwuq.posterior import LogPosterior, to_params_array  # noqa: E402
-from bwuq.simulation import synthetic_isolator  # noqa: E402
+from bwuq.inference.posterior import LogPosterior, to_params_array  # noqa: E402
+from bwuq.response.simulation import synthetic_isolator  # noqa: E402
 
 
 def main():

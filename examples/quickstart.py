@@ -6,7 +6,7 @@ import sys
 import tempfile
 
 import bwuq
-from bwuq.records import read_record
+from bwuq.data.records import read_record
 
 folder = sys.argv[1] if len(sys.argv) > 1 else bwuq.simulate(tempfile.mkdtemp() + "/iso", eps=0.02, seed=1)
 exp = bwuq.load(folder, harmonics=5)                      # records conditioned, in the harmonic layout

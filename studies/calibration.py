@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq import sampling, stats
-from bwuq.fitting import identify
+from bwuq.inference import sampling, stats
+from bwuq.inference.fitting import identify
 from bwuq.model import NAMES, SET1
-from bwuq.records import write_atomic, write_table
+from bwuq.data.records import write_atomic, write_table
 from bwuq.runner import run_replicates, run_study, study_parser
-from bwuq.simulation import sine_experiment
+from bwuq.response.simulation import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 AMPLITUDES = (2.0, 4.0, 6.0)

@@ -6,7 +6,7 @@ control A = 4, omega = 1 (quasi-static), additive noise eps = 0.02 on the force 
 (seed = [study seed, replicate]; the records written by bwuq.simulate and read back by
 bwuq.load, as a rig's would be), identifies (bwuq.identify), samples the posterior
 (bwuq.sample, in memory, progress off, sampler seed = replicate) and summarises the
-engineering quantities (bwuq.engineering.summarize, 200 draws): it counts whether the
+engineering quantities (bwuq.response.engineering.summarize, 200 draws): it counts whether the
 measured value (from the raw samples) falls in its 90 % predictive band, without and with
 the draws' model discrepancy delta, and whether the truth's steady-state value falls in
 the 90 % HDI of the simulated quantity.
@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 
 import bwuq
-from bwuq.engineering import QUANTITIES, loop_quantities, summarize
+from bwuq.response.engineering import QUANTITIES, loop_quantities, summarize
 from bwuq.model import SET1
-from bwuq.prediction import posterior_source
-from bwuq.records import write_atomic
+from bwuq.response.prediction import posterior_source
+from bwuq.data.records import write_atomic
 from bwuq.runner import run_study, study_parser
-from bwuq.simulation import steady_state
+from bwuq.response.simulation import steady_state
 
 ROOT = Path(__file__).resolve().parents[1]
 AMPLITUDE, FREQUENCY = 4.0, 1.0 / (2 * np.pi)
@@ -96,7 +96,7 @@ def table(rows, meta: dict) -> str:
              f"{AMPLITUDE:g}, omega = 1, additive noise eps = {EPS} on the force (eq. 20), {PERIODS} periods at "
              f"{L} samples per period, N = {N}. Per replicate: noise seed [{meta['seed']}, replicate], bwuq.identify, "
              f"bwuq.sample ({meta['walkers']} walkers x {meta['steps']} steps, discrepancy on, sampler seed = "
-             f"replicate), bwuq.engineering.summarize over {DRAWS} draws (seed = replicate). Wall time "
+             f"replicate), bwuq.response.engineering.summarize over {DRAWS} draws (seed = replicate). Wall time "
              f"{meta['wall_seconds']:.0f} s on {meta['workers']} processes; per replicate {mean(secs):.1f} s "
              f"identify + sample, {mean(ssecs):.1f} s for the two summaries.", "",
              "Truth (steady state of set 1 at A = 4): " + ", ".join(f"{q} = {tr[q]:.6g}" for q in QUANTITIES) + ".",

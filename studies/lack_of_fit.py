@@ -13,8 +13,8 @@ model (displacement control, A = 2, 4, 6 in turn, 3 periods, L = 64: issue 18's 
 whose 2,000 per-test verdicts are counted as the cells' are.
 
 Each replicate draws new noise (seed = [study seed, cell, replicate]), identifies with the
-default pipeline (bwuq.fitting.identify) and records the lack-of-fit p-values, overall and
-per test (bwuq.adequacy.lack_of_fit); beside them, for comparison, the test as it was (the
+default pipeline (bwuq.inference.fitting.identify) and records the lack-of-fit p-values, overall and
+per test (bwuq.inference.adequacy.lack_of_fit); beside them, for comparison, the test as it was (the
 pooled chi2/dof against F(sum dof, sum nu) with the fitted parameters' dof shared over the
 tests and nu = (P - 1) 2N), the same pooled test with nu = (P - 1)(2N + 1), the per-test F
 tests without removing the fitted directions (Stouffer-combined), the pooled chi2/dof at
@@ -38,15 +38,15 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq.adequacy import f_p_values, noise_model, stouffer
-from bwuq.conditioning import prepare_test
-from bwuq.evaluators import make_residual
-from bwuq.experiment import Experiment
-from bwuq.fitting import IdentificationError, identify
+from bwuq.inference.adequacy import f_p_values, noise_model, stouffer
+from bwuq.data.conditioning import prepare_test
+from bwuq.inference.evaluators import make_residual
+from bwuq.data.experiment import Experiment
+from bwuq.inference.fitting import IdentificationError, identify
 from bwuq.model import SET1
-from bwuq.records import write_atomic, write_table
+from bwuq.data.records import write_atomic, write_table
 from bwuq.runner import run_study, study_parser
-from bwuq.simulation import sine_test
+from bwuq.response.simulation import sine_test
 
 ROOT = Path(__file__).resolve().parents[1]
 FREQUENCY = 1.0 / (2 * np.pi)  # omega = 1
@@ -128,7 +128,7 @@ def experiment(job) -> tuple[Experiment, list]:
 
 
 def steady_experiment(control, amplitudes, periods, L, seed) -> Experiment:
-    """bwuq.simulation.sine_experiment's records, set 1 (the same noise streams, spawned from
+    """bwuq.response.simulation.sine_experiment's records, set 1 (the same noise streams, spawned from
     ``seed``, one per test), conditioned without the search for a rest (:func:`no_rest`)."""
     streams = np.random.SeedSequence(seed).spawn(len(amplitudes))
     tests = []

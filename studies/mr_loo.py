@@ -48,11 +48,11 @@ def left_out(k: int, leave: int, M: int) -> list[int]:
 
 def replicate(job) -> dict:
     """Fold k: sample on the other records, predict those left out."""
-    from bwuq import sampling
-    from bwuq.adequacy import misfit_shape
+    from bwuq.inference import sampling
+    from bwuq.inference.adequacy import misfit_shape
     from bwuq.pipeline import identify
-    from bwuq.posterior import LogPosterior
-    from bwuq.prediction import Source, predict
+    from bwuq.inference.posterior import LogPosterior
+    from bwuq.response.prediction import Source, predict
 
     t0 = time.perf_counter()
     rule = job.get("rule", "new")
@@ -106,7 +106,7 @@ def stem(leave: int, rule: str) -> str:
 
 
 def write(results, out_dir: Path, fig_dir: Path, meta: dict) -> None:
-    from bwuq.records import write_atomic, write_table
+    from bwuq.data.records import write_atomic, write_table
     name = stem(meta["leave"], meta["rule"])
     rows = [{"fold": r["fold"], **{k: v for k, v in o.items() if k != "prediction"},
              **{k: r[k] for k in ("delta_median", "tau_max", "steps", "walkers", "lm_nrmse_h1_7", "seconds")}}
@@ -145,7 +145,7 @@ def figure(results, path: Path, pooled: float, meta: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from bwuq.records import write_atomic
+    from bwuq.data.records import write_atomic
     fig, axes = plt.subplots(5, 2, figsize=(12, 13))
     for ax, r in zip(axes.ravel(), results):
         o = r["left_out"][0]

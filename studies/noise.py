@@ -27,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq import sampling, stats
+from bwuq.inference import sampling, stats
 from bwuq.errors import ModelError
-from bwuq.fitting import IdentificationError, identify
+from bwuq.inference.fitting import IdentificationError, identify
 from bwuq.model import NAMES, SET1, SET2
-from bwuq.records import write_atomic, write_table
+from bwuq.data.records import write_atomic, write_table
 from bwuq.runner import run_study, study_parser
-from bwuq.simulation import sine_experiment
+from bwuq.response.simulation import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT.parent / "shared" / "paper" / "tables"

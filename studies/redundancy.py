@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq import sampling, stats
-from bwuq.fitting import identify
+from bwuq.inference import sampling, stats
+from bwuq.inference.fitting import identify
 from bwuq.model import SET1, SET2
-from bwuq.records import write_atomic, write_table
-from bwuq.reportstats import hdr_levels
+from bwuq.data.records import write_atomic, write_table
+from bwuq.reports.reportstats import hdr_levels
 from bwuq.runner import run_study, study_parser
-from bwuq.simulation import sine_experiment, steady_state
+from bwuq.response.simulation import sine_experiment, steady_state
 
 ROOT = Path(__file__).resolve().parents[1]
 SETS = {1: SET1, 2: SET2}

@@ -24,14 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from bwuq import sampling, stats
+from bwuq.inference import sampling, stats
 from bwuq.errors import ModelError
-from bwuq.fitting import Parameterization, identify
+from bwuq.inference.fitting import Parameterization, identify
 from bwuq.model import WIRE_CABLE
-from bwuq.records import write_atomic, write_table
-from bwuq.residuals import Residual
+from bwuq.data.records import write_atomic, write_table
+from bwuq.inference.residuals import Residual
 from bwuq.runner import run_study, study_parser
-from bwuq.simulation import sine_experiment
+from bwuq.response.simulation import sine_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)

@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from bwuq.errors import ModelError
-from bwuq.fitting import identify
+from bwuq.inference.fitting import identify
 from bwuq.model import NAMES, WIRE_CABLE, BoucWen
-from bwuq.records import write_atomic, write_table
-from bwuq.reportstats import first_harmonic
+from bwuq.data.records import write_atomic, write_table
+from bwuq.reports.reportstats import first_harmonic
 from bwuq.runner import run_study, study_parser
-from bwuq.signals import harmonics
-from bwuq.simulation import sine_experiment, steady_state
+from bwuq.data.signals import harmonics
+from bwuq.response.simulation import sine_experiment, steady_state
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT.parent / "shared" / "paper" / "tables" / "table5_wire_cable_isolator.csv"

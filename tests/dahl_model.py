@@ -5,7 +5,7 @@ line: ``models.register("dahl", "dahl_model:MODEL")`` (tests/ is on the path).""
 import numpy as np
 from numba import njit
 
-from bwuq.fitting import loop_geometry
+from bwuq.inference.fitting import loop_geometry
 from bwuq.models.base import Model, Parameter, State
 
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)

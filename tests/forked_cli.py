@@ -17,18 +17,18 @@ import h5py  # noqa: F401
 
 import bwuq.cli
 import bwuq.pipeline  # noqa: F401
-import bwuq.reporting  # noqa: F401
-from bwuq import sampling
+import bwuq.reports.reporting  # noqa: F401
+from bwuq.inference import sampling
 
 
 def _warm() -> None:
     """Load the kernels of an identify + output-residual posterior (displacement control)."""
     import numpy as np
 
-    from bwuq.fitting import identify
+    from bwuq.inference.fitting import identify
     from bwuq.model import SET1
-    from bwuq.posterior import LogPosterior
-    from bwuq.simulation import sine_experiment
+    from bwuq.inference.posterior import LogPosterior
+    from bwuq.response.simulation import sine_experiment
 
     exp = sine_experiment(SET1, "displacement", [(2.0, 1 / (2 * np.pi))], n_periods=2, eps=0.02, noise="additive",
                           seed=0, N=5, L=64)

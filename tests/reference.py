@@ -1,9 +1,9 @@
-"""Plain-NumPy/Python oracle of the harmonic residuals of :mod:`bwuq.residuals`.
+"""Plain-NumPy/Python oracle of the harmonic residuals of :mod:`bwuq.inference.residuals`.
 
 Written from the defining formulas (paper eqs. 8-9, 11, 18 and the RK4 discretisation
-described in :mod:`bwuq.kernels`), independently of the compiled kernels: no numba and
-no import of ``bwuq.kernels``. Only the input signals are synthesised with
-:func:`bwuq.signals.synthesize` (tested on its own in ``test_signals.py``).
+described in :mod:`bwuq.numerics.kernels`), independently of the compiled kernels: no numba and
+no import of ``bwuq.numerics.kernels``. Only the input signals are synthesised with
+:func:`bwuq.data.signals.synthesize` (tested on its own in ``test_signals.py``).
 
 Parameter vector ``p = (b, alpha, beta, gamma, n, c, F0)``: ``r = F0 + b x + c xdot + z``.
 """
@@ -15,7 +15,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from bwuq.signals import synthesize
+from bwuq.data.signals import synthesize
 
 
 # ---------------------------------------------------------------------------

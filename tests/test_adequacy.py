@@ -1,4 +1,4 @@
-"""The lack-of-fit test (bwuq.adequacy) holds its level: against the known distributions of a
+"""The lack-of-fit test (bwuq.inference.adequacy) holds its level: against the known distributions of a
 linear Gaussian model, on one-period records, on records of an independent integrator, and
 the study that measures it end to end at a tiny size."""
 
@@ -10,12 +10,12 @@ import pytest
 from scipy.stats import binom, chi2, f as f_dist, kstest
 
 from bwuq import cli
-from bwuq.adequacy import NoiseModel, REJECT_P, lack_of_fit, mean_square_ratio, misfit_words, stouffer, tail_noise
-from bwuq.conditioning import prepare_test
-from bwuq.experiment import Experiment
-from bwuq.fitting import identify
+from bwuq.inference.adequacy import NoiseModel, REJECT_P, lack_of_fit, mean_square_ratio, misfit_words, stouffer, tail_noise
+from bwuq.data.conditioning import prepare_test
+from bwuq.data.experiment import Experiment
+from bwuq.inference.fitting import identify
 from bwuq.model import SET1, BoucWen
-from bwuq.simulation import sine_experiment, sine_test
+from bwuq.response.simulation import sine_experiment, sine_test
 
 from reference import solve_ivp_record
 
@@ -210,8 +210,8 @@ def test_a_missing_dashpot_is_rejected_and_its_size_estimated():
     above the noise is the noise-free fit's residual (its fitted directions removed per test)
     over the known noise: sqrt(1 + |P r0|^2 / (d sigma^2)) - 1 (about 2: the residual's
     r.m.s. is three times the noise's)."""
-    from bwuq.adequacy import fitted_columns, noise_model, projected_chi2
-    from bwuq.evaluators import make_residual
+    from bwuq.inference.adequacy import fitted_columns, noise_model, projected_chi2
+    from bwuq.inference.evaluators import make_residual
 
     truth = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, c=0.005)
     tests = [(A, f) for A in (2.0, 6.0) for f in (0.1, 0.4)]

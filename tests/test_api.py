@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import bwuq
-from bwuq.records import read_record
+from bwuq.data.records import read_record
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "bwuq"
@@ -175,9 +175,9 @@ def test_fixed_parameters_in_lm_and_posterior(folder, fitted, capfd, tmp_path):
 
 
 def test_shortest_interval_is_arviz_hdi():
-    """The report's and summary's 90 % interval (bwuq.stats.shortest_interval) against az.hdi."""
+    """The report's and summary's 90 % interval (bwuq.inference.stats.shortest_interval) against az.hdi."""
     import arviz as az
-    from bwuq.stats import shortest_interval
+    from bwuq.inference.stats import shortest_interval
     rng = np.random.default_rng(0)
     for v in (rng.standard_normal(4001), rng.gamma(2.0, size=3000), rng.uniform(size=1000) ** 3):
         lo, hi = shortest_interval(v, 0.9)

@@ -11,9 +11,9 @@ from scipy import stats
 
 import reference as ref
 import bwuq
-from bwuq import sampling
-from bwuq.posterior import LogPosterior, parse_prior, to_params_array
-from bwuq.timedomain import ZTOL, displacement_path
+from bwuq.inference import sampling
+from bwuq.inference.posterior import LogPosterior, parse_prior, to_params_array
+from bwuq.inference.timedomain import ZTOL, displacement_path
 
 STEPS = 600
 SEED = 7

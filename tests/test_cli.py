@@ -245,8 +245,8 @@ def test_simulate_input_writes_the_transient_response(tmp_path, capsys):
     (itself checked against scipy in test_simulate.py), written as a CSV record."""
     import numpy as np
     from bwuq.model import BoucWen
-    from bwuq.records import read_record
-    from bwuq.simulation import transient
+    from bwuq.data.records import read_record
+    from bwuq.response.simulation import transient
     t, u = _sweep_csv(tmp_path / "in.csv")
     out = tmp_path / "out.csv"
     assert main(["simulate", "--input", str(tmp_path / "in.csv"), "--control", "force", "--mass", "0.5",

@@ -13,7 +13,7 @@ MODULES = [m.name for m in pkgutil.walk_packages(bwuq.__path__, "bwuq.")
 
 
 def test_some_modules_have_examples():
-    assert {"bwuq.conditioning", "bwuq.offsets", "bwuq.signals", "bwuq.models.base", "bwuq.numerics.generic"} <= set(MODULES)
+    assert {"bwuq.data.conditioning", "bwuq.data.offsets", "bwuq.data.signals", "bwuq.models.base", "bwuq.numerics.generic"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)

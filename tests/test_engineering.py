@@ -1,4 +1,4 @@
-"""bwuq.engineering against independent oracles: the linear spring-dashpot ellipse and the
+"""bwuq.response.engineering against independent oracles: the linear spring-dashpot ellipse and the
 ideal bilinear loop (analytic), a Bouc-Wen truth's steady state (the measured values from
 raw samples), and the shapes / NaN handling of the posterior-side functions."""
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import bwuq
-from bwuq.engineering import (KEYS, QUANTITIES, amplitude_curves, kept_periods, loop_quantities, measured,
+from bwuq.response.engineering import (KEYS, QUANTITIES, amplitude_curves, kept_periods, loop_quantities, measured,
                               predictive, record_quantities, simulated, summarize)
 from bwuq.model import SET1, WIRE_CABLE
-from bwuq.simulation import sine_test, steady_state
+from bwuq.response.simulation import sine_test, steady_state
 
 
 def ellipse(k, c, w, d, L, phase=0.0):
@@ -143,10 +143,10 @@ def test_measured_from_a_rig_record_match_the_truth(par, A, ctl, drift):
     out as it took it out, K_eff, EDC and xi_eq within 0.5 % of the truth's steady loop.
     (Under force control a drift of half the amplitude leaves the conditioning's own
     amplitude 1.8 % off over the 4 periods it keeps, so that case is not asserted here.)"""
-    from bwuq.conditioning import prepare_test
-    from bwuq.engineering import record_periods
-    from bwuq.experiment import Experiment
-    from bwuq.simulation import Rig, rig_test
+    from bwuq.data.conditioning import prepare_test
+    from bwuq.response.engineering import record_periods
+    from bwuq.data.experiment import Experiment
+    from bwuq.response.simulation import Rig, rig_test
     f = 0.5
     t, x, F = rig_test(par, ctl, A, f, Rig(rest=2.0, ramp_periods=2, offset=0.3, drift=drift), n_periods=6,
                        fs=100 * f, substeps=256)
@@ -161,9 +161,9 @@ def test_measured_from_a_rig_record_match_the_truth(par, A, ctl, drift):
 
 
 def test_record_periods_follow_max_periods():
-    from bwuq.conditioning import prepare_test
-    from bwuq.engineering import record_periods
-    from bwuq.experiment import Experiment
+    from bwuq.data.conditioning import prepare_test
+    from bwuq.response.engineering import record_periods
+    from bwuq.data.experiment import Experiment
     t, x, F = sine_test(SET1, "displacement", 2.0, 1 / (2 * np.pi), n_periods=6)
     exp = Experiment.from_tests([prepare_test(t, x, F, frequency=1 / (2 * np.pi), N=5, max_periods=3)],
                                 "displacement", 0.0)

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bwuq import cli, records
+from bwuq import cli
+from bwuq.data import records
 from cliruns import H, chain_steps, refused, run, sample_args, tree
 
 
@@ -83,7 +84,7 @@ def test_a_fresh_sample_with_bad_options_touches_nothing(iso, done, capfd, bad):
 def test_a_fresh_chain_replaces_the_old_only_once_written(iso, done, capfd, monkeypatch):
     """Interrupted before its first chunk, a fresh run leaves the old chain and its outputs
     whole; once its chain has steps, the old run's outputs go with the old chain."""
-    from bwuq import sampling
+    from bwuq.inference import sampling
     out = done  # a finished run of iso (seed 0)
     before = tree(out)
 
@@ -172,7 +173,7 @@ def test_an_injected_enospc_removes_the_temporary_and_keeps_the_old_file(work, c
 
 def test_more_workers_than_the_proposals_allow_run_capped(iso, tmp_path, capfd):
     """10 walkers (the fewest for the 5 coordinates) propose 5 at a time: 2 workers."""
-    from bwuq import sampling
+    from bwuq.inference import sampling
     code, err = run(sample_args(iso, tmp_path / "s", 20, "--workers", "12", "--walkers", "10"), capfd)
     assert code == 0, err
     assert any("capped at 2" in line for line in err)
@@ -180,9 +181,9 @@ def test_more_workers_than_the_proposals_allow_run_capped(iso, tmp_path, capfd):
 
 
 def test_empty_proposal_batches_are_skipped(iso):
-    from bwuq import sampling
-    from bwuq.fitting import identify
-    from bwuq.posterior import LogPosterior
+    from bwuq.inference import sampling
+    from bwuq.inference.fitting import identify
+    from bwuq.inference.posterior import LogPosterior
     _, exp = cli.load_experiment(iso, 5, 256)
     fit = identify(exp)
     lp = LogPosterior(exp, fit.params, discrepancy=False)

@@ -11,7 +11,8 @@ import time
 import numpy as np
 import pytest
 
-from bwuq import cli, records
+from bwuq import cli
+from bwuq.data import records
 from bwuq.outputs import FolderLock, clean_stale
 from cliruns import H, bwuq_process, chain_steps, posterior, run, sample_args, wait_for
 

@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from bwuq import records, simulation as simulate
-from bwuq.fitting import IdentificationError, Parameterization, classify, default_starts, identify
+from bwuq.data import records
+from bwuq.response import simulation as simulate
+from bwuq.inference.fitting import IdentificationError, Parameterization, classify, default_starts, identify
 from bwuq.model import SET1, SET2, BoucWen
-from bwuq.experiment import Experiment
+from bwuq.data.experiment import Experiment
 
 OMEGA_QS = 1.0 / (2 * np.pi)  # quasi-static: omega = 1 rad/s
 LOADING = {"displacement": (2.0, 4.0, 6.0), "force": (1.0, 2.0, 3.0)}

@@ -1,10 +1,10 @@
-"""The vectorisable log and exp of bwuq.kernels against NumPy's (libm), and |z|^n from them."""
+"""The vectorisable log and exp of bwuq.numerics.kernels against NumPy's (libm), and |z|^n from them."""
 
 import numpy as np
 import pytest
 from numba import njit
 
-from bwuq import kernels
+from bwuq.numerics import kernels
 
 
 @njit

@@ -1,10 +1,10 @@
-"""bwuq.model (and the weights of bwuq.residuals, the constraints of bwuq.fitting).
+"""bwuq.model (and the weights of bwuq.inference.residuals, the constraints of bwuq.inference.fitting).
 
 The conversions of eq. (2) (six-parameter form, eq. 1) and eqs. (24)-(25) (formula 2)
 are checked against an independent oracle: scipy.integrate.solve_ivp (DOP853, rtol
 1e-11) integrates the *original* form of the equations (in zbar, resp. z1) from rest
 for 25 periods of x = A cos t, and the restoring force of the last period is compared
-with bwuq.simulation.steady_state of the converted eq. (3) parameters. The oracle uses
+with bwuq.response.simulation.steady_state of the converted eq. (3) parameters. The oracle uses
 nothing from bwuq: the rhs switches with sgn(xdot) and sgn(w), so it is integrated
 piecewise (split at the zeros t = k pi of xdot, terminal event at w = 0), each piece
 with both signs frozen.
@@ -28,11 +28,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from bwuq.errors import ModelError
-from bwuq.fitting import Parameterization
+from bwuq.inference.fitting import Parameterization
 from bwuq.model import CONSTRAINTS, NAMES, SET1, SET2, WIRE_CABLE, BoucWen
-from bwuq.experiment import Experiment
-from bwuq.residuals import weights
-from bwuq.simulation import steady_state
+from bwuq.data.experiment import Experiment
+from bwuq.inference.residuals import weights
+from bwuq.response.simulation import steady_state
 
 L = 256
 PERIODS = 25

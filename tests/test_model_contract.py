@@ -15,8 +15,8 @@ from bwuq import models
 from bwuq.cli import main
 from bwuq.numerics.generic import compiled
 from bwuq.pipeline import identify, load_manifest_experiment
-from bwuq.residuals import ModelResidual, Residual
-from bwuq.simulation import steady_state, synthetic_isolator, transient
+from bwuq.inference.residuals import ModelResidual, Residual
+from bwuq.response.simulation import steady_state, synthetic_isolator, transient
 
 CLASSES = [*models.names(), "dahl"]
 AMPLITUDES, FREQUENCIES = (2.0, 4.0, 6.0), (1.0, 2.0)

@@ -11,7 +11,7 @@ from bwuq import models
 from bwuq.cli import main
 from bwuq.model import ALL_NAMES
 from bwuq.outputs import mismatch
-from bwuq.units import Units
+from bwuq.data.units import Units
 
 
 def test_names_and_help_import_no_numba():

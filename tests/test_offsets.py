@@ -1,4 +1,4 @@
-"""Sensor zeros and force offsets (bwuq.offsets, issue 18 item 1): the zero measured at
+"""Sensor zeros and force offsets (bwuq.data.offsets, issue 18 item 1): the zero measured at
 rest, per-test offsets F0_j in LM and the posterior, the device's mean told from the
 sensor's, the auto rule, predict's zero, and bad input. Oracles: single-test residuals with
 a global F0, central differences, numerical integration, synthetic rigs with known zeros."""
@@ -11,14 +11,14 @@ from scipy.integrate import quad, solve_ivp
 
 import bwuq
 from bwuq.cli import main
-from bwuq.conditioning import mean_standard_error, prepare_test, rest_samples
+from bwuq.data.conditioning import mean_standard_error, prepare_test, rest_samples
 from bwuq.errors import ModelError, RecordWarning
-from bwuq.evaluators import make_residual
+from bwuq.inference.evaluators import make_residual
 from bwuq.model import SET1, BoucWen
-from bwuq.offsets import plan_offsets
-from bwuq.posterior import LogPosterior
-from bwuq.records import read_record, write_isolator
-from bwuq.simulation import Rig, rig_test, sine_experiment, transient
+from bwuq.data.offsets import plan_offsets
+from bwuq.inference.posterior import LogPosterior
+from bwuq.data.records import read_record, write_isolator
+from bwuq.response.simulation import Rig, rig_test, sine_experiment, transient
 
 TRUTH = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, c=0.05)
 F_AMP = 1.0  # about the force amplitude of TRUTH at the amplitudes below

@@ -10,8 +10,8 @@ from scipy import stats
 
 import reference as ref
 from bwuq import cli
-from bwuq.fitting import identify
-from bwuq.posterior import LogPosterior, Prior, PriorError, parse_prior, to_params_array
+from bwuq.inference.fitting import identify
+from bwuq.inference.posterior import LogPosterior, Prior, PriorError, parse_prior, to_params_array
 
 ROOT = Path(__file__).resolve().parents[1]
 

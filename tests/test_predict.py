@@ -8,9 +8,9 @@ import pytest
 
 from bwuq.cli import main
 from bwuq.model import BoucWen
-from bwuq.prediction import mixture_quantile
-from bwuq.records import write_isolator
-from bwuq.simulation import Rig, rig_test
+from bwuq.response.prediction import mixture_quantile
+from bwuq.data.records import write_isolator
+from bwuq.response.simulation import Rig, rig_test
 
 TRUTH = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, c=0.02, F0=0.05)
 EPS = 0.03
@@ -115,7 +115,7 @@ def test_mixture_quantile_follows_a_tabulated_shape():
     its mean plus sd times the shape's own quantile; a normal shape gives the normal band."""
     from scipy.stats import laplace, norm
 
-    from bwuq.adequacy import SHAPE_PROBS
+    from bwuq.inference.adequacy import SHAPE_PROBS
     lap = laplace.ppf(SHAPE_PROBS) / np.sqrt(2.0)  # unit r.m.s.
     means = np.array([[1.0, -2.0]])
     for q in (0.05, 0.95):
@@ -131,7 +131,7 @@ def test_the_fits_own_error_shape_is_normal_where_the_model_fits(fitted):
     import arviz as az
     from scipy.stats import norm
 
-    from bwuq.adequacy import SHAPE_PROBS
+    from bwuq.inference.adequacy import SHAPE_PROBS
     d, _, _ = fitted
     cd = az.from_netcdf(d / "post" / "posterior.nc")["constant_data"]
     shape = np.asarray(cd["misfit_quantiles"])

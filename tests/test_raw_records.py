@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from bwuq.fitting import identify
+from bwuq.inference.fitting import identify
 from bwuq.model import BoucWen
-from bwuq.experiment import Experiment
-from bwuq.conditioning import prepare_test, select_periods
-from bwuq.simulation import add_noise, sine_test, transient
+from bwuq.data.experiment import Experiment
+from bwuq.data.conditioning import prepare_test, select_periods
+from bwuq.response.simulation import add_noise, sine_test, transient
 
 TRUTH = BoucWen(2.0, 15.0, 4.0, 1.0, 0.8)  # not one of the paper's sets
 F0, FS = 5.0, 5.0 * 66.7  # 66.7 samples per period
@@ -85,7 +85,7 @@ def test_a_glitch_in_the_steady_part_is_non_stationary():
 @pytest.fixture(scope="module")
 def rig_folder(tmp_path_factory):
     """Two raw records and a chirp, written as a rig would (write_isolator)."""
-    from bwuq.records import write_isolator
+    from bwuq.data.records import write_isolator
     rng = np.random.default_rng(3)
     d = tmp_path_factory.mktemp("rig")
     tests = []

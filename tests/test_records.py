@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from bwuq.errors import RecordError
-from bwuq.records import Manifest, TestSpec, load_isolator, load_manifest, read_record, write_isolator
+from bwuq.data.records import Manifest, TestSpec, load_isolator, load_manifest, read_record, write_isolator
 
 
 def signals(f=5.0, fs=400.0, periods=6.3, amp=0.01):

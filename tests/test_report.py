@@ -1,4 +1,4 @@
-"""bwuq.reporting: the HTML report is one self-contained file, the Markdown references real PNGs."""
+"""bwuq.reports.reporting: the HTML report is one self-contained file, the Markdown references real PNGs."""
 
 import base64
 import io
@@ -10,7 +10,7 @@ import pytest
 
 from bwuq.cli import main
 from bwuq.errors import RecordError
-from bwuq.reporting import FIGURES, make_report
+from bwuq.reports.reporting import FIGURES, make_report
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -178,7 +178,7 @@ def _with_units(iso, tmp_path):
 
 
 def test_units_in_tables_and_axes(sampled, tmp_path, monkeypatch):
-    import bwuq.figures as fg
+    import bwuq.reports.figures as fg
     iso, out = sampled
     iso_u, out_u = _with_units(iso, tmp_path), tmp_path / "out"
     shutil.copytree(out, out_u)
@@ -226,7 +226,7 @@ def test_resume_refreshes_the_report(sampled, tmp_path):
 
 def test_unrefreshable_report_is_marked_stale(sampled, tmp_path):
     from bwuq.errors import RecordWarning
-    from bwuq.reporting import STALE, refresh_report
+    from bwuq.reports.reporting import STALE, refresh_report
     iso, out = sampled
     copy = tmp_path / "out"
     shutil.copytree(out, copy)

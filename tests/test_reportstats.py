@@ -1,10 +1,10 @@
-"""bwuq.reportstats: the report's numerics against plain oracles."""
+"""bwuq.reports.reportstats: the report's numerics against plain oracles."""
 
 import numpy as np
 import pytest
 
-from bwuq.engineering import kept_samples
-from bwuq.reportstats import at_phase, misfit_verdict, residual_harmonics, ridge
+from bwuq.response.engineering import kept_samples
+from bwuq.reports.reportstats import at_phase, misfit_verdict, residual_harmonics, ridge
 
 
 def test_ridge_of_a_known_gaussian():

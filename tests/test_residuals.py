@@ -1,6 +1,6 @@
-"""Residuals r(p), J(p) of bwuq.residuals against the plain-NumPy oracle in reference.py.
+"""Residuals r(p), J(p) of bwuq.inference.residuals against the plain-NumPy oracle in reference.py.
 
-Test data: periodic steady states from bwuq.simulation.steady_state (RK4, 32 substeps,
+Test data: periodic steady states from bwuq.response.simulation.steady_state (RK4, 32 substeps,
 L = 256) reduced to N = 10 harmonics; residuals are evaluated at parameters perturbed
 by 10-30 % from the truth so that r is far from zero.
 """
@@ -13,11 +13,13 @@ import pytest
 
 import reference as ref
 
-from bwuq import residuals, signals, simulation as simulate
+from bwuq.inference import residuals
+from bwuq.data import signals
+from bwuq.response import simulation as simulate
 from bwuq.errors import ModelError
 from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen
-from bwuq.experiment import Experiment
-from bwuq.residuals import Residual
+from bwuq.data.experiment import Experiment
+from bwuq.inference.residuals import Residual
 
 L_DATA = 256
 N_HARM = 10

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from bwuq.cli import load_experiment, main
-from bwuq.conditioning import prepare_test
-from bwuq.fitting import identify
+from bwuq.data.conditioning import prepare_test
+from bwuq.inference.fitting import identify
 from bwuq.model import BoucWen
-from bwuq.simulation import Rig, rig_test, synthetic_isolator
+from bwuq.response.simulation import Rig, rig_test, synthetic_isolator
 
 # friction-like truth: z_m = 1, alpha / z_m = 20 / A at A = 10, n = 4, b = 1 % of alpha,
 # c a third of the friction force at the peak velocity of the 10-unit, 1 Hz test

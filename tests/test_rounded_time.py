@@ -1,5 +1,5 @@
 """Time columns printed with few digits (issue 18, item 2): predict, the time-domain residual
-and the transient simulator take the uniform grid fitted to the column (bwuq.signals.uniform_grid),
+and the transient simulator take the uniform grid fitted to the column (bwuq.data.signals.uniform_grid),
 so a record whose time was written rounded gives the answers its unrounded copy gives; gaps
 and jittered time stamps are refused, naming the largest deviation and where it is."""
 
@@ -15,10 +15,10 @@ import bwuq
 from bwuq.cli import main
 from bwuq.errors import ModelError
 from bwuq.model import BoucWen
-from bwuq.records import read_record
-from bwuq.signals import GRID_JITTER, estimate_frequency, printed_rounding, uniform_grid
-from bwuq.simulation import Rig, rig_test, transient
-from bwuq.timedomain import TimeResidual
+from bwuq.data.records import read_record
+from bwuq.data.signals import GRID_JITTER, estimate_frequency, printed_rounding, uniform_grid
+from bwuq.response.simulation import Rig, rig_test, transient
+from bwuq.inference.timedomain import TimeResidual
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mr-damper"
 REAL = DATA / "ensaio_A_1.csv"
@@ -122,8 +122,8 @@ def test_rounded_synthetic_record_gives_the_answers_of_the_exact_one(case, tmp_p
 def test_the_harmonic_path_conditions_a_rounded_record_on_its_fitted_grid(tmp_path):
     """Conditioning resamples the periods on the fitted uniform grid too: identify gives the
     parameters of the exact copy (on the rounded times themselves they moved by 4e-4)."""
-    from bwuq.records import write_isolator as write_folder
-    from bwuq.simulation import sine_test
+    from bwuq.data.records import write_isolator as write_folder
+    from bwuq.response.simulation import sine_test
     rng = np.random.default_rng(0)
     tests = [(f"t{k}.csv", None, *sine_test(BoucWen(0.1, 1.0, 0.5, 0.5, 1.5), "displacement", A, 1.0,
                                                    n_periods=6, fs=1024.0, eps=0.02, rng=rng))

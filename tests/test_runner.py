@@ -172,3 +172,16 @@ def test_a_store_of_other_code_is_set_aside(tmp_path, monkeypatch, capsys):
     aside = tmp_path / ".store" / f"toy.{old}"
     assert len(list(aside.glob("*.json"))) == 3 and "moved to" in capsys.readouterr().err
     assert json.loads((tmp_path / ".store" / "toy.code.json").read_text())["code"] == "0123456789abcdef"
+
+
+def test_the_code_version_covers_the_subpackages(monkeypatch):
+    """A study's stored replicates are keyed by every module of bwuq, its subpackages' too
+    (the kernels live in bwuq.numerics): a change there is other code."""
+    from pathlib import Path
+
+    from bwuq import runner
+    base = runner.code_version(replicate)
+    kernels = Path(runner.__file__).parent / "numerics" / "kernels.py"
+    real = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes", lambda self: real(self) + (b"#" if self == kernels else b""))
+    assert runner.code_version(replicate) != base

@@ -5,8 +5,8 @@ import emcee
 import numpy as np
 import pytest
 
-from bwuq.moves import Snooker
-from bwuq.sampling import moves
+from bwuq.inference.moves import Snooker
+from bwuq.inference.sampling import moves
 
 D = 5
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from bwuq.conditioning import TestData, prepare_test
-from bwuq.signals import estimate_frequency, harmonics, projection_matrix, resample_periods, synthesize
+from bwuq.data.conditioning import TestData, prepare_test
+from bwuq.data.signals import estimate_frequency, harmonics, projection_matrix, resample_periods, synthesize
 
 
 def dft_reference(f, N):
@@ -205,7 +205,7 @@ def _sine_frequency_errors(spp, records, snr_db=30.0, periods=10, f=5.0):
     Cramer-Rao bound of a real sinusoid of unknown amplitude, phase and frequency (Kay,
     Fundamentals of Statistical Signal Processing I, ch. 3: var(f / fs) >= 12 / ((2 pi)^2
     eta n (n^2 - 1)), eta = A^2 / (2 s^2))."""
-    from bwuq.signals import estimate_frequency
+    from bwuq.data.signals import estimate_frequency
     rng = np.random.default_rng(spp)
     n = periods * spp
     fs = f * spp

@@ -1,10 +1,10 @@
-"""bwuq.simulation against independent oracles (scipy.integrate.solve_ivp, DOP853).
+"""bwuq.response.simulation against independent oracles (scipy.integrate.solve_ivp, DOP853).
 
 The oracle integrates the Bouc-Wen equations from rest for many periods. The right-hand
 side switches with sgn(xdot) and sgn(z), so it is integrated piecewise: on each piece
 both signs are frozen, and a terminal event ends the piece where one of them changes
 (the rhs itself is continuous there, only its derivatives jump). Written from the model
-equations only; nothing from bwuq.kernels is used.
+equations only; nothing from bwuq.numerics.kernels is used.
 
 Measured agreement (max |bwuq - scipy| / max |scipy|) at the default L = 256,
 substeps = 32, recorded when these tests were written:
@@ -32,8 +32,8 @@ from scipy.integrate import solve_ivp
 
 from bwuq.errors import ModelError
 from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen
-from bwuq.records import load_isolator, read_record
-from bwuq.simulation import add_noise, steady_state, steady_states, synthetic_isolator, transient
+from bwuq.data.records import load_isolator, read_record
+from bwuq.response.simulation import add_noise, steady_state, steady_states, synthetic_isolator, transient
 
 L = 256
 
@@ -441,7 +441,7 @@ def test_fig1_set2_displacement_vs_scipy():
 @pytest.mark.parametrize("control, mass", [("displacement", 0.0), ("displacement", 0.3), ("force", 0.0),
                                            ("force", 0.05)])
 def test_steady_states_side_by_side_are_the_row_by_row_ones(control, mass):
-    """bwuq.simulation.steady_states (all rows in one kernel call) against steady_state row
+    """bwuq.response.simulation.steady_states (all rows in one kernel call) against steady_state row
     by row: the same numbers, and NaN exactly where a row raises (no steady state for n = 0
     rows; a viscous row under quasi-static force control)."""
     rng = np.random.default_rng(7)

@@ -1,4 +1,4 @@
-"""The time-domain output residual (bwuq.timedomain) against independent oracles: the
+"""The time-domain output residual (bwuq.inference.timedomain) against independent oracles: the
 plain-Python path integrator of reference.py, central differences for its Jacobian, and
 scipy's Radau integration of the Bouc-Wen ODE in time for its accuracy."""
 
@@ -11,11 +11,11 @@ from scipy.interpolate import make_interp_spline
 
 import reference as ref
 
-from bwuq import kernels
+from bwuq.numerics import kernels
 from bwuq.model import SET1, BoucWen
-from bwuq.experiment import Experiment
-from bwuq.simulation import Rig, rig_test, transient
-from bwuq.timedomain import ZTOL, TimeResidual, displacement_path
+from bwuq.data.experiment import Experiment
+from bwuq.response.simulation import Rig, rig_test, transient
+from bwuq.inference.timedomain import ZTOL, TimeResidual, displacement_path
 
 # a friction-like device: z_m = 1, alpha / z_m = 2 per unit of displacement (amplitude 10), n = 4
 FRICTION = BoucWen(0.02, 2.0, 1.0, 1.0, 4.0, c=0.0053, F0=0.075)
@@ -165,7 +165,7 @@ def test_time_residual_is_an_evaluator_that_counting_counts(smooth_records):
     """Behind the one Evaluator interface (issue 19): cached, refusing a vector of the wrong
     size in words, its evaluations counted by residuals.counting as the others'."""
     from bwuq.errors import ModelError
-    from bwuq.residuals import Evaluator, counting
+    from bwuq.inference.residuals import Evaluator, counting
     exp = experiment(smooth_records)
     R = TimeResidual(exp, fit_z0=True)
     assert isinstance(R, Evaluator) and R.n_params == 7 + exp.M

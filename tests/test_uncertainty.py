@@ -14,9 +14,9 @@ import pytest
 
 import bwuq
 import reference as ref
-from bwuq.adequacy import misfit_discrepancy, noise_model
-from bwuq.evaluators import make_residual
-from bwuq.posterior import DISCREPANCY_BOUNDS, LogPosterior
+from bwuq.inference.adequacy import misfit_discrepancy, noise_model
+from bwuq.inference.evaluators import make_residual
+from bwuq.inference.posterior import DISCREPANCY_BOUNDS, LogPosterior
 
 KEYS = ("b", "alpha", "beta", "gamma", "n")
 

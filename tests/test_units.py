@@ -1,4 +1,4 @@
-"""bwuq.units and the [units] table of isolator.toml: parsing, labels, derived units, and a
+"""bwuq.data.units and the [units] table of isolator.toml: parsing, labels, derived units, and a
 bad [units] refused through the CLI (exit 2, one line naming the manifest, nothing written)."""
 
 import hashlib
@@ -9,8 +9,8 @@ import pytest
 
 from bwuq.cli import main
 from bwuq.errors import RecordError
-from bwuq.records import load_manifest, write_isolator
-from bwuq.units import BASES, DIMENSIONS, Units
+from bwuq.data.records import load_manifest, write_isolator
+from bwuq.data.units import BASES, DIMENSIONS, Units
 
 SI = Units(displacement="mm", force="kN", time="s")
 

@@ -33,14 +33,14 @@ def harmonic() -> int:
     """Displacement control (equation and output residuals, LM, posterior, steady state),
     the time-domain residual, a transient with mass (its pass alone: the parts take about
     the same time)."""
-    from bwuq.fitting import identify
+    from bwuq.inference.fitting import identify
     from bwuq.model import SET1
-    from bwuq.simulation import sine_experiment, steady_state, transient
+    from bwuq.response.simulation import sine_experiment, steady_state, transient
 
     f = 1 / (2 * np.pi)
 
     def displacement():
-        from bwuq.posterior import LogPosterior
+        from bwuq.inference.posterior import LogPosterior
         exp = sine_experiment(SET1, "displacement", [(2.0, f), (4.0, f)], n_periods=2, eps=0.02, seed=0, N=5, L=64)
         fit = identify(exp)
         LogPosterior(exp, fit.params, discrepancy=False).batch(np.tile(fit.params.to_array()[:5], (2, 1)))
@@ -49,9 +49,9 @@ def harmonic() -> int:
         steady_state(SET1, "displacement", np.array([0.0, 2.0, 0.0]), L=64, substeps=4)
 
     def time_domain():
-        from bwuq.experiment import Experiment
-        from bwuq.simulation import Rig, rig_test
-        from bwuq.timedomain import TimeResidual
+        from bwuq.data.experiment import Experiment
+        from bwuq.response.simulation import Rig, rig_test
+        from bwuq.inference.timedomain import TimeResidual
         t, x, F = rig_test(SET1, "displacement", 2.0, 1.0, Rig(ramp_periods=1), n_periods=2, fs=40.0)
         z = np.zeros((1, 3))
         exp = Experiment("displacement", 0.0, np.ones(1), z, z, z, z, np.array([np.ptp(x) / 2]),
@@ -72,8 +72,8 @@ def force() -> int:
     """Force control, quasi-static and with mass: the output residual and its Jacobian,
     steady states (the equation residual is the other part's)."""
     from bwuq.model import SET1, BoucWen
-    from bwuq.residuals import Residual
-    from bwuq.simulation import sine_experiment, steady_state
+    from bwuq.inference.residuals import Residual
+    from bwuq.response.simulation import sine_experiment, steady_state
 
     f = 1 / (2 * np.pi)
     light = BoucWen(0.1, 1.0, 0.5, 0.5, 1.5, c=0.05)

@@ -18,9 +18,10 @@ __all__ = ["load", "identify", "sample", "predict", "report", "simulate",
            "BwuqError", "RecordError", "ModelError", "IdentificationError", "__version__"]
 
 _WHERE = {"load": "pipeline", "identify": "pipeline", "sample": "pipeline", "predict": "pipeline",
-          "report": "pipeline", "simulate": "pipeline", "BoucWen": "model", "Experiment": "experiment",
-          "Fit": "fitting", "Posterior": "results", "Prior": "posterior", "Prediction": "prediction",
-          "BwuqError": "errors", "RecordError": "errors", "ModelError": "errors", "IdentificationError": "fitting"}
+          "report": "pipeline", "simulate": "pipeline", "BoucWen": "model", "Experiment": "data.experiment",
+          "Fit": "inference.fitting", "Posterior": "results", "Prior": "inference.posterior",
+          "Prediction": "response.prediction", "BwuqError": "errors", "RecordError": "errors", "ModelError": "errors",
+          "IdentificationError": "inference.fitting"}
 
 
 def __getattr__(name):

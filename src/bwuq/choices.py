@@ -9,4 +9,4 @@ NOISE_MODELS = ("none", "additive", "multiplicative")  # simulation: eqs. 19-22
 CONTROLS = ("displacement", "force")  # the prescribed signal of a test
 STARTS = ("paper", "linear")  # pipeline.identify(starts=...)
 Z0 = ("rest", "fit")  # the time-domain residual's z(0)
-OFFSETS = ("auto", "none", "global", "per-test")  # force offsets (bwuq.offsets.plan_offsets)
+OFFSETS = ("auto", "none", "global", "per-test")  # force offsets (bwuq.data.offsets.plan_offsets)

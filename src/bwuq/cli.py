@@ -104,7 +104,7 @@ def manifest_inputs(path) -> list[Path]:
     warnings are left to the reading that loads the records, so each is shown once)."""
     import warnings
 
-    from .records import load_manifest
+    from .data.records import load_manifest
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RecordWarning)
         return input_files(load_manifest(path))
@@ -113,7 +113,7 @@ def manifest_inputs(path) -> list[Path]:
 # --------------------------------------------------------------------------- simulate
 
 def cmd_simulate(args) -> int:
-    from .simulation import synthetic_isolator
+    from .response.simulation import synthetic_isolator
     if args.input:
         return simulate_input(args)
     out = Path(args.out)
@@ -132,7 +132,7 @@ def cmd_simulate(args) -> int:
 
 def rig_options(args):
     """--rest, --ramp-periods, --drift, --force-offset, --ringing as a simulate.Rig (checked)."""
-    from .simulation import Rig
+    from .response.simulation import Rig
     for name in ("rest", "ramp_periods", "ringing"):
         if getattr(args, name) < 0:
             raise BwuqError(f"--{name.replace('_', '-')} must be >= 0 (got {getattr(args, name)})")
@@ -144,8 +144,8 @@ def rig_options(args):
 
 def simulate_input(args) -> int:
     """``bwuq simulate --input FILE``: the response from rest to a recorded input signal."""
-    from .records import read_record, write_table
-    from .simulation import transient
+    from .data.records import read_record, write_table
+    from .response.simulation import transient
     out = Path(args.out)
     if out.is_dir():
         raise RecordError(out, "is a folder: with --input, --out names the CSV file to write")
@@ -183,7 +183,7 @@ def resolve_offset(args, exp):
 
 
 def format_fit(fit, name="", truth=None) -> str:
-    """The fit report (bwuq.fitreport.fit_report)."""
+    """The fit report (bwuq.reports.fitreport.fit_report)."""
     return fit.fit_report(name, truth)
 
 
@@ -234,7 +234,7 @@ def run_identify(manifest_path, args):
 def check_offset_args(args) -> None:
     """--offset per-test needs two records (read from the manifest, before any record)."""
     if args.offset == "per-test":
-        from .records import load_manifest
+        from .data.records import load_manifest
         manifest = load_manifest(args.manifest)
         if len(manifest.tests) < 2:
             raise RecordError(manifest.path, "--offset per-test: per-test offsets need two records or more (with "
@@ -242,7 +242,7 @@ def check_offset_args(args) -> None:
 
 
 def cmd_identify(args) -> int:
-    from .fitting import IdentificationError
+    from .inference.fitting import IdentificationError
     check_order_args(args)
     check_offset_args(args)
     if args.json:
@@ -255,7 +255,7 @@ def cmd_identify(args) -> int:
                           f"N = {args.harmonics}, weights {args.weights}, residual {args.residual}, "
                           f"offsets: {data['settings']['offset_reason']}"))
     if fit.adequacy.get("rejected"):
-        from .adequacy import misfit_words
+        from .inference.adequacy import misfit_words
         print(f"warning: the model is rejected by its lack of fit: {misfit_words(fit.adequacy)}; the standard "
               "errors assume a model that fits; the posterior's discrepancy term (bwuq sample) widens the intervals",
               file=sys.stderr)
@@ -282,8 +282,8 @@ def _inspect_test(spec, control, N, L):
     """(record, TestData, JSON row) of one manifest entry; RecordError names the file."""
     import warnings
 
-    from .conditioning import prepare_test
-    from .records import read_record
+    from .data.conditioning import prepare_test
+    from .data.records import read_record
     t, x, F = read_record(spec.file)
     freq = spec.frequency
     if spec.period_samples is not None:
@@ -309,12 +309,12 @@ def _inspect_test(spec, control, N, L):
 
 
 def _inspect_plan(manifest, tds, L):
-    """The offsets identify and sample would use on these records (bwuq.offsets, auto), its
+    """The offsets identify and sample would use on these records (bwuq.data.offsets, auto), its
     warnings issued."""
     import warnings
 
-    from .experiment import Experiment
-    from .offsets import plan_offsets
+    from .data.experiment import Experiment
+    from .data.offsets import plan_offsets
     exp = Experiment.from_tests(tds, manifest.control, manifest.mass, L=L, units=manifest.units)
     plan = plan_offsets(exp)
     for w in plan.warnings(exp):
@@ -329,8 +329,8 @@ def cmd_inspect(args) -> int:
     inspect.json and a figure per record. identify and sample use the same conditioning.
     Every record is read and checked before anything is written."""
     from .outputs import FolderLock
-    from .records import load_manifest, progress
-    from .figures import fig_record, png_bytes
+    from .data.records import load_manifest, progress
+    from .reports.figures import fig_record, png_bytes
     from .outputs import write_bytes_atomic as write_bytes
     manifest = load_manifest(args.manifest)
     out = Path(args.out) if args.out else None
@@ -382,7 +382,7 @@ def cmd_inspect(args) -> int:
 def _sample_fit(args, exp):
     """The LM optimum the walkers start from, on the sampled residual (the pipeline ends on
     the output one; the time-domain residual refines the equation stage itself)."""
-    from .fitting import IdentificationError
+    from .inference.fitting import IdentificationError
     from .pipeline import identify
     residual = {"output": "pipeline", "equation": "equation", "time": "time"}[args.residual]
     if args.start == "linear" and args.residual != "time":  # the linear start is meant for the sampled residual
@@ -442,12 +442,12 @@ def cmd_sample(args) -> int:
     Every input and option is checked, and the folder locked, before anything is written;
     a fresh chain replaces an older one only once it has its first steps; --resume refuses
     a chain of other data or settings, and refreshes a report already in the folder."""
-    from .fitreport import adequacy_lines
+    from .reports.fitreport import adequacy_lines
     from .outputs import FolderLock
     from .pipeline import check_sampleable
-    from .posterior import coordinate_names, priors_from_manifest
-    from .reporting import refresh_report
-    from .sampling import default_walkers, max_workers
+    from .inference.posterior import coordinate_names, priors_from_manifest
+    from .reports.reporting import refresh_report
+    from .inference.sampling import default_walkers, max_workers
 
     out = Path(args.out)
     check_sample_args(args)
@@ -511,9 +511,9 @@ def _predict_paths(args):
 
 def cmd_predict(args) -> int:
     """The response along a record from rest, from an identify JSON or a sample folder."""
-    from .prediction import load_source, predict
-    from .records import read_record
-    from .figures import png_bytes
+    from .response.prediction import load_source, predict
+    from .data.records import read_record
+    from .reports.figures import png_bytes
     from .outputs import write_bytes_atomic as write_bytes
     src_path, rec, out, figure = _predict_paths(args)
     src = load_source(src_path, draws=args.draws, seed=args.seed)
@@ -550,14 +550,14 @@ def cmd_predict(args) -> int:
 
 def record_columns(path) -> list[str]:
     """The column names of a record's header line (lowercase); RecordError if unreadable."""
-    from .records import read_header
+    from .data.records import read_header
     return read_header(path)
 
 
 # --------------------------------------------------------------------------- report
 
 def cmd_report(args) -> int:
-    from .reporting import make_report
+    from .reports.reporting import make_report
     html, md = make_report(args.manifest, args.out, max_draws=args.draws, seed=args.seed)
     print(f"report: {html}\n        {md}")
     return 0
@@ -655,8 +655,8 @@ def cmd_demo(args) -> int:
     """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth): identify, sample, report."""
     from .model import WIRE_CABLE
     from .pipeline import identify
-    from .reporting import make_report
-    from .simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES, synthetic_isolator
+    from .reports.reporting import make_report
+    from .response.simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES, synthetic_isolator
     out = Path(args.out)
     folder = out / "isolator"
     manifest = synthetic_isolator(folder, WIRE_CABLE, "displacement", DEMO_AMPLITUDES, DEMO_FREQUENCIES,

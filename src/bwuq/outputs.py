@@ -245,7 +245,7 @@ def write_json(path, data) -> None:
     """JSON written atomically and marked as a bwuq output (OUTPUT_MARK first); a value that
     cannot be estimated (NaN) is written as null (records.json_safe)."""
     from . import __version__
-    from .records import json_safe
+    from .data.records import json_safe
     data = json_safe(data)
     if isinstance(data, dict):
         data = {OUTPUT_MARK: __version__, **{k: v for k, v in data.items() if k != OUTPUT_MARK}}

@@ -24,29 +24,29 @@ def load_manifest_experiment(manifest, harmonics: int = DEFAULT_HARMONICS, sampl
                              keep_aperiodic: bool = False, zero_at_rest: bool = True):
     """(Manifest, Experiment) of an isolator.toml (or its folder), in the harmonic layout;
     aperiodic records kept for the time-domain residual with ``keep_aperiodic``
-    (bwuq.records.load_experiment)."""
-    from .records import load_experiment
+    (bwuq.data.records.load_experiment)."""
+    from .data.records import load_experiment
     return load_experiment(manifest, harmonics, samples, keep_aperiodic, zero_at_rest)
 
 
 def load(manifest, harmonics: int = DEFAULT_HARMONICS, samples: int = DEFAULT_SAMPLES,
          keep_aperiodic: bool = False, zero_at_rest: bool = True):
     """The Experiment of an isolator.toml (or its folder): every record conditioned
-    (bwuq.conditioning) and reduced to its harmonic vectors (eqs. 8-9). Where a record
+    (bwuq.data.conditioning) and reduced to its harmonic vectors (eqs. 8-9). Where a record
     starts at rest, its force sensor's zero is measured there and subtracted (``zero_at_rest``
     False keeps the forces as recorded)."""
     return load_manifest_experiment(manifest, harmonics, samples, keep_aperiodic, zero_at_rest)[1]
 
 
 def resolve_offset(offset, exp):
-    """The :class:`bwuq.offsets.OffsetPlan` of an ``offset`` argument: None (auto), "none",
+    """The :class:`bwuq.data.offsets.OffsetPlan` of an ``offset`` argument: None (auto), "none",
     "global", "per-test" (True and False: global and none)."""
-    from .offsets import plan_offsets
+    from .data.offsets import plan_offsets
     return plan_offsets(exp, offset)
 
 
 def _starts(exp, starts, viscous):
-    from .fitting import linear_start
+    from .inference.fitting import linear_start
     if starts in (None, "paper"):
         return None
     if starts == "linear":
@@ -57,8 +57,8 @@ def _starts(exp, starts, viscous):
 def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, constraint: str = "none",
              viscous: bool = False, offset=None, fixed: dict | None = None, starts="paper",
              z0: str = "rest", model: str | None = None):
-    """The LM estimate (bwuq.fitting.identify) with the CLI's defaults: ``offset`` None is
-    auto (bwuq.offsets: the sensor zero measured at rest, an offset of its own for a test
+    """The LM estimate (bwuq.inference.fitting.identify) with the CLI's defaults: ``offset`` None is
+    auto (bwuq.data.offsets: the sensor zero measured at rest, an offset of its own for a test
     without a rest segment), "none", "global" (one F0) or "per-test"; ``starts`` "paper"
     (the paper's four and the loops' geometry), "linear" or a list of BoucWen; ``fixed``
     {name: value} held at those values (LM and, through the fit, the posterior); ``z0``
@@ -66,12 +66,12 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     loops are not centred on its zero at rest) are issued as RecordWarning; what was done
     and why is ``settings["offsets"]``. ``model``: a registered class (bwuq.models; None:
     Bouc-Wen), another than Bouc-Wen identified on its output residual from its own starts
-    (bwuq.fitting.identify_class; ``formula``, ``constraint``, ``starts`` and ``z0`` are
+    (bwuq.inference.fitting.identify_class; ``formula``, ``constraint``, ``starts`` and ``z0`` are
     Bouc-Wen's)."""
     import warnings
 
     from .errors import RecordWarning
-    from .fitting import identify as fit
+    from .inference.fitting import identify as fit
     from .model import FORMULA_NAMES
     formula = FORMULA_NAMES.get(formula, formula) if isinstance(formula, str) else formula
     plan = resolve_offset(offset, exp)
@@ -79,7 +79,7 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
         warnings.warn(RecordWarning(w), stacklevel=2)
     from .models import DEFAULT
     if model not in (None, DEFAULT):
-        from .fitting import identify_class
+        from .inference.fitting import identify_class
         result = identify_class(exp, model, residual, weights, viscous, offset=plan.global_F0, fixed=fixed,
                                 offsets=plan.tests)
     else:
@@ -105,8 +105,8 @@ def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int
 
 
 def offset_mode(fit) -> str:
-    """The offset mode a fit was made with (bwuq.offsets): its plan's, or for a fit made
-    without one (bwuq.fitting.identify), "global" with an F0, "per-test" with F0_j, else "none"."""
+    """The offset mode a fit was made with (bwuq.data.offsets): its plan's, or for a fit made
+    without one (bwuq.inference.fitting.identify), "global" with an F0, "per-test" with F0_j, else "none"."""
     mode = (fit.settings.get("offsets") or {}).get("mode")
     if mode:
         return mode
@@ -116,7 +116,7 @@ def offset_mode(fit) -> str:
 def check_sampleable(exp, residual: str) -> None:
     """ModelError when the records are noise-free (their scatter from period to period is
     rounding): the posterior would be a point the sampler cannot explore."""
-    from .adequacy import noise_free_tests
+    from .inference.adequacy import noise_free_tests
     quiet = noise_free_tests(exp)
     if quiet.size and residual != "equation":
         names = ", ".join(Path(exp.files[j]).name if exp.files else f"test {j + 1}" for j in quiet[:3])
@@ -128,8 +128,8 @@ def check_sampleable(exp, residual: str) -> None:
 
 def fit_warnings(fit, discrepancy: bool) -> list[str]:
     """A warning when the lack of fit rejects the model: how far the misfit is above the
-    noise (bwuq.adequacy.misfit_words), and what the intervals then mean."""
-    from .adequacy import misfit_words
+    noise (bwuq.inference.adequacy.misfit_words), and what the intervals then mean."""
+    from .inference.adequacy import misfit_words
     a = fit.adequacy
     if not a.get("rejected"):
         return []
@@ -154,10 +154,10 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     import json
     import warnings
 
-    from . import sampling
+    from .inference import sampling
     from .errors import RecordWarning
     from .outputs import fingerprint, resolved
-    from .posterior import LogPosterior, default_priors, priors_from_manifest
+    from .inference.posterior import LogPosterior, default_priors, priors_from_manifest
     from .results import Posterior
     if fit is None:
         fit = identify(exp, residual={"output": "pipeline"}.get(residual, residual))
@@ -205,11 +205,11 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
 
 def engineering_summary(exp, dt, seed: int = 0, draws: int = 200, substeps: int | None = None,
                         model: str | None = None) -> dict | None:
-    """K_eff, EDC, xi_eq, Qd and Kd of every test (bwuq.engineering.summarize) over ``draws``
+    """K_eff, EDC, xi_eq, Qd and Kd of every test (bwuq.response.engineering.summarize) over ``draws``
     posterior draws chosen with ``seed``, their loops with the likelihood's RK4 ``substeps``
     at least; None without the raw records (measured values). ``model``: the posterior's
     class (bwuq.models; None: Bouc-Wen)."""
-    from .engineering import summarize
+    from .response.engineering import summarize
     from .models import get
     if not exp.records:
         return None
@@ -223,12 +223,12 @@ def engineering_summary(exp, dt, seed: int = 0, draws: int = 200, substeps: int 
 
 
 def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0, zero="rest"):
-    """The response from rest along a record (bwuq.prediction.predict) from a Fit, a
+    """The response from rest along a record (bwuq.response.prediction.predict) from a Fit, a
     Posterior, an identify JSON or a sample folder; the 90 % band from a posterior. The
     record's force sensor ``zero``: "rest" (measured over its leading rest, if any), a
-    number, or None (bwuq.prediction.record_zero)."""
-    from .fitting import Fit
-    from .prediction import fit_source, load_source, posterior_source, predict as run
+    number, or None (bwuq.response.prediction.record_zero)."""
+    from .inference.fitting import Fit
+    from .response.prediction import fit_source, load_source, posterior_source, predict as run
     from .results import Posterior
     if isinstance(source, Fit):
         src = fit_source(source)
@@ -245,17 +245,17 @@ def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0, z
 def report(exp, fit, posterior, out, draws: int = 200, seed: int = 0):
     """Write the report of a posterior (report.html, report.md, figures) into ``out``,
     saving the posterior there first. Returns (html, md) paths."""
-    from .reporting import report_folder
+    from .reports.reporting import report_folder
     posterior.save(out)
     return report_folder(exp, out, max_draws=draws, seed=seed)
 
 
 def simulate(out, params=None, control: str = "displacement", amplitudes=(2.0, 4.0, 6.0), frequencies=None,
              **kw):
-    """Write a synthetic isolator folder (bwuq.simulation.synthetic_isolator); returns the
+    """Write a synthetic isolator folder (bwuq.response.simulation.synthetic_isolator); returns the
     manifest path. ``params`` a BoucWen (default set 1 of the paper)."""
     from .model import SET1
-    from .simulation import synthetic_isolator
+    from .response.simulation import synthetic_isolator
     if control not in ("displacement", "force"):
         raise ModelError(f"unknown control mode {control!r}")
     freqs = list(frequencies) if frequencies else [1.0 / (2 * np.pi)]

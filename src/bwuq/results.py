@@ -1,4 +1,4 @@
-"""Result objects that read well: :class:`Posterior` (the Fit is bwuq.fitting.Fit)."""
+"""Result objects that read well: :class:`Posterior` (the Fit is bwuq.inference.fitting.Fit)."""
 
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ class Posterior:
     @property
     def engineering(self) -> dict | None:
         """K_eff, EDC, xi_eq, Qd and Kd of every test: the posterior median, 90 % HDI and
-        predictive band beside the value measured from the record (bwuq.engineering)."""
+        predictive band beside the value measured from the record (bwuq.response.engineering)."""
         return self.summary_dict.get("engineering")
 
     def engineering_table(self):
@@ -121,7 +121,7 @@ class Posterior:
     @classmethod
     def load(cls, folder) -> "Posterior":
         """A posterior saved by :meth:`save` or written by ``bwuq sample``."""
-        from .reporting import read_sample_folder
+        from .reports.reporting import read_sample_folder
         summary, ident, dt = read_sample_folder(folder)
         if not isinstance(summary.get("diagnostics"), dict):
             raise RecordError(Path(folder) / "summary.json", "has no diagnostics: not a bwuq posterior summary")

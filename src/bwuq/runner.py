@@ -22,7 +22,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from .errors import BwuqError
-from .records import write_atomic
+from .data.records import write_atomic
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
@@ -110,17 +110,20 @@ def run_study(name: str, fn, jobs: list[dict], args, progress: bool = True) -> t
 
 
 def code_version(fn) -> str:
-    """A hash of the code a study's replicates come from: bwuq's modules and the study's own."""
+    """A hash of the code a study's replicates come from: bwuq's modules (its subpackages'
+    included) and the study's own."""
     import hashlib
     import inspect
-    files = sorted(Path(__file__).parent.glob("*.py"))
+    root = Path(__file__).parent
+    files = [(str(f.relative_to(root)), f) for f in sorted(root.rglob("*.py")) if "__pycache__" not in f.parts]
     try:
-        files.append(Path(inspect.getsourcefile(fn)))
+        study = Path(inspect.getsourcefile(fn))
+        files.append((study.name, study))
     except TypeError:  # a builtin: bwuq's modules alone
         pass
     h = hashlib.sha256()
-    for f in files:
-        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    for name, f in files:
+        h.update(name.encode() + b"\0" + f.read_bytes())
     return h.hexdigest()[:16]
 
 

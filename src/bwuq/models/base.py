@@ -12,7 +12,7 @@ inline numba functions it declares:
   (S,) and dr/dp into ``fp`` (P,).
 
 ``p`` is the parameter vector in the order of ``parameters``; every class has a force offset
-``F0`` among them (r includes it), which the per-test offsets (bwuq.offsets) shift.
+``F0`` among them (r includes it), which the per-test offsets (bwuq.data.offsets) shift.
 
 Examples
 --------
@@ -30,14 +30,14 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ModelError
-from ..units import DIMENSIONS, Units
+from ..data.units import DIMENSIONS, Units
 
 __all__ = ["Coordinates", "Model", "Parameter", "Params", "State"]
 
 
 @dataclasses.dataclass(frozen=True)
 class Parameter:
-    """A model parameter: ``dimension`` is a key of :data:`bwuq.units.DIMENSIONS` (its unit
+    """A model parameter: ``dimension`` is a key of :data:`bwuq.data.units.DIMENSIONS` (its unit
     follows from the records' units), ``bounds`` (low, high) with None for open, ``prior``
     the default prior in words.
 
@@ -149,7 +149,7 @@ class Model:
         return tuple(p.name for p in self.parameters)
 
     def dimension(self, name: str) -> str:
-        """The dimension (a key of :data:`bwuq.units.DIMENSIONS`) of a parameter or derived
+        """The dimension (a key of :data:`bwuq.data.units.DIMENSIONS`) of a parameter or derived
         quantity of this class; a name it does not declare is its own key.
 
         Examples
@@ -377,7 +377,7 @@ class Coordinates:
 
     def classify(self, params, cost: float, exp, ok: bool) -> str:
         """converged | not-converged | runaway (the model's own rule, and a penalised cost) | failed."""
-        from ..fitting import PENALTY
+        from ..inference.fitting import PENALTY
         if params is None or not np.isfinite(cost):
             return "failed"
         if cost >= 0.5 * PENALTY or (self.spec.runaway is not None and self.spec.runaway(params, exp)):

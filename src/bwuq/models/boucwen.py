@@ -2,8 +2,8 @@
 zdot = alpha xdot - beta |xdot| z |z|^(n-1) - gamma xdot |z|^n.
 
 Its numerics (the hand-tuned kernels, formulas 1, 2 and normalised, z_m, the starts and
-the default priors) are those of :mod:`bwuq.model`, :mod:`bwuq.kernels`,
-:mod:`bwuq.fitting` and :mod:`bwuq.posterior`; this module declares them, and the law as
+the default priors) are those of :mod:`bwuq.model`, :mod:`bwuq.numerics.kernels`,
+:mod:`bwuq.inference.fitting` and :mod:`bwuq.inference.posterior`; this module declares them, and the law as
 the generic kernels take it (:func:`rate`, :func:`force`), which the tests check against
 the hand-tuned kernels.
 

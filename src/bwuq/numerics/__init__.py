@@ -1,2 +1,2 @@
 """Compiled numerics: :mod:`bwuq.numerics.generic`, the kernels of any registered model class,
-specialised at compile time for each (Bouc-Wen's hand-tuned kernels are :mod:`bwuq.kernels`)."""
+specialised at compile time for each (Bouc-Wen's hand-tuned kernels are :mod:`bwuq.numerics.kernels`)."""

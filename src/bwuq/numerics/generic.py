@@ -7,7 +7,7 @@ variational equations, the periodic shooting, the output residual of a displacem
 controlled experiment and the transient from rest along a record, specialised at compile
 time (the model's functions are constants of each kernel, which LLVM inlines: never a
 function pointer in the loops). Being a real file, numba caches it: a class compiles once
-per machine, not once per process. Layout as :mod:`bwuq.kernels`: inputs on the half-step
+per machine, not once per process. Layout as :mod:`bwuq.numerics.kernels`: inputs on the half-step
 grid (``2 s L + 1`` points for one period), harmonic vectors by the projection matrix ``P``.
 """
 

@@ -3,7 +3,7 @@
 Everything between the two ``MODEL`` marker lines is replaced per class by the import of its
 ``rate`` and ``force`` and its sizes; the file, written out so, is a real module that numba
 caches. As it stands (the Bouc-Wen law) it is the generic Bouc-Wen, which the tests check
-against the hand-tuned kernels of :mod:`bwuq.kernels`.
+against the hand-tuned kernels of :mod:`bwuq.numerics.kernels`.
 
 The integrated vector is ``w = (y, Phi, Sp)``: the S states, Phi = dy/dy(0) (S x S, row
 major) and Sp = dy/dp (S x P, row major). RK4 on it is the forward derivative of RK4 on y.
@@ -21,7 +21,7 @@ NW = S + S * S + S * NPm
 
 __all__ = ["forces", "output_disp", "periodic", "rk4", "solve", "transient"]
 
-# no ZeroDivisionError checks, fused multiply-adds (as bwuq.kernels)
+# no ZeroDivisionError checks, fused multiply-adds (as bwuq.numerics.kernels)
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
 
 

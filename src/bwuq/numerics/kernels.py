@@ -4,7 +4,7 @@ Parameter vector ``p = (b, alpha, beta, gamma, n, c, F0)`` (eq. 3 plus viscous c
 force offset F0, ``r = F0 + b x + c xdot + z``); the Jacobian columns follow the same
 order. Time signals of one test are sampled on one
 period at ``L`` points; harmonic vectors use the layout of eqs. (8)-(9) and are obtained
-by the projection matrix ``P`` (shape ``(2N+1, L)``) built in :mod:`bwuq.signals`.
+by the projection matrix ``P`` (shape ``(2N+1, L)``) built in :mod:`bwuq.data.signals`.
 
 Integration is classical RK4 with ``s`` steps per sample interval; inputs are given on
 the half-step grid (``2 s L + 1`` points for one period, end point included), so the

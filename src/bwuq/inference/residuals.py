@@ -10,7 +10,7 @@ Two kinds share one harmonic layout (eqs. 8-9, ``K = 2N + 1`` numbers per test):
 
 Both return ``r`` of length ``M K`` and ``J = dr/dp`` of shape ``(M K, 7)`` over
 ``p = (b, alpha, beta, gamma, n, c, F0)``; the objective is ``g = r.r`` (eq. 18). With
-``offsets`` (the tests that have a force offset of their own, bwuq.offsets), p carries
+``offsets`` (the tests that have a force offset of their own, bwuq.data.offsets), p carries
 their F0_j after the seven, and test j's force offset is F0 + F0_j.
 """
 
@@ -21,18 +21,18 @@ import time
 
 import numpy as np
 
-from . import kernels
-from .errors import ModelError
-from .experiment import Experiment
-from .model import ALL_NAMES
-from .signals import half_steps, harmonics, projection_matrix, synthesize
+from ..numerics import kernels
+from ..errors import ModelError
+from ..data.experiment import Experiment
+from ..model import ALL_NAMES
+from ..data.signals import half_steps, harmonics, projection_matrix, synthesize
 
 RESIDUALS = ("equation", "output")
 # Above this many entries of the projection matrix (2N+1) x L (64 MB), harmonic vectors are
 # taken by FFT, test by test (O(L log L), for multisine records with thousands of harmonics)
 # instead of by the matrix product inside the kernels (faster for the paper's N <= 63).
 FFT_ABOVE = 2 ** 23
-from .choices import WEIGHTS  # noqa: E402 - one source, re-exported
+from ..choices import WEIGHTS  # noqa: E402 - one source, re-exported
 
 
 def weights(exp: Experiment, scheme: str = "unit") -> np.ndarray:
@@ -381,7 +381,7 @@ class ModelResidual(Evaluator):
     always_jac = True
 
     def __init__(self, exp, model, weights_scheme="unit", substeps=2, tol=1e-11, L=None, offsets=()):
-        from .numerics.generic import compiled
+        from ..numerics.generic import compiled
         if exp.control not in model.controls:
             raise ModelError(f"model {model.name} supports {' and '.join(model.controls)} control, "
                              f"not {exp.control} control")
@@ -439,7 +439,7 @@ def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit"
     """
     if kind not in RESIDUALS:
         raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
-    from . import models
+    from .. import models
     if model is not None and model != models.DEFAULT:
         spec = models.get(model)
         if kind not in spec.residuals or kind != "output":

@@ -1,6 +1,6 @@
 """Sensor zeros and force offsets: which tests get an offset of their own, and why.
 
-A mean force is not always a sensor offset. Conditioning (:mod:`bwuq.conditioning`)
+A mean force is not always a sensor offset. Conditioning (:mod:`bwuq.data.conditioning`)
 measures each record's sensor zero where it starts at rest and subtracts it; then the
 loops of a symmetric device are centred on zero. Three cases remain, told apart here
 over all the tests of an experiment (:func:`plan_offsets`, the ``auto`` rule):
@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelError
+from ..errors import ModelError
 
 __all__ = ["MODES", "OffsetPlan", "plan_offsets", "offset_mode"]
 
-from .choices import OFFSETS as MODES  # one source
+from ..choices import OFFSETS as MODES  # one source
 ASYMMETRIC_HINT = ("an asymmetric model class (direction-dependent strength) is the one for it; bwuq's next "
                    "release adds one")
 
@@ -148,7 +148,7 @@ def plan_offsets(exp, offset=None) -> OffsetPlan:
     Examples
     --------
     >>> from bwuq.model import SET1
-    >>> from bwuq.simulation import sine_experiment
+    >>> from bwuq.response.simulation import sine_experiment
     >>> exp = sine_experiment(SET1, "displacement", [(2.0, 0.16)], n_periods=3)
     >>> plan_offsets(exp).tests
     (0,)

@@ -5,8 +5,8 @@ sample folder, reloads the experiment from its manifest and writes ``figures/*.p
 ``report.html``, ``report.md`` and ``report.json`` (what the report was made with, so that
 a resumed chain refreshes it: :func:`refresh_report`). The answer comes first (the
 parameters with 90 % HDI, the engineering quantities), then the model's adequacy, then the
-figures, the data and the settings. The numerics are in :mod:`bwuq.reportstats`, the
-figures in :mod:`bwuq.figures`, the documents in :mod:`bwuq.render`.
+figures, the data and the settings. The numerics are in :mod:`bwuq.reports.reportstats`, the
+figures in :mod:`bwuq.reports.figures`, the documents in :mod:`bwuq.reports.render`.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .errors import RecordError, RecordWarning
-from .model import ALL_NAMES, FORMULA_NAMES, NAMES, symbol, z_max
-from .models import DEFAULT, get as get_model
+from ..errors import RecordError, RecordWarning
+from ..model import ALL_NAMES, FORMULA_NAMES, NAMES, symbol, z_max
+from ..models import DEFAULT, get as get_model
 
 __all__ = ["FIGURES", "make_report", "report_folder", "refresh_report", "read_sample_folder", "check_fingerprint"]
 
@@ -106,7 +106,7 @@ def _unit(units, quantity) -> str:
 
 def _units(exp, st: dict):
     """The manifest's units, else those the run recorded (a folder reported without its manifest)."""
-    from .units import Units
+    from ..data.units import Units
     return exp.units if exp.units is not None and exp.units.given else Units.from_table(st.get("units") or {})
 
 
@@ -133,7 +133,7 @@ def _test_rows(P, flat, idx, j, spec):
 
 def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> SimpleNamespace:
     """Everything the report's blocks and figures read, computed once."""
-    from .engineering import steady_loops
+    from ..response.engineering import steady_loops
     from .reportstats import loop_panel, misfit_verdict, residual_harmonics, ridge
     st = summary["settings"]
     spec = get_model(summary.get("model") or st.get("model"))
@@ -158,8 +158,8 @@ def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> Simpl
 def _lm_residual(exp, spec, lm, ident):
     """The output residual at the LM estimate, its per-test offsets included (unweighted;
     the adequacy section's)."""
-    from .evaluators import make_residual
-    from .fitting import fitted_offsets
+    from ..inference.evaluators import make_residual
+    from ..inference.fitting import fitted_offsets
     s = int(ident.get("settings", {}).get("substeps", 2))
     offs = fitted_offsets(ident.get("settings", {}))
     res = make_residual(exp, "output", "unit", s, offsets=tuple(offs), model=spec.name)
@@ -171,7 +171,7 @@ def _lm_residual(exp, spec, lm, ident):
 def _images(f) -> dict[str, bytes]:
     from . import figures as fg
     from .reportstats import first_harmonic, sensitivity_curves, to_coordinates
-    from .signals import harmonics
+    from ..data.signals import harmonics
     exp, U = f.exp, f.units
     xl, Fl = _label(U, "displacement"), _label(U, "force", "restoring force r" if exp.mass == 0 else "force F")
     out_l = Fl if exp.control == "displacement" else xl
@@ -233,7 +233,7 @@ def _coordinates(f, values: dict) -> np.ndarray:
 def _fig_engineering(f, x_label):
     """K_eff and xi_eq curves over the tested amplitudes at each tested frequency (one curve
     when the model is rate-independent), the measured points from summary.json."""
-    from .engineering import amplitude_curves
+    from ..response.engineering import amplitude_curves
     from .figures import fig_engineering
     exp = f.exp
     eng = f.summary.get("engineering") or {}
@@ -304,7 +304,7 @@ def _truth_value(truth, k):
 
 
 def _engineering(f) -> list:
-    from .engineering import QUANTITIES
+    from ..response.engineering import QUANTITIES
     eng = f.summary.get("engineering")
     if not eng:
         return [("p", "Engineering quantities: not in summary.json (sampled by an older bwuq): sample again.")]
@@ -336,7 +336,7 @@ def _adequacy(f) -> list:
     a = f.summary.get("lack_of_fit") or f.ident.get("lack_of_fit") or {}
     out = [("h2", "Model adequacy")]
     if a.get("p_value") is not None:
-        from .adequacy import MISFIT_DEFINITION, REJECT_P, misfit_words
+        from ..inference.adequacy import MISFIT_DEFINITION, REJECT_P, misfit_words
         words = misfit_words(a)
         out.append(("p", f"At the LM estimate, under the measured noise: {words[0].upper() + words[1:]}, over "
                          f"{_g(a.get('dof'), '.0f')} degrees of freedom (the misfit against the noise: "
@@ -459,7 +459,7 @@ def _zero_text(selection: dict) -> str:
 
 
 def _offsets(f) -> list:
-    """What was done about the force offsets and why (bwuq.offsets), each test's, and the
+    """What was done about the force offsets and why (bwuq.data.offsets), each test's, and the
     posterior of each per-test offset F0_j (a nuisance: predictions do not carry it)."""
     off = f.st.get("offsets") or {}
     if not off:
@@ -554,7 +554,7 @@ def _blocks(f) -> list:
 
 
 def _write(f, images, blocks) -> tuple[Path, Path]:
-    from .outputs import write_bytes_atomic, write_json
+    from ..outputs import write_bytes_atomic, write_json
     from .render import render_html, render_md
     for name, data in images.items():
         write_bytes_atomic(f.out_dir / "figures" / name, data)
@@ -637,7 +637,7 @@ def read_sample_folder(out_dir) -> tuple[dict, dict, object]:
         if not p.is_file():
             raise RecordError(p, MISSING)
     summary, ident = _read_json(sj), _read_json(ij)
-    from .models import named_in
+    from ..models import named_in
     named_in(summary, sj)
     named_in(ident, ij)
     try:
@@ -674,7 +674,7 @@ def read_sample_folder(out_dir) -> tuple[dict, dict, object]:
 
 def check_fingerprint(manifest, summary: dict, where) -> None:
     """RecordError if the manifest's records are not those the posterior was sampled on."""
-    from .outputs import fingerprint, mismatch
+    from ..outputs import fingerprint, mismatch
     stored = summary.get("fingerprint")
     if not isinstance(stored, dict):
         warnings.warn(RecordWarning(f"{where}: no fingerprint of its data (an older bwuq): cannot check that "
@@ -695,8 +695,8 @@ def make_report(manifest_path, out_dir, max_draws: int = 200, seed: int = 0) -> 
     Returns (html, md) paths. RecordError if posterior.nc, summary.json or identify.json is
     missing or not bwuq's, or if the manifest's records are not those sampled.
     """
-    from .outputs import FolderLock, check_target
-    from .records import load_experiment
+    from ..outputs import FolderLock, check_target
+    from ..data.records import load_experiment
 
     out_dir = Path(out_dir)
     summary, ident, dt = read_sample_folder(out_dir)
@@ -717,8 +717,8 @@ def report_folder(exp, out_dir, max_draws: int = 200, seed: int = 0) -> tuple[Pa
     """The report of the posterior saved in ``out_dir`` (bwuq.results.Posterior.save) on the
     Experiment ``exp`` it was sampled on (the Python API's path; make_report reads the
     manifest instead)."""
-    from .outputs import FolderLock
-    from .records import MANIFEST
+    from ..outputs import FolderLock
+    from ..data.records import MANIFEST
     out_dir = Path(out_dir)
     summary, ident, dt = read_sample_folder(out_dir)
     st = summary["settings"]
@@ -755,7 +755,7 @@ STALE = "STALE: this report describes an earlier state of the chain; run bwuq re
 def _mark_stale(out_dir: Path, why: str) -> None:
     import html
 
-    from .outputs import write_bytes_atomic
+    from ..outputs import write_bytes_atomic
     for name, mark in (("report.html", f'<div class="warn">{STALE} ({html.escape(why)})</div>'),
                        ("report.md", f"> **{STALE}** ({why})")):
         p = out_dir / name

@@ -9,7 +9,7 @@ Manifest::
     file = "t01.csv"           # relative to the manifest
     frequency = 5.0            # Hz; optional, estimated from the record when absent
     [units]                    # optional labels (never converted): any of
-    displacement = "mm"        # displacement, force, time; free text (bwuq.units)
+    displacement = "mm"        # displacement, force, time; free text (bwuq.data.units)
     force = "kN"
     time = "s"
 
@@ -30,14 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import RecordError, RecordWarning
-from .models import DEFAULT as DEFAULT_MODEL, named_in
+from ..errors import RecordError, RecordWarning
+from ..models import DEFAULT as DEFAULT_MODEL, named_in
 from .conditioning import TestData, prepare_test
 from .signals import check_order
 from .units import BASES as UNIT_KEYS, Units
 
 MANIFEST = "isolator.toml"
-from .choices import CONTROLS  # noqa: E402 - one source, re-exported
+from ..choices import CONTROLS  # noqa: E402 - one source, re-exported
 COLUMNS = ("time", "displacement", "force")
 MAX_VALUE = 1e100  # a record value or mass beyond this cannot be squared in double precision
 
@@ -310,7 +310,7 @@ def load_isolator(path, N: int, L: int = 256, max_periods: int | None = None,
 
 def load_experiment(path, N: int, L: int = 256, keep_aperiodic: bool = False, zero_at_rest: bool = True):
     """(Manifest, Experiment) of an isolator.toml (or its folder): load_isolator's tests
-    stacked (bwuq.experiment.Experiment), with the manifest's units."""
+    stacked (bwuq.data.experiment.Experiment), with the manifest's units."""
     from .experiment import Experiment
     m, tests = load_isolator(path, N=N, L=L, keep_aperiodic=keep_aperiodic, zero_at_rest=zero_at_rest)
     return m, Experiment.from_tests(tests, m.control, m.mass, L=L, units=m.units)

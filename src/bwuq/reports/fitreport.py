@@ -15,8 +15,8 @@ CORRELATION_MIN = 0.1  # correlations of smaller size are not listed
 
 def adequacy_lines(a: dict) -> list[str]:
     """The lack of fit (how far the misfit is above the noise, the p-value and verdict of
-    bwuq.adequacy.lack_of_fit) and the force-harmonic NRMSE, one line each."""
-    from .adequacy import MISFIT_DEFINITION, misfit_words
+    bwuq.inference.adequacy.lack_of_fit) and the force-harmonic NRMSE, one line each."""
+    from ..inference.adequacy import MISFIT_DEFINITION, misfit_words
 
     out = []
     if a.get("p_value") is not None:
@@ -58,7 +58,7 @@ def error_lines(fit) -> list[str]:
 
 
 def offset_lines(fit) -> list[str]:
-    """The force offsets: what was done and why (bwuq.offsets), then each per-test F0_j as
+    """The force offsets: what was done and why (bwuq.data.offsets), then each per-test F0_j as
     value +/- standard error with its file. Empty for a fit that records none."""
     off = fit.settings.get("offsets") or {}
     out = [f"force offsets: {off['reason']}"] if off.get("reason") else []
@@ -116,7 +116,7 @@ def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
 
 
 def _derived(fit) -> str:
-    from .models import get
+    from ..models import get
     return get(fit.model).derived_text(fit.params)
 
 

@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kernels
-from .errors import ModelError, RecordError
-from .model import ALL_NAMES, BoucWen
-from .models import DEFAULT, get, named_in
-from .timedomain import ZTOL, displacement_path, force_half_steps
+from ..numerics import kernels
+from ..errors import ModelError, RecordError
+from ..model import ALL_NAMES, BoucWen
+from ..models import DEFAULT, get, named_in
+from ..inference.timedomain import ZTOL, displacement_path, force_half_steps
 
 BAND = (0.05, 0.95)
 
@@ -73,7 +73,7 @@ def _identify_source(path: Path) -> Source:
 
 
 def fit_source(fit) -> Source:
-    """A prediction source from an LM fit (bwuq.fitting.Fit): its point estimate."""
+    """A prediction source from an LM fit (bwuq.inference.fitting.Fit): its point estimate."""
     st = fit.settings
     return Source("fit", "identify", fit.params.to_array()[None, :], None, math.nan, str(st["control"]),
                   float(st.get("mass", 0.0)), {}, model=fit.model)
@@ -133,7 +133,7 @@ def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8,
     under displacement control (z along the displacement path by kernels.path_z, to a
     local error ZTOL of the z range), the displacement under force control with mass (RK4,
     ``substeps`` per sample). NaN rows where a simulation failed. Another model class
-    (``model``, rows in its parameter order): its transient from rest (bwuq.simulation)."""
+    (``model``, rows in its parameter order): its transient from rest (bwuq.response.simulation)."""
     P = np.atleast_2d(np.asarray(p, dtype=float))
     t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
     out = np.full((P.shape[0], t.size), np.nan)
@@ -218,7 +218,7 @@ class Prediction:
     def to_csv(self, path) -> Path:
         """The columns as CSV, after a comment line on the force sensor's zero (bwuq's record
         reader skips it)."""
-        from .records import write_atomic
+        from ..data.records import write_atomic
         cols = self.columns()
         data = np.column_stack(list(cols.values()))
         head = f"# {self.zero_note}\n" + ",".join(cols)
@@ -261,7 +261,7 @@ def mixture_quantile(means, sd, q: float, shape=None, iterations: int = 60) -> n
     sampled errors would be ragged)."""
     from scipy.special import ndtr
 
-    from .adequacy import SHAPE_PROBS
+    from ..inference.adequacy import SHAPE_PROBS
     if shape is None:
         cdf = ndtr
     else:  # the tabulated shape, its tails continued as a normal's of the same outer quantiles
@@ -304,7 +304,7 @@ def record_zero(source: Source, t, signal, measured=None, zero="rest") -> Record
         if not math.isfinite(value):
             raise ModelError(f"the sensor zero must be a finite number (got {zero!r})")
         return RecordZero(value, 0.0, f"sensor zero {value:.6g} given, subtracted from the record's force")
-    from .conditioning import zeros_at_rest
+    from ..data.conditioning import zeros_at_rest
     if disp is None:  # force control without a measured displacement: rest is judged on the force
         value, se, _, n = zeros_at_rest(t, force, force)
         x0 = 0.0
@@ -320,7 +320,7 @@ def record_zero(source: Source, t, signal, measured=None, zero="rest") -> Record
 
 def predict(source: Source, t, signal, measured=None, seed: int = 0, zero="rest") -> Prediction:
     """The response to a record's prescribed ``signal`` at times ``t`` (uniformly spaced up
-    to the rounding of their printed digits: bwuq.signals.uniform_grid). The record's force
+    to the rounding of their printed digits: bwuq.data.signals.uniform_grid). The record's force
     and displacement lose their zeros first (:func:`record_zero`); the signals kept in the
     Prediction are those, less them. The fit's own per-test offsets are not carried (they
     were the fitted records' zeros)."""

@@ -7,13 +7,13 @@ each recorded in it (``bwuq inspect`` shows them):
 
 1. **frequency**: given, or estimated from the displacement with its trend removed, or
    from the force when that fits better (a least-squares Fourier fit, see
-   :func:`bwuq.signals.fit_frequency`);
+   :func:`bwuq.data.signals.fit_frequency`);
 2. **sensor zero**: where the record starts at rest (:func:`rest_samples`), the device is
    taken to exert no force there: the mean force over the rest, with its standard error
    (:func:`mean_standard_error`), is the record's sensor zero and comes off every force
    value, and the displacement at rest is its origin (a device with stiffness b is force-free
    where it rests); where the loops are then centred off zero (:attr:`TestData.off_centre`),
-   the device is asymmetric, or held a force at rest (bwuq.offsets tells which);
+   the device is asymmetric, or held a force at rest (bwuq.data.offsets tells which);
 3. **envelope**: leading and trailing whole periods whose displacement amplitude (first
    harmonic) is below ``1 - RAMP_TOL`` of the plateau, or still climbing towards it by more
    than ``RAMP_STEP`` of it per period, are dropped as ``ramp-up`` / ``ramp-down`` (``at
@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from .errors import ModelError
+from ..errors import ModelError
 from .signals import check_order, fit_frequency, harmonics, resample_periods, synthesize, uniform_grid
 
 DRIFT_MIN = 0.01  # a displacement trend smaller than this fraction of the amplitude is left in place
@@ -105,7 +105,7 @@ class TestData:
         """The loops are centred off the force at rest by more than ASYMMETRY_SE standard
         errors and OFFSET_MIN of the force amplitude (False when no zero was measured): the
         device's own mean (a direction-dependent strength), or a force it held at rest
-        (bwuq.offsets tells which from all the tests)."""
+        (bwuq.data.offsets tells which from all the tests)."""
         centre, se = self.loop_centre
         return bool(self.zero_measured and abs(centre) > ASYMMETRY_SE * se
                     and abs(centre) > OFFSET_MIN * self.force_amplitude)

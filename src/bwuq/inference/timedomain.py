@@ -8,12 +8,12 @@ decaying tests), and the measured output is compared sample by sample::
 
     r_ji = sqrt(w_j) (y_ji - y_sim(t_ji; p))
 
-Displacement control integrates z along the displacement path (:func:`bwuq.kernels.path_z`:
+Displacement control integrates z along the displacement path (:func:`bwuq.numerics.kernels.path_z`:
 the samples and the turning points between them, RK4 or exponential Rosenbrock-Euler steps
 in x to a local error ``ZTOL`` of the force range); force control with mass integrates
-eq. (7) by RK4 in time (:func:`bwuq.kernels.mass_pass`, ``substeps`` steps per sample). Jacobians by forward
+eq. (7) by RK4 in time (:func:`bwuq.numerics.kernels.mass_pass`, ``substeps`` steps per sample). Jacobians by forward
 sensitivities. Parameter vector: p = (b, alpha, beta, gamma, n, c, F0), then the force
-offsets F0_j of the tests ``offsets`` that have one of their own (bwuq.offsets), then, with
+offsets F0_j of the tests ``offsets`` that have one of their own (bwuq.data.offsets), then, with
 ``fit_z0``, one z(0) per test.
 """
 
@@ -22,10 +22,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import PPoly, make_interp_spline
 
-from . import kernels
-from .errors import ModelError
+from ..numerics import kernels
+from ..errors import ModelError
 from .residuals import Evaluator
-from .signals import uniform_grid
+from ..data.signals import uniform_grid
 
 ZTOL = 1e-7  # local error of z per integration step, relative to the record's force range
 
@@ -46,7 +46,7 @@ def sampling_grid(t, name=None) -> tuple[np.ndarray, float]:
     Returns
     -------
     (numpy.ndarray, float)
-        The instants ``t0 + i dt`` and the step ``dt`` (:func:`bwuq.signals.uniform_grid`:
+        The instants ``t0 + i dt`` and the step ``dt`` (:func:`bwuq.data.signals.uniform_grid`:
         a column printed with few digits is accepted, gaps and jitter are not).
 
     Raises
@@ -103,7 +103,7 @@ def force_half_steps(t, F, substeps: int, name=None):
 class TimeResidual(Evaluator):
     """r(p) and J(p) of the time-domain output residual over all records of ``exp``: the
     measured output minus the response from rest (z(0) = 0, or fitted: ``fit_z0``), sample
-    by sample, behind the :class:`bwuq.residuals.Evaluator` interface."""
+    by sample, behind the :class:`bwuq.inference.residuals.Evaluator` interface."""
 
     kind = "time"
     harmonic = False

@@ -18,7 +18,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 from scipy.optimize import minimize_scalar
 
-from .errors import ModelError
+from ..errors import ModelError
 
 MAX_FIT_HARMONICS = 10  # harmonics in the least-squares frequency refinement
 

@@ -1,4 +1,4 @@
-"""Run emcee on a :class:`bwuq.posterior.LogPosterior`; diagnostics and outputs.
+"""Run emcee on a :class:`bwuq.inference.posterior.LogPosterior`; diagnostics and outputs.
 
 The chain is stored as it grows in an HDF5 backend (``chain.h5``, resumable); at the end
 ``posterior.nc`` (an ArviZ DataTree) and ``summary.json`` are written atomically.
@@ -21,20 +21,20 @@ from pathlib import Path
 
 import numpy as np
 
-from . import outputs
-from .errors import ModelError, RecordError
+from .. import outputs
+from ..errors import ModelError, RecordError
 from .adequacy import SHAPE_PROBS, misfit_shape, output_amplitude
-from .models import DEFAULT, get as get_model
+from ..models import DEFAULT, get as get_model
 from .posterior import LogPosterior
-from .records import json_safe
-from .runner import single_threaded_children
+from ..data.records import json_safe
+from ..runner import single_threaded_children
 from .stats import shortest_interval
 
 TAU_MULTIPLE = 50
 RHAT_MAX = 1.01
 
 
-# Proposal: differential evolution (80 %) and its snooker variant (20 %; bwuq.moves.Snooker,
+# Proposal: differential evolution (80 %) and its snooker variant (20 %; bwuq.inference.moves.Snooker,
 # since emcee's own is biased): on the demo isolator a fraction of the autocorrelation time
 # of emcee's default stretch move (benchmarks/README.md).
 MOVES = (("DEMove", 0.8), ("Snooker", 0.2))
@@ -253,7 +253,7 @@ def default_walkers(ndim: int) -> int:
 
 
 def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
-    """The LM optimum in the sampled coordinates (:class:`bwuq.posterior.Coordinates`) and
+    """The LM optimum in the sampled coordinates (:class:`bwuq.inference.posterior.Coordinates`) and
     its standard errors (relative errors carried over to beta1, gamma1 for formula 2; 1e-3
     relative where the SE is not finite; z(0) from the fit's settings)."""
     z0 = fit.settings.get("z0") if coords.z0 else None
@@ -504,7 +504,7 @@ def stored_thinning(nwalkers: int, ndraws: int) -> int:
 
 
 def harmonic_labels(N: int) -> list[str]:
-    """Labels of the harmonic layout [a0, a1..aN, a1*..aN*] (bwuq.signals): DC, a1..aN, b1..bN."""
+    """Labels of the harmonic layout [a0, a1..aN, a1*..aN*] (bwuq.data.signals): DC, a1..aN, b1..bN."""
     return ["DC"] + [f"a{k}" for k in range(1, N + 1)] + [f"b{k}" for k in range(1, N + 1)]
 
 
@@ -519,7 +519,7 @@ def manifest_labels(files, manifest=None) -> list[str]:
     import os
     import tomllib
 
-    from .records import MANIFEST
+    from ..data.records import MANIFEST
     files = [str(f) for f in files]
     if not files:
         return []

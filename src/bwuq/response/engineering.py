@@ -44,13 +44,13 @@ import math
 
 import numpy as np
 
-from .errors import ModelError
-from .model import z_max
-from .models import DEFAULT
-from .records import json_safe
-from .signals import harmonics
+from ..errors import ModelError
+from ..model import z_max
+from ..models import DEFAULT
+from ..data.records import json_safe
+from ..data.signals import harmonics
 from .simulation import steady_states
-from .stats import shortest_interval
+from ..inference.stats import shortest_interval
 
 __all__ = ["QUANTITIES", "KEYS", "KD_TRAVEL", "KD_LEVELS", "SUBSTEPS", "MAX_SUBSTEPS", "BAND", "DEFINITIONS",
            "loop_quantities", "kept_periods", "record_periods", "kept_samples", "record_quantities", "raw_record", "measured", "steady_loops",
@@ -240,7 +240,7 @@ def raw_record(exp, test: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, x, F) of a test as recorded, with the slow trends of displacement and force taken
     out where the conditioning took them out (conditioning.detrend_record; a rig's drift
     would otherwise open every loop)."""
-    from .conditioning import detrend_record
+    from ..data.conditioning import detrend_record
     t, x, F = (np.asarray(a, dtype=float) for a in exp.records[test])
     sel = exp.selection[test]
     if not sel.get("detrended"):

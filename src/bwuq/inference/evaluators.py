@@ -10,14 +10,14 @@ __all__ = ["make_residual"]
 
 def make_residual(exp, kind: str, weights: str = "unit", substeps: int = 2, fit_z0: bool = False, offsets=(),
                   model=None):
-    """The residual of one kind: :class:`bwuq.residuals.Residual` (equation, output; eqs.
-    11-18) or :class:`bwuq.timedomain.TimeResidual` (time, the response from rest).
-    ``offsets``: the tests with a force offset F0_j of their own (bwuq.offsets), whose values
+    """The residual of one kind: :class:`bwuq.inference.residuals.Residual` (equation, output; eqs.
+    11-18) or :class:`bwuq.inference.timedomain.TimeResidual` (time, the response from rest).
+    ``offsets``: the tests with a force offset F0_j of their own (bwuq.data.offsets), whose values
     follow p's seven entries (and come before the time-domain residual's z(0) of each test).
     ``model``: a registered class's name (None: Bouc-Wen's hand-tuned residuals)."""
-    from .models import DEFAULT
+    from ..models import DEFAULT
     if kind == "time" and model not in (None, DEFAULT):
-        from .errors import ModelError
+        from ..errors import ModelError
         raise ModelError(f"the time-domain residual is Bouc-Wen's; model {model} has the output residual")
     if kind == "time":
         from .timedomain import TimeResidual

@@ -15,17 +15,17 @@ import dataclasses
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-from . import kernels
-from .errors import ModelError
-from .model import BoucWen
-from .models import DEFAULT
-from .signals import half_steps, synthesize, uniform_grid
+from ..numerics import kernels
+from ..errors import ModelError
+from ..model import BoucWen
+from ..models import DEFAULT
+from ..data.signals import half_steps, synthesize, uniform_grid
 
 DEMO_AMPLITUDES = (0.2, 0.4, 0.8, 1.2, 2.0)  # the built-in example (bwuq demo)
 DEMO_FREQUENCIES = (5.0, 10.0, 25.0, 50.0)  # Hz
 MAXIT = 200  # Newton shooting iterations of a steady state (the residuals' kernels.MAXIT is for warm starts)
 
-from .choices import NOISE_MODELS  # noqa: E402 - one source, re-exported
+from ..choices import NOISE_MODELS  # noqa: E402 - one source, re-exported
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,7 +45,7 @@ def _check_control(control, mass, params):
         raise ModelError(f"mass {mass} must be >= 0")
     if control == "force" and mass == 0.0 and getattr(params, "c", 0.0) != 0.0:
         raise ModelError("force control with a viscous term needs mass > 0")
-    from .models import get
+    from ..models import get
     spec = get(params.model)
     if control not in spec.controls:
         raise ModelError(f"model {spec.name} supports {' and '.join(spec.controls)} control, not {control} control")
@@ -108,8 +108,8 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
 def _class_steady_state(params, h_in, omega, mass, L, s, tol, half) -> Periodic:
     """:func:`steady_state` of a model class other than Bouc-Wen (displacement control), by
     its generated shooting kernel (bwuq.numerics.generic); ``z`` its first state."""
-    from .models import get
-    from .numerics.generic import compiled
+    from ..models import get
+    from ..numerics.generic import compiled
     spec = get(params.model)
     S, P = len(spec.states), len(spec.parameters)
     Y = np.empty((L + 1, S))
@@ -148,7 +148,7 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
     if D == 0:
         return X, F
     if (control == "force" and mass > 0.0) or model != DEFAULT:
-        from .models import get
+        from ..models import get
         spec = get(model)
         for d, p in enumerate(P):
             try:
@@ -186,7 +186,7 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     """Response from rest (x = xdot = z = 0 at t[0]) to a sampled input u(t).
 
     ``t`` must be uniformly spaced, up to the rounding of its printed digits
-    (:func:`bwuq.signals.uniform_grid`, whose fitted grid is used in its place). Returns
+    (:func:`bwuq.data.signals.uniform_grid`, whose fitted grid is used in its place). Returns
     ``(x, F, z)`` at the instants ``t``; the input is interpolated by a quintic spline
     between samples.
     """
@@ -227,8 +227,8 @@ def _class_transient(params, t, u, mass, s, spl, tau, dt):
     """:func:`transient` of a model class other than Bouc-Wen (displacement control): its
     generated kernel (bwuq.numerics.generic), RK4 at ``s`` steps of ``dt`` per sample on the
     spline's x and xdot. Returns (x, F, states (n,) or (n, S))."""
-    from .models import get
-    from .numerics.generic import compiled
+    from ..models import get
+    from ..numerics.generic import compiled
     spec = get(params.model)
     c = np.ascontiguousarray
     Y, F = np.empty((t.size, len(spec.states))), np.empty(t.size)
@@ -376,7 +376,7 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
     """
     import json
     from pathlib import Path
-    from .records import write_atomic, write_isolator
+    from ..data.records import write_atomic, write_isolator
 
     amplitudes = [float(a) for a in amplitudes]
     frequencies = [float(f) for f in frequencies]
@@ -411,12 +411,12 @@ def synthetic_isolator(folder, params: BoucWen, control: str, amplitudes, freque
 def sine_experiment(params: BoucWen, control: str, tests, *, n_periods: int = 8, eps: float = 0.0,
                     noise: str = "additive", seed=0, N: int = 15, L: int = 256, fs: float | None = None,
                     mass: float = 0.0):
-    """An in-memory :class:`bwuq.residuals.Experiment` of single-sine tests, one per
+    """An in-memory :class:`bwuq.inference.residuals.Experiment` of single-sine tests, one per
     ``(amplitude, frequency)`` pair in ``tests`` (the paper's section 3.2 and 4 setups), each
     with its own noise stream spawned from ``seed``, sampled at ``fs`` (default L samples
     per period) and reduced to N harmonics over L samples per period."""
-    from .experiment import Experiment
-    from .conditioning import prepare_test
+    from ..data.experiment import Experiment
+    from ..data.conditioning import prepare_test
 
     tests = [(float(A), float(f)) for A, f in tests]
     streams = np.random.SeedSequence(seed).spawn(len(tests))

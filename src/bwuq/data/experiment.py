@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from .errors import ModelError
+from ..errors import ModelError
 from .signals import check_order
 
 __all__ = ["Experiment"]
@@ -38,7 +38,7 @@ class Experiment:
     noise_sd: np.ndarray | None = None  # (M, 2): per-sample noise of (x, F) from period to period, NaN unknown
     periodic: np.ndarray | None = None  # (M,) bool: periodic enough for the harmonic residuals (None: all)
     drift_velocity: np.ndarray | None = None  # (M,) slope of the displacement trend removed (None: zeros)
-    units: object = None  # bwuq.units.Units of the manifest (None: not given)
+    units: object = None  # bwuq.data.units.Units of the manifest (None: not given)
     zeros: np.ndarray | None = None  # (M, 2) sensor zero measured at rest and its se, subtracted (NaN: none)
     centres: np.ndarray | None = None  # (M, 2) loop centre beside that zero and its se (conditioning.TestData)
     off_centre: np.ndarray | None = None  # (M,) bool: loops centred off the force at rest (TestData.off_centre)
@@ -67,7 +67,7 @@ class Experiment:
 
     @classmethod
     def from_tests(cls, tests, control, mass, L=256, units=None) -> "Experiment":
-        """Stack :class:`bwuq.conditioning.TestData` records."""
+        """Stack :class:`bwuq.data.conditioning.TestData` records."""
         get = lambda name: np.array([getattr(t, name) for t in tests], dtype=float)
         return cls(
             control=control, mass=float(mass), omega=2 * np.pi * get("frequency"),

@@ -14,15 +14,15 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .adequacy import fit_adequacy
-from .conditioning import branch_line, branches, central_grid
-from .choices import RESIDUALS
-from .errors import ModelError
-from .records import json_safe
-from .model import ALL_NAMES, CONSTRAINTS, FORMULAS, N_RANGE, NAMES, BoucWen
-from .experiment import Experiment
+from ..data.conditioning import branch_line, branches, central_grid
+from ..choices import RESIDUALS
+from ..errors import ModelError
+from ..data.records import json_safe
+from ..model import ALL_NAMES, CONSTRAINTS, FORMULAS, N_RANGE, NAMES, BoucWen
+from ..data.experiment import Experiment
 from .evaluators import make_residual
 from .residuals import Residual
-from .signals import synthesize
+from ..data.signals import synthesize
 
 # The paper's four starting guesses (b, alpha, beta, gamma, n), before scaling to the data.
 PAPER_STARTS = ((0.1, 0.1, 0.1, 0.1, 1.0), (1.0, 1.0, 1.0, 1.0, 1.0),
@@ -44,7 +44,7 @@ class Parameterization:
     in log z_m and log sigma (softening loops with beta > 0; constraint none only).
     ``viscous`` appends c, ``offset`` the force offset F0; then the nuisance parameters,
     passed through unchanged after p's seven entries: the per-test force offsets F0_j of the
-    tests ``offsets`` (bwuq.offsets), then ``extra`` more (the time-domain residual's z(0)
+    tests ``offsets`` (bwuq.data.offsets), then ``extra`` more (the time-domain residual's z(0)
     of each test).
     """
 
@@ -227,20 +227,20 @@ class Fit:
     error_model: str = ""  # how noise_errors were made: residual, noise model, delta, fallbacks
 
     def __str__(self) -> str:
-        from .fitreport import fit_report
+        from ..reports.fitreport import fit_report
         return fit_report(self)
 
     def __repr__(self) -> str:
-        from .fitreport import fit_repr
+        from ..reports.fitreport import fit_repr
         return fit_repr(self)
 
     def _repr_html_(self) -> str:
-        from .fitreport import fit_html
+        from ..reports.fitreport import fit_html
         return fit_html(self)
 
     def fit_report(self, name: str = "", truth: dict | None = None) -> str:
         """Every start, each parameter as value +/- standard error (relative), correlations, lack of fit."""
-        from .fitreport import fit_report
+        from ..reports.fitreport import fit_report
         return fit_report(self, name, truth)
 
     @property
@@ -250,7 +250,7 @@ class Fit:
 
     @property
     def test_offsets(self) -> dict:
-        """{test index: F0_j} of the tests with a force offset of their own (bwuq.offsets); {} for none."""
+        """{test index: F0_j} of the tests with a force offset of their own (bwuq.data.offsets); {} for none."""
         return fitted_offsets(self.settings)
 
     @property
@@ -281,7 +281,7 @@ class Fit:
     def from_json(cls, data: dict) -> "Fit":
         """The Fit of :meth:`to_json` (a ``bwuq identify --json`` file, read); a JSON without
         ``"model"`` is Bouc-Wen's, one naming an unknown model a RecordError."""
-        from .models import get, named_in
+        from ..models import get, named_in
         model = named_in(data, "the identify JSON")
         keys = tuple(data["parameters"])
         spec = get(model)
@@ -303,11 +303,11 @@ class Fit:
     @property
     def model(self) -> str:
         """The model class's name (bwuq.models) the fit was made with."""
-        from .models import DEFAULT
+        from ..models import DEFAULT
         return str(self.settings.get("model", DEFAULT))
 
     def to_json(self) -> dict:
-        from .models import get
+        from ..models import get
         keys = self.names
         p = {k: getattr(self.params, k) for k in keys}
         corr = [[None if not np.isfinite(v) else float(v) for v in row] for row in self.correlation_matrix]
@@ -772,7 +772,7 @@ def _stage_offsets(F0s, results, par1, tests):
 
 
 def _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, substeps, history, N_equation):
-    from .models import DEFAULT
+    from ..models import DEFAULT
     return {"model": DEFAULT, "residual": residual, "weights": weights, "formula": formula, "constraint": constraint,
             "viscous": viscous, "offset": offset, "fit_z0": fit_z0, "harmonics": exp.N,
             "samples_per_period": exp.L, "substeps": substeps,
@@ -796,7 +796,7 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     a nuisance parameter of the time-domain residual. ``fixed``: {name: value} held at
     those values (their standard error 0). ``offset``: one force offset F0 for all tests;
     ``offsets``: the tests with a force offset F0_j of their own (a nuisance parameter,
-    bwuq.offsets), started from their loops' centres (:func:`test_offsets`) and reported in
+    bwuq.data.offsets), started from their loops' centres (:func:`test_offsets`) and reported in
     ``settings["offsets"]``. Starts that run away are reported but never returned.
     """
     if residual not in RESIDUALS:
@@ -871,8 +871,8 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     ...
     bwuq.errors.ModelError: model boucwen supports the output residual here, not equation
     """
-    from .models import get
-    from .models.base import Coordinates
+    from ..models import get
+    from ..models.base import Coordinates
     spec = get(model)
     if residual not in ("pipeline", "output"):
         raise ModelError(f"model {model} supports the output residual here, not {residual}")

@@ -1,6 +1,6 @@
 """Bayesian posterior of the Bouc-Wen parameters, sampled by emcee on the compiled residual.
 
-Likelihood (Gaussian, on the harmonic residual of :mod:`bwuq.residuals`): for test j and
+Likelihood (Gaussian, on the harmonic residual of :mod:`bwuq.inference.residuals`): for test j and
 harmonic component k, ``r_jk ~ N(0, s_j^2 c_k)`` with ``c_0 = 2`` (the DC term of eq. 8
 is twice the mean, so its noise variance is twice that of the others) and ``c_k = 1``.
 The scale ``s_j`` is the records' own when the output residual is used and test j holds
@@ -20,12 +20,12 @@ import re
 
 import numpy as np
 
-from .errors import ModelError
+from ..errors import ModelError
 from .adequacy import noise_model
 from .fitting import data_scales
-from .model import N_RANGE, NAMES, BoucWen, formula2_scale
-from .models import DEFAULT, get as get_model
-from .experiment import Experiment
+from ..model import N_RANGE, NAMES, BoucWen, formula2_scale
+from ..models import DEFAULT, get as get_model
+from ..data.experiment import Experiment
 
 PRIOR_KINDS = ("uniform", "normal", "lognormal")
 
@@ -97,7 +97,7 @@ class Coordinates:
     """The sampled model coordinates: the formula's (b, alpha, beta, gamma, n; formula 2,
     b, alpha, beta1, gamma1, n, eqs. 24-25; formula 3, the normalised b, alpha, z_m,
     sigma, n), c with a viscous term, F0 with an offset, the force offsets F0[j] of the
-    tests ``offsets`` that have one of their own (bwuq.offsets), and z(0) of each test (the
+    tests ``offsets`` that have one of their own (bwuq.data.offsets), and z(0) of each test (the
     time-domain residual's nuisance) with ``z0`` > 0. Another model class than Bouc-Wen
     (``model``): its parameters as they are (c and F0 when switched on), then the same
     nuisance coordinates; ``formula`` is Bouc-Wen's."""
@@ -530,7 +530,7 @@ class LogPosterior:
 
         predicted output (with ``predict``, output residual only, else None): the simulated
         output harmonics (W, M, 2N+1), measured - r / sqrt(w_j) (the residual is measured
-        minus simulated, see bwuq.residuals), integrated-out offsets at their conditional
+        minus simulated, see bwuq.inference.residuals), integrated-out offsets at their conditional
         means. Rows outside the prior or whose simulation fails give NaN.
         """
         return self.evaluate_offsets(thetas, predict)[:2]

@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from .errors import ModelError
-from .model import ALL_NAMES, formula2_scale, z_max
+from ..errors import ModelError
+from ..model import ALL_NAMES, formula2_scale, z_max
 
 __all__ = ["to_coordinates", "hdr_levels", "select_draws", "sensitivity_curves",
            "first_harmonic", "ridge", "at_phase", "loop_panel",
@@ -63,7 +63,7 @@ def sensitivity_curves(exp, lm: dict, n_grid):
     beta1, gamma1 fixed, so beta = beta1 alpha^(1-n) and gamma change with n). NaN where
     no steady state was found.
     """
-    from .residuals import Residual
+    from ..inference.residuals import Residual
     b, a, be, ga, n0, c, F0 = (lm.get(k, 0.0) for k in ALL_NAMES)
     f0 = 1.0 / formula2_scale(a, n0)
     out = []
@@ -138,7 +138,7 @@ def loop_panel(exp, j: int, sim_in, sim_out) -> dict:
     and each raw sample's deviation from the median with the model band and the measurement
     noise (1.645 sd, in quadrature) around it; the fraction of samples inside that band.
     ``sim_in``/``sim_out``: (D, L) input and output signals of the draws' steady states."""
-    from .engineering import kept_samples, raw_record
+    from ..response.engineering import kept_samples, raw_record
     t, x, F = raw_record(exp, j)
     f = float(exp.omega[j] / (2 * np.pi))
     phase = np.mod((t - t[0]) * f, 1.0)  # from the record's first instant, as its harmonics are

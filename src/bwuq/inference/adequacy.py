@@ -4,7 +4,7 @@ When the model cannot fit the records down to their noise, the numbers say so: p
 the residual's misfit against the measured noise (an F test that holds its level exactly
 under white Gaussian noise, however few periods the noise is estimated from), overall
 their combination, and in words how far above the noise the misfit is; the posterior then
-needs its model-discrepancy term (:mod:`bwuq.posterior`). Plain NumPy functions of
+needs its model-discrepancy term (:mod:`bwuq.inference.posterior`). Plain NumPy functions of
 residual vectors; :func:`fit_adequacy` evaluates them at a fit.
 
 The lack-of-fit test (:func:`lack_of_fit`), per test j, on the unweighted residual r_j:
@@ -368,7 +368,7 @@ def _record_tail(exp, j: int, H: int) -> np.ndarray | None:
     or None when they cannot be recomputed as the conditioning took them (their harmonics
     1..N must be the experiment's: the same resampling, nothing detrended or cut; the DC
     term may differ by a sensor zero subtracted, which the tail does not see)."""
-    from .signals import harmonics, resample_periods
+    from ..data.signals import harmonics, resample_periods
 
     if not exp.records or not exp.selection:
         return None
@@ -440,7 +440,7 @@ def fitted_columns(params, n_columns: int) -> np.ndarray:
     fit can move: the model's parameters, its optional ones (c, F0) where non-zero, every
     extra one. Removing a direction a fit held fixed keeps the test exact (one degree of
     freedom less)."""
-    from .models import get
+    from ..models import get
     spec = get(params.model)
     base = [i for i, k in enumerate(spec.parameter_names) if k not in spec.optional or getattr(params, k) != 0.0]
     return np.array(base + list(range(len(spec.parameters), n_columns)), dtype=int)
@@ -452,7 +452,7 @@ def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=No
     one-period tests take their noise from the harmonics above N (:func:`with_tail_noise`).
     Plus the force-harmonic NRMSE over harmonics 1-7 on the output residual when the tests
     are periodic. ``z0``: the time-domain residual's fitted z(0) per test; ``F0j``: {test:
-    its own force offset} (bwuq.offsets). ``n_params`` (the fitted parameters' count) is
+    its own force offset} (bwuq.data.offsets). ``n_params`` (the fitted parameters' count) is
     recorded; the directions removed are :func:`fitted_columns`."""
     from .evaluators import make_residual
 
@@ -488,7 +488,7 @@ def misfit_shape(exp, params, offsets=None) -> np.ndarray | None:
     misfit concentrated at the reversals (friction-like loops) gives heavier tails and a
     narrower middle, which a predictive band of the same variance must follow to hold its
     nominal coverage. None without raw records or where the simulation fails."""
-    from .errors import ModelError
+    from ..errors import ModelError
     from .timedomain import TimeResidual
     if not exp.records or (exp.control == "force" and exp.mass == 0.0):
         return None
