@@ -62,7 +62,7 @@ MODEL = Model(
                 Parameter("rho", "ρ", "inverse_displacement", "rate of approach to sliding", (0.0, None)),
                 Parameter("F0", "F₀", "force", "force offset")),
     states=(State("z", "z", "dimensionless", "friction state, |z| <= 1"),),
-    residuals=("output",),
+    residuals=("output", "time"),
     rate=rate, force=force, starts=starts, runaway=runaway,
     example=(("k", 3.0), ("c", 0.1), ("sigma", 20.0), ("rho", 1.5), ("F0", 0.5)),
 )

@@ -16,7 +16,8 @@ from bwuq.cli import main
 from bwuq.numerics.generic import compiled
 from bwuq.pipeline import identify, load_manifest_experiment
 from bwuq.inference.residuals import ModelResidual, Residual
-from bwuq.response.simulation import steady_state, synthetic_isolator, transient
+from bwuq.errors import RecordWarning
+from bwuq.response.simulation import Rig, steady_state, synthetic_isolator, transient
 
 CLASSES = [*models.names(), "dahl"]
 AMPLITUDES, FREQUENCIES = (2.0, 4.0, 6.0), (1.0, 2.0)
@@ -123,6 +124,29 @@ def test_noise_free_records_of_its_own_simulator_are_identified_back(tmp_path, n
         # alpha 2.3e-5, beta 3.4e-5, n 3e-5), the same at 8 RK4 substeps; cause not found (issue 19's note)
         tol = 5e-4 if (name, k) == (models.DEFAULT, "gamma") else 1e-4
         assert abs(getattr(fit.params, k) - truth) <= tol * max(abs(truth), 1e-3 * np.abs(params.to_array()).max()), k
+
+
+@pytest.mark.parametrize("name", CLASSES)
+def test_the_time_domain_residual_identifies_rig_records_back(tmp_path, name, request):
+    """Raw rig records (rest, then a ramp in and out) of the class's own simulator, noise-free:
+    the time-domain residual (the response from rest along the whole records) gives the
+    truth back. The sensor zero measured at rest takes F0 out, so none is fitted."""
+    spec, params = example(name)
+    if "time" not in spec.residuals:
+        pytest.skip(f"model {name} declares no time-domain residual")
+    if name == models.DEFAULT:  # strict: the run reports it once fixed
+        request.applymarker(pytest.mark.xfail(strict=True, reason=(
+            "known bug (found here): Bouc-Wen's time-domain Jacobian from rest is not finite for n < 1 (24,000 of "
+            "42,042 entries for the wire-cable isolator): LM stops at cost 2.17, the truth's 0.0032")))
+    man = synthetic_isolator(tmp_path / name, params, "displacement", AMPLITUDES, FREQUENCIES, fs=200.0,
+                             n_periods=4, seed=3, rig=Rig(rest=0.5, ramp_periods=1.0))
+    with pytest.warns(RecordWarning, match="periods dropped"):
+        _, exp = load_manifest_experiment(man, 15, 256)
+    fit = identify(exp, residual="time", offset="none", viscous=params.c != 0.0, model=name)
+    assert fit.converged and "F0" not in fit.names
+    for k in fit.names:
+        truth = getattr(params, k)
+        assert abs(getattr(fit.params, k) - truth) <= 1e-4 * max(abs(truth), 1e-3 * np.abs(params.to_array()).max()), k
 
 
 @pytest.mark.parametrize("name", CLASSES)

@@ -645,7 +645,7 @@ def resolve_model(args, manifest, stage: str) -> str:
     name = getattr(args, "model", None) or manifest.model
     residual = {"pipeline": "output"}.get(getattr(args, "residual", "output"), getattr(args, "residual", "output"))
     spec = get(name)
-    if name != DEFAULT and (residual not in spec.residuals or residual != "output"):
+    if name != DEFAULT and (residual not in spec.residuals or residual == "equation"):
         raise ModelError(f"model {name} supports the {' and '.join(spec.residuals)} residual, not {residual} "
                          f"(bwuq {stage} --residual)")
     return name

@@ -15,10 +15,16 @@ def make_residual(exp, kind: str, weights: str = "unit", substeps: int = 2, fit_
     ``offsets``: the tests with a force offset F0_j of their own (bwuq.data.offsets), whose values
     follow p's seven entries (and come before the time-domain residual's z(0) of each test).
     ``model``: a registered class's name (None: Bouc-Wen's hand-tuned residuals)."""
-    from ..models import DEFAULT
+    from ..models import DEFAULT, get
     if kind == "time" and model not in (None, DEFAULT):
         from ..errors import ModelError
-        raise ModelError(f"the time-domain residual is Bouc-Wen's; model {model} has the output residual")
+        from .timedomain import ClassTimeResidual
+        if fit_z0:
+            raise ModelError(f"model {model}: z(0) as a parameter is Bouc-Wen's (its states start at rest)")
+        spec = get(model)
+        if "time" not in spec.residuals:
+            raise ModelError(f"model {model} supports the {' and '.join(spec.residuals)} residual, not time")
+        return ClassTimeResidual(exp, spec, weights, substeps=substeps, offsets=offsets)
     if kind == "time":
         from .timedomain import TimeResidual
         return TimeResidual(exp, weights, substeps=substeps, fit_z0=fit_z0, offsets=offsets)

@@ -544,6 +544,9 @@ def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict,
 def _covariance(J, T, par: Parameterization, s2: float = 1.0) -> tuple[dict, np.ndarray]:
     """Standard errors and correlation of the reported parameters from ``s2 (J^T J)^-1`` in
     theta (J over the free entries), mapped by dp/dtheta ``T`` (delta method)."""
+    # non-finite entries as the LM's Jacobian has them (_lm): 0. The time-domain residual from
+    # rest meets them where z = 0 with n < 1 (d|z|^n/dn = |z|^n ln|z|)
+    J = np.where(np.isfinite(J), J, 0.0)
     # columns scaled to unit norm first: theta's entries differ by many orders (beta ~ z_m^-n)
     scale = np.linalg.norm(J, axis=0)
     scale[~(scale > 0)] = 1.0
@@ -859,7 +862,8 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
                    viscous: bool = False, starts=None, substeps: int = 2, max_nfev: int = 2000, offset: bool = False,
                    fixed: dict | None = None, offsets=()) -> Fit:
     """Identify the parameters of a registered model class other than Bouc-Wen (bwuq.models)
-    on its output residual (the ``pipeline``), from its starts (the loops' geometry) or
+    on its output residual (the ``pipeline``) or the time-domain one (``time``, the response
+    from rest along the whole records), from its starts (the loops' geometry) or
     ``starts`` (its Params); the RK4 substeps refined as :func:`identify` does, standard
     errors both ways, the lack of fit. ``viscous``, ``offset``, ``fixed``, ``offsets`` as
     :func:`identify`.
@@ -869,13 +873,14 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     >>> identify_class(None, "boucwen", residual="equation")
     Traceback (most recent call last):
     ...
-    bwuq.errors.ModelError: model boucwen supports the output residual here, not equation
+    bwuq.errors.ModelError: model boucwen supports the output and equation and time residual, not equation
     """
     from ..models import get
     from ..models.base import Coordinates
     spec = get(model)
-    if residual not in ("pipeline", "output"):
-        raise ModelError(f"model {model} supports the output residual here, not {residual}")
+    kind = {"pipeline": "output"}.get(residual, residual)
+    if kind not in spec.residuals or kind not in ("output", "time"):
+        raise ModelError(f"model {model} supports the {' and '.join(spec.residuals)} residual, not {residual}")
     if spec.rate is None or spec.force is None:
         raise ModelError(f"model {model} declares no rate and force functions: it cannot be simulated")
     if starts is None and spec.starts is None:
@@ -890,10 +895,10 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     tail = (test_offsets(exp) if par.offsets else np.zeros(exp.M))[list(par.offsets)]
 
     def rebuild(s):
-        return make_residual(exp, "output", weights, s, offsets=par.offsets, model=model)
+        return make_residual(exp, kind, weights, s, offsets=par.offsets, model=model)
 
     res = rebuild(substeps)
-    results = [run_start(res, par, s, _label(i, s, o, "output"), max_nfev, staged=False,
+    results = [run_start(res, par, s, _label(i, s, o, kind), max_nfev, staged=False,
                          theta0=par.from_params(s, tail)) for i, (o, s) in enumerate(pairs)]
     good, history = _usable(results), []
     if good:
@@ -905,7 +910,7 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
                 "fit_z0": False, "harmonics": exp.N, "samples_per_period": exp.L, "substeps": res.substeps,
                 "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
                 "control": exp.control, "mass": exp.mass, "tests": exp.M, "fixed": fixed}
-    return _finish(exp, "output", res, par, good, results, settings)
+    return _finish(exp, kind, res, par, good, results, settings)
 
 
 class IdentificationError(ModelError):

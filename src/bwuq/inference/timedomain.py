@@ -141,6 +141,9 @@ class TimeResidual(Evaluator):
     def entries(self) -> str:
         return super().entries() + (f" and z(0) of each of the {self.exp.M} tests" if self.extra else "")
 
+    def test_rows(self, j) -> slice:
+        return slice(int(self.start[j]), int(self.start[j + 1]))
+
     def _split(self, p):
         p = np.asarray(p, dtype=float)
         k = kernels.NP + self.offsets.size
@@ -179,6 +182,62 @@ class TimeResidual(Evaluator):
                 J[a:e, : kernels.NP] = -w * S[:, 9 : 9 + kernels.NP]
                 if self.extra:
                     J[a:e, self.zcol[j]] = -w * S[:, 2]
+
+
+class ClassTimeResidual(Evaluator):
+    """The time-domain output residual of a model class other than Bouc-Wen (bwuq.models),
+    displacement control: the measured force minus the response from rest (every state 0
+    at the record's start) sample by sample, by the class's generated kernels (RK4 at
+    ``substeps`` steps per sample on the quintic spline of x, with the variational
+    equations: the Jacobian). The refinement of the substeps is the fit's
+    (fitting.check_discretisation)."""
+
+    kind = "time"
+    harmonic = False
+
+    def __init__(self, exp, model, weights_scheme: str = "unit", substeps: int = 2, offsets=()):
+        from ..numerics.generic import compiled
+        if not exp.records:
+            raise ModelError("the time-domain residual needs the raw records (load them from a manifest)")
+        if exp.control not in model.controls or exp.control != "displacement":
+            raise ModelError(f"model {model.name}: the time-domain residual covers displacement control here")
+        self.model, self.names, self.f0 = model, model.parameter_names, model.offset_index
+        super().__init__(exp, weights_scheme, substeps, 0.0, None, offsets)
+        self.kern = compiled(model)
+        lengths = [rec[0].size for rec in exp.records]
+        self.start = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+        self.size = int(self.start[-1])
+        names = [str(f) for f in exp.files] if exp.files else [f"test {j + 1}" for j in range(exp.M)]
+        self.paths = []
+        s = self.substeps
+        c = np.ascontiguousarray
+        for (t, x, _), name in zip(exp.records, names):
+            tg, step = sampling_grid(t, name)
+            spl = make_interp_spline(tg, x, k=5)
+            tau = tg[0] + np.arange((tg.size - 1) * 2 * s + 1) * (step / s / 2)
+            self.paths.append((c(spl(tau)), c(spl(tau, 1)), step / s, c(np.asarray(x, dtype=float)), c(spl(tg, 1)),
+                               c(spl(tg, 2))))
+        self.measured = np.ascontiguousarray(np.concatenate([F for _, _, F in exp.records]))
+        self.ok = np.ones(exp.M, dtype=np.bool_)
+
+    def _compute(self, p, jac):
+        r = np.empty(self.size)
+        J = np.zeros((self.size if jac else 0, self.n_params))
+        f0 = self.test_force_offsets(p)[0]
+        S, P = len(self.model.states), self.n_model
+        for j, (X, XD, h, x, xd, xdd) in enumerate(self.paths):
+            q = np.ascontiguousarray(p[:P].copy())
+            q[self.f0] = f0[j]
+            rows = self.test_rows(j)
+            Y, F, G = np.empty((x.size, S)), np.empty(x.size), np.empty((x.size, P))
+            self.ok[j] = self.kern.transient_jac(q, X, XD, h, self.substeps, x, xd, Y, F, G)
+            w = self.sqrtw[j]
+            r[rows] = w * (self.measured[rows] - self.exp.mass * xdd - F) if self.ok[j] else np.nan
+            if jac:
+                J[rows, :P] = -w * G
+        for i, j in enumerate(self.offsets if jac else ()):  # dr/dF0_j = dr/dF0 on test j's samples
+            J[self.test_rows(j), P + i] = J[self.test_rows(j), self.f0]
+        return r, J
 
     def test_rows(self, j) -> slice:
         return slice(int(self.start[j]), int(self.start[j + 1]))

@@ -19,7 +19,7 @@ S, NPm = 1, 7  # states, parameters
 # MODEL END
 NW = S + S * S + S * NPm
 
-__all__ = ["forces", "output_disp", "periodic", "rk4", "solve", "transient"]
+__all__ = ["forces", "output_disp", "periodic", "rk4", "solve", "transient", "transient_jac"]
 
 # no ZeroDivisionError checks, fused multiply-adds (as bwuq.numerics.kernels)
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
@@ -246,6 +246,27 @@ def transient(p, X, XD, h, s, x, xd, y0, Y, F):
     w[:S] = y0
     ok = rk4(p, X, XD, h, s, w, 0, Y, Y[:0].reshape((0, S, S)), Y[:0].reshape((0, S, NPm)))
     forces(p, x, xd, Y, F)
+    return ok
+
+
+@njit(**JIT)
+def transient_jac(p, X, XD, h, s, x, xd, Y, F, G):
+    """:func:`transient` from rest with the sensitivities: the force F (n,) and dF/dp G (n, P)
+    at the samples (the variational equations along with the states). Returns False where
+    the state became non-finite."""
+    n = F.shape[0]
+    w = np.zeros(NW)
+    Ph = np.empty((n, S, S))
+    Sp = np.empty((n, S, NPm))
+    ok = rk4(p, X, XD, h, s, w, 2, Y, Ph, Sp)
+    fy, fp = np.empty(S), np.empty(NPm)
+    for i in range(n):
+        F[i] = force(p, x[i], xd[i], Y[i], fy, fp)
+        for k in range(NPm):
+            acc = fp[k]
+            for a in range(S):
+                acc += fy[a] * Sp[i, a, k]
+            G[i, k] = acc
     return ok
 
 
