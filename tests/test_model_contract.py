@@ -137,7 +137,8 @@ def test_the_time_domain_residual_identifies_rig_records_back(tmp_path, name, re
     if name == models.DEFAULT:  # strict: the run reports it once fixed
         request.applymarker(pytest.mark.xfail(strict=True, reason=(
             "known bug (found here): Bouc-Wen's time-domain Jacobian from rest is not finite for n < 1 (24,000 of "
-            "42,042 entries for the wire-cable isolator): LM stops at cost 2.17, the truth's 0.0032")))
+            "42,042 entries for the wire-cable isolator: kernels._path_g's |z|^(n-2) overflows at z = 0, and the "
+            "sensitivity equation is singular there); LM stops at cost 2.17, the truth's 0.0032")))
     man = synthetic_isolator(tmp_path / name, params, "displacement", AMPLITUDES, FREQUENCIES, fs=200.0,
                              n_periods=4, seed=3, rig=Rig(rest=0.5, ramp_periods=1.0))
     with pytest.warns(RecordWarning, match="periods dropped"):
