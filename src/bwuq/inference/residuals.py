@@ -375,7 +375,19 @@ class ModelResidual(Evaluator):
     control, by the kernels generated for it (bwuq.numerics.generic): the measured force
     harmonics minus those of the periodic steady state, found by Newton shooting on the
     states' y(0), with its Jacobian from the variational equations. Each evaluation starts
-    the shooting from the last one's y(0), or, once anchored, from the anchor's."""
+    the shooting from the last one's y(0), or, once anchored, from the anchor's.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> from bwuq.model import SET1
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0)], N=3, L=64)
+    >>> res = ModelResidual(exp, models.get())  # the generic kernels on Bouc-Wen
+    >>> r, J = res.both(SET1.to_array())
+    >>> r.shape, J.shape, bool(abs(r).max() < 1e-3 * abs(exp.F).max())
+    ((7,), (7, 7), True)
+    """
 
     kind = "output"
     always_jac = True

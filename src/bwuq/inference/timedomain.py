@@ -190,7 +190,13 @@ class ClassTimeResidual(Evaluator):
     at the record's start) sample by sample, by the class's generated kernels (RK4 at
     ``substeps`` steps per sample on the quintic spline of x, with the variational
     equations: the Jacobian). The refinement of the substeps is the fit's
-    (fitting.check_discretisation)."""
+    (fitting.check_discretisation).
+
+    Examples
+    --------
+    >>> ClassTimeResidual.kind, ClassTimeResidual.harmonic
+    ('time', False)
+    """
 
     kind = "time"
     harmonic = False

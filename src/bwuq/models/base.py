@@ -122,11 +122,25 @@ class Model:
 
     @property
     def traced(self) -> str:
-        """The parameter the report's trace plot follows."""
+        """The parameter the report's trace plot follows.
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> models.get().traced
+        'n'
+        """
         return self.trace or self.parameter_names[0]
 
     def symbol(self, name: str) -> str:
-        """The symbol of a parameter of this class (its name for anything else)."""
+        """The symbol of a parameter of this class (its name for anything else).
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> models.get().symbol("beta"), models.get().symbol("delta")
+        ('β', 'delta')
+        """
         return {p.name: p.symbol for p in self.parameters + self.derived}.get(name, name)
 
     def derived_values(self, P) -> dict:
@@ -335,7 +349,16 @@ class Coordinates:
         return np.array([bounds[k][0] == 0.0 and bounds[k][1] is None for k in self.reported])
 
     def to_p(self, theta):
-        """p (the model's entries, then the nuisance ones) and dp/dtheta."""
+        """p (the model's entries, then the nuisance ones) and dp/dtheta.
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> c = Coordinates(models.DEFAULT)
+        >>> p, T = c.to_p(c.from_params(models.get().params(b=1.0, alpha=2.0, beta=0.5, gamma=0.5, n=1.0)))
+        >>> p.round(12).tolist(), T.shape
+        ([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0], (7, 5))
+        """
         th = np.asarray(theta, dtype=float)
         k, nr = th.size, len(self.reported)
         logged = self._logged()

@@ -42,7 +42,14 @@ def kernel_dir() -> Path:
 
 
 def source(model) -> str:
-    """The template's source with ``model``'s law and sizes in place of Bouc-Wen's."""
+    """The template's source with ``model``'s law and sizes in place of Bouc-Wen's.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> "from bwuq.models.boucwen import rate as rate" in source(models.get())
+    True
+    """
     if model.rate is None or model.force is None:
         raise ValueError(f"model {model.name} declares no rate and force functions")
     text = (Path(__file__).with_name("template.py")).read_text()

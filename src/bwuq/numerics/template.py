@@ -135,7 +135,19 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     all zeros: a cold start, one period from rest first). On return Y (L+1, S) is the
     periodic state, Ph its dy/dy(0) and, with ``jac``, Sp (L+1, S, P) the steady state's
     parameter sensitivities (the shift of y(0) included). A Newton step |dy| <= sqrt(tol)
-    |y| is finished by the linear correction. Returns the passes taken, -1 if none converged."""
+    |y| is finished by the linear correction. Returns the passes taken, -1 if none converged.
+
+    Examples
+    --------
+    >>> L, s = 32, 8
+    >>> tau = np.linspace(0.0, 2 * np.pi, 2 * s * L + 1)  # x = cos t on the half-step grid
+    >>> Y, Ph, Sp = np.empty((L + 1, S)), np.empty((L + 1, S, S)), np.empty((L + 1, S, NPm))
+    >>> p = np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0])  # b, alpha, beta, gamma, n, c, F0
+    >>> periodic(p, np.cos(tau), -np.sin(tau), 2 * np.pi / (s * L), s, np.zeros(S), 1e-12, 50, True, Y, Ph, Sp) > 0
+    True
+    >>> bool(abs(Y[L, 0] - Y[0, 0]) < 1e-9)  # periodic: back to its start
+    True
+    """
     L = Y.shape[0] - 1
     level = 2 if jac else 1
     w = np.zeros(NW)
