@@ -185,6 +185,14 @@ def test_sample_and_report_run_through_the_command_line(tmp_path, name, capsys):
     assert list(summary["parameters"])[: len(reported)] == reported
     assert set(summary["derived"]) == {d.name for d in spec.derived}
     assert main(["report", "--out", str(out)]) == 0
+    csv = sorted((tmp_path / name).glob("t*.csv"))[-1]
+    assert main(["predict", str(out), "--input", str(csv), "--out", str(tmp_path / "pred.csv"), "--draws", "20"]) == 0
+    head = (tmp_path / "pred.csv").read_text().splitlines()[1].split(",")
+    rows = np.loadtxt(tmp_path / "pred.csv", delimiter=",", skiprows=2)
+    late = slice(rows.shape[0] // 2, None)  # the posterior's median follows the record (its own class, 1 % noise)
+    measured, median = rows[late, head.index("force")], rows[late, head.index("force_predicted")]
+    assert np.sqrt(np.mean((measured - median) ** 2)) / np.ptp(measured) < 0.01
+    assert np.all(rows[:, head.index("force_lower")] <= rows[:, head.index("force_upper")])
     capsys.readouterr()
     md = (out / "report.md").read_text()
     assert f"# {spec.title} identification" in md

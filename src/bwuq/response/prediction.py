@@ -23,7 +23,7 @@ import numpy as np
 
 from ..numerics import kernels
 from ..errors import ModelError, RecordError
-from ..model import ALL_NAMES, BoucWen
+from ..model import BoucWen
 from ..models import DEFAULT, get, named_in
 from ..inference.timedomain import ZTOL, displacement_path, force_half_steps
 
@@ -81,12 +81,14 @@ def fit_source(fit) -> Source:
 
 def posterior_source(dt, control: str, mass: float, draws: int, seed: int, where: str) -> Source:
     """A prediction source from a posterior DataTree: ``draws`` draws chosen with ``seed``,
-    their discrepancy, the pooled per-sample noise and the fit's misfit shape."""
+    their discrepancy, the pooled per-sample noise and the fit's misfit shape; the parameter
+    rows in the order of its model class (the ``bwuq_model`` attribute; none: Bouc-Wen)."""
+    spec = get(named_in({"model": dt.attrs.get("bwuq_model", DEFAULT)}, where))
     post = dt["posterior"].to_dataset()
     cd = dt["constant_data"].to_dataset()
     flat = {k: np.asarray(post[k]).reshape(-1) for k in post.data_vars}
-    n = flat["n"].size
-    cols = [flat[k] if k in flat else np.zeros(n) for k in ALL_NAMES]
+    n = flat[spec.traced].size
+    cols = [flat[k] if k in flat else np.zeros(n) for k in spec.parameter_names]
     noise = np.asarray(cd["noise_sample_sd"], dtype=float) if "noise_sample_sd" in cd else np.full(1, np.nan)
     shape = np.asarray(cd["misfit_quantiles"], dtype=float) if "misfit_quantiles" in cd else None
     rng = np.random.default_rng(seed)
@@ -95,7 +97,7 @@ def posterior_source(dt, control: str, mass: float, draws: int, seed: int, where
     delta = flat["delta"][idx] if "delta" in flat else None
     fin = noise[np.isfinite(noise)]
     return Source(where, "posterior", P, delta, float(np.sqrt(np.mean(fin ** 2))) if fin.size else 0.0,
-                  control, mass, {}, shape)
+                  control, mass, {}, shape, model=spec.name)
 
 
 def _posterior_source(folder: Path, draws: int, seed: int) -> Source:
