@@ -65,7 +65,7 @@ def harmonic() -> int:
         t = np.arange(65) * 0.1
         transient(SET1, "force", t, np.sin(t), mass=0.05, substeps=2)
 
-    return _tries(displacement, steady, time_domain, transient_with_mass)
+    return _tries(displacement, steady, time_domain, transient_with_mass, lambda: generic("boucwen"))
 
 
 def force() -> int:
@@ -87,7 +87,29 @@ def force() -> int:
 
     return _tries(lambda: residual(SET1, 0.0), lambda: residual(light, 0.05),
                   lambda: steady_state(SET1, "force", np.array([0.0, 1.0, 0.0]), L=64, substeps=4),
-                  lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4))
+                  lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4),
+                  lambda: generic("dahl"))
+
+
+def generic(name: str) -> None:
+    """The kernels generated for a model class (bwuq.numerics.generic): Bouc-Wen's, which the
+    tests check against the tuned ones, and the Dahl toy class of the contract test."""
+    from bwuq import models
+    from bwuq.inference.residuals import ModelResidual
+    from bwuq.numerics.generic import compiled
+    from bwuq.response.simulation import sine_experiment, steady_state, transient
+    models.register("dahl", "dahl_model:MODEL")  # tests/ is this script's folder: on the path
+    spec = models.get(name)
+    params = spec.params(**dict(spec.example))
+    exp = sine_experiment(models.get().params(**dict(models.get().example)), "displacement", [(2.0, 1.0)], N=3, L=16)
+    ModelResidual(exp, spec).both(params.to_array())
+    steady_state(params, "displacement", np.array([0.0, 2.0, 0.0]), L=16, substeps=2)
+    t = np.arange(16) * 0.1
+    transient(params, "displacement", t, np.sin(t), substeps=2)
+    S, P = len(spec.states), len(spec.parameters)
+    X = np.ascontiguousarray(np.sin(np.arange(2 * 2 * 15 + 1) * 0.025))
+    compiled(spec).transient_jac(params.to_array(), X, X.copy(), 0.05, 2, X[::4].copy(), X[::4].copy(),
+                                 np.empty((16, S)), np.empty(16), np.empty((16, P)))
 
 
 if __name__ == "__main__":
