@@ -174,17 +174,19 @@ def test_identify_and_predict_run_through_the_command_line(tmp_path, name, capsy
 def test_sample_and_report_run_through_the_command_line(tmp_path, name, capsys):
     """A short chain and its report for every class: the posterior names its class, samples
     the class's parameters, and the report shows them (and Bouc-Wen's own figures only for it)."""
-    spec, params, man = class_records(tmp_path, name, eps=0.01, n_periods=4)
+    spec, params = example(name)
+    man = synthetic_isolator(tmp_path / name, params, "displacement", (2.0, 6.0), (1.0,), fs=128.0, n_periods=4,
+                             eps=0.01, seed=3)  # two tests: the contract, not the statistics
     out = tmp_path / "post"
     viscous = ["--viscous"] if params.c != 0.0 else []
-    assert main(["sample", str(man), "--model", name, "--offset", "global", *viscous, "--steps", "60", "--walkers",
+    assert main(["sample", str(man), "--model", name, "--offset", "global", *viscous, "--steps", "40", "--walkers",
                  "16", "--out", str(out), "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["model"] == name
     reported = [k for k in spec.parameter_names if k not in spec.optional or getattr(params, k) != 0.0 or k == "F0"]
     assert list(summary["parameters"])[: len(reported)] == reported
     assert set(summary["derived"]) == {d.name for d in spec.derived}
-    assert main(["report", "--out", str(out)]) == 0
+    assert main(["report", "--out", str(out), "--draws", "20"]) == 0
     csv = sorted((tmp_path / name).glob("t*.csv"))[-1]
     assert main(["predict", str(out), "--input", str(csv), "--out", str(tmp_path / "pred.csv"), "--draws", "20"]) == 0
     head = (tmp_path / "pred.csv").read_text().splitlines()[1].split(",")
@@ -232,3 +234,16 @@ def test_simulate_writes_a_class_records_that_identify_reads_back(tmp_path, caps
     assert main(["simulate", "--model", "dahl", "--params", "k=2,alpha=1", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["bwuq simulate: error: model dahl has no parameter alpha (it has k, c, sigma, rho, F0)"]
+
+
+def test_a_class_refuses_a_control_mode_it_does_not_declare_in_one_line(tmp_path, capsys):
+    """The generated kernels cover displacement control: a force-controlled manifest fitted
+    with the Dahl class exits 2 with one line, before anything is written."""
+    out = tmp_path / "f"
+    assert main(["simulate", "--control", "force", "--mass", "0.5", "--out", str(out), "--periods", "3"]) == 0
+    capsys.readouterr()
+    fit_json = tmp_path / "fit.json"
+    assert main(["identify", str(out / "isolator.toml"), "--model", "dahl", "--json", str(fit_json)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["bwuq identify: error: model dahl supports displacement control, not force control"]
+    assert not fit_json.exists()
