@@ -247,3 +247,13 @@ def test_a_class_refuses_a_control_mode_it_does_not_declare_in_one_line(tmp_path
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["bwuq identify: error: model dahl supports displacement control, not force control"]
     assert not fit_json.exists()
+
+
+def test_models_lists_a_registered_class_with_its_controls_and_kernels(capsys):
+    assert main(["models", "--json"]) == 0
+    listed = {d["name"]: d for d in json.loads(capsys.readouterr().out)}
+    assert set(listed) == set(CLASSES)
+    assert (listed["dahl"]["controls"], listed["dahl"]["kernels"]) == (["displacement"], "generated")
+    assert (listed["boucwen"]["controls"], listed["boucwen"]["kernels"]) == (["displacement", "force"], "hand-tuned")
+    assert [p["unit"] for p in listed["dahl"]["parameters"]] == [
+        "force/displacement", "force·time/displacement", "force", "1/displacement", "force"]

@@ -65,7 +65,13 @@ def harmonic() -> int:
         t = np.arange(65) * 0.1
         transient(SET1, "force", t, np.sin(t), mass=0.05, substeps=2)
 
-    return _tries(displacement, steady, time_domain, transient_with_mass, lambda: generic("boucwen"))
+    def template():  # the generic kernels' source as it stands (its examples run in test_doctests.py)
+        import doctest
+
+        from bwuq.numerics import template as module
+        doctest.run_docstring_examples(module.periodic, vars(module), name="periodic")
+
+    return _tries(displacement, steady, time_domain, transient_with_mass, lambda: generic("boucwen"), template)
 
 
 def force() -> int:

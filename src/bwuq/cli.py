@@ -622,7 +622,8 @@ def models_text(describe: dict) -> str:
         rows.append(f"  {p['name']:<10} {p['symbol']:<7} {p['unit']:<26} {f'[{lo}, {hi}]':<14} {p['prior']}"
                     f"  ({p['description']})")
     rows.append("  states: " + ", ".join(f"{s['name']} ({s['unit']}, {s['description']})" for s in d["states"]))
-    rows.append("  residuals: " + ", ".join(d["residuals"]))
+    rows.append("  residuals: " + ", ".join(d["residuals"]) + "; controls: " + ", ".join(d.get("controls", []))
+                + (f"; kernels: {d['kernels']}" if d.get("kernels") else ""))
     if d["derived"]:
         rows.append("  derived: " + ", ".join(f"{q['name']} ({q['unit']}): {q['description']}" for q in d["derived"]))
     return "\n".join(rows)

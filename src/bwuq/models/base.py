@@ -217,6 +217,7 @@ class Model:
         """JSON-able: name, title, equations, parameters (name, symbol, unit, bounds, prior),
         states, residuals, derived quantities. Units from ``units``, else over the base
         quantities' names ('force/displacement')."""
+        from . import DEFAULT
         u = units if units is not None and units.given else Units("displacement", "force", "time")
 
         def row(p):
@@ -228,7 +229,9 @@ class Model:
 
         return {"name": self.name, "title": self.title, "equations": list(self.equations),
                 "parameters": [row(p) for p in self.parameters], "states": [row(s) for s in self.states],
-                "residuals": list(self.residuals), "derived": [row(p) for p in self.derived]}
+                "residuals": list(self.residuals), "controls": list(self.controls),
+                "kernels": "hand-tuned" if self.name == DEFAULT else "generated",
+                "derived": [row(p) for p in self.derived]}
 
 
 @dataclasses.dataclass(frozen=True)
