@@ -257,3 +257,22 @@ def test_models_lists_a_registered_class_with_its_controls_and_kernels(capsys):
     assert (listed["boucwen"]["controls"], listed["boucwen"]["kernels"]) == (["displacement", "force"], "hand-tuned")
     assert [p["unit"] for p in listed["dahl"]["parameters"]] == [
         "force/displacement", "force·time/displacement", "force", "1/displacement", "force"]
+
+
+def test_fix_holds_a_class_parameter_in_identify_and_sample(tmp_path, capsys):
+    """--fix NAME=VALUE on another class's parameter: LM and the posterior hold it (standard
+    error 0, a constant in posterior.nc), and a value off the truth is rejected by the lack of fit."""
+    import arviz as az
+    out = tmp_path / "d"
+    assert main(["simulate", "--model", "dahl", "--out", str(out), "--amplitudes", "2,6", "--frequencies", "1",
+                 "--periods", "4", "--eps", "0.01", "--fs", "128"]) == 0  # rho = 1.5
+    fit_json = tmp_path / "fit.json"
+    assert main(["identify", str(out / "isolator.toml"), "--fix", "rho=1.2", "--viscous", "--json", str(fit_json)]) == 0
+    d = json.loads(fit_json.read_text())
+    assert d["parameters"]["rho"] == 1.2 and d["standard_errors"]["rho"] == 0.0 and d["lack_of_fit"]["rejected"]
+    post = tmp_path / "post"
+    assert main(["sample", str(out / "isolator.toml"), "--fix", "rho=1.2", "--viscous", "--steps", "30", "--walkers",
+                 "12", "--out", str(post), "--quiet"]) == 0
+    capsys.readouterr()
+    assert "rho" not in json.loads((post / "summary.json").read_text())["parameters"]
+    assert set(np.unique(np.asarray(az.from_netcdf(str(post / "posterior.nc"))["posterior"]["rho"]))) == {1.2}
