@@ -642,13 +642,13 @@ def cmd_models(args) -> int:
 def resolve_model(args, manifest, stage: str) -> str:
     """The model class of a run: --model, else the manifest's ``model``; a class other than
     Bouc-Wen on a residual it supports (ModelError otherwise, naming them)."""
-    from .models import DEFAULT, get
+    from .models import get
     name = getattr(args, "model", None) or manifest.model
     residual = {"pipeline": "output"}.get(getattr(args, "residual", "output"), getattr(args, "residual", "output"))
-    spec = get(name)
-    if name != DEFAULT and (residual not in spec.residuals or residual == "equation"):
-        raise ModelError(f"model {name} supports the {' and '.join(spec.residuals)} residual, not {residual} "
-                         f"(bwuq {stage} --residual)")
+    try:
+        get(name).require(residual)
+    except ModelError as e:
+        raise ModelError(f"{e} (bwuq {stage} --residual)") from None
     return name
 
 

@@ -21,10 +21,7 @@ def make_residual(exp, kind: str, weights: str = "unit", substeps: int = 2, fit_
         from .timedomain import ClassTimeResidual
         if fit_z0:
             raise ModelError(f"model {model}: z(0) as a parameter is Bouc-Wen's (its states start at rest)")
-        spec = get(model)
-        if "time" not in spec.residuals:
-            raise ModelError(f"model {model} supports the {' and '.join(spec.residuals)} residual, not time")
-        return ClassTimeResidual(exp, spec, weights, substeps=substeps, offsets=offsets)
+        return ClassTimeResidual(exp, get(model), weights, substeps=substeps, offsets=offsets)
     if kind == "time":
         from .timedomain import TimeResidual
         return TimeResidual(exp, weights, substeps=substeps, fit_z0=fit_z0, offsets=offsets)

@@ -873,20 +873,20 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     >>> identify_class(None, "boucwen", residual="equation")
     Traceback (most recent call last):
     ...
-    bwuq.errors.ModelError: model boucwen supports the output and equation and time residual, not equation
+    bwuq.errors.ModelError: identify_class fits on the output or the time-domain residual, not equation
     """
     from ..models import get
     from ..models.base import Coordinates
     spec = get(model)
     kind = {"pipeline": "output"}.get(residual, residual)
-    if kind not in spec.residuals or kind not in ("output", "time"):
-        raise ModelError(f"model {model} supports the {' and '.join(spec.residuals)} residual, not {residual}")
+    spec.require(kind)
+    if kind not in ("output", "time"):  # no equation stage here (identify's pipeline has it)
+        raise ModelError(f"identify_class fits on the output or the time-domain residual, not {residual}")
     if spec.rate is None or spec.force is None:
         raise ModelError(f"model {model} declares no rate and force functions: it cannot be simulated")
     if starts is None and spec.starts is None:
         raise ModelError(f"model {model} declares no starts: give them (starts=)")
-    if exp.control not in spec.controls:
-        raise ModelError(f"model {model} supports {' and '.join(spec.controls)} control, not {exp.control} control")
+    spec.require(control=exp.control)
     fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in (fixed or {}).items()}
     par = Coordinates(model, viscous, offset, 0, tuple(sorted(fixed.items())), tuple(int(j) for j in offsets))
     switch = {k: 0.0 for k, on in (("c", viscous), ("F0", offset)) if not on and k in spec.parameter_names}

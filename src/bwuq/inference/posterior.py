@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import ModelError
 from .adequacy import noise_model
 from .fitting import data_scales
-from ..model import N_RANGE, NAMES, BoucWen, formula2_scale
+from ..model import N_RANGE, BoucWen, formula2_scale
 from ..models import DEFAULT, get as get_model
 from ..data.experiment import Experiment
 
@@ -123,11 +123,7 @@ class Coordinates:
     @property
     def parameter_names(self) -> tuple[str, ...]:
         """The model's identified parameters, in its order (c and F0 when switched on)."""
-        if self.generic:
-            spec = get_model(self.model)
-            on = {"c": self.viscous, "F0": self.offset}
-            return tuple(k for k in spec.parameter_names if k not in spec.optional or on.get(k, True))
-        return NAMES + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
+        return get_model(self.model).identified(self.viscous, self.offset)
 
     @property
     def model_names(self) -> tuple[str, ...]:

@@ -96,6 +96,17 @@ class Evaluator:
     def _half(self, h, deriv):
         return half_steps(h, self.L, self.substeps, omega=self.exp.omega[:, None], deriv=deriv)
 
+    def _drift(self) -> np.ndarray:
+        """(M, 1) the velocity of the drift the conditioning took out of x: the velocity that
+        drives the model and the dashpot keeps it (the input is periodic still)."""
+        exp = self.exp
+        return (np.zeros(exp.M) if exp.drift_velocity is None else exp.drift_velocity)[:, None]
+
+    def _displacement_input(self):
+        """(x, xdot, xddot) of every test at the sample instants, (M, L) each, xdot with the drift."""
+        c = np.ascontiguousarray
+        return c(self._synth(self.exp.x, 0)), c(self._synth(self.exp.x, 1) + self._drift()), c(self._synth(self.exp.x, 2))
+
     def _eval(self, p, jac):
         p = np.asarray(p, dtype=float)
         if p.shape != (self.n_params,):
@@ -209,13 +220,8 @@ class ShootingResidual(Evaluator):
         super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
         dt = 2 * np.pi / exp.omega / (self.substeps * self.L)
         if exp.control == "displacement":
-            # the velocity (driving z and the dashpot) keeps the drift the conditioning took out of x;
-            # the input is periodic still
-            vd = np.zeros(exp.M) if exp.drift_velocity is None else exp.drift_velocity
-            self.x_t = np.ascontiguousarray(self._synth(exp.x, 0))
-            self.xd_t = np.ascontiguousarray(self._synth(exp.x, 1) + vd[:, None])
-            self.xdd_t = np.ascontiguousarray(self._synth(exp.x, 2))
-            self.in_half = np.ascontiguousarray(((self._half(exp.x, 1) + vd[:, None]) * dt[:, None]).T)  # time-major
+            self.x_t, self.xd_t, self.xdd_t = self._displacement_input()
+            self.in_half = np.ascontiguousarray(((self._half(exp.x, 1) + self._drift()) * dt[:, None]).T)  # time-major
         else:
             self.F_t = np.ascontiguousarray(self._synth(exp.F, 0))
             self.in_half = np.ascontiguousarray((self._half(exp.F, 1) * dt[:, None]).T)
@@ -394,17 +400,14 @@ class ModelResidual(Evaluator):
 
     def __init__(self, exp, model, weights_scheme="unit", substeps=2, tol=1e-11, L=None, offsets=()):
         from ..numerics.generic import compiled
-        if exp.control not in model.controls:
-            raise ModelError(f"model {model.name} supports {' and '.join(model.controls)} control, "
-                             f"not {exp.control} control")
+        model.require("output", exp.control)
         self.model, self.names, self.f0 = model, model.parameter_names, model.offset_index
         super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
         self.kern = compiled(model)
         self.h = 2 * np.pi / exp.omega / (self.substeps * self.L)
-        vd = (np.zeros(exp.M) if exp.drift_velocity is None else exp.drift_velocity)[:, None]
         c = np.ascontiguousarray
-        self.x_t, self.xd_t, self.xdd_t = c(self._synth(exp.x, 0)), c(self._synth(exp.x, 1) + vd), c(self._synth(exp.x, 2))
-        self.x_half, self.xd_half = c(self._half(exp.x, 0)), c(self._half(exp.x, 1) + vd)
+        self.x_t, self.xd_t, self.xdd_t = self._displacement_input()
+        self.x_half, self.xd_half = c(self._half(exp.x, 0)), c(self._half(exp.x, 1) + self._drift())
         self.state = np.zeros((exp.M, len(model.states)))
         self.status = np.zeros(exp.M, dtype=np.int64)
         self._anchor = None
@@ -454,8 +457,7 @@ def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit"
     from .. import models
     if model is not None and model != models.DEFAULT:
         spec = models.get(model)
-        if kind not in spec.residuals or kind != "output":
-            raise ModelError(f"model {model} supports the {' and '.join(spec.residuals)} residual, not {kind}")
+        spec.require(kind)
         return ModelResidual(exp, spec, weights_scheme, substeps, tol, L, offsets)
     if kind == "equation":
         return EquationResidual(exp, weights_scheme, substeps, v_rel, tol, L, offsets)

@@ -100,29 +100,40 @@ def force_half_steps(t, F, substeps: int, name=None):
     return spl(t[0] + np.arange((t.size - 1) * 2 * substeps + 1) * (dt / 2)), dt
 
 
-class TimeResidual(Evaluator):
-    """r(p) and J(p) of the time-domain output residual over all records of ``exp``: the
-    measured output minus the response from rest (z(0) = 0, or fitted: ``fit_z0``), sample
-    by sample, behind the :class:`bwuq.inference.residuals.Evaluator` interface."""
+class RecordResidual(Evaluator):
+    """What the time-domain residuals share: one entry per raw sample of every record, test
+    j's at :meth:`test_rows`, and whether each record's simulation stayed finite (``ok``)."""
 
     kind = "time"
     harmonic = False
 
-    def __init__(self, exp, weights_scheme: str = "unit", substeps: int = 2, fit_z0: bool = False, offsets=()):
+    def __init__(self, exp, weights_scheme: str, substeps: int, offsets=()):
         if not exp.records:
             raise ModelError("the time-domain residual needs the raw records (load them from a manifest)")
-        if exp.control == "force" and exp.mass == 0.0:
-            raise ModelError("the time-domain residual covers displacement control and force control with mass; "
-                             "this experiment is quasi-static force control (mass 0)")
         super().__init__(exp, weights_scheme, substeps, 0.0, None, offsets)
-        self.extra = exp.M if fit_z0 else 0
-        self.n_params += self.extra  # then z(0) of each test
         lengths = [rec[0].size for rec in exp.records]
         self.start = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
         self.size = int(self.start[-1])
+        self.ok = np.ones(exp.M, dtype=np.bool_)
+
+    def test_rows(self, j) -> slice:
+        return slice(int(self.start[j]), int(self.start[j + 1]))
+
+
+class TimeResidual(RecordResidual):
+    """r(p) and J(p) of the time-domain output residual over all records of ``exp``: the
+    measured output minus the response from rest (z(0) = 0, or fitted: ``fit_z0``), sample
+    by sample, behind the :class:`bwuq.inference.residuals.Evaluator` interface."""
+
+    def __init__(self, exp, weights_scheme: str = "unit", substeps: int = 2, fit_z0: bool = False, offsets=()):
+        if exp.records and exp.control == "force" and exp.mass == 0.0:
+            raise ModelError("the time-domain residual covers displacement control and force control with mass; "
+                             "this experiment is quasi-static force control (mass 0)")
+        super().__init__(exp, weights_scheme, substeps, offsets)
+        self.extra = exp.M if fit_z0 else 0
+        self.n_params += self.extra  # then z(0) of each test
         z_first = kernels.NP + self.offsets.size
         self.zcol = (z_first + np.arange(exp.M) if fit_z0 else np.full(exp.M, -1)).astype(np.int64)
-        self.ok = np.ones(exp.M, dtype=np.bool_)
         names = [str(f) for f in exp.files] if exp.files else [f"test {j + 1}" for j in range(exp.M)]
         if exp.control == "displacement":
             parts = [displacement_path(t, x, name) for (t, x, _), name in zip(exp.records, names)]
@@ -140,9 +151,6 @@ class TimeResidual(Evaluator):
 
     def entries(self) -> str:
         return super().entries() + (f" and z(0) of each of the {self.exp.M} tests" if self.extra else "")
-
-    def test_rows(self, j) -> slice:
-        return slice(int(self.start[j]), int(self.start[j + 1]))
 
     def _split(self, p):
         p = np.asarray(p, dtype=float)
@@ -184,7 +192,7 @@ class TimeResidual(Evaluator):
                     J[a:e, self.zcol[j]] = -w * S[:, 2]
 
 
-class ClassTimeResidual(Evaluator):
+class ClassTimeResidual(RecordResidual):
     """The time-domain output residual of a model class other than Bouc-Wen (bwuq.models),
     displacement control: the measured force minus the response from rest (every state 0
     at the record's start) sample by sample, by the class's generated kernels (RK4 at
@@ -198,21 +206,12 @@ class ClassTimeResidual(Evaluator):
     ('time', False)
     """
 
-    kind = "time"
-    harmonic = False
-
     def __init__(self, exp, model, weights_scheme: str = "unit", substeps: int = 2, offsets=()):
         from ..numerics.generic import compiled
-        if not exp.records:
-            raise ModelError("the time-domain residual needs the raw records (load them from a manifest)")
-        if exp.control not in model.controls or exp.control != "displacement":
-            raise ModelError(f"model {model.name}: the time-domain residual covers displacement control here")
+        model.require("time", exp.control)
         self.model, self.names, self.f0 = model, model.parameter_names, model.offset_index
-        super().__init__(exp, weights_scheme, substeps, 0.0, None, offsets)
+        super().__init__(exp, weights_scheme, substeps, offsets)
         self.kern = compiled(model)
-        lengths = [rec[0].size for rec in exp.records]
-        self.start = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-        self.size = int(self.start[-1])
         names = [str(f) for f in exp.files] if exp.files else [f"test {j + 1}" for j in range(exp.M)]
         self.paths = []
         s = self.substeps
@@ -224,7 +223,6 @@ class ClassTimeResidual(Evaluator):
             self.paths.append((c(spl(tau)), c(spl(tau, 1)), step / s, c(np.asarray(x, dtype=float)), c(spl(tg, 1)),
                                c(spl(tg, 2))))
         self.measured = np.ascontiguousarray(np.concatenate([F for _, _, F in exp.records]))
-        self.ok = np.ones(exp.M, dtype=np.bool_)
 
     def _compute(self, p, jac):
         r = np.empty(self.size)
@@ -244,6 +242,3 @@ class ClassTimeResidual(Evaluator):
         for i, j in enumerate(self.offsets if jac else ()):  # dr/dF0_j = dr/dF0 on test j's samples
             J[self.test_rows(j), P + i] = J[self.test_rows(j), self.f0]
         return r, J
-
-    def test_rows(self, j) -> slice:
-        return slice(int(self.start[j]), int(self.start[j + 1]))

@@ -162,6 +162,37 @@ class Model:
         """The parameters' names, in order."""
         return tuple(p.name for p in self.parameters)
 
+    def identified(self, viscous: bool = False, offset: bool = False) -> tuple[str, ...]:
+        """The parameters a fit identifies, in order: every one but the optional ones (c, F0)
+        left switched off.
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> models.get().identified(viscous=True)
+        ('b', 'alpha', 'beta', 'gamma', 'n', 'c')
+        """
+        on = {"c": viscous, "F0": offset}
+        return tuple(k for k in self.parameter_names if k not in self.optional or on.get(k, True))
+
+    def require(self, residual: str | None = None, control: str | None = None) -> None:
+        """ModelError unless this class runs on the residual kind and control mode given: it
+        declares them, and its kernels cover them (a class other than Bouc-Wen runs on the
+        generated kernels, bwuq.numerics.generic).
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> models.get().require("time", "force")
+        """
+        from . import DEFAULT
+        from ..numerics.generic import CONTROLS, RESIDUALS
+        own = self.name == DEFAULT
+        if residual is not None and (residual not in self.residuals or not (own or residual in RESIDUALS)):
+            raise ModelError(f"model {self.name} supports the {' and '.join(self.residuals)} residual, not {residual}")
+        if control is not None and (control not in self.controls or not (own or control in CONTROLS)):
+            raise ModelError(f"model {self.name} supports {' and '.join(self.controls)} control, not {control} control")
+
     def dimension(self, name: str) -> str:
         """The dimension (a key of :data:`bwuq.data.units.DIMENSIONS`) of a parameter or derived
         quantity of this class; a name it does not declare is its own key.
@@ -322,8 +353,7 @@ class Coordinates:
     @property
     def reported(self) -> tuple[str, ...]:
         """The parameters this fit identifies, in the model's order."""
-        on = {"c": self.viscous, "F0": self.offset}
-        return tuple(k for k in self.p_names if k not in self.spec.optional or on.get(k, True))
+        return self.spec.identified(self.viscous, self.offset)
 
     @property
     def fixable(self) -> tuple[str, ...]:

@@ -20,7 +20,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["compiled", "kernel_dir"]
+__all__ = ["CONTROLS", "RESIDUALS", "compiled", "kernel_dir"]
+
+# what the generated kernels cover (Bouc-Wen's hand-tuned ones cover more: bwuq.numerics.kernels)
+RESIDUALS = ("output", "time")
+CONTROLS = ("displacement",)
 
 _LOADED: dict = {}
 BEGIN, END = "# MODEL BEGIN\n", "# MODEL END\n"

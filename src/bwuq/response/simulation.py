@@ -46,9 +46,7 @@ def _check_control(control, mass, params):
     if control == "force" and mass == 0.0 and getattr(params, "c", 0.0) != 0.0:
         raise ModelError("force control with a viscous term needs mass > 0")
     from ..models import get
-    spec = get(params.model)
-    if control not in spec.controls:
-        raise ModelError(f"model {spec.name} supports {' and '.join(spec.controls)} control, not {control} control")
+    get(params.model).require(control=control)
 
 
 def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: float = 0.0,
