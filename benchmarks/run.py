@@ -27,7 +27,7 @@ from tests import reference  # noqa: E402 - the NumPy oracle lives with the test
 
 from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
 from bwuq.inference.fitting import Parameterization, default_starts, identify  # noqa: E402
-from bwuq.model import WIRE_CABLE  # noqa: E402
+from bwuq.models.boucwen import WIRE_CABLE  # noqa: E402
 from bwuq import models  # noqa: E402
 from bwuq.inference.residuals import ModelResidual, Residual, counting  # noqa: E402
 from bwuq.response.simulation import synthetic_isolator  # noqa: E402

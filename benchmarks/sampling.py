@@ -22,7 +22,7 @@ from bwuq.inference import sampling  # noqa: E402
 from bwuq.pipeline import DEFAULT_HARMONICS, DEFAULT_SAMPLES, load_manifest_experiment as load_experiment  # noqa: E402
 from bwuq.response.simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES  # noqa: E402
 from bwuq.inference.fitting import identify  # noqa: E402
-from bwuq.model import WIRE_CABLE  # noqa: E402
+from bwuq.models.boucwen import WIRE_CABLE  # noqa: E402
 from bwuq.inference.posterior import LogPosterior, to_params_array  # noqa: E402
 from bwuq.response.simulation import synthetic_isolator  # noqa: E402
 

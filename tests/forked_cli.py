@@ -26,7 +26,7 @@ def _warm() -> None:
     import numpy as np
 
     from bwuq.inference.fitting import identify
-    from bwuq.model import SET1
+    from bwuq.models.boucwen import SET1
     from bwuq.inference.posterior import LogPosterior
     from bwuq.response.simulation import sine_experiment
 

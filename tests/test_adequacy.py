@@ -14,7 +14,7 @@ from bwuq.inference.adequacy import NoiseModel, REJECT_P, lack_of_fit, mean_squa
 from bwuq.data.conditioning import prepare_test
 from bwuq.data.experiment import Experiment
 from bwuq.inference.fitting import identify
-from bwuq.model import SET1, BoucWen
+from bwuq.models.boucwen import SET1, BoucWen
 from bwuq.response.simulation import sine_experiment, sine_test
 
 from reference import solve_ivp_record

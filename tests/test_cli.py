@@ -15,7 +15,7 @@ import sys
 import pytest
 
 from bwuq.cli import main
-from bwuq.model import SET1
+from bwuq.models.boucwen import SET1
 
 KEYS = ("b", "alpha", "beta", "gamma", "n")
 
@@ -244,7 +244,7 @@ def test_simulate_input_writes_the_transient_response(tmp_path, capsys):
     """bwuq simulate --input: the response from rest, as simulate.transient computes it
     (itself checked against scipy in test_simulate.py), written as a CSV record."""
     import numpy as np
-    from bwuq.model import BoucWen
+    from bwuq.models.boucwen import BoucWen
     from bwuq.data.records import read_record
     from bwuq.response.simulation import transient
     t, u = _sweep_csv(tmp_path / "in.csv")

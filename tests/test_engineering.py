@@ -11,7 +11,7 @@ import pytest
 import bwuq
 from bwuq.response.engineering import (KEYS, QUANTITIES, amplitude_curves, kept_periods, loop_quantities, measured,
                               predictive, record_quantities, simulated, summarize)
-from bwuq.model import SET1, WIRE_CABLE
+from bwuq.models.boucwen import SET1, WIRE_CABLE
 from bwuq.response.simulation import sine_test, steady_state
 
 

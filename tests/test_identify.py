@@ -6,7 +6,7 @@ import pytest
 from bwuq.data import records
 from bwuq.response import simulation as simulate
 from bwuq.inference.fitting import IdentificationError, Parameterization, classify, default_starts, identify
-from bwuq.model import SET1, SET2, BoucWen
+from bwuq.models.boucwen import SET1, SET2, BoucWen
 from bwuq.data.experiment import Experiment
 
 OMEGA_QS = 1.0 / (2 * np.pi)  # quasi-static: omega = 1 rad/s

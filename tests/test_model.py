@@ -1,4 +1,4 @@
-"""bwuq.model (and the weights of bwuq.inference.residuals, the constraints of bwuq.inference.fitting).
+"""bwuq.models.boucwen (and the weights of bwuq.inference.residuals, the constraints of bwuq.inference.fitting).
 
 The conversions of eq. (2) (six-parameter form, eq. 1) and eqs. (24)-(25) (formula 2)
 are checked against an independent oracle: scipy.integrate.solve_ivp (DOP853, rtol
@@ -29,7 +29,7 @@ from scipy.integrate import solve_ivp
 
 from bwuq.errors import ModelError
 from bwuq.inference.fitting import Parameterization
-from bwuq.model import CONSTRAINTS, NAMES, SET1, SET2, WIRE_CABLE, BoucWen
+from bwuq.models.boucwen import CONSTRAINTS, NAMES, SET1, SET2, WIRE_CABLE, BoucWen
 from bwuq.data.experiment import Experiment
 from bwuq.inference.residuals import weights
 from bwuq.response.simulation import steady_state

@@ -9,7 +9,7 @@ import pytest
 
 from bwuq import models
 from bwuq.cli import main
-from bwuq.model import ALL_NAMES
+from bwuq.models.boucwen import ALL_NAMES
 from bwuq.outputs import mismatch
 from bwuq.data.units import Units
 

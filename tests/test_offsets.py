@@ -14,7 +14,7 @@ from bwuq.cli import main
 from bwuq.data.conditioning import mean_standard_error, prepare_test, rest_samples
 from bwuq.errors import ModelError, RecordWarning
 from bwuq.inference.evaluators import make_residual
-from bwuq.model import SET1, BoucWen
+from bwuq.models.boucwen import SET1, BoucWen
 from bwuq.data.offsets import plan_offsets
 from bwuq.inference.posterior import LogPosterior
 from bwuq.data.records import read_record, write_isolator

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bwuq.cli import main
-from bwuq.model import BoucWen
+from bwuq.models.boucwen import BoucWen
 from bwuq.response.prediction import mixture_quantile
 from bwuq.data.records import write_isolator
 from bwuq.response.simulation import Rig, rig_test

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bwuq.inference.fitting import identify
-from bwuq.model import BoucWen
+from bwuq.models.boucwen import BoucWen
 from bwuq.data.experiment import Experiment
 from bwuq.data.conditioning import prepare_test, select_periods
 from bwuq.response.simulation import add_noise, sine_test, transient

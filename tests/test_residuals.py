@@ -17,7 +17,7 @@ from bwuq.inference import residuals
 from bwuq.data import signals
 from bwuq.response import simulation as simulate
 from bwuq.errors import ModelError
-from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen
+from bwuq.models.boucwen import SET1, SET2, WIRE_CABLE, BoucWen
 from bwuq.data.experiment import Experiment
 from bwuq.inference.residuals import Residual
 

@@ -10,7 +10,7 @@ import pytest
 from bwuq.cli import load_experiment, main
 from bwuq.data.conditioning import prepare_test
 from bwuq.inference.fitting import identify
-from bwuq.model import BoucWen
+from bwuq.models.boucwen import BoucWen
 from bwuq.response.simulation import Rig, rig_test, synthetic_isolator
 
 # friction-like truth: z_m = 1, alpha / z_m = 20 / A at A = 10, n = 4, b = 1 % of alpha,

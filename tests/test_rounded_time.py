@@ -14,7 +14,7 @@ import pytest
 import bwuq
 from bwuq.cli import main
 from bwuq.errors import ModelError
-from bwuq.model import BoucWen
+from bwuq.models.boucwen import BoucWen
 from bwuq.data.records import read_record
 from bwuq.data.signals import GRID_JITTER, estimate_frequency, printed_rounding, uniform_grid
 from bwuq.response.simulation import Rig, rig_test, transient

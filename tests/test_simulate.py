@@ -31,7 +31,7 @@ from scipy import stats
 from scipy.integrate import solve_ivp
 
 from bwuq.errors import ModelError
-from bwuq.model import SET1, SET2, WIRE_CABLE, BoucWen
+from bwuq.models.boucwen import SET1, SET2, WIRE_CABLE, BoucWen
 from bwuq.data.records import load_isolator, read_record
 from bwuq.response.simulation import add_noise, steady_state, steady_states, synthetic_isolator, transient
 

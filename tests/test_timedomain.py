@@ -12,7 +12,7 @@ from scipy.interpolate import make_interp_spline
 import reference as ref
 
 from bwuq.numerics import kernels
-from bwuq.model import SET1, BoucWen
+from bwuq.models.boucwen import SET1, BoucWen
 from bwuq.data.experiment import Experiment
 from bwuq.response.simulation import Rig, rig_test, transient
 from bwuq.inference.timedomain import ZTOL, TimeResidual, displacement_path

@@ -34,7 +34,7 @@ def harmonic() -> int:
     the time-domain residual, a transient with mass (its pass alone: the parts take about
     the same time)."""
     from bwuq.inference.fitting import identify
-    from bwuq.model import SET1
+    from bwuq.models.boucwen import SET1
     from bwuq.response.simulation import sine_experiment, steady_state, transient
 
     f = 1 / (2 * np.pi)
@@ -77,7 +77,7 @@ def harmonic() -> int:
 def force() -> int:
     """Force control, quasi-static and with mass: the output residual and its Jacobian,
     steady states (the equation residual is the other part's)."""
-    from bwuq.model import SET1, BoucWen
+    from bwuq.models.boucwen import SET1, BoucWen
     from bwuq.inference.residuals import Residual
     from bwuq.response.simulation import sine_experiment, steady_state
 

@@ -39,7 +39,7 @@ def simulation_params(args):
     """The parameters of ``bwuq simulate``: --model's class (default boucwen) with --params
     (NAME=VALUE pairs of its parameters, the others 0; for Bouc-Wen also 5 or 6 numbers), else
     Bouc-Wen's --preset or another class's example device. ModelError for a name it lacks."""
-    from .model import BoucWen
+    from .models.boucwen import BoucWen
     from .models import DEFAULT, get
     spec = get(getattr(args, "model", None) or DEFAULT)
     if isinstance(args.params, dict):
@@ -76,14 +76,14 @@ def fixed_args(args) -> dict:
 
 
 def _formula(text):
-    from .model import FORMULA_NAMES
+    from .models.boucwen import FORMULA_NAMES
     if text not in FORMULA_NAMES:
         raise argparse.ArgumentTypeError(f"expected one of {', '.join(FORMULA_NAMES)}, got {text!r}")
     return FORMULA_NAMES[text]
 
 
 def _preset(name):
-    from . import model
+    from .models import boucwen as model
     return {"set1": model.SET1, "set2": model.SET2, "wire-cable": model.WIRE_CABLE}[name]
 
 
@@ -654,7 +654,7 @@ def resolve_model(args, manifest, stage: str) -> str:
 
 def cmd_demo(args) -> int:
     """Synthetic wire-cable isolator (Table 5, w = A^-1/2 as truth): identify, sample, report."""
-    from .model import WIRE_CABLE
+    from .models.boucwen import WIRE_CABLE
     from .pipeline import identify
     from .reports.reporting import make_report
     from .response.simulation import DEMO_AMPLITUDES, DEMO_FREQUENCIES, synthetic_isolator

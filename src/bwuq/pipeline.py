@@ -72,7 +72,7 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
 
     from .errors import RecordWarning
     from .inference.fitting import identify as fit
-    from .model import FORMULA_NAMES
+    from .models.boucwen import FORMULA_NAMES
     formula = FORMULA_NAMES.get(formula, formula) if isinstance(formula, str) else formula
     plan = resolve_offset(offset, exp)
     for w in plan.warnings(exp):
@@ -254,7 +254,7 @@ def simulate(out, params=None, control: str = "displacement", amplitudes=(2.0, 4
              **kw):
     """Write a synthetic isolator folder (bwuq.response.simulation.synthetic_isolator); returns the
     manifest path. ``params`` a BoucWen (default set 1 of the paper)."""
-    from .model import SET1
+    from .models.boucwen import SET1
     from .response.simulation import synthetic_isolator
     if control not in ("displacement", "force"):
         raise ModelError(f"unknown control mode {control!r}")

@@ -147,7 +147,7 @@ def plan_offsets(exp, offset=None) -> OffsetPlan:
 
     Examples
     --------
-    >>> from bwuq.model import SET1
+    >>> from bwuq.models.boucwen import SET1
     >>> from bwuq.response.simulation import sine_experiment
     >>> exp = sine_experiment(SET1, "displacement", [(2.0, 0.16)], n_periods=3)
     >>> plan_offsets(exp).tests

@@ -8,7 +8,7 @@
 bwuq never converts: the units are labels, free text, carried from the manifest to the
 reports. Each parameter's and engineering quantity's unit follows from the three base
 units by its dimension (``DIMENSIONS``, the one place these facts are written). With
-the model of bwuq.model (r = F0 + b x + c xdot + z, z in force units,
+the model of bwuq.models.boucwen (r = F0 + b x + c xdot + z, z in force units,
 zdot = alpha xdot - beta |xdot| z |z|^(n-1) - gamma xdot |z|^n):
 
 - b, alpha, K_eff, Kd, Ke: force/displacement; c: force·time/displacement;
@@ -38,7 +38,7 @@ DIMENSIONS = {
     "velocity": "{displacement}/{time}",
     "mass": "{force}·{time}^2/{displacement}",  # m of eq. 7 (m xddot + r = F)
     "frequency": "1/{time}",
-    # Bouc-Wen parameters (bwuq.model.ALL_NAMES, formula 2's and the normalised form's slots)
+    # Bouc-Wen parameters (bwuq.models.boucwen.ALL_NAMES, formula 2's and the normalised form's slots)
     "b": "{force}/{displacement}",
     "alpha": "{force}/{displacement}",
     "beta": "{force}^(1-n)/{displacement}",

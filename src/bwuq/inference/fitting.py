@@ -18,7 +18,7 @@ from ..data.conditioning import branch_line, branches, central_grid
 from ..choices import RESIDUALS
 from ..errors import ModelError
 from ..data.records import json_safe
-from ..model import ALL_NAMES, CONSTRAINTS, FORMULAS, N_RANGE, NAMES, BoucWen
+from ..models.boucwen import ALL_NAMES, CONSTRAINTS, FORMULAS, N_RANGE, NAMES, BoucWen
 from ..data.experiment import Experiment
 from .evaluators import make_residual
 from .residuals import Residual

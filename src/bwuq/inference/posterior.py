@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import ModelError
 from .adequacy import noise_model
 from .fitting import data_scales
-from ..model import N_RANGE, BoucWen, formula2_scale
+from ..models.boucwen import N_RANGE, BoucWen, formula2_scale
 from ..models import DEFAULT, get as get_model
 from ..data.experiment import Experiment
 

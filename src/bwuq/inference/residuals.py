@@ -24,7 +24,7 @@ import numpy as np
 from ..numerics import kernels
 from ..errors import ModelError
 from ..data.experiment import Experiment
-from ..model import ALL_NAMES
+from ..models.boucwen import ALL_NAMES
 from ..data.signals import half_steps, harmonics, projection_matrix, synthesize
 
 RESIDUALS = ("equation", "output")
@@ -386,7 +386,7 @@ class ModelResidual(Evaluator):
     Examples
     --------
     >>> from bwuq import models
-    >>> from bwuq.model import SET1
+    >>> from bwuq.models.boucwen import SET1
     >>> from bwuq.response.simulation import sine_experiment
     >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0)], N=3, L=64)
     >>> res = ModelResidual(exp, models.get())  # the generic kernels on Bouc-Wen

@@ -24,7 +24,7 @@ __all__ = ["DEFAULT", "REGISTRY", "UnknownModelError", "get", "named_in", "names
 
 DEFAULT = "boucwen"
 REGISTRY: dict[str, str] = {
-    "boucwen": "bwuq.models.boucwen:MODEL",
+    "boucwen": "bwuq.models.boucwen.spec:MODEL",
 }
 
 
@@ -51,7 +51,7 @@ def register(name: str, target: str) -> None:
 
     Examples
     --------
-    >>> register("boucwen-again", "bwuq.models.boucwen:MODEL")
+    >>> register("boucwen-again", "bwuq.models.boucwen.spec:MODEL")
     >>> get("boucwen-again").title
     'Bouc-Wen'
     >>> del REGISTRY["boucwen-again"]

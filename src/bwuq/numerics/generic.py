@@ -51,7 +51,7 @@ def source(model) -> str:
     Examples
     --------
     >>> from bwuq import models
-    >>> "from bwuq.models.boucwen import rate as rate" in source(models.get())
+    >>> "from bwuq.models.boucwen.law import rate as rate" in source(models.get())
     True
     """
     if model.rate is None or model.force is None:

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 # MODEL BEGIN
-from bwuq.models.boucwen import force, rate
+from bwuq.models.boucwen.law import force, rate
 
 S, NPm = 1, 7  # states, parameters
 # MODEL END

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from ..model import symbol
+from ..models.boucwen import symbol
 from .reportstats import hdr_levels
 
 __all__ = ["png_bytes", "fig_corner", "fig_beta_gamma", "fig_n_sensitivity", "fig_loop_grid", "fig_loop_deviation",

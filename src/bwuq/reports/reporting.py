@@ -21,7 +21,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..errors import RecordError, RecordWarning
-from ..model import ALL_NAMES, FORMULA_NAMES, NAMES, symbol, z_max
+from ..models.boucwen import ALL_NAMES, FORMULA_NAMES, NAMES, symbol, z_max
 from ..models import DEFAULT, get as get_model
 
 __all__ = ["FIGURES", "make_report", "report_folder", "refresh_report", "read_sample_folder", "check_fingerprint"]

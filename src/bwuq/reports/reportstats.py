@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..errors import ModelError
-from ..model import ALL_NAMES, formula2_scale, z_max
+from ..models.boucwen import ALL_NAMES, formula2_scale, z_max
 
 __all__ = ["to_coordinates", "hdr_levels", "select_draws", "sensitivity_curves",
            "first_harmonic", "ridge", "at_phase", "loop_panel",

@@ -45,7 +45,7 @@ import math
 import numpy as np
 
 from ..errors import ModelError
-from ..model import z_max
+from ..models.boucwen import z_max
 from ..models import DEFAULT
 from ..data.records import json_safe
 from ..data.signals import harmonics

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..numerics import kernels
 from ..errors import ModelError, RecordError
-from ..model import BoucWen
+from ..models.boucwen import BoucWen
 from ..models import DEFAULT, get, named_in
 from ..inference.timedomain import ZTOL, displacement_path, force_half_steps
 

@@ -17,7 +17,7 @@ from scipy.interpolate import make_interp_spline
 
 from ..numerics import kernels
 from ..errors import ModelError
-from ..model import BoucWen
+from ..models.boucwen import BoucWen
 from ..models import DEFAULT
 from ..data.signals import half_steps, synthesize, uniform_grid
 
@@ -134,7 +134,7 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
 
     Examples
     --------
-    >>> from bwuq.model import SET1
+    >>> from bwuq.models.boucwen import SET1
     >>> P = np.array([SET1.to_array(), SET1.to_array() * [2, 1, 1, 1, 1, 1, 1]])
     >>> x, F = steady_states(P, "displacement", np.array([0.0, 2.0, 0.0]), L=64, substeps=8)
     >>> x.shape, bool(np.allclose(F[0], steady_state(SET1, "displacement", [0, 2, 0], L=64, substeps=8).F))

@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from .errors import ModelError
-from .models import DEFAULT
+from ...errors import ModelError
+from .. import DEFAULT
 
 NAMES = ("b", "alpha", "beta", "gamma", "n")
 ALL_NAMES = NAMES + ("c", "F0")  # the order of the kernels' parameter vector p
@@ -31,7 +31,7 @@ def symbol(name: str) -> str:
     return SYMBOLS.get(name, name)
 
 
-from .choices import CONSTRAINTS  # noqa: E402 - one source, re-exported
+from ...choices import CONSTRAINTS  # noqa: E402 - one source, re-exported
 
 
 def z_max(alpha, beta, gamma, n):
