@@ -26,7 +26,7 @@ import numpy as np
 
 from bwuq.errors import BwuqError
 from bwuq.inference.fitting import identify, linear_start
-from bwuq.model import BoucWen
+from bwuq.models.boucwen import BoucWen
 from bwuq.data.records import write_atomic, write_table
 from bwuq.data.experiment import Experiment
 from bwuq.data.conditioning import prepare_test

@@ -24,7 +24,7 @@ import numpy as np
 
 from bwuq.inference import sampling, stats
 from bwuq.inference.fitting import identify
-from bwuq.model import NAMES, SET1
+from bwuq.models.boucwen import NAMES, SET1
 from bwuq.data.records import write_atomic, write_table
 from bwuq.runner import run_replicates, run_study, study_parser
 from bwuq.response.simulation import sine_experiment

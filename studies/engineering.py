@@ -26,7 +26,7 @@ import numpy as np
 
 import bwuq
 from bwuq.response.engineering import QUANTITIES, loop_quantities, summarize
-from bwuq.model import SET1
+from bwuq.models.boucwen import SET1
 from bwuq.response.prediction import posterior_source
 from bwuq.data.records import write_atomic
 from bwuq.runner import run_study, study_parser

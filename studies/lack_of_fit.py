@@ -43,7 +43,7 @@ from bwuq.data.conditioning import prepare_test
 from bwuq.inference.evaluators import make_residual
 from bwuq.data.experiment import Experiment
 from bwuq.inference.fitting import IdentificationError, identify
-from bwuq.model import SET1
+from bwuq.models.boucwen import SET1
 from bwuq.data.records import write_atomic, write_table
 from bwuq.runner import run_study, study_parser
 from bwuq.response.simulation import sine_test

@@ -30,7 +30,7 @@ import numpy as np
 from bwuq.inference import sampling, stats
 from bwuq.errors import ModelError
 from bwuq.inference.fitting import IdentificationError, identify
-from bwuq.model import NAMES, SET1, SET2
+from bwuq.models.boucwen import NAMES, SET1, SET2
 from bwuq.data.records import write_atomic, write_table
 from bwuq.runner import run_study, study_parser
 from bwuq.response.simulation import sine_experiment

@@ -22,7 +22,7 @@ import numpy as np
 
 from bwuq.inference import sampling, stats
 from bwuq.inference.fitting import identify
-from bwuq.model import SET1, SET2
+from bwuq.models.boucwen import SET1, SET2
 from bwuq.data.records import write_atomic, write_table
 from bwuq.reports.reportstats import hdr_levels
 from bwuq.runner import run_study, study_parser

@@ -27,7 +27,7 @@ import numpy as np
 from bwuq.inference import sampling, stats
 from bwuq.errors import ModelError
 from bwuq.inference.fitting import Parameterization, identify
-from bwuq.model import WIRE_CABLE
+from bwuq.models.boucwen import WIRE_CABLE
 from bwuq.data.records import write_atomic, write_table
 from bwuq.inference.residuals import Residual
 from bwuq.runner import run_study, study_parser

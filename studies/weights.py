@@ -26,7 +26,7 @@ import numpy as np
 
 from bwuq.errors import ModelError
 from bwuq.inference.fitting import identify
-from bwuq.model import NAMES, WIRE_CABLE, BoucWen
+from bwuq.models.boucwen import NAMES, WIRE_CABLE, BoucWen
 from bwuq.data.records import write_atomic, write_table
 from bwuq.reports.reportstats import first_harmonic
 from bwuq.runner import run_study, study_parser
