@@ -26,7 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 from tests import reference  # noqa: E402 - the NumPy oracle lives with the tests
 
 from bwuq.pipeline import load_manifest_experiment as load_experiment  # noqa: E402
-from bwuq.inference.fitting import Parameterization, default_starts, identify  # noqa: E402
+from bwuq.inference.fitting import identify  # noqa: E402
+from bwuq.models.boucwen.coordinates import Parameterization  # noqa: E402
+from bwuq.models.boucwen.starts import default_starts  # noqa: E402
 from bwuq.models.boucwen import WIRE_CABLE  # noqa: E402
 from bwuq import models  # noqa: E402
 from bwuq.inference.residuals import ModelResidual, Residual, counting  # noqa: E402
@@ -141,7 +143,7 @@ def main():
     # second process: interpreter start, imports, loading the records, first compiled call (cache)
     snippet = ("import time; t0 = time.perf_counter(); import numpy as np; "
                "from bwuq.pipeline import load_manifest_experiment as load_experiment; from bwuq.inference.residuals import Residual; "
-               "from bwuq.inference.fitting import default_starts; "
+               "from bwuq.models.boucwen.starts import default_starts; "
                f"_, e = load_experiment({str(manifest)!r}, {N}, {L}); "
                "[Residual(e, k).both(default_starts(e)[0].to_array()) for k in ('equation', 'output')]; "
                "print(time.perf_counter() - t0)")

@@ -5,7 +5,7 @@ record (../shared/data/boucwen-benchmark/train.h5) holds 5 periods of an 8192-sa
 multisine at 750 Hz from rest; its first period is the start-up transient (the data's
 README) and is dropped, the other 4 are averaged into N = 2048 harmonics (to 187.5 Hz;
 the excitation covers 5-150 Hz) with their period-to-period variance. LM on the output
-residual (harmonic vectors by FFT) from the linear start (:func:`bwuq.inference.fitting.linear_start`),
+residual (harmonic vectors by FFT) from the linear start (:func:`bwuq.models.boucwen.starts.linear_start`),
 one core. Validation (test.h5): the multisine's periodic steady state and the sine sweep
 from rest, both simulated at 15 kHz (RK4, 20 steps per sample) with the identified
 parameters; RMS error in metres beside the published black-box results.
@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from bwuq.errors import BwuqError
-from bwuq.inference.fitting import identify, linear_start
+from bwuq.inference.fitting import identify
+from bwuq.models.boucwen.starts import linear_start
 from bwuq.models.boucwen import BoucWen
 from bwuq.data.records import write_atomic, write_table
 from bwuq.data.experiment import Experiment

@@ -26,7 +26,8 @@ import numpy as np
 
 from bwuq.inference import sampling, stats
 from bwuq.errors import ModelError
-from bwuq.inference.fitting import Parameterization, identify
+from bwuq.inference.fitting import identify
+from bwuq.models.boucwen.coordinates import Parameterization
 from bwuq.models.boucwen import WIRE_CABLE
 from bwuq.data.records import write_atomic, write_table
 from bwuq.inference.residuals import Residual

@@ -5,7 +5,9 @@ import pytest
 
 from bwuq.data import records
 from bwuq.response import simulation as simulate
-from bwuq.inference.fitting import IdentificationError, Parameterization, classify, default_starts, identify
+from bwuq.inference.fitting import IdentificationError, identify
+from bwuq.models.boucwen.coordinates import Parameterization
+from bwuq.models.boucwen.starts import classify, default_starts
 from bwuq.models.boucwen import SET1, SET2, BoucWen
 from bwuq.data.experiment import Experiment
 

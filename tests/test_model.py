@@ -28,7 +28,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from bwuq.errors import ModelError
-from bwuq.inference.fitting import Parameterization
+from bwuq.models.boucwen.coordinates import Parameterization
 from bwuq.models.boucwen import CONSTRAINTS, NAMES, SET1, SET2, WIRE_CABLE, BoucWen
 from bwuq.data.experiment import Experiment
 from bwuq.inference.residuals import weights

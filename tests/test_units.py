@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from bwuq import models
 from bwuq.cli import main
 from bwuq.errors import RecordError
 from bwuq.data.records import load_manifest, write_isolator
@@ -76,7 +77,7 @@ def test_derived_units():
     assert SI.unit("mass") == "kN·s^2/mm" and SI.unit("velocity") == "mm/s"
     assert Units("in", "lbf/1000", "s").unit("K_eff") == "(lbf/1000)/in"  # a compound base unit bracketed
     d = SI.derived()
-    assert set(d) == set(DIMENSIONS) and d["K_eff"] == "kN/mm"
+    assert set(d) == set(DIMENSIONS) | set(models.get().quantities) and d["K_eff"] == "kN/mm"  # Bouc-Wen's too
     assert Units().derived()["n"] == "" and Units().derived()["K_eff"] is None
     with pytest.raises(KeyError):
         SI.unit("velocityy")

@@ -18,7 +18,7 @@ __all__ = ["load", "identify", "sample", "predict", "report", "simulate",
            "BwuqError", "RecordError", "ModelError", "IdentificationError", "__version__"]
 
 _WHERE = {"load": "pipeline", "identify": "pipeline", "sample": "pipeline", "predict": "pipeline",
-          "report": "pipeline", "simulate": "pipeline", "BoucWen": "model", "Experiment": "data.experiment",
+          "report": "pipeline", "simulate": "pipeline", "BoucWen": "models.boucwen", "Experiment": "data.experiment",
           "Fit": "inference.fitting", "Posterior": "results", "Prior": "inference.posterior",
           "Prediction": "response.prediction", "BwuqError": "errors", "RecordError": "errors", "ModelError": "errors",
           "IdentificationError": "inference.fitting"}

@@ -46,7 +46,7 @@ def resolve_offset(offset, exp):
 
 
 def _starts(exp, starts, viscous):
-    from .inference.fitting import linear_start
+    from .models.boucwen.starts import linear_start  # Bouc-Wen's: --starts linear
     if starts in (None, "paper"):
         return None
     if starts == "linear":
@@ -199,7 +199,7 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     summary["diagnostics"]["warnings"] += fit_warnings(fit, discrepancy)
     summary["engineering"] = engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]),
                                                  model=fit.model)
-    summary["units"] = exp.units.derived() if exp.units is not None else None
+    summary["units"] = exp.units.derived(fit.model) if exp.units is not None else None
     return Posterior(dt, summary, fit)
 
 

@@ -8,7 +8,7 @@
 bwuq never converts: the units are labels, free text, carried from the manifest to the
 reports. Each parameter's and engineering quantity's unit follows from the three base
 units by its dimension (``DIMENSIONS``, the one place these facts are written). With
-the model of bwuq.models.boucwen (r = F0 + b x + c xdot + z, z in force units,
+Bouc-Wen (bwuq.models.boucwen: r = F0 + b x + c xdot + z, z in force units,
 zdot = alpha xdot - beta |xdot| z |z|^(n-1) - gamma xdot |z|^n):
 
 - b, alpha, K_eff, Kd, Ke: force/displacement; c: force·time/displacement;
@@ -38,18 +38,6 @@ DIMENSIONS = {
     "velocity": "{displacement}/{time}",
     "mass": "{force}·{time}^2/{displacement}",  # m of eq. 7 (m xddot + r = F)
     "frequency": "1/{time}",
-    # Bouc-Wen parameters (bwuq.models.boucwen.ALL_NAMES, formula 2's and the normalised form's slots)
-    "b": "{force}/{displacement}",
-    "alpha": "{force}/{displacement}",
-    "beta": "{force}^(1-n)/{displacement}",
-    "gamma": "{force}^(1-n)/{displacement}",
-    "beta1": "1/{displacement}^n",
-    "gamma1": "1/{displacement}^n",
-    "n": "",
-    "c": "{force}·{time}/{displacement}",
-    "F0": "{force}",
-    "z_m": "{force}",
-    "sigma": "",
     "delta": "",  # the relative model discrepancy of bwuq sample
     # engineering quantities
     "K_eff": "{force}/{displacement}",
@@ -58,11 +46,13 @@ DIMENSIONS = {
     "Qd": "{force}",
     "EDC": "{force}·{displacement}",
     "xi_eq": "",
-    # generic dimensions for the parameters of other model classes (bwuq.models)
+    # the dimensions of the model classes' parameters (each class names its own: bwuq.models)
     "stiffness": "{force}/{displacement}",
     "damping": "{force}·{time}/{displacement}",
     "inverse_displacement": "1/{displacement}",
     "dimensionless": "",
+    "force_power_per_displacement": "{force}^(1-n)/{displacement}",  # Bouc-Wen's beta, gamma: z in force units
+    "inverse_displacement_power": "1/{displacement}^n",  # formula 2's beta1, gamma1
 }
 
 
@@ -88,10 +78,15 @@ class Units:
         """True when [units] gives at least one unit."""
         return any(getattr(self, b) is not None for b in BASES)
 
-    def unit(self, quantity: str) -> str | None:
-        """The unit of ``quantity`` (a key of DIMENSIONS): e.g. "kN/mm" for K_eff; "" when it
-        is dimensionless; None when a base unit it needs is not given. KeyError for an
-        unknown quantity."""
+    def unit(self, quantity: str, model=None) -> str | None:
+        """The unit of ``quantity`` (a key of DIMENSIONS, or a parameter or coordinate of the
+        model class ``model``, default Bouc-Wen): e.g. "kN/mm" for K_eff; "" when it is
+        dimensionless; None when a base unit it needs is not given. KeyError for an unknown
+        quantity."""
+        if quantity not in DIMENSIONS:
+            from ..models import get
+            dimension = get(model).dimension(quantity)
+            return self.unit(dimension) if dimension != quantity else DIMENSIONS[quantity]
         template = DIMENSIONS[quantity]
         need = _bases(template)
         if any(getattr(self, b) is None for b in need):
@@ -110,9 +105,11 @@ class Units:
         text = NOT_GIVEN if u is None else (u or DIMENSIONLESS)
         return f"{quantity if name is None else name} ({text})"
 
-    def derived(self) -> dict[str, str | None]:
-        """Every quantity of DIMENSIONS -> its unit (unit()), for JSON."""
-        return {q: self.unit(q) for q in DIMENSIONS}
+    def derived(self, model=None) -> dict[str, str | None]:
+        """Every quantity of DIMENSIONS and of the model class ``model`` (default Bouc-Wen:
+        its parameters, derived quantities and coordinates) -> its unit (unit()), for JSON."""
+        from ..models import get
+        return {q: self.unit(q, model) for q in (*DIMENSIONS, *get(model).quantities)}
 
     def as_dict(self) -> dict[str, str | None]:
         """{"displacement": "mm", "force": "kN", "time": "s"}, None (JSON null) where not given."""

@@ -1,8 +1,10 @@
 """Levenberg-Marquardt identification from several starts, eqs. (14) and (18).
 
 ``scipy.optimize.least_squares(method="lm")`` minimises ``r.r`` over the free vector
-theta of a :class:`Parameterization` (formula 1 or 2, eqs. 24-25, and a constraint),
-with the analytic Jacobian chained through ``dp/dtheta``.
+theta of the model's coordinates (Bouc-Wen's: formula 1, 2 or normalised, eqs. 24-25, and
+a constraint, bwuq.models.boucwen.coordinates; another class's: bwuq.models.base.Coordinates),
+with the analytic Jacobian chained through ``dp/dtheta``. The starts, the rule for a start
+that ran away and the substeps a stiff start needs are the model's.
 """
 
 from __future__ import annotations
@@ -14,194 +16,23 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .adequacy import fit_adequacy
-from ..data.conditioning import branch_line, branches, central_grid
 from ..choices import RESIDUALS
 from ..errors import ModelError
 from ..data.records import json_safe
-from ..models.boucwen import ALL_NAMES, CONSTRAINTS, FORMULAS, N_RANGE, NAMES, BoucWen
 from ..data.experiment import Experiment
+from ..data.loops import data_offset, test_offsets
+from ..models import DEFAULT, get as get_model
+from ..models.base import Coordinates, Params
 from .evaluators import make_residual
 from .residuals import Residual
-from ..data.signals import synthesize
 
-# The paper's four starting guesses (b, alpha, beta, gamma, n), before scaling to the data.
-PAPER_STARTS = ((0.1, 0.1, 0.1, 0.1, 1.0), (1.0, 1.0, 1.0, 1.0, 1.0),
-                (5.0, 5.0, 5.0, 5.0, 1.0), (10.0, 10.0, 10.0, 10.0, 1.0))
 PENALTY = 1e30  # residual entries where the model has no steady state
-
-
-@dataclasses.dataclass(frozen=True)
-class Parameterization:
-    """Map from the free vector theta to p = (b, alpha, beta, gamma, n, c, F0).
-
-    Formula 1: slots (b, alpha, beta, gamma, n); formula 2: (b, alpha, beta1, gamma1, n)
-    with beta = beta1 alpha^(1-n), gamma = gamma1 alpha^(1-n) (eqs. 24-25). Constraints
-    act on the formula's own (beta, gamma) slots: ``beta>gamma`` uses beta = gamma + d^2,
-    ``beta<gamma`` gamma = beta + d^2, ``beta=gamma`` one shared value, ``no-gamma``
-    (Ozdemir's model) gamma = 0. Formula 3, the normalised form: slots (b, alpha, z_m,
-    sigma, n) with beta = sigma alpha z_m^-n, gamma = (1 - sigma) alpha z_m^-n (z_m of eq. 6,
-    sigma = beta / (beta + gamma)): the scale beta and gamma share is z_m, and LM steps
-    in log z_m and log sigma (softening loops with beta > 0; constraint none only).
-    ``viscous`` appends c, ``offset`` the force offset F0; then the nuisance parameters,
-    passed through unchanged after p's seven entries: the per-test force offsets F0_j of the
-    tests ``offsets`` (bwuq.data.offsets), then ``extra`` more (the time-domain residual's z(0)
-    of each test).
-    """
-
-    formula: int = 1
-    constraint: str = "none"
-    viscous: bool = False
-    offset: bool = False
-    extra: int = 0
-    fixed: tuple = ()  # ((name, value), ...): parameters held at these values (--fix)
-    offsets: tuple = ()  # the tests with a force offset F0_j of their own
-
-    @property
-    def tail(self) -> int:
-        """How many nuisance entries end theta (and p): the per-test offsets, then ``extra``."""
-        return len(self.offsets) + self.extra
-
-    def __post_init__(self):
-        if self.formula not in FORMULAS:
-            raise ModelError(f"formula must be one of {', '.join(map(str, FORMULAS))} ({'; '.join(FORMULAS.values())}), "
-                             f"not {self.formula!r}")
-        if self.formula == 3 and self.constraint != "none":
-            raise ModelError("the normalised form (formula 3) takes no constraint")
-        if self.constraint not in CONSTRAINTS:
-            raise ModelError(f"unknown constraint {self.constraint!r}; choose from {', '.join(CONSTRAINTS)}")
-        check_fixed(dict(self.fixed), self.fixable)
-
-    @property
-    def fixable(self) -> tuple[str, ...]:
-        """The parameters --fix can hold: the model's own slots (beta and gamma under formula 1
-        without a constraint)."""
-        bg = ("beta", "gamma") if self.formula == 1 and self.constraint == "none" else ()
-        return ("b", "alpha") + bg + ("n",) + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
-
-    @property
-    def free(self) -> list[int]:
-        """The entries of theta LM moves: all but the fixed parameters' slots."""
-        held = dict(self.fixed)
-        return [i for i, k in enumerate(self.names) if k not in held]
-
-    def hold(self, theta) -> np.ndarray:
-        """theta with the fixed parameters' slots set to their values."""
-        theta = np.asarray(theta, dtype=float)
-        if not self.fixed:
-            return theta
-        held = self.from_params(dataclasses.replace(self.params(theta), **dict(self.fixed)))
-        if self.tail:
-            held[-self.tail:] = theta[-self.tail:]
-        return held
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        bn, gn = {1: ("beta", "gamma"), 2: ("beta1", "gamma1"), 3: ("z_m", "sigma")}[self.formula]
-        slots = {"none": (bn, gn), "beta>gamma": ("d", gn), "beta<gamma": (bn, "d"),
-                 "beta=gamma": (bn,), "no-gamma": (bn,)}[self.constraint]
-        return (("b", "alpha") + slots + ("n",) + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
-                + tuple(f"F0[{j}]" for j in self.offsets) + tuple(f"z0[{j}]" for j in range(self.extra)))
-
-    @property
-    def reported(self) -> tuple[str, ...]:
-        """The model parameters this parameterisation identifies, in the order of ALL_NAMES."""
-        return NAMES + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ())
-
-    @property
-    def p_names(self) -> tuple[str, ...]:
-        """The model's entries of p, in order (the nuisance entries follow)."""
-        return ALL_NAMES
-
-    @property
-    def staged(self) -> tuple[str, ...]:
-        """Parameters held at their start in a first LM stage (:func:`run_start`)."""
-        return ("n",)
-
-    def classify(self, params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
-        """A start's status (:func:`classify`)."""
-        return classify(params, cost, exp, ok)
-
-    def _slots(self, th):
-        """(beta', gamma') of the formula and d(beta', gamma')/d(slot values)."""
-        c = self.constraint
-        if c == "none":
-            return th[2], th[3], np.eye(2)
-        if c == "beta>gamma":
-            return th[3] + th[2] ** 2, th[3], np.array([[2 * th[2], 1.0], [0.0, 1.0]])
-        if c == "beta<gamma":
-            return th[2], th[2] + th[3] ** 2, np.array([[1.0, 0.0], [1.0, 2 * th[3]]])
-        if c == "beta=gamma":
-            return th[2], th[2], np.array([[1.0], [1.0]])
-        return th[2], 0.0, np.array([[1.0], [0.0]])
-
-    def to_p(self, theta):
-        """p and dp/dtheta ((7 + tail) x k)."""
-        th = np.asarray(theta, dtype=float)
-        k = th.size
-        nuisance = th[k - self.tail :] if self.tail else np.empty(0)
-        ns = 2 if self.constraint in ("none", "beta>gamma", "beta<gamma") else 1
-        # alpha and n enter as logarithms: LM cannot step them through zero
-        b, alpha, n = th[0], np.exp(th[1]), np.exp(th[2 + ns])
-        c = th[3 + ns] if self.viscous else 0.0
-        F0 = th[3 + ns + self.viscous] if self.offset else 0.0
-        bs, gs, dslot = self._slots(th)
-        T = np.zeros((len(ALL_NAMES) + self.tail, k))
-        T[len(ALL_NAMES) :, k - self.tail :] = np.eye(self.tail)
-        T[0, 0] = 1.0
-        T[1, 1] = alpha
-        T[4, 2 + ns] = n
-        if self.viscous:
-            T[5, 3 + ns] = 1.0
-        if self.offset:
-            T[6, 3 + ns + self.viscous] = 1.0
-        if self.formula == 1:
-            beta, gamma = bs, gs
-            T[2:4, 2 : 2 + ns] = dslot
-        elif self.formula == 3:  # slots log z_m, log sigma
-            sg = np.exp(th[3])
-            S = alpha * np.exp(-n * th[2])
-            beta, gamma = sg * S, (1.0 - sg) * S
-            T[2, 1], T[3, 1] = beta, gamma
-            T[2, 2], T[3, 2] = -n * beta, -n * gamma
-            T[2, 3], T[3, 3] = beta, -beta
-            T[2, 4], T[3, 4] = -n * th[2] * beta, -n * th[2] * gamma
-        else:
-            la = th[1]
-            f = np.exp((1.0 - n) * la)
-            beta, gamma = bs * f, gs * f
-            T[2:4, 2 : 2 + ns] = f * dslot
-            T[2, 1], T[3, 1] = bs * (1 - n) * f, gs * (1 - n) * f
-            T[2, 2 + ns], T[3, 2 + ns] = -bs * f * la * n, -gs * f * la * n
-        return np.concatenate([[b, alpha, beta, gamma, n, c, F0], nuisance]), T
-
-    def from_params(self, params: BoucWen, nuisance=None) -> np.ndarray:
-        """theta for given parameters (projected onto the constraint where needed), the
-        nuisance entries ``nuisance`` (default zeros)."""
-        if self.formula == 1:
-            bs, gs = params.beta, params.gamma
-        elif self.formula == 3:
-            _, _, zm, sg, _ = params.to_normalised()
-            bs, gs = np.log(zm), np.log(sg)
-        else:
-            _, _, bs, gs, _ = params.to_formula2()
-        slots = {"none": [bs, gs], "beta>gamma": [np.sqrt(max(bs - gs, 1e-6 * abs(bs) + 1e-12)), gs],
-                 "beta<gamma": [bs, np.sqrt(max(gs - bs, 1e-6 * abs(gs) + 1e-12))],
-                 "beta=gamma": [0.5 * (bs + gs)], "no-gamma": [bs]}[self.constraint]
-        if params.alpha <= 0:
-            raise ModelError(f"a start needs alpha > 0 (got {params.alpha})")
-        th = ([params.b, np.log(params.alpha), *slots, np.log(params.n)] + ([params.c] if self.viscous else [])
-              + ([params.F0] if self.offset else []))
-        tail = np.zeros(self.tail) if nuisance is None else np.asarray(nuisance, dtype=float).reshape(self.tail)
-        return np.concatenate([np.array(th, dtype=float), tail])
-
-    def params(self, theta) -> BoucWen:
-        return BoucWen.from_array(self.to_p(theta)[0])
 
 
 @dataclasses.dataclass(frozen=True)
 class StartResult:
     start: dict
-    params: BoucWen | None
+    params: Params | None
     cost: float
     status: str  # converged | runaway | not-converged | failed
     message: str
@@ -213,7 +44,7 @@ class StartResult:
 class Fit:
     """Outcome of an identification: the best start, its uncertainty, every start."""
 
-    params: BoucWen
+    params: Params  # Bouc-Wen's: a BoucWen
     standard_errors: dict
     correlation_matrix: np.ndarray  # in the order of names; .correlation is the labelled one
     names: tuple[str, ...]
@@ -341,145 +172,7 @@ def fitted_offsets(settings: dict) -> dict:
     return {int(v["test"]): float(v["value"]) for v in fitted.values()}
 
 
-def data_scales(exp: Experiment) -> tuple[float, float]:
-    """(stiffness scale K, displacement scale X) of the data.
-
-    K is the largest force-to-displacement amplitude ratio over the tests: the stiffest
-    (smallest) loop, the closest to the initial stiffness b + alpha. X is the median
-    displacement amplitude.
-    """
-    K = float(np.max(exp.force_amplitude / exp.amplitude))
-    return K, float(np.median(exp.amplitude))
-
-
-def paper_starts(exp: Experiment) -> list[BoucWen]:
-    """The paper's four guesses scaled to the data: b, alpha by K, beta, gamma by 1/X.
-
-    For unit force and displacement amplitudes they are the paper's values.
-    """
-    K, X = data_scales(exp)
-    return [BoucWen(g[0] * K, g[1] * K, g[2] / X, g[3] / X, g[4]) for g in PAPER_STARTS]
-
-
-def default_starts(exp: Experiment) -> list[BoucWen]:
-    """The paper's four scaled guesses and the start from the loops' geometry (last)."""
-    return paper_starts(exp) + [loop_start(exp)]
-
-
-def loop_geometry(exp: Experiment) -> dict:
-    """Characteristic strength, post-yield and elastic slopes of the measured loops.
-
-    Per test, on one period rebuilt from the harmonics, over the central half of the
-    stroke: the mean of the two branches is F0 + Kd x (Kd the post-yield slope, F0 the
-    offset: the viscous parts cancel), half their gap is Qd + c |v| (Qd the characteristic
-    strength, regressed on the speed over every test). Elastic slope: Qd over the travel
-    from a reversal to where the loading branch crosses its mean (z = 0 for a rectangle).
-    Returns medians over the tests: {"Kd", "F0", "Qd", "c", "Ke"}.
-    """
-    Kd, F0, gaps, speeds, travel = [], [], [], [], []
-    for j in range(exp.M):
-        x, v, F = period_loop(exp, j)
-        lo_x, hi_x = float(x.min()), float(x.max())
-        grid = central_grid(x)
-        up, down = branches(x, v, F, grid)
-        slope, icpt = branch_line(x, v, F)
-        Kd.append(slope)
-        F0.append(icpt)
-        m = v > 0
-        o = np.argsort(x[m])
-        gaps.append(0.5 * (up - down))
-        speeds.append(np.interp(grid, x[m][o], np.abs(v[m][o])))
-        xs = x[m][o]
-        z = F[m][o] - (icpt + slope * xs)
-        cross = np.flatnonzero(z >= 0)
-        travel.append(xs[cross[0]] - lo_x if cross.size else 0.5 * (hi_x - lo_x))
-    c, Qd = np.polyfit(np.concatenate(speeds), np.concatenate(gaps), 1)
-    if not Qd > 0:  # no rectangle to speak of: the gap is all hysteresis
-        c, Qd = 0.0, float(np.median([g.mean() for g in gaps]))
-    Ke = Qd / max(float(np.median(travel)), 1e-12 * float(np.median(exp.amplitude)))
-    return {"Kd": float(np.median(Kd)), "F0": float(np.median(F0)), "Qd": float(Qd), "c": float(c), "Ke": float(Ke)}
-
-
-def loop_start(exp: Experiment, n: float = 2.0) -> BoucWen:
-    """A start from the loops' geometry (:func:`loop_geometry`), for stiff, friction-like
-    devices whose loops are nearly rectangular: b = Kd, z_m = Qd, alpha = Ke - Kd (at least
-    Qd over the amplitude), beta = gamma = alpha / (2 z_m^n) (eq. 6), c, F0."""
-    g = loop_geometry(exp)
-    X = float(np.median(exp.amplitude))
-    zm = g["Qd"] if g["Qd"] > 0 else float(np.median(exp.force_amplitude))
-    alpha = max(g["Ke"] - g["Kd"], zm / X)
-    with np.errstate(over="ignore", under="ignore"):
-        bg = float(alpha / 2.0 * np.exp(-n * np.log(zm)))
-    return BoucWen(g["Kd"], alpha, bg, bg, n, c=max(g["c"], 0.0), F0=g["F0"])
-
-
-def test_offsets(exp: Experiment) -> np.ndarray:
-    """(M,) starts of per-test force offsets: each test's loop centre at x = 0, the mean of its
-    branches (conditioning.branch_line) on one period rebuilt from the harmonics."""
-    return np.array([branch_line(*period_loop(exp, j))[1] for j in range(exp.M)])
-
-
-def period_loop(exp: Experiment, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(x, xdot, F) of test j over one period at L points, rebuilt from its harmonics (eq. 8)."""
-    om = float(exp.omega[j])
-    return synthesize(exp.x[j], exp.L, om), synthesize(exp.x[j], exp.L, om, 1), synthesize(exp.F[j], exp.L, om)
-
-
-def data_offset(exp: Experiment) -> float:
-    """A start for F0: the mean measured force under displacement control, else 0."""
-    return float(np.mean(exp.F[:, 0]) / 2) if exp.control == "displacement" else 0.0
-
-
-def linear_start(exp: Experiment, viscous: bool = False) -> BoucWen:
-    """A start from the linear model m xddot + c xdot + k x = F fitted to every excited
-    harmonic (|input| >= 5 % of its largest) of every test by least squares: b = alpha =
-    k / 2, a hysteretic term at 1e-3 of alpha (beta = gamma = 5e-4 / X), n = 1, and c
-    when ``viscous``. For multisine and other dynamic tests with mass, where the equation
-    residual (third derivatives of noisy records) cannot find the basin.
-    """
-    N = exp.N
-    w = exp.omega[:, None] * np.arange(1, N + 1)[None, :]
-    X = exp.x[:, 1 : N + 1] - 1j * exp.x[:, N + 1 :]
-    F = exp.F[:, 1 : N + 1] - 1j * exp.F[:, N + 1 :]
-    U = X if exp.control == "displacement" else F
-    band = np.abs(U) >= 0.05 * np.abs(U).max(axis=1, keepdims=True)
-    A = np.column_stack([X[band]] + ([1j * w[band] * X[band]] if viscous else []))
-    rhs = F[band] + exp.mass * w[band] ** 2 * X[band]
-    sol = np.linalg.lstsq(np.vstack([A.real, A.imag]), np.concatenate([rhs.real, rhs.imag]), rcond=None)[0]
-    k = float(sol[0])
-    if not k > 0:
-        raise ModelError(f"the linear fit gives a stiffness k = {k:.4g} <= 0: no linear start")
-    _, Xs = data_scales(exp)
-    return BoucWen(k / 2, k / 2, 5e-4 / Xs, 5e-4 / Xs, 1.0, c=float(sol[1]) if viscous else 0.0)
-
-
-def classify(params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
-    """Flag a start that ran away: non-finite cost, b -> +inf with alpha -> -inf (or alpha -> 0:
-    the hysteretic part lost), n outside N_RANGE (friction-like loops legitimately reach
-    n = 20). K is the data's stiffness scale."""
-    if not np.isfinite(cost) or params is None:
-        return "failed"
-    K, _ = data_scales(exp)
-    if (abs(params.b) > 1e3 * K or abs(params.alpha) > 1e3 * K or params.alpha < 1e-6 * K
-            or not (N_RANGE[0] <= params.n <= N_RANGE[1]) or cost >= 0.5 * PENALTY):
-        return "runaway"
-    return "converged" if ok else "not-converged"
-
-
-def check_fixed(fixed: dict, fixable) -> None:
-    """ModelError unless each fixed parameter is one the model identifies, with a usable value."""
-    for k, v in fixed.items():
-        if k not in fixable:
-            raise ModelError(f"cannot fix {k!r}: the model's parameters are {', '.join(fixable)}")
-        if not (isinstance(v, (int, float)) and np.isfinite(v)):
-            raise ModelError(f"fixed {k} must be a finite number (got {v!r})")
-        if k == "alpha" and v <= 0:
-            raise ModelError(f"fixed alpha must be > 0 (got {v})")
-        if k == "n" and not N_RANGE[0] <= v <= N_RANGE[1]:
-            raise ModelError(f"fixed n must lie in {N_RANGE[0]}..{N_RANGE[1]} (got {v})")
-
-
-def _lm(res: Residual, par: Parameterization, theta0, max_nfev, free=None):
+def _lm(res: Residual, par: Coordinates, theta0, max_nfev, free=None):
     """LM (eq. 14) over the entries ``free`` of theta (all by default), the rest held."""
     theta0 = np.asarray(theta0, dtype=float)
     free = np.arange(theta0.size) if free is None else np.asarray(free)
@@ -510,7 +203,7 @@ def _lm(res: Residual, par: Parameterization, theta0, max_nfev, free=None):
     return full(sol.x), sol
 
 
-def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict, max_nfev=2000,
+def run_start(res: Residual, par: Coordinates, start: Params, label: dict, max_nfev=2000,
               staged=True, theta0=None) -> StartResult:
     """LM from one start. ``staged``: first with n held at its start value, then all free.
 
@@ -541,7 +234,7 @@ def run_start(res: Residual, par: Parameterization, start: BoucWen, label: dict,
     return StartResult(label, params, cost, status, sol.message, nfev, theta)
 
 
-def _covariance(J, T, par: Parameterization, s2: float = 1.0) -> tuple[dict, np.ndarray]:
+def _covariance(J, T, par: Coordinates, s2: float = 1.0) -> tuple[dict, np.ndarray]:
     """Standard errors and correlation of the reported parameters from ``s2 (J^T J)^-1`` in
     theta (J over the free entries), mapped by dp/dtheta ``T`` (delta method)."""
     # non-finite entries as the LM's Jacobian has them (_lm): 0. The time-domain residual from
@@ -566,7 +259,7 @@ def _covariance(J, T, par: Parameterization, s2: float = 1.0) -> tuple[dict, np.
     return se, corr
 
 
-def uncertainty(res: Residual, par: Parameterization, theta) -> tuple[dict, np.ndarray]:
+def uncertainty(res: Residual, par: Coordinates, theta) -> tuple[dict, np.ndarray]:
     """Standard errors and correlation of (b, alpha, beta, gamma, n[, c]) from J at the optimum.
 
     Covariance ``s^2 (J^T J)^-1`` in theta, with ``s^2 = r.r / (m - k)`` on the LM's own
@@ -602,7 +295,7 @@ def noise_weights(r, noise, n_params: int, delta: float | None = None) -> tuple[
     return v, float(delta)
 
 
-def noise_uncertainty(res, par: Parameterization, theta) -> tuple[dict, np.ndarray, str]:
+def noise_uncertainty(res, par: Coordinates, theta) -> tuple[dict, np.ndarray, str]:
     """Standard errors and correlation under the measured noise, and a line saying how.
 
     At the optimum theta, on the LM's residual kind unweighted (the residual the posterior
@@ -654,32 +347,19 @@ def _label(i, start, origin, stage):
     return {"stage": stage, "index": i, "origin": origin, **start.as_dict()}
 
 
-def _prepare_starts(exp, starts, offset):
-    """(origin, params) of each start: the defaults (paper's four, then the loop geometry),
-    F0 from the data where a start has none and the model has an offset."""
-    if starts is None:
-        pairs = [("paper", s) for s in paper_starts(exp)] + [("loop geometry", loop_start(exp))]
-    else:
-        pairs = [("given", s) for s in starts]
+def _prepare_starts(exp, starts, offset, spec):
+    """(origin, params) of each start: the model's defaults (Bouc-Wen's: the paper's four,
+    then the loop geometry) or ``starts``, F0 from the data where a start has none and the
+    model has an offset."""
+    pairs = spec.starts(exp) if starts is None else [("given", s) for s in starts]
     if not offset:
-        return [(o, dataclasses.replace(s, F0=0.0)) for o, s in pairs]
+        return [(o, s.replace(F0=0.0)) for o, s in pairs]
     F0 = data_offset(exp)
-    return [(o, s if s.F0 != 0.0 else dataclasses.replace(s, F0=F0)) for o, s in pairs]
+    return [(o, s if s.F0 != 0.0 else s.replace(F0=F0)) for o, s in pairs]
 
 
 def _usable(results):
     return [s for s in results if s.status == "converged"] or [s for s in results if s.status == "not-converged"]
-
-
-def stiff_substeps(exp, params: BoucWen) -> int:
-    """RK4 substeps per sample interval that keep a start's steepest decay rate in RK4's
-    accurate range: lam dx <= 1 with lam = n alpha / z_m (the rate near saturation, eq. 6)
-    and dx the largest displacement step, 2 pi A / (L s). A power of two, 1 to 64."""
-    zm = params.z_m
-    if not (np.isfinite(zm) and zm > 0 and params.alpha > 0):
-        return 1
-    need = params.n * params.alpha / zm * 2 * np.pi * float(np.max(exp.amplitude)) / exp.L
-    return int(2 ** np.clip(np.ceil(np.log2(max(need, 1.0))), 0, 6))
 
 
 def _needs_check(exp, kind) -> bool:
@@ -756,7 +436,8 @@ def _refine(exp, kind, weights, par, pairs, good, substeps, max_nfev, fit_z0, F0
     runs = []
     tail = np.r_[F0s[list(par.offsets)], np.zeros(par.extra)]
     for name, s in seeds:
-        sub = max(substeps, stiff_substeps(exp, s)) if _needs_check(exp, kind) else substeps
+        stiff = get_model(s.model).stiff
+        sub = max(substeps, stiff(exp, s)) if _needs_check(exp, kind) and stiff is not None else substeps
         res = make_residual(exp, kind, weights, sub, fit_z0, offsets=par.offsets)
         runs.append((run_start(res, par, s, _label(name, s, "refine", kind), max_nfev,
                                theta0=par.from_params(s, tail)), res))
@@ -775,7 +456,6 @@ def _stage_offsets(F0s, results, par1, tests):
 
 
 def _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, substeps, history, N_equation):
-    from ..models import DEFAULT
     return {"model": DEFAULT, "residual": residual, "weights": weights, "formula": formula, "constraint": constraint,
             "viscous": viscous, "offset": offset, "fit_z0": fit_z0, "harmonics": exp.N,
             "samples_per_period": exp.L, "substeps": substeps,
@@ -807,9 +487,11 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     if fit_z0 and residual != "time":
         raise ModelError("z(0) is a parameter of the time-domain residual only (residual time)")
     fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in (fixed or {}).items()}
-    par = Parameterization(formula, constraint, viscous, offset, exp.M if fit_z0 else 0, tuple(sorted(fixed.items())),
-                           tuple(int(j) for j in offsets))
-    pairs = _prepare_starts(exp, starts, offset)
+    spec = get_model(DEFAULT)
+    par = spec.coordinates(formula=formula, constraint=constraint, viscous=viscous, offset=offset,
+                           extra=exp.M if fit_z0 else 0, fixed=tuple(sorted(fixed.items())),
+                           offsets=tuple(int(j) for j in offsets))
+    pairs = _prepare_starts(exp, starts, offset, spec)
     F0s = test_offsets(exp) if par.offsets else np.zeros(exp.M)
     res, results, tests = _first_stage(exp, residual, weights, par, pairs, substeps, max_nfev, N_equation, F0s)
     kind, good = res.kind, _usable(results)
@@ -875,9 +557,7 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     ...
     bwuq.errors.ModelError: identify_class fits on the output or the time-domain residual, not equation
     """
-    from ..models import get
-    from ..models.base import Coordinates
-    spec = get(model)
+    spec = get_model(model)
     kind = {"pipeline": "output"}.get(residual, residual)
     spec.require(kind)
     if kind not in ("output", "time"):  # no equation stage here (identify's pipeline has it)

@@ -22,9 +22,9 @@ import numpy as np
 
 from ..errors import ModelError
 from .adequacy import noise_model
-from .fitting import data_scales
-from ..models.boucwen import N_RANGE, BoucWen, formula2_scale
+from ..data.loops import data_scales
 from ..models import DEFAULT, get as get_model
+from ..models.base import Params
 from ..data.experiment import Experiment
 
 PRIOR_KINDS = ("uniform", "normal", "lognormal")
@@ -129,18 +129,20 @@ class Coordinates:
     def model_names(self) -> tuple[str, ...]:
         """Every model coordinate, the fixed ones included."""
         tail = tuple(f"F0[{j}]" for j in self.offsets) + tuple(f"z0[{j}]" for j in range(self.z0))
-        if self.generic:
+        forms = get_model(self.model).forms
+        if forms is None:
             return self.parameter_names + tail
-        bg = {1: ("beta", "gamma"), 2: ("beta1", "gamma1"), 3: ("z_m", "sigma")}[self.formula]
-        return ("b", "alpha", *bg, "n") + (("c",) if self.viscous else ()) + (("F0",) if self.offset else ()) + tail
+        own = forms.slot_names(self.formula)
+        return own + tuple(k for k in self.parameter_names if k not in forms.NAMES) + tail
 
     def admissible(self, ps) -> np.ndarray:
-        """(W,) rows of p the model can simulate: Bouc-Wen's n > 0; a class's parameters
-        within their bounds."""
-        if not self.generic:
-            return ps[:, 4] > 0
+        """(W,) rows of p the model can simulate: the class's rule (Bouc-Wen's: n > 0), else
+        its parameters within their bounds."""
+        spec = get_model(self.model)
+        if spec.admissible is not None:
+            return spec.admissible(ps)
         ok = np.ones(ps.shape[0], dtype=bool)
-        for i, par in enumerate(get_model(self.model).parameters):
+        for i, par in enumerate(spec.parameters):
             lo, hi = par.bounds
             ok &= (ps[:, i] >= lo if lo is not None else True) & (ps[:, i] <= hi if hi is not None else True)
         return ok
@@ -155,17 +157,12 @@ class Coordinates:
         """The sampled coordinates."""
         return tuple(self.model_names[i] for i in self.free_index)
 
-    def from_params(self, params: BoucWen, z0=None, offsets=None) -> np.ndarray:
+    def from_params(self, params: Params, z0=None, offsets=None) -> np.ndarray:
         """The coordinates of ``params``, the per-test offsets ``offsets`` ({test: F0_j},
         default 0) and z(0) ``z0`` (default 0)."""
-        if self.generic:
-            q = [getattr(params, k) for k in self.parameter_names]
-            q += [float((offsets or {}).get(j, 0.0)) for j in self.offsets]
-            q += list(np.zeros(self.z0) if z0 is None else z0)
-            return np.array(q, dtype=float)[self.free_index]
-        q = {1: lambda: [params.b, params.alpha, params.beta, params.gamma, params.n],
-             2: lambda: list(params.to_formula2()), 3: lambda: list(params.to_normalised())}[self.formula]()
-        q += ([params.c] if self.viscous else []) + ([params.F0] if self.offset else [])
+        forms = get_model(self.model).forms
+        own = [] if forms is None else forms.slot_values(params, self.formula)
+        q = own + [getattr(params, k) for k in self.parameter_names if forms is None or k not in forms.NAMES]
         q += [float((offsets or {}).get(j, 0.0)) for j in self.offsets]
         q += list(np.zeros(self.z0) if z0 is None else z0)
         return np.array(q, dtype=float)[self.free_index]
@@ -184,26 +181,17 @@ class Coordinates:
         """Coordinates -> p = (b, alpha, beta, gamma, n, c, F0[, F0_j...][, z0...]) (eqs. 24-25 for formula 2);
         another class's p in its order, then the same tail."""
         q = self.full(q)
-        if self.generic:
-            spec = get_model(self.model)
-            p = np.zeros(len(spec.parameters))
-            k = len(self.parameter_names)
-            p[[spec.parameter_names.index(n) for n in self.parameter_names]] = q[:k]
-            return np.concatenate([p, np.asarray(q[k:], dtype=float)])
-        b, alpha, beta, gamma, n = (float(v) for v in q[:5])  # Python floats: an overflow is inf, unwarned
-        if self.formula == 2:
-            f = formula2_scale(alpha, n)
-            beta, gamma = beta * f, gamma * f
-        elif self.formula == 3:  # beta, gamma hold z_m, sigma
-            S = math.exp(min(math.log(alpha) - n * math.log(beta), 700.0)) if alpha > 0 and beta > 0 else math.nan
-            beta, gamma = gamma * S, (1.0 - gamma) * S
-        i = 5
-        c = q[i] if self.viscous else 0.0
-        i += self.viscous
-        F0 = q[i] if self.offset else 0.0
-        i += self.offset
-        tail = len(self.offsets) + self.z0
-        return np.concatenate([[b, alpha, beta, gamma, n, c, F0], np.asarray(q[i : i + tail], dtype=float)])
+        spec = get_model(self.model)
+        p = np.zeros(len(spec.parameters))
+        names = self.parameter_names
+        if spec.forms is not None:  # the class's own slots first (Bouc-Wen's formulas), then the rest
+            own = spec.forms.NAMES
+            p[[spec.parameter_names.index(n) for n in own]] = spec.forms.slots_to_p(q, self.formula)
+            names = tuple(k for k in names if k not in own)
+            q = q[len(own):]
+        k = len(names)
+        p[[spec.parameter_names.index(n) for n in names]] = q[:k]
+        return np.concatenate([p, np.asarray(q[k:], dtype=float)])
 
 
 def coordinate_names(formula: int = 1, viscous: bool = False, offset: bool = False,
@@ -218,7 +206,7 @@ def coordinate_names(formula: int = 1, viscous: bool = False, offset: bool = Fal
     return Coordinates(formula, viscous, offset, model=model).names
 
 
-def to_coordinates(params: BoucWen, formula: int, viscous: bool, offset: bool = False) -> np.ndarray:
+def to_coordinates(params: Params, formula: int, viscous: bool, offset: bool = False) -> np.ndarray:
     return Coordinates(formula, viscous, offset).from_params(params)
 
 
@@ -227,7 +215,7 @@ def to_params_array(q, formula: int, viscous: bool, offset: bool = False) -> np.
     return Coordinates(formula, viscous, offset).to_p(q)
 
 
-def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool = False,
+def default_priors(exp: Experiment, lm: Params, formula: int = 1, viscous: bool = False,
                    offset: bool = False, z0: int = 0, offsets=()) -> dict[str, Prior]:
     """Defaults scaled to the data (K stiffness, see identify.data_scales), following the physics:
 
@@ -236,26 +224,15 @@ def default_priors(exp: Experiment, lm: BoucWen, formula: int = 1, viscous: bool
     amplitude); normalised: z_m ~ U(0, 100 F_max), sigma ~ U(0, 100 max(1, sigma_LM));
     n ~ U(N_RANGE), c ~ U(0, 10 K / w) (a dashpot dissipates: c >= 0) with w the
     median test frequency, F0 ~ N(0, F) (an offset is centred on none), F0[j] ~ N(0, F_j)
-    (test j's force amplitude), z0 ~ N(0, F). Another model class: :func:`class_priors`.
+    (test j's force amplitude), z0 ~ N(0, F). The first ones are the class's own
+    (``priors`` of its model: bwuq.models.boucwen.priors); a class without: :func:`class_priors`.
     """
-    if lm.model != DEFAULT:
+    spec = get_model(lm.model)
+    if spec.priors is None:
         return class_priors(exp, lm, viscous, offset, offsets)
     K, _ = data_scales(exp)
-    q = to_coordinates(lm, formula, False)
     F = float(np.median(exp.force_amplitude))
-    names = coordinate_names(formula, viscous)
-    pri = {names[0]: Prior("uniform", -10 * K, 10 * K), names[1]: Prior("uniform", 0.0, 100 * K),
-           names[4]: Prior("uniform", *N_RANGE)}
-    if formula == 3:
-        pri["z_m"] = Prior("uniform", 0.0, 100.0 * float(np.max(exp.force_amplitude)))
-        pri["sigma"] = Prior("uniform", 0.0, 100.0 * max(1.0, q[3]))
-    else:
-        B = 100.0 * (abs(q[2]) + abs(q[3]))
-        if not B > 0:
-            B = 100.0 * K / F
-        pri[names[2]] = Prior("uniform", -B, B)
-        pri[names[3]] = Prior("uniform", -B, B)
-    pri = {k: pri[k] for k in names[:5]}
+    pri = spec.priors(exp, lm, formula)  # the class's own coordinates (Bouc-Wen's formula)
     if viscous:
         w = float(np.median(exp.omega))
         pri["c"] = Prior("uniform", 0.0, 10 * K / w)
@@ -339,7 +316,7 @@ class LogPosterior:
     (constants included) and the predicted output harmonics.
     """
 
-    def __init__(self, exp: Experiment, lm: BoucWen, kind: str = "output", formula: int = 1,
+    def __init__(self, exp: Experiment, lm: Params, kind: str = "output", formula: int = 1,
                  viscous: bool = False, priors: dict[str, Prior] | None = None, substeps: int = 2,
                  offset: bool = False, discrepancy: bool = False, z0=None, fixed: dict | None = None,
                  offsets: dict | None = None):

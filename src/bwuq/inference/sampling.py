@@ -262,11 +262,9 @@ def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
     off_se = fit.test_offset_errors
     se = np.array([fit.standard_errors.get(n, np.nan) for n in names] + [off_se.get(j, np.nan) for j in coords.offsets]
                   + [np.nan] * coords.z0, dtype=float)
-    if coords.formula == 2:
-        se[2] = se[2] / max(abs(fit.params.beta), 1e-300) * abs(q[2])
-        se[3] = se[3] / max(abs(fit.params.gamma), 1e-300) * abs(q[3])
-    elif coords.formula == 3:  # z_m and sigma: the fit's errors are of beta and gamma, not theirs (fallback below)
-        se[2] = se[3] = np.nan
+    forms = get_model(coords.model).forms
+    if forms is not None:  # the class's own coordinates (Bouc-Wen's formulas 2 and normalised)
+        se = forms.slot_errors(se, fit.params, q, coords.formula)
     se = se[coords.free_index]
     return q, np.where(np.isfinite(se), se, 1e-3 * np.abs(q) + 1e-3 * float(np.median(np.abs(q[:2]))))
 
@@ -597,9 +595,9 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     flat = chain[:, :, :k].reshape(-1, k)
     p = np.array([logpost.coords.to_p(q) for q in flat])
     shape = chain.shape[:2]
-    if logpost.formula != 1:  # beta and gamma, derived
-        post["beta"] = p[:, 2].reshape(shape)
-        post["gamma"] = p[:, 3].reshape(shape)
+    spec = get_model(logpost.coords.model)
+    for name in _not_sampled(logpost):  # beta and gamma under Bouc-Wen's formulas 2 and normalised
+        post[name] = p[:, spec.parameter_names.index(name)].reshape(shape)
     for name, value in logpost.coords.fixed:  # held (--fix): constant, so every reader finds it
         post[name] = np.full(shape, float(value))
     for name, v in get_model(logpost.coords.model).derived_values(p[:, : logpost.n_model]).items():
@@ -662,6 +660,14 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     return dt
 
 
+def _not_sampled(logpost: LogPosterior) -> list[str]:
+    """The model's identified parameters that are neither sampled nor held (Bouc-Wen's beta and
+    gamma under formulas 2 and normalised): the posterior stores them, derived from the draws."""
+    c = logpost.coords
+    held = dict(c.fixed)
+    return [k for k in get_model(c.model).identified(c.viscous, c.offset) if k not in logpost.names and k not in held]
+
+
 def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dict):
     """The summary.json dictionary, with diagnostics and warnings. Every statistic (R-hat,
     ESS, means, intervals, correlations) is of the draws stored in ``dt`` (thinned, see
@@ -669,8 +675,7 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
     times, acceptance and steps are of the whole chain in ``backend``."""
     import arviz as az
     post = dt["posterior"]
-    names = ([n for n in logpost.names] + (["beta", "gamma"] if logpost.formula != 1 else [])
-             + (["delta"] if logpost.discrepancy else []))
+    names = [n for n in logpost.names] + _not_sampled(logpost) + (["delta"] if logpost.discrepancy else [])
     rhat = az.rhat(dt)
     ess_b = az.ess(dt, method="bulk")
     ess_t = az.ess(dt, method="tail")

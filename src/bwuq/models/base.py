@@ -6,10 +6,16 @@ A class other than Bouc-Wen (whose hand-tuned kernels are its fast path) runs th
 generic kernels of :mod:`bwuq.numerics.generic`, compiled for it on first use from the two
 inline numba functions it declares:
 
-- ``rate(p, x, xd, y, f, fy, fp)``: the state derivative dy/dt into ``f`` (S,), and its
-  derivatives dF/dy into ``fy`` (S, S) and d f/dp into ``fp`` (S, P);
-- ``force(p, x, xd, y, fy, fp)``: the restoring force r, its derivatives dr/dy into ``fy``
-  (S,) and dr/dp into ``fp`` (P,).
+- ``rate(p, x, xd, y, f, fy, fp, fu)``: the state derivative dy/dt into ``f`` (S,), and
+  its derivatives d f/dy into ``fy`` (S, S), d f/dp into ``fp`` (S, P) and d f/d(x, xd)
+  into ``fu`` (S, 2);
+- ``force(p, x, xd, y, fy, fp, fu)``: the restoring force r, its derivatives dr/dy into
+  ``fy`` (S,), dr/dp into ``fp`` (P,) and dr/d(x, xd) into ``fu`` (2,).
+
+The derivatives by x and xd are those of force control with a mass m > 0, where x and
+xdot are states too: m xddot + r(x, xdot, y) = F(t) (eq. 7). Without a mass (quasi-static
+force control) x is not given by an ODE for a general law: that is Bouc-Wen's alone (its
+hand-tuned kernels solve r = F for x).
 
 ``p`` is the parameter vector in the order of ``parameters``; every class has a force offset
 ``F0`` among them (r includes it), which the per-test offsets (bwuq.data.offsets) shift.
@@ -17,7 +23,7 @@ inline numba functions it declares:
 Examples
 --------
 >>> from bwuq.models.base import Parameter
->>> Parameter("k", "k", "b", "stiffness").unit_template
+>>> Parameter("k", "k", "stiffness", "elastic stiffness").unit_template
 '{force}/{displacement}'
 """
 
@@ -32,7 +38,7 @@ import numpy as np
 from ..errors import ModelError
 from ..data.units import DIMENSIONS, Units
 
-__all__ = ["Coordinates", "Model", "Parameter", "Params", "State"]
+__all__ = ["Coordinates", "Model", "Parameter", "Params", "State", "check_fixed"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,7 +49,7 @@ class Parameter:
 
     Examples
     --------
-    >>> Parameter("n", "n", "n", "exponent", bounds=(0.0, None)).bounds
+    >>> Parameter("n", "n", "dimensionless", "exponent", bounds=(0.0, None)).bounds
     (0.0, None)
     """
 
@@ -65,7 +71,7 @@ class Parameter:
 
         Examples
         --------
-        >>> Parameter("c", "c", "c", "viscous").unit_template
+        >>> Parameter("c", "c", "damping", "viscous").unit_template
         '{force}·{time}/{displacement}'
         """
         return DIMENSIONS[self.dimension]
@@ -119,6 +125,13 @@ class Model:
     derive: Callable | None = None  # derive(P (D, parameters)) -> {derived name: (D,) values}
     figures: tuple[str, ...] = ()  # the report's figures of this class alone ("beta_gamma", "n_sensitivity")
     trace: str = ""  # the parameter the report's trace plot follows (default: the first)
+    coordinates: Callable | None = None  # coordinates(formula=, constraint=, viscous=, offset=, extra=, fixed=, offsets=): own LM map
+    stiff: Callable | None = None  # stiff(exp, params) -> the RK4 substeps a start needs (default: the residual's)
+    forms: object = None  # the class's own sampled coordinates (Bouc-Wen's formulas: bwuq.models.boucwen.coordinates)
+    priors: Callable | None = None  # priors(exp, lm, coordinate names) -> {name: Prior} of its own coordinates
+    admissible: Callable | None = None  # admissible(P (W, parameters)) -> (W,) rows it can simulate (default: bounds)
+    report: object = None  # the report's sections of this class alone (bwuq.models.boucwen.report)
+    dimensions: tuple = ()  # ((name, dimension), ...) of its coordinates that are neither parameters nor derived
 
     @property
     def traced(self) -> str:
@@ -158,6 +171,18 @@ class Model:
         return {k: np.asarray(v, dtype=float).reshape(-1) for k, v in self.derive(np.atleast_2d(P)).items()}
 
     @property
+    def quantities(self) -> tuple[str, ...]:
+        """Every name :meth:`dimension` knows: parameters, derived quantities, other coordinates.
+
+        Examples
+        --------
+        >>> from bwuq import models
+        >>> models.get().quantities[-4:]
+        ('z_m', 'beta1', 'gamma1', 'sigma')
+        """
+        return tuple(p.name for p in self.parameters + self.derived) + tuple(k for k, _ in self.dimensions)
+
+    @property
     def parameter_names(self) -> tuple[str, ...]:
         """The parameters' names, in order."""
         return tuple(p.name for p in self.parameters)
@@ -175,15 +200,16 @@ class Model:
         on = {"c": viscous, "F0": offset}
         return tuple(k for k in self.parameter_names if k not in self.optional or on.get(k, True))
 
-    def require(self, residual: str | None = None, control: str | None = None) -> None:
+    def require(self, residual: str | None = None, control: str | None = None, mass: float | None = None) -> None:
         """ModelError unless this class runs on the residual kind and control mode given: it
         declares them, and its kernels cover them (a class other than Bouc-Wen runs on the
-        generated kernels, bwuq.numerics.generic).
+        generated kernels, bwuq.numerics.generic, which take force control only with a mass:
+        ``mass`` the experiment's, None for not known yet).
 
         Examples
         --------
         >>> from bwuq import models
-        >>> models.get().require("time", "force")
+        >>> models.get().require("time", "force", mass=0.0)
         """
         from . import DEFAULT
         from ..numerics.generic import CONTROLS, RESIDUALS
@@ -192,6 +218,10 @@ class Model:
             raise ModelError(f"model {self.name} supports the {' and '.join(self.residuals)} residual, not {residual}")
         if control is not None and (control not in self.controls or not (own or control in CONTROLS)):
             raise ModelError(f"model {self.name} supports {' and '.join(self.controls)} control, not {control} control")
+        if control == "force" and not own and mass is not None and not mass > 0.0:
+            raise ModelError(f"model {self.name} runs force control only with a mass (m > 0 in the manifest): "
+                             "without one, x is not given by an ODE for a general law; quasi-static force control "
+                             "is Bouc-Wen's alone")
 
     def dimension(self, name: str) -> str:
         """The dimension (a key of :data:`bwuq.data.units.DIMENSIONS`) of a parameter or derived
@@ -201,9 +231,9 @@ class Model:
         --------
         >>> from bwuq import models
         >>> models.get().dimension("alpha")
-        'alpha'
+        'stiffness'
         """
-        return {p.name: p.dimension for p in self.parameters + self.derived}.get(name, name)
+        return ({p.name: p.dimension for p in self.parameters + self.derived} | dict(self.dimensions)).get(name, name)
 
     def derived_text(self, params) -> str:
         """The derived quantities at ``params``, as a report prints them ("z_m = 30.2 (eq. 6)").
@@ -311,6 +341,30 @@ class Params:
         return {k: v for k, v in self.values if k not in switch or (v != 0.0 if switch[k] is None else switch[k])}
 
 
+def check_fixed(fixed: dict, fixable, logged=(), bounds=None) -> None:
+    """ModelError unless each fixed parameter is one the fit identifies (``fixable``), its
+    value a finite number, within ``bounds`` ({name: (low, high)}) and > 0 for a parameter
+    LM steps in its logarithm (``logged``).
+
+    Examples
+    --------
+    >>> check_fixed({"n": 60.0}, ("b", "n"), bounds={"n": (0.05, 50.0)})
+    Traceback (most recent call last):
+    ...
+    bwuq.errors.ModelError: fixed n must lie in 0.05..50.0 (got 60.0)
+    """
+    bounds = bounds or {}
+    for k, v in fixed.items():
+        if k not in fixable:
+            raise ModelError(f"cannot fix {k!r}: the model's parameters are {', '.join(fixable)}")
+        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise ModelError(f"fixed {k} must be a finite number (got {v!r})")
+        if k in bounds and not bounds[k][0] <= v <= bounds[k][1]:
+            raise ModelError(f"fixed {k} must lie in {bounds[k][0]}..{bounds[k][1]} (got {v})")
+        if k in logged and k not in bounds and v <= 0:
+            raise ModelError(f"fixed {k} must be > 0 (got {v})")
+
+
 @dataclasses.dataclass(frozen=True)
 class Coordinates:
     """The free vector theta LM steps in, for a model class other than Bouc-Wen: a parameter
@@ -334,11 +388,9 @@ class Coordinates:
     offsets: tuple = ()
 
     def __post_init__(self):
-        for k, v in self.fixed:
-            if k not in self.fixable:
-                raise ModelError(f"cannot fix {k!r}: the model's parameters are {', '.join(self.fixable)}")
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ModelError(f"fixed {k} must be a finite number (got {v!r})")
+        bounds = {p.name: p.bounds for p in self.spec.parameters if None not in p.bounds}
+        logged = tuple(k for k, on in zip(self.reported, self._logged()) if on)
+        check_fixed(dict(self.fixed), self.fixable, logged, bounds)
 
     @property
     def spec(self) -> Model:

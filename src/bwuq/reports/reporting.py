@@ -21,7 +21,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..errors import RecordError, RecordWarning
-from ..models.boucwen import ALL_NAMES, FORMULA_NAMES, NAMES, symbol, z_max
+from ..models.boucwen import FORMULA_NAMES, symbol
 from ..models import DEFAULT, get as get_model
 
 __all__ = ["FIGURES", "make_report", "report_folder", "refresh_report", "read_sample_folder", "check_fingerprint"]
@@ -134,7 +134,7 @@ def _test_rows(P, flat, idx, j, spec):
 def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> SimpleNamespace:
     """Everything the report's blocks and figures read, computed once."""
     from ..response.engineering import steady_loops
-    from .reportstats import loop_panel, misfit_verdict, residual_harmonics, ridge
+    from .reportstats import loop_panel, misfit_verdict, residual_harmonics
     st = summary["settings"]
     spec = get_model(summary.get("model") or st.get("model"))
     flat, P, idx = _draws(dt, max_draws, seed, spec)
@@ -148,10 +148,10 @@ def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> Simpl
     verdict, flagged = misfit_verdict(rh, files)
     return SimpleNamespace(
         manifest=manifest, exp=exp, out_dir=Path(out_dir), summary=summary, ident=ident, dt=dt, st=st, spec=spec,
-        max_draws=max_draws, seed=seed, flat=flat, P=P, lm=lm, truth=_truth(manifest), files=files,
+        max_draws=max_draws, seed=seed, flat=flat, P=P, lm=lm, truth=_truth(manifest, spec), files=files,
         units=_units(exp, st), loops=loops, panels=panels, rh=rh, verdict=verdict, flagged=dict(flagged),
         names=list(summary["correlation"]["names"]), freq=exp.omega / (2 * np.pi),
-        ridge=ridge(flat["beta"], flat["gamma"]) if "beta_gamma" in spec.figures else None,
+        ridge=spec.report.ridge(flat) if spec.report is not None else None,
         rate_free=exp.mass == 0 and not st.get("viscous"))
 
 
@@ -170,7 +170,7 @@ def _lm_residual(exp, spec, lm, ident):
 
 def _images(f) -> dict[str, bytes]:
     from . import figures as fg
-    from .reportstats import first_harmonic, sensitivity_curves, to_coordinates
+    from .reportstats import first_harmonic
     from ..data.signals import harmonics
     exp, U = f.exp, f.units
     xl, Fl = _label(U, "displacement"), _label(U, "force", "restoring force r" if exp.mass == 0 else "force F")
@@ -192,19 +192,10 @@ def _images(f) -> dict[str, bytes]:
                                                                    rate_independent=f.rate_free))
     samples = np.column_stack([f.flat[k] for k in f.names])
     labels = [_sym(f, k) for k in f.names]
-    bw = "beta_gamma" in f.spec.figures  # formula 2 and the normalised form: Bouc-Wen's coordinates
     img["corner.png"] = fg.png_bytes(fg.fig_corner(samples, f.names, _coordinates(f, f.lm), _coordinates(f, f.truth)
                                                    if f.truth else None, labels))
-    if bw:
-        img["beta_gamma.png"] = fg.png_bytes(fg.fig_beta_gamma(
-            f.flat["beta"], f.flat["gamma"], (f.lm["beta"], f.lm["gamma"]),
-            (f.truth["beta"], f.truth["gamma"]) if f.truth else None, ridge=f.ridge))
-    if "n_sensitivity" in f.spec.figures:
-        n_grid = np.linspace(0.6, 1.4, 41) * f.lm["n"]
-        g1, g2 = sensitivity_curves(exp, f.lm, n_grid)
-        hdi_n = f.summary["parameters"].get("n", {}).get("hdi_90")
-        img["n_sensitivity.png"] = fg.png_bytes(fg.fig_n_sensitivity(f.flat["n"], n_grid, g1, g2, f.lm["n"], hdi_n,
-                                                                     f.truth["n"] if f.truth else None))
+    if f.spec.report is not None:  # the class's own figures (Bouc-Wen's beta-gamma ridge and n)
+        img.update(f.spec.report.images(f))
     post = f.dt["posterior"].to_dataset()
     lp = np.asarray(f.dt["sample_stats"].to_dataset()["lp"])
     cd = f.dt["constant_data"]
@@ -222,11 +213,10 @@ def _sym(f, k) -> str:
 
 
 def _coordinates(f, values: dict) -> np.ndarray:
-    """The sampled coordinates ``f.names`` of parameter values (Bouc-Wen's formula 2 and
-    normalised coordinates derived; another class's are its parameters)."""
-    from .reportstats import to_coordinates
-    if f.spec.name == DEFAULT:
-        return to_coordinates(values, f.names)
+    """The sampled coordinates ``f.names`` of parameter values (a class's own coordinates
+    derived, as Bouc-Wen's formula 2 and normalised ones; the others are its parameters)."""
+    if f.spec.forms is not None:
+        return f.spec.forms.to_slots(values, f.names)
     return np.array([float(values.get(k, 0.0)) for k in f.names])
 
 
@@ -278,7 +268,7 @@ def _answer(f) -> list:
         row = [_sym(f, k) + (" (fixed)" if k in (f.st.get("fixed") or {}) else ""), _unit(U, f.spec.dimension(k)),
                med, hdi, _g(v["sd"], ".3g"), (_g(lm_v, _digits_of(med)) if "e" not in med else _g(lm_v, ".3g")), _g(se_noise.get(k), ".3g")]
         if f.truth:
-            tv = _truth_value(f.truth, k)
+            tv = _truth_value(f, k)
             row.append(_g(tv, ".6g"))
         rows.append(row)
     weights = ident.get("settings", {}).get("weights", "unit")
@@ -296,11 +286,12 @@ _WEIGHTS = {"unit": "unit weights (every test counts by its force in absolute te
             "amplitude": "weights A^-1 (each test by the inverse of its amplitude)"}
 
 
-def _truth_value(truth, k):
-    from .reportstats import to_coordinates
-    if k in ("beta1", "gamma1", "z_m", "sigma"):
-        return float(to_coordinates(truth, [k])[0])
-    return truth.get(k)
+def _truth_value(f, k):
+    """The true value of coordinate ``k`` ({name: value} of the manifest's [truth]), derived
+    where it is one of the class's own coordinates (Bouc-Wen's formula 2 and normalised)."""
+    if f.spec.forms is not None and k in f.spec.forms.OWN:
+        return float(f.spec.forms.to_slots(f.truth, [k])[0])
+    return f.truth.get(k)
 
 
 def _engineering(f) -> list:
@@ -372,37 +363,11 @@ def _adequacy(f) -> list:
     return out
 
 
-def _companions(flat) -> str:
-    """alpha and n, each with its strongest correlation with beta or gamma, in words."""
-    words = []
-    for a in ("alpha", "n"):
-        rs = [(float(np.corrcoef(flat[a], flat[b])[0, 1]), b) for b in ("beta", "gamma") if a in flat and b in flat]
-        if rs:
-            r, b = max(rs, key=lambda t: abs(t[0]))
-            words.append(f"{symbol(a)} (correlation with {symbol(b)} {r:+.2f})")
-    return " and ".join(words) or "the other parameters"
-
-
 def _figures(f) -> list:
     out = [("h2", "Figures")]
-    r = f.ridge
-    if r and math.isfinite(r["slope"]):
-        a, b = r["minor"] if r["minor"][0] >= 0 else (-r["minor"][0], -r["minor"][1])
-        comb = f"{a:.2f} β {'+' if b >= 0 else '-'} {abs(b):.2f} γ"
-        ang = abs(math.degrees(math.atan(r["slope"])) + 45.0) % 180.0  # the constant-z_m line runs at -45 deg
-        ang = min(ang, 180.0 - ang)
-        zq = f.summary.get("derived", {}).get("z_m") or {}
-        zrel = 100 * zq["sd"] / abs(zq["median"]) if zq.get("median") else math.nan
-        along = _companions(f.flat)
-        follows = ("follows it: z_m is what the records fix, and the split into β and γ is what they leave free"
-                   if ang < 20 else
-                   f"crosses it at {ang:.0f}° because {along} move along the ridge too, so z_m stays pinned "
-                   f"(posterior sd {zrel:.2g} % of its median) while β and γ trade off")
-        out.append(("p", f"β–γ: the posterior lies along a ridge of slope dγ/dβ = {r['slope']:.3g} (correlation "
-                         f"{r['correlation']:.2f}). Across it the records fix the combination {comb} "
-                         f"to ± {r['sd'][1]:.2g} (sd); along it, β and γ trade off by ± {r['sd'][0]:.2g}. The dashed "
-                         f"line keeps z_m constant at fixed α and n; it {follows}."))
-    own = {"beta_gamma.png": "beta_gamma", "n_sensitivity.png": "n_sensitivity"}  # Bouc-Wen's figures
+    if f.spec.report is not None:
+        out += f.spec.report.paragraphs(f)
+    own = dict(f.spec.report.FIGURES) if f.spec.report is not None else {}  # the class's own figures
     for name in ("engineering.png", "first_harmonic.png", "corner.png", "beta_gamma.png", "n_sensitivity.png",
                  "diagnostics.png"):
         if name not in own or own[name] in f.spec.figures:
@@ -589,7 +554,8 @@ def _read_json(path: Path) -> dict:
         raise RecordError(path, f"malformed JSON: {e}") from None
 
 
-def _truth(manifest) -> dict | None:
+def _truth(manifest, spec) -> dict | None:
+    """The true parameters of a simulated set (its generator.json), None for records."""
     path = Path(manifest.path).parent / "generator.json"
     if not path.is_file():
         return None
@@ -597,7 +563,7 @@ def _truth(manifest) -> dict | None:
         with open(path) as fh:
             info = json.load(fh)
         t = info["truth"]
-        return {k: float(t[k]) for k in NAMES} | {"c": float(t.get("c", 0.0))}
+        return {k: float(t[k]) for k in spec.identified()} | {"c": float(t.get("c", 0.0))}
     except (OSError, ValueError, KeyError, TypeError):
         return None
 

@@ -1,7 +1,7 @@
 """The report's numerics: plain NumPy functions of posterior draws and experiments.
 
-Coordinates of the sampled parameters, highest-density levels, draw subsets, the
-objective along n, first harmonics, the beta-gamma ridge, the raw loops beside the draws, and
+Highest-density levels, draw subsets, first harmonics, a 2-D posterior's long axis (the
+beta-gamma ridge of Bouc-Wen's report), the raw loops beside the draws, and
 the residual harmonics behind the adequacy section.
 """
 
@@ -11,32 +11,9 @@ import math
 
 import numpy as np
 
-from ..errors import ModelError
-from ..models.boucwen import ALL_NAMES, formula2_scale, z_max
 
-__all__ = ["to_coordinates", "hdr_levels", "select_draws", "sensitivity_curves",
-           "first_harmonic", "ridge", "at_phase", "loop_panel",
+__all__ = ["hdr_levels", "select_draws", "first_harmonic", "ridge", "at_phase", "loop_panel",
            "residual_harmonics", "misfit_verdict"]
-
-
-def to_coordinates(p: dict, names) -> np.ndarray:
-    """Parameter dict (b, alpha, beta, gamma, n[, c, F0]) -> values of the sampled coordinates
-    ``names`` (beta1 = beta alpha^(n-1), gamma1 = gamma alpha^(n-1) for formula 2; z_m and
-    sigma = beta / (beta + gamma) for the normalised form)."""
-    out = []
-    for k in names:
-        if k in ("beta1", "gamma1"):
-            a, n = p["alpha"], p["n"]
-            f = a ** (n - 1.0) if a > 0 else math.nan
-            out.append(p[k[:-1]] * f)
-        elif k == "z_m":
-            out.append(z_max(p["alpha"], p["beta"], p["gamma"], p["n"]))
-        elif k == "sigma":
-            s = p["beta"] + p["gamma"]
-            out.append(p["beta"] / s if s != 0 else math.nan)
-        else:
-            out.append(p.get(k, 0.0))
-    return np.array(out, dtype=float)
 
 
 def hdr_levels(H: np.ndarray, probs=(0.9, 0.5)) -> list[float]:
@@ -54,35 +31,6 @@ def select_draws(n_total: int, max_draws: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     k = max(1, min(int(max_draws), n_total))
     return np.sort(rng.choice(n_total, size=k, replace=False))
-
-
-def sensitivity_curves(exp, lm: dict, n_grid):
-    """g(n) = r.r of the output residual along n, the rest at the LM estimate.
-
-    Returns (g1, g2): formula 1 (b, alpha, beta, gamma fixed) and formula 2 (b, alpha,
-    beta1, gamma1 fixed, so beta = beta1 alpha^(1-n) and gamma change with n). NaN where
-    no steady state was found.
-    """
-    from ..inference.residuals import Residual
-    b, a, be, ga, n0, c, F0 = (lm.get(k, 0.0) for k in ALL_NAMES)
-    f0 = 1.0 / formula2_scale(a, n0)
-    out = []
-    for formula in (1, 2):
-        res = Residual(exp, "output")
-        g = []
-        for n in n_grid:
-            if formula == 1:
-                p = np.array([b, a, be, ga, n, c, F0])
-            else:
-                f = f0 * formula2_scale(a, n)
-                p = np.array([b, a, be * f, ga * f, n, c, F0])
-            try:
-                r = res(p)
-                g.append(float(r @ r))
-            except ModelError:
-                g.append(math.nan)
-        out.append(np.array(g))
-    return out[0], out[1]
 
 
 def first_harmonic(hx, hF):

@@ -14,8 +14,11 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from ...choices import SAMPLED_RESIDUALS
 from ..base import Model, Parameter, State
+from . import coordinates, priors, report, starts
 from .law import force, rate
 from .params import ALL_NAMES, N_RANGE, WIRE_CABLE, BoucWen, symbol, z_max
 
@@ -32,15 +35,18 @@ _DESCRIPTIONS = {  # name -> (description, bounds, default prior in words)
     "F0": ("force offset (--offset global)", (None, None), "N(0, F), F the median force amplitude"),
 }
 
+_DIMENSIONS = {"b": "stiffness", "alpha": "stiffness", "beta": "force_power_per_displacement",
+               "gamma": "force_power_per_displacement", "n": "dimensionless", "c": "damping", "F0": "force"}
+
 MODEL = Model(
     name="boucwen",
     title="Bouc-Wen",
     equations=("r = F0 + b x + c xdot + z",
                "zdot = alpha xdot - beta |xdot| z |z|^(n-1) - gamma xdot |z|^n"),
-    parameters=tuple(Parameter(k, symbol(k), k, *_DESCRIPTIONS[k]) for k in ALL_NAMES),
+    parameters=tuple(Parameter(k, symbol(k), _DIMENSIONS[k], *_DESCRIPTIONS[k]) for k in ALL_NAMES),
     states=(State("z", "z", "force", "hysteretic force"),),
     residuals=SAMPLED_RESIDUALS,  # the equation residual reads z = F - F0 - b x - c xdot - m xddot
-    derived=(Parameter("z_m", "z_m", "z_m", "the largest |z| of a loop, [alpha / (beta + gamma)]^(1/n) (eq. 6)",
+    derived=(Parameter("z_m", "z_m", "force", "the largest |z| of a loop, [alpha / (beta + gamma)]^(1/n) (eq. 6)",
                        equation="eq. 6"),),
     rate=rate,
     force=force,
@@ -49,5 +55,14 @@ MODEL = Model(
     derive=lambda P: {"z_m": z_max(P[:, 1], P[:, 2], P[:, 3], P[:, 4])},
     figures=("beta_gamma", "n_sensitivity"),
     trace="n",
+    starts=starts.default_pairs,
+    coordinates=coordinates.Parameterization,
+    stiff=starts.stiff_substeps,
+    forms=coordinates,
+    report=report,
+    dimensions=(("beta1", "inverse_displacement_power"), ("gamma1", "inverse_displacement_power"),
+                ("sigma", "dimensionless")),  # formula 2's and the normalised form's coordinates
+    priors=priors.priors,
+    admissible=lambda P: np.asarray(P)[:, ALL_NAMES.index("n")] > 0,  # the kernels need n > 0
     example=tuple(dataclasses.asdict(WIRE_CABLE).items()),
 )
