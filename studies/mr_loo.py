@@ -13,8 +13,10 @@ forces, carried into the predictions). Reported per left-out record: the force N
 rms(pred - F) / std(F), and the share of the measured force samples inside the 90 %
 predictive band.
 
-Run: ``bwuq study mr-loo --workers 2 [--leave 2] [--rule before]`` (writes
-studies/output/mr_loo[-l2o][-before].{csv,md,json} and the figure). Skips with a message
+``--model``: the model class (bwuq models), Bouc-Wen by default; ``--folds K``: the first K folds.
+
+Run: ``bwuq study mr-loo --workers 2 [--leave 2] [--rule before] [--model NAME]`` (writes
+studies/output/mr_loo[-l2o][-before][-MODEL].{csv,md,json} and the figure). Skips with a message
 when ../shared is absent.
 """
 
@@ -61,7 +63,8 @@ def replicate(job) -> dict:
     exp = full.subset([j for j in range(full.M) if j not in out])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fit = identify(exp, viscous=True, offset=None if rule == "new" else "global", formula=job["formula"])
+        fit = identify(exp, viscous=True, offset=None if rule == "new" else "global", formula=job["formula"],
+                       model=job.get("model"))
     offset = "F0" in fit.names
     logpost = LogPosterior(exp, fit.params, kind="output", formula=job["formula"], viscous=True, offset=offset,
                            discrepancy=True, substeps=fit.settings["substeps"], offsets=fit.test_offsets)
@@ -75,11 +78,11 @@ def replicate(job) -> dict:
     rng = np.random.default_rng([job["seed"], k])
     pick = flat[np.sort(rng.choice(flat.shape[0], size=min(job["draws"], flat.shape[0]), replace=False))]
     k_names = len(logpost.names)
-    P = np.array([logpost.coords.to_p(row[:k_names])[:7] for row in pick])
+    P = np.array([logpost.coords.to_p(row[:k_names])[: logpost.n_model] for row in pick])
     delta = np.exp(pick[:, logpost.all_names.index("log_delta")])
     noise = exp.output_noise_sd()
     src = Source("", "posterior", P, delta, float(np.sqrt(np.nanmean(noise ** 2))), exp.control, exp.mass, {},
-                 misfit_shape(exp, fit.params, fit.test_offsets))
+                 misfit_shape(exp, fit.params, fit.test_offsets), model=fit.model)
     rows = []
     for j in out:
         t, x, F = full.records[j]  # less the zeros at rest under the new rule (conditioning), raw before
@@ -88,26 +91,32 @@ def replicate(job) -> dict:
                      "samples": int(t.size), "failed": pred.failed,
                      "prediction": {"t": t[::2].tolist(), "F": F[::2].tolist(), "median": pred.predicted[::2].tolist(),
                                     "lower": pred.lower[::2].tolist(), "upper": pred.upper[::2].tolist()}})
-    return {"key": job["key"], "fold": k, "left_out": rows, "draws": int(P.shape[0]),
+    return {"key": job["key"], "fold": k, "model": fit.model, "left_out": rows, "draws": int(P.shape[0]),
             "delta_median": float(np.median(delta)), "tau_max": float(np.nanmax(tau)), "steps": job["steps"],
             "walkers": walkers, "lm_nrmse_h1_7": fit.adequacy.get("harmonic_nrmse", {}).get("pooled"),
             "offsets": fit.settings["offsets"]["reason"], "seconds": time.perf_counter() - t0}
 
 
-def jobs(seed=0, steps=3000, walkers=32, draws=200, formula=3, leave=1, rule="new") -> list[dict]:
-    return [{"key": f"fold{k:02d}-{seed}-{steps}-{walkers}-{draws}-f{formula}-l{leave}-{rule}", "fold": k,
+def jobs(seed=0, steps=3000, walkers=32, draws=200, formula=3, leave=1, rule="new", model="boucwen",
+         folds=10) -> list[dict]:
+    """One job per fold (the first ``folds`` of the ten); Bouc-Wen's keys as before the model classes."""
+    tag = "" if model == "boucwen" else f"-{model}"
+    return [{"key": f"fold{k:02d}-{seed}-{steps}-{walkers}-{draws}-f{formula}-l{leave}-{rule}{tag}", "fold": k,
              "seed": seed, "steps": steps, "walkers": walkers, "draws": draws, "formula": formula, "leave": leave,
-             "rule": rule} for k in range(10)]
+             "rule": rule, "model": model} for k in range(folds)]
 
 
-def stem(leave: int, rule: str) -> str:
-    """The output files' name: mr_loo, mr_loo-l2o, and -before for the rule of issue 10."""
-    return "mr_loo" + ("-l2o" if leave == 2 else "") + ("-before" if rule == "before" else "")
+def stem(leave: int, rule: str, model: str = "boucwen") -> str:
+    """The output files' name: mr_loo, mr_loo-l2o, and -before for the rule of issue 10;
+    -MODEL for a model class other than Bouc-Wen."""
+    return ("mr_loo" + ("-l2o" if leave == 2 else "") + ("-before" if rule == "before" else "")
+            + ("" if model == "boucwen" else f"-{model}"))
 
 
 def write(results, out_dir: Path, fig_dir: Path, meta: dict) -> None:
     from bwuq.data.records import write_atomic, write_table
-    name = stem(meta["leave"], meta["rule"])
+    model = meta.get("model", "boucwen")
+    name = stem(meta["leave"], meta["rule"], model)
     rows = [{"fold": r["fold"], **{k: v for k, v in o.items() if k != "prediction"},
              **{k: r[k] for k in ("delta_median", "tau_max", "steps", "walkers", "lm_nrmse_h1_7", "seconds")}}
             for r in results for o in r["left_out"]]
@@ -117,10 +126,12 @@ def write(results, out_dir: Path, fig_dir: Path, meta: dict) -> None:
     pooled = float(np.sum(cover * samples) / samples.sum())
     what = {"new": "the sensor zero measured at rest, an offset of its own for a record without rest (issue 18)",
             "before": "one global F0 on the raw forces, carried into the predictions (issue 10)"}[meta["rule"]]
-    lines = [f"# {'Leave-two-out' if meta['leave'] == 2 else 'Leave-one-out'} on the MR damper, series A", "",
+    lines = [f"# {'Leave-two-out' if meta['leave'] == 2 else 'Leave-one-out'} on the MR damper, series A"
+             + ("" if model == "boucwen" else f", model {model}"), "",
              f"Fold k leaves out record k{' and k + 1' if meta['leave'] == 2 else ''}; the others identified "
-             f"(pipeline, viscous; offsets: {what}), sampled (output residual, discrepancy on, formula "
-             f"{meta['formula']}, {meta['walkers']}+ walkers x {meta['steps']} steps, seed {meta['seed']}), and each "
+             f"(pipeline, viscous; offsets: {what}), sampled (output residual, discrepancy on, "
+             + (f"formula {meta['formula']}" if model == "boucwen" else f"model {model}")
+             + f", {meta['walkers']}+ walkers x {meta['steps']} steps, seed {meta['seed']}), and each "
              f"left-out record predicted from rest along its measured displacement with {meta['draws']} posterior "
              f"draws. Wall time {meta['wall_seconds']:.0f} s on {meta['workers']} processes.", "",
              "| fold | left out | force NRMSE | 90 % band holds | discrepancy delta (median) | draws failed |",
@@ -174,15 +185,21 @@ def main(argv=None):
     ap.add_argument("--leave", type=int, choices=(1, 2), default=1, help="records left out per fold")
     ap.add_argument("--rule", choices=("new", "before"), default="new",
                     help="offsets: new (zeros at rest, per-test offsets) or before (one global F0, issue 10)")
+    ap.add_argument("--model", default="boucwen", help="the model class (bwuq models; default boucwen)")
+    ap.add_argument("--folds", type=int, default=10, help="the first FOLDS of the ten folds (default all)")
     a = ap.parse_args(argv)
+    from bwuq import models
+    if a.model not in models.names():
+        ap.error(str(models.UnknownModelError(a.model)))
     if not (DATA / "isolator.toml").exists():
         print(f"mr-loo: the MR damper records are not at {DATA} (../shared is absent): nothing to do")
         return 0
-    results, meta = run_study(stem(a.leave, a.rule), replicate,
-                              jobs(a.seed, a.steps, a.walkers, a.draws, a.formula, a.leave, a.rule), a)
-    meta.update({"draws": a.draws, "formula": a.formula, "leave": a.leave, "rule": a.rule})
+    name = stem(a.leave, a.rule, a.model)
+    results, meta = run_study(name, replicate, jobs(a.seed, a.steps, a.walkers, a.draws, a.formula, a.leave, a.rule,
+                                                    a.model, a.folds), a)
+    meta.update({"draws": a.draws, "formula": a.formula, "leave": a.leave, "rule": a.rule, "model": a.model})
     write(sorted(results, key=lambda r: r["fold"]), Path(a.out), Path(a.figures), meta)
-    print((Path(a.out) / f"{stem(a.leave, a.rule)}.md").read_text())
+    print((Path(a.out) / f"{name}.md").read_text())
     return 0
 
 

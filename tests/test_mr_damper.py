@@ -87,3 +87,24 @@ def test_held_out_records_from_rest_with_the_new_offsets(tmp_path, capsys):
         cover = np.mean((data[:, 5] >= data[:, 3]) & (data[:, 5] <= data[:, 4]))
         nrmse = np.sqrt(np.mean((data[:, 2] - data[:, 5]) ** 2)) / np.std(data[:, 5])
         assert 0.75 <= cover <= 0.99 and nrmse < 0.25, (n, out)
+
+
+def test_the_held_out_study_runs_any_registered_class(tmp_path):
+    """Issue 19, the studies take the model: a fold of `bwuq study mr-loo --model NAME` on
+    the test-only Dahl class (identify, sample, predict the left-out record from rest), its
+    model in the result and in the table's name. A short chain: the contract, not the statistics."""
+    import importlib.util
+    from bwuq import models
+    spec = importlib.util.spec_from_file_location("mr_loo", Path(__file__).resolve().parents[1] / "studies" / "mr_loo.py")
+    loo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(loo)
+    models.register("dahl", "dahl_model:MODEL")
+    try:
+        job = loo.jobs(seed=3, steps=12, walkers=16, draws=8, leave=1, model="dahl", folds=1)[0]
+        out = loo.replicate(job)
+    finally:
+        del models.REGISTRY["dahl"]
+    assert out["model"] == "dahl" and job["key"].endswith("-dahl") and loo.stem(1, "new", "dahl") == "mr_loo-dahl"
+    (row,) = out["left_out"]
+    assert row["file"] == "ensaio_A_1.csv" and row["failed"] < out["draws"]
+    assert 0.0 < row["nrmse"] < 1.0 and 0.0 <= row["coverage"] <= 1.0  # a Dahl loop predicts the damper's force

@@ -116,11 +116,6 @@ class Coordinates:
             raise ModelError(f"cannot fix {', '.join(bad)} in these coordinates ({', '.join(self.model_names)})")
 
     @property
-    def generic(self) -> bool:
-        """True for a model class other than Bouc-Wen."""
-        return self.model != DEFAULT
-
-    @property
     def parameter_names(self) -> tuple[str, ...]:
         """The model's identified parameters, in its order (c and F0 when switched on)."""
         return get_model(self.model).identified(self.viscous, self.offset)
