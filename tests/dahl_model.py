@@ -5,18 +5,22 @@ line: ``models.register("dahl", "dahl_model:MODEL")`` (tests/ is on the path).""
 import numpy as np
 from numba import njit
 
-from bwuq.inference.fitting import loop_geometry
+from bwuq.data.loops import loop_geometry
 from bwuq.models.base import Model, Parameter, State
 
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
 
 
 @njit(**JIT)
-def rate(p, x, xd, y, f, fy, fp):
-    """zdot = rho (xdot - |xdot| z) over p = (k, c, sigma, rho, F0)."""
+def rate(p, x, xd, y, f, fy, fp, fu):
+    """zdot = rho (xdot - |xdot| z) over p = (k, c, sigma, rho, F0); d zdot/d(x, xdot) =
+    (0, rho (1 - sgn(xdot) z))."""
     a = abs(xd)
+    sx = 1.0 if xd > 0 else (-1.0 if xd < 0 else 0.0)
     f[0] = p[3] * (xd - a * y[0])
     fy[0, 0] = -p[3] * a
+    fu[0, 0] = 0.0
+    fu[0, 1] = p[3] * (1.0 - sx * y[0])
     fp[0, 0] = 0.0
     fp[0, 1] = 0.0
     fp[0, 2] = 0.0
@@ -25,9 +29,11 @@ def rate(p, x, xd, y, f, fy, fp):
 
 
 @njit(**JIT)
-def force(p, x, xd, y, fy, fp):
-    """r = F0 + k x + c xdot + sigma z."""
+def force(p, x, xd, y, fy, fp, fu):
+    """r = F0 + k x + c xdot + sigma z; dr/d(x, xdot) = (k, c)."""
     fy[0] = p[2]
+    fu[0] = p[0]
+    fu[1] = p[1]
     fp[0] = x
     fp[1] = xd
     fp[2] = y[0]
@@ -63,6 +69,7 @@ MODEL = Model(
                 Parameter("F0", "F₀", "force", "force offset")),
     states=(State("z", "z", "dimensionless", "friction state, |z| <= 1"),),
     residuals=("output", "time"),
+    controls=("displacement", "force"),  # force control with a mass (the generated kernels)
     rate=rate, force=force, starts=starts, runaway=runaway,
     example=(("k", 3.0), ("c", 0.1), ("sigma", 20.0), ("rho", 1.5), ("F0", 0.5)),
 )

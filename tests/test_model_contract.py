@@ -1,10 +1,12 @@
 """The contract every registered model class passes (issue 19): a class is tested by being
 registered. Run over the registry and the Dahl toy class of tests/dahl_model.py (registered
-here only): the state derivative's Jacobian against finite differences, the generated
-kernels against scipy's Radau along a periodic and a transient record, noise-free records
-of the class's own simulator identified back from its default starts, and identify and
-predict through the command line. Plus the generic Bouc-Wen against the hand-tuned kernels."""
+here only): the law's derivatives against finite differences, the generated kernels
+against scipy's Radau along a periodic and a transient record (displacement control, and
+force control with a mass), noise-free records of the class's own simulator identified
+back from its default starts, and identify and predict through the command line. Plus the
+generic Bouc-Wen against the hand-tuned kernels (both controls)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -15,9 +17,11 @@ from bwuq import models
 from bwuq.cli import main
 from bwuq.numerics.generic import compiled
 from bwuq.pipeline import identify, load_manifest_experiment
-from bwuq.inference.residuals import ModelResidual, Residual
-from bwuq.errors import RecordWarning
-from bwuq.response.simulation import Rig, steady_state, synthetic_isolator, transient
+from bwuq.inference.residuals import MassResidual, ModelResidual, Residual
+from bwuq.inference.timedomain import ClassTimeResidual, TimeResidual
+from bwuq.data.signals import half_steps
+from bwuq.errors import ModelError, RecordWarning
+from bwuq.response.simulation import MAXIT, Rig, sine_experiment, steady_state, synthetic_isolator, transient
 
 CLASSES = [*models.names(), "dahl"]
 AMPLITUDES, FREQUENCIES = (2.0, 4.0, 6.0), (1.0, 2.0)
@@ -35,11 +39,11 @@ def example(name):
 
 def law(spec, p, x, xd, y):
     S, P = len(spec.states), len(spec.parameters)
-    f, fy, fp = np.empty(S), np.empty((S, S)), np.empty((S, P))
-    spec.rate(p, x, xd, np.asarray(y, dtype=float), f, fy, fp)
-    gy, gp = np.empty(S), np.empty(P)
-    F = spec.force(p, x, xd, np.asarray(y, dtype=float), gy, gp)
-    return f, fy, fp, F, gy, gp
+    f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, P)), np.empty((S, 2))
+    spec.rate(p, x, xd, np.asarray(y, dtype=float), f, fy, fp, fu)
+    gy, gp, gu = np.empty(S), np.empty(P), np.empty(2)
+    F = spec.force(p, x, xd, np.asarray(y, dtype=float), gy, gp, gu)
+    return f, fy, fp, F, gy, gp, fu, gu
 
 
 @pytest.mark.parametrize("name", CLASSES)
@@ -51,7 +55,7 @@ def test_the_laws_derivatives_match_finite_differences(name):
     for _ in range(20):
         x, xd = rng.normal(0, 3), rng.normal(0, 3)
         y = rng.uniform(0.2, 0.9, S) * rng.choice([-1, 1], S)
-        f, fy, fp, F, gy, gp = law(spec, p, x, xd, y)
+        f, fy, fp, F, gy, gp, fu, gu = law(spec, p, x, xd, y)
         for a in range(S):
             e = np.zeros(S)
             e[a] = h = 1e-6 * max(1.0, abs(y[a]))
@@ -63,15 +67,21 @@ def test_the_laws_derivatives_match_finite_differences(name):
             up, dn = law(spec, p + h * np.eye(p.size)[k], x, xd, y), law(spec, p - h * np.eye(p.size)[k], x, xd, y)
             np.testing.assert_allclose(fp[:, k], (up[0] - dn[0]) / (2 * h), rtol=1e-6, atol=1e-7 * np.abs(f).max())
             np.testing.assert_allclose(gp[k], (up[3] - dn[3]) / (2 * h), rtol=1e-6, atol=1e-7 * abs(F))
+        for a, u in enumerate((x, xd)):  # d/d(x, xdot): force control with a mass, where both are states
+            h = 1e-6 * max(1.0, abs(u))
+            du = h * np.eye(2)[a]
+            up, dn = law(spec, p, x + du[0], xd + du[1], y), law(spec, p, x - du[0], xd - du[1], y)
+            np.testing.assert_allclose(fu[:, a], (up[0] - dn[0]) / (2 * h), rtol=1e-6, atol=1e-7 * np.abs(f).max())
+            np.testing.assert_allclose(gu[a], (up[3] - dn[3]) / (2 * h), rtol=1e-6, atol=1e-7 * abs(F))
 
 
 def radau(spec, p, x, xd, t, y0):
     """The states along x(t) by scipy's Radau at rtol 1e-10 (the oracle)."""
     S, P = len(spec.states), len(spec.parameters)
-    f, fy, fp = np.empty(S), np.empty((S, S)), np.empty((S, P))
+    f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, P)), np.empty((S, 2))
 
     def rhs(tt, y):
-        spec.rate(p, x(tt), xd(tt), y, f, fy, fp)
+        spec.rate(p, x(tt), xd(tt), y, f, fy, fp, fu)
         return f.copy()
 
     sol = solve_ivp(rhs, (t[0], t[-1]), y0, method="Radau", rtol=1e-10, atol=1e-12, t_eval=t, max_step=(t[1] - t[0]))
@@ -103,6 +113,173 @@ def test_the_kernels_match_radau_periodic_and_transient(name):
     assert np.abs(ref - z.reshape(t.size, -1)).max() <= 1e-5 * np.abs(ref).max()
     F_ref = np.array([law(spec, p, x(tt), xd(tt), y)[3] for tt, y in zip(t, ref)])
     assert np.abs(F - F_ref).max() <= 1e-5 * np.abs(F_ref).max()
+
+
+def radau_mass(spec, p, m, F, t, u0):
+    """(x, xdot, states) under the force F(t) with mass m (eq. 7) by scipy's Radau at rtol 1e-10."""
+    S, P = len(spec.states), len(spec.parameters)
+    f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, P)), np.empty((S, 2))
+    gy, gp, gu = np.empty(S), np.empty(P), np.empty(2)
+
+    def rhs(tt, u):
+        y = np.ascontiguousarray(u[2:])
+        spec.rate(p, u[0], u[1], y, f, fy, fp, fu)
+        return np.r_[u[1], (F(tt) - spec.force(p, u[0], u[1], y, gy, gp, gu)) / m, f]
+
+    sol = solve_ivp(rhs, (t[0], t[-1]), u0, method="Radau", rtol=1e-10, atol=1e-12, t_eval=t, max_step=(t[1] - t[0]))
+    assert sol.success
+    return sol.y.T
+
+
+MASS = 0.01  # force control: the lightest natural period (k / m after yield) near a fifth of the 1 Hz tests'
+
+
+def loop_force(params, amplitude=4.0, om=2 * np.pi):
+    """The force amplitude of the class's steady loop at a displacement amplitude ``amplitude``."""
+    h = np.zeros(3)
+    h[1] = amplitude
+    return float(np.abs(steady_state(params, "displacement", h, om, L=64).F).max())
+
+
+@pytest.mark.parametrize("name", CLASSES)
+def test_the_kernels_match_radau_under_force_control_with_mass(name):
+    """Force control with a mass (eq. 7): the generated kernels' periodic steady state of (x,
+    xdot, y) and their transient from rest along a force record against Radau, component by
+    component; the simulator's too (for Bouc-Wen, its hand-tuned kernels)."""
+    spec, params = example(name)
+    p, S, P = params.to_array(), len(spec.states), len(spec.parameters)
+    NU, kern = S + 2, compiled(spec)
+    om, L, s = 2 * np.pi, 64, 512  # 32768 RK4 steps a period, as steady_state's default
+    A = loop_force(params)
+    h = np.zeros(3)
+    h[1] = A
+    # periodic: the generated shooting's steady state, integrated over a period by Radau from its u(0)
+    Y = np.empty((L + 1, NU))
+    assert kern.periodic_mass(p, MASS, np.ascontiguousarray(half_steps(h, L, s, omega=om)), 2 * np.pi / om / (s * L),
+                              s, np.zeros(NU), 1e-14, MAXIT, False, Y, np.empty((L + 1, NU, NU)),
+                              np.empty((0, NU, P))) > 0
+    t = np.arange(L + 1) / L
+    ref = radau_mass(spec, p, MASS, lambda tt: A * np.cos(om * tt), t, Y[0])
+    scale = np.abs(ref).max(axis=0)  # of each of x, xdot and the states
+    assert np.all(np.abs(ref - Y) <= 1e-6 * scale)
+    assert np.all(np.abs(ref[L] - Y[0]) <= 1e-6 * scale)  # periodic: back to its start after one period
+    ss = steady_state(params, "force", h, om, mass=MASS, L=L)
+    assert np.abs(ss.x - ref[:L, 0]).max() <= 1e-6 * scale[0] and np.abs(ss.z - ref[:L, 2]).max() <= 1e-6 * scale[2]
+    np.testing.assert_allclose(ss.F, A * np.cos(om * t[:L]), atol=1e-12 * A)
+    # transient: from rest along a force record of growing amplitude
+    t = np.linspace(0.0, 3.0, 601)
+    F = lambda tt: 0.5 * A * tt * np.sin(om * tt)  # noqa: E731
+    ref = radau_mass(spec, p, MASS, F, t, np.zeros(NU))
+    scale = np.abs(ref).max(axis=0)
+    sub = 256
+    dt = (t[1] - t[0]) / sub
+    tau = np.arange((t.size - 1) * 2 * sub + 1) * (dt / 2)
+    U = np.empty((t.size, NU))
+    assert kern.transient_mass(p, MASS, np.ascontiguousarray(F(tau)), dt, sub, np.zeros(NU), U)
+    assert np.all(np.abs(ref - U) <= 1e-6 * scale)
+    x, Fout, z = transient(params, "force", t, F(t), mass=MASS, substeps=sub)  # on the quintic spline of F
+    np.testing.assert_array_equal(Fout, F(t))
+    assert np.abs(x - ref[:, 0]).max() <= 1e-6 * scale[0]
+    assert np.abs(z.reshape(t.size, -1)[:, 0] - ref[:, 2]).max() <= 1e-6 * scale[2]
+
+
+def force_experiment(name, eps=0.0, **kw):
+    """A force-controlled experiment with mass of the class's example: two tests, the loops
+    about 2.5 and 4 wide."""
+    spec, params = example(name)
+    A = loop_force(params)
+    return spec, params, sine_experiment(params, "force", [(0.6 * A, 1.0), (A, 2.0)], mass=MASS, N=7, L=128,
+                                         n_periods=3, eps=eps, seed=3, **kw)
+
+
+def test_the_generic_boucwen_matches_the_hand_tuned_kernels_under_force_control_with_mass():
+    """Force control with a mass: the generated kernels' output residual and Jacobian equal
+    the hand-tuned ones (kernels.output_residual_mass) to 1e-10 of the displacement, and their
+    time-domain residual the hand-tuned one's (kernels.mass_pass)."""
+    spec, params, exp = force_experiment("boucwen", eps=0.02)
+    p = params.replace(c=0.05, F0=0.3).to_array()
+    tuned, generic = Residual(exp, "output", tol=1e-14), ModelResidual(exp, spec, tol=1e-14)
+    assert isinstance(tuned, MassResidual)
+    (r1, J1), (r2, J2) = tuned.both(p), generic.both(p)
+    X = np.abs(exp.output()[0]).max()
+    assert np.abs(r1).max() > 1e-3 * X  # off the truth: a residual to compare
+    assert np.abs(r1 - r2).max() <= 1e-10 * X
+    assert np.abs(J1 - J2).max() <= 1e-10 * np.abs(J1).max()
+    (r1, J1), (r2, J2) = TimeResidual(exp).both(p), ClassTimeResidual(exp, spec).both(p)
+    assert np.abs(r1 - r2).max() <= 1e-10 * X
+    assert np.abs(J1 - J2).max() <= 1e-10 * np.abs(J1).max()
+
+
+@pytest.mark.parametrize("name", CLASSES)
+def test_the_generated_jacobian_under_force_control_matches_finite_differences(name):
+    """The output residual's Jacobian under force control with a mass (the variational
+    equations of (x, xdot, y), the shift of the periodic start included) against central
+    differences of the residual, the shooting converged to 1e-14."""
+    spec, params, exp = force_experiment(name)
+    p = params.to_array() * 1.05 + 0.01  # off the truth, c and F0 on
+    res = ModelResidual(exp, spec, tol=1e-14)
+    r, J = res.both(p)
+    assert np.all(np.isfinite(J)) and np.abs(J).max() > 0
+    fd = np.empty_like(J)
+    for k in range(p.size):
+        e = np.zeros(p.size)
+        e[k] = h = 1e-6 * max(1.0, abs(p[k]))
+        fd[:, k] = (res(p + e) - res(p - e)) / (2 * h)
+    assert np.abs(J - fd).max() <= 1e-6 * np.abs(J).max()
+
+
+def test_noise_free_force_controlled_records_with_mass_are_identified_back():
+    """Force control with a mass, the Dahl class on the generated kernels: its own noise-free
+    steady states (6 tests, force amplitudes above its friction strength) give the truth back."""
+    spec, params = example("dahl")
+    tests = [(A, f) for f in (1.0, 2.0) for A in (25.0, 35.0, 50.0)]
+    exp = sine_experiment(params, "force", tests, mass=MASS, n_periods=3, fs=2048.0, N=15, L=256)
+    fit = identify(exp, offset="global", viscous=True, model="dahl")
+    assert fit.model == "dahl" and fit.converged and fit.settings["control"] == "force"
+    for k in fit.names:
+        truth = getattr(params, k)
+        assert abs(getattr(fit.params, k) - truth) <= 1e-4 * max(abs(truth), 1e-3 * np.abs(params.to_array()).max()), k
+
+
+def test_the_time_domain_residual_identifies_force_controlled_rig_records_back(tmp_path):
+    """Raw rig records under force control with a mass (rest, then a ramp in and out), the
+    Dahl class: the time-domain residual (the response to the measured force from the first
+    sample's x at rest) gives the truth back, F0 with it."""
+    spec, params = example("dahl")
+    man = synthetic_isolator(tmp_path / "dahl", params, "force", (25.0, 35.0, 50.0), (1.0, 2.0), mass=MASS, fs=200.0,
+                             n_periods=4, seed=3, rig=Rig(rest=0.5, ramp_periods=1.0))
+    with pytest.warns(RecordWarning, match="periods dropped"):
+        _, exp = load_manifest_experiment(man, 15, 256)
+    fit = identify(exp, residual="time", offset="global", viscous=True, model="dahl")
+    assert fit.converged and exp.control == "force"
+    for k in fit.names:
+        truth = getattr(params, k)
+        assert abs(getattr(fit.params, k) - truth) <= 1e-4 * max(abs(truth), 1e-3 * np.abs(params.to_array()).max()), k
+
+
+QUASI_STATIC = ("model dahl runs force control only with a mass (m > 0 in the manifest): without one, x is not given "
+                "by an ODE for a general law; quasi-static force control is Bouc-Wen's alone")
+
+
+def test_quasi_static_force_control_of_a_generated_class_is_refused():
+    """Without a mass x is not given by an ODE for a general law: the generated kernels refuse
+    quasi-static force control (Bouc-Wen's hand-tuned ones solve r = F for x); a class that
+    declares no force control is refused that."""
+    spec, params = example("dahl")
+    with pytest.raises(ModelError) as e:
+        spec.require("output", "force", mass=0.0)
+    assert str(e.value) == QUASI_STATIC
+    spec.require("output", "force", mass=MASS)
+    spec.require("output", "force")  # the mass not known yet
+    models.get().require("output", "force", mass=0.0)
+    exp = sine_experiment(models.get().params(**dict(models.get().example)), "force", [(30.0, 1.0)], N=3, L=32)
+    for make in (lambda: ModelResidual(exp, spec), lambda: ClassTimeResidual(exp, spec),
+                 lambda: steady_state(params.replace(c=0.0), "force", np.array([0.0, 30.0, 0.0]), L=16)):
+        with pytest.raises(ModelError) as e:
+            make()
+        assert str(e.value) == QUASI_STATIC
+    with pytest.raises(ModelError, match="model dahl supports displacement control, not force control"):
+        dataclasses.replace(spec, controls=("displacement",)).require(control="force", mass=MASS)
 
 
 def class_records(tmp_path, name, eps=0.0, n_periods=3, fs=256.0):
@@ -236,16 +413,17 @@ def test_simulate_writes_a_class_records_that_identify_reads_back(tmp_path, caps
     assert err == ["bwuq simulate: error: model dahl has no parameter alpha (it has k, c, sigma, rho, F0)"]
 
 
-def test_a_class_refuses_a_control_mode_it_does_not_declare_in_one_line(tmp_path, capsys):
-    """The generated kernels cover displacement control: a force-controlled manifest fitted
-    with the Dahl class exits 2 with one line, before anything is written."""
+def test_a_class_refuses_quasi_static_force_control_in_one_line(tmp_path, capsys):
+    """The generated kernels cover force control with a mass only: a quasi-statically
+    force-controlled manifest (mass 0) fitted with the Dahl class exits 2 with one line,
+    before anything is written."""
     out = tmp_path / "f"
-    assert main(["simulate", "--control", "force", "--mass", "0.5", "--out", str(out), "--periods", "3"]) == 0
+    assert main(["simulate", "--control", "force", "--out", str(out), "--periods", "3"]) == 0
     capsys.readouterr()
     fit_json = tmp_path / "fit.json"
     assert main(["identify", str(out / "isolator.toml"), "--model", "dahl", "--json", str(fit_json)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["bwuq identify: error: model dahl supports displacement control, not force control"]
+    assert err == [f"bwuq identify: error: {QUASI_STATIC}"]
     assert not fit_json.exists()
 
 
@@ -253,7 +431,7 @@ def test_models_lists_a_registered_class_with_its_controls_and_kernels(capsys):
     assert main(["models", "--json"]) == 0
     listed = {d["name"]: d for d in json.loads(capsys.readouterr().out)}
     assert set(listed) == set(CLASSES)
-    assert (listed["dahl"]["controls"], listed["dahl"]["kernels"]) == (["displacement"], "generated")
+    assert (listed["dahl"]["controls"], listed["dahl"]["kernels"]) == (["displacement", "force"], "generated")
     assert (listed["boucwen"]["controls"], listed["boucwen"]["kernels"]) == (["displacement", "force"], "hand-tuned")
     assert [p["unit"] for p in listed["dahl"]["parameters"]] == [
         "force/displacement", "force·time/displacement", "force", "1/displacement", "force"]

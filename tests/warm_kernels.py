@@ -116,6 +116,15 @@ def generic(name: str) -> None:
     X = np.ascontiguousarray(np.sin(np.arange(2 * 2 * 15 + 1) * 0.025))
     compiled(spec).transient_jac(params.to_array(), X, X.copy(), 0.05, 2, X[::4].copy(), X[::4].copy(),
                                  np.empty((16, S)), np.empty(16), np.empty((16, P)))
+    # force control with a mass: output residual, steady state, transient with and without sensitivities
+    F = 20.0 * X
+    exp = sine_experiment(models.get().params(**dict(models.get().example)), "force", [(20.0, 1.0)], N=3, L=16,
+                          mass=1.0)
+    ModelResidual(exp, spec).both(params.to_array())
+    steady_state(params, "force", np.array([0.0, 20.0, 0.0]), mass=1.0, L=16, substeps=2)
+    transient(params, "force", t, 20.0 * np.sin(t), mass=1.0, substeps=2)
+    compiled(spec).transient_mass_jac(params.to_array(), 1.0, F, 0.05, 2, np.zeros(S + 2), np.empty((16, S + 2)),
+                                      np.empty((16, S + 2, P)))
 
 
 if __name__ == "__main__":

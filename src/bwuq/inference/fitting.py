@@ -566,7 +566,7 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
         raise ModelError(f"model {model} declares no rate and force functions: it cannot be simulated")
     if starts is None and spec.starts is None:
         raise ModelError(f"model {model} declares no starts: give them (starts=)")
-    spec.require(control=exp.control)
+    spec.require(control=exp.control, mass=exp.mass)
     fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in (fixed or {}).items()}
     par = Coordinates(model, viscous, offset, 0, tuple(sorted(fixed.items())), tuple(int(j) for j in offsets))
     switch = {k: 0.0 for k, on in (("c", viscous), ("F0", offset)) if not on and k in spec.parameter_names}

@@ -377,11 +377,13 @@ class MassResidual(Evaluator):
 
 
 class ModelResidual(Evaluator):
-    """The output residual of any registered model class (bwuq.models) under displacement
-    control, by the kernels generated for it (bwuq.numerics.generic): the measured force
+    """The output residual of any registered model class (bwuq.models) by the kernels
+    generated for it (bwuq.numerics.generic): under displacement control the measured force
     harmonics minus those of the periodic steady state, found by Newton shooting on the
-    states' y(0), with its Jacobian from the variational equations. Each evaluation starts
-    the shooting from the last one's y(0), or, once anchored, from the anchor's.
+    states' y(0); under force control with a mass (eq. 7) the measured displacement
+    harmonics minus those of the periodic (x, xdot, y), shooting on all of them (as
+    :class:`MassResidual`); the Jacobian from the variational equations. Each evaluation
+    starts the shooting from the last one's state, or, once anchored, from the anchor's.
 
     Examples
     --------
@@ -400,15 +402,19 @@ class ModelResidual(Evaluator):
 
     def __init__(self, exp, model, weights_scheme="unit", substeps=2, tol=1e-11, L=None, offsets=()):
         from ..numerics.generic import compiled
-        model.require("output", exp.control)
+        model.require("output", exp.control, mass=exp.mass)
         self.model, self.names, self.f0 = model, model.parameter_names, model.offset_index
         super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
         self.kern = compiled(model)
         self.h = 2 * np.pi / exp.omega / (self.substeps * self.L)
         c = np.ascontiguousarray
-        self.x_t, self.xd_t, self.xdd_t = self._displacement_input()
-        self.x_half, self.xd_half = c(self._half(exp.x, 0)), c(self._half(exp.x, 1) + self._drift())
-        self.state = np.zeros((exp.M, len(model.states)))
+        self.mass = exp.control == "force"  # with m > 0 (require): the state is (x, xdot, y)
+        if self.mass:
+            self.F_half = c(self._half(exp.F, 0))
+        else:
+            self.x_t, self.xd_t, self.xdd_t = self._displacement_input()
+            self.x_half, self.xd_half = c(self._half(exp.x, 0)), c(self._half(exp.x, 1) + self._drift())
+        self.state = np.zeros((exp.M, len(model.states) + (2 if self.mass else 0)))
         self.status = np.zeros(exp.M, dtype=np.int64)
         self._anchor = None
 
@@ -420,9 +426,13 @@ class ModelResidual(Evaluator):
         pm = np.ascontiguousarray(np.repeat(p[None, : self.n_model], exp.M, axis=0))
         pm[:, self.f0] = self.test_force_offsets(p)[0]  # test j's offset F0 + F0_j
         yh, _ = exp.output()
-        ok = self.kern.output_disp(pm, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.x_half, self.xd_half, self.h,
-                                   self.substeps, yh, self.P, self.sqrtw, self.state, self.tol, kernels.MAXIT, r, J,
-                                   self.status)
+        if self.mass:
+            ok = self.kern.output_mass(pm, exp.mass, self.F_half, self.h, self.substeps, yh, self.P, self.sqrtw,
+                                       self.state, self.tol, kernels.MAXIT, r, J, self.status)
+        else:
+            ok = self.kern.output_disp(pm, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.x_half, self.xd_half,
+                                       self.h, self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
+                                       kernels.MAXIT, r, J, self.status)
         if not ok:
             self.state[...] = 0.0  # restart the shooting from rest next time
             r[:], J[:] = np.nan, np.nan

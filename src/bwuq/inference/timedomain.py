@@ -193,11 +193,13 @@ class TimeResidual(RecordResidual):
 
 
 class ClassTimeResidual(RecordResidual):
-    """The time-domain output residual of a model class other than Bouc-Wen (bwuq.models),
-    displacement control: the measured force minus the response from rest (every state 0
-    at the record's start) sample by sample, by the class's generated kernels (RK4 at
-    ``substeps`` steps per sample on the quintic spline of x, with the variational
-    equations: the Jacobian). The refinement of the substeps is the fit's
+    """The time-domain output residual of a model class other than Bouc-Wen (bwuq.models):
+    under displacement control the measured force minus the response from rest (every state
+    0 at the record's start) sample by sample, RK4 at ``substeps`` steps per sample on the
+    quintic spline of x; under force control with a mass (eq. 7) the measured displacement
+    minus the response to the spline of the force from x = x(0) measured, xdot = 0 and the
+    states 0 (as :class:`TimeResidual`); by the class's generated kernels, with the
+    variational equations: the Jacobian. The refinement of the substeps is the fit's
     (fitting.check_discretisation).
 
     Examples
@@ -208,7 +210,7 @@ class ClassTimeResidual(RecordResidual):
 
     def __init__(self, exp, model, weights_scheme: str = "unit", substeps: int = 2, offsets=()):
         from ..numerics.generic import compiled
-        model.require("time", exp.control)
+        model.require("time", exp.control, mass=exp.mass)
         self.model, self.names, self.f0 = model, model.parameter_names, model.offset_index
         super().__init__(exp, weights_scheme, substeps, offsets)
         self.kern = compiled(model)
@@ -216,6 +218,13 @@ class ClassTimeResidual(RecordResidual):
         self.paths = []
         s = self.substeps
         c = np.ascontiguousarray
+        self.mass = exp.control == "force"  # with m > 0 (require): the state is (x, xdot, y)
+        if self.mass:
+            for (t, x, F), name in zip(exp.records, names):
+                F_half, dt = force_half_steps(t, F, s, name)
+                self.paths.append((c(F_half), dt, float(x[0])))
+            self.measured = np.ascontiguousarray(np.concatenate([x for _, x, _ in exp.records]))
+            return
         for (t, x, _), name in zip(exp.records, names):
             tg, step = sampling_grid(t, name)
             spl = make_interp_spline(tg, x, k=5)
@@ -229,6 +238,9 @@ class ClassTimeResidual(RecordResidual):
         J = np.zeros((self.size if jac else 0, self.n_params))
         f0 = self.test_force_offsets(p)[0]
         S, P = len(self.model.states), self.n_model
+        if self.mass:
+            self._mass(p, f0, r, J, jac)
+            return r, J
         for j, (X, XD, h, x, xd, xdd) in enumerate(self.paths):
             q = np.ascontiguousarray(p[:P].copy())
             q[self.f0] = f0[j]
@@ -242,3 +254,23 @@ class ClassTimeResidual(RecordResidual):
         for i, j in enumerate(self.offsets if jac else ()):  # dr/dF0_j = dr/dF0 on test j's samples
             J[self.test_rows(j), P + i] = J[self.test_rows(j), self.f0]
         return r, J
+
+    def _mass(self, p, f0, r, J, jac):
+        """Force control with mass: r = sqrt(w) (x measured - x simulated), J = -sqrt(w) dx/dp
+        (no per-test offsets under force control)."""
+        NU, P = len(self.model.states) + 2, self.n_model
+        for j, (Fh, h, x0) in enumerate(self.paths):
+            q = np.ascontiguousarray(p[:P].copy())
+            q[self.f0] = f0[j]
+            rows = self.test_rows(j)
+            n = rows.stop - rows.start
+            u0 = np.zeros(NU)
+            u0[0] = x0
+            U = np.empty((n, NU))
+            if jac:
+                Sp = np.empty((n, NU, P))
+                self.ok[j] = self.kern.transient_mass_jac(q, self.exp.mass, Fh, h, self.substeps, u0, U, Sp)
+                J[rows, :P] = -self.sqrtw[j] * Sp[:, 0, :]
+            else:
+                self.ok[j] = self.kern.transient_mass(q, self.exp.mass, Fh, h, self.substeps, u0, U)
+            r[rows] = self.sqrtw[j] * (self.measured[rows] - U[:, 0]) if self.ok[j] else np.nan

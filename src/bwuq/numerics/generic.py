@@ -4,7 +4,9 @@ A model declares its state derivative and restoring force as numba functions
 (:mod:`bwuq.models.base`). :func:`compiled` writes :mod:`bwuq.numerics.template` out with
 the import of the class's two functions and its sizes, and imports it: the RK4 pass with its
 variational equations, the periodic shooting, the output residual of a displacement-
-controlled experiment and the transient from rest along a record, specialised at compile
+controlled experiment and of a force-controlled one with a mass (m > 0: x and xdot are
+states then; quasi-static force control is Bouc-Wen's alone), and the transient from rest
+along a record under either, specialised at compile
 time (the model's functions are constants of each kernel, which LLVM inlines: never a
 function pointer in the loops). Being a real file, numba caches it: a class compiles once
 per machine, not once per process. Layout as :mod:`bwuq.numerics.kernels`: inputs on the half-step
@@ -24,7 +26,7 @@ __all__ = ["CONTROLS", "RESIDUALS", "compiled", "kernel_dir"]
 
 # what the generated kernels cover (Bouc-Wen's hand-tuned ones cover more: bwuq.numerics.kernels)
 RESIDUALS = ("output", "time")
-CONTROLS = ("displacement",)
+CONTROLS = ("displacement", "force")  # force control with a mass only (Model.require)
 
 _LOADED: dict = {}
 BEGIN, END = "# MODEL BEGIN\n", "# MODEL END\n"
@@ -68,6 +70,7 @@ def source(model) -> str:
 
 def compiled(model):
     """The generated kernel module of ``model``: ``periodic``, ``output_disp``, ``transient``
+    and, under force control with mass, ``periodic_mass``, ``output_mass``, ``transient_mass``
     (:mod:`bwuq.numerics.template`), compiled on their first call and cached by numba.
 
     Examples

@@ -5,8 +5,12 @@ Everything between the two ``MODEL`` marker lines is replaced per class by the i
 caches. As it stands (the Bouc-Wen law) it is the generic Bouc-Wen, which the tests check
 against the hand-tuned kernels of :mod:`bwuq.numerics.kernels`.
 
-The integrated vector is ``w = (y, Phi, Sp)``: the S states, Phi = dy/dy(0) (S x S, row
-major) and Sp = dy/dp (S x P, row major). RK4 on it is the forward derivative of RK4 on y.
+Displacement control integrates ``w = (y, Phi, Sp)``: the S states, Phi = dy/dy(0) (S x S,
+row major) and Sp = dy/dp (S x P, row major); RK4 on it is the forward derivative of RK4 on
+y. Force control with a mass m > 0 (eq. 7) integrates the NU = 2 + S states ``u = (x, v, y)``,
+x' = v, m v' = F(t) - r(x, v, y), y' = rate(x, v, y), and their Phi (NU x NU) and Sp (NU x
+P) the same way (the ``*_mass`` kernels). Without a mass x is not given by an ODE for a
+general law: quasi-static force control is Bouc-Wen's alone (bwuq.numerics.kernels).
 """
 
 import numpy as np
@@ -18,8 +22,11 @@ from bwuq.models.boucwen.law import force, rate
 S, NPm = 1, 7  # states, parameters
 # MODEL END
 NW = S + S * S + S * NPm
+NU = 2 + S  # force control with mass: (x, v, y)
+NWM = NU + NU * NU + NU * NPm
 
-__all__ = ["forces", "output_disp", "periodic", "rk4", "solve", "transient", "transient_jac"]
+__all__ = ["deriv_mass", "forces", "output_disp", "output_mass", "periodic", "periodic_mass", "rk4", "rk4_mass",
+           "solve", "transient", "transient_jac", "transient_mass", "transient_mass_jac"]
 
 # no ZeroDivisionError checks, fused multiply-adds (as bwuq.numerics.kernels)
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
@@ -64,9 +71,9 @@ def solve(A, B):
 
 
 @njit(**JIT)
-def deriv(p, x, xd, w, level, f, fy, fp, out):
+def deriv(p, x, xd, w, level, f, fy, fp, fu, out):
     """dw/dt into ``out``: the states' rates, then (level >= 1) Phi's, (level 2) Sp's."""
-    rate(p, x, xd, w[:S], f, fy, fp)
+    rate(p, x, xd, w[:S], f, fy, fp, fu)
     for a in range(S):
         out[a] = f[a]
     if level >= 1:
@@ -92,42 +99,43 @@ def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
     n = S if level == 0 else (S + S * S if level == 1 else NW)
     nsteps = (X.shape[0] - 1) // 2
     k1, k2, k3, k4, tmp = np.empty(NW), np.empty(NW), np.empty(NW), np.empty(NW), np.empty(NW)
-    f, fy, fp = np.empty(S), np.empty((S, S)), np.empty((S, NPm))
-    _record(w, level, 0, Y, Ph, Sp)
+    f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
+    _record(w, S, level, 0, Y, Ph, Sp)
     for q in range(nsteps):
-        deriv(p, X[2 * q], XD[2 * q], w, level, f, fy, fp, k1)
+        deriv(p, X[2 * q], XD[2 * q], w, level, f, fy, fp, fu, k1)
         for i in range(n):
             tmp[i] = w[i] + 0.5 * h * k1[i]
-        deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, k2)
+        deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, fu, k2)
         for i in range(n):
             tmp[i] = w[i] + 0.5 * h * k2[i]
-        deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, k3)
+        deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, fu, k3)
         for i in range(n):
             tmp[i] = w[i] + h * k3[i]
-        deriv(p, X[2 * q + 2], XD[2 * q + 2], tmp, level, f, fy, fp, k4)
+        deriv(p, X[2 * q + 2], XD[2 * q + 2], tmp, level, f, fy, fp, fu, k4)
         for i in range(n):
             w[i] += h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
         if (q + 1) % s == 0:
-            _record(w, level, (q + 1) // s, Y, Ph, Sp)
+            _record(w, S, level, (q + 1) // s, Y, Ph, Sp)
     for a in range(S):
         if not np.isfinite(w[a]):
             return False
     return True
 
 @njit(**JIT)
-def _record(w, level, i, Y, Ph, Sp):
+def _record(w, n, level, i, Y, Ph, Sp):
+    """Record ``n`` states of ``w`` (and their Phi, Sp where ``level`` has them) as entry i."""
     if i >= Y.shape[0]:
         return
-    for a in range(S):
+    for a in range(n):
         Y[i, a] = w[a]
     if level >= 1 and Ph.shape[0] > 0:
-        for a in range(S):
-            for b in range(S):
-                Ph[i, a, b] = w[S + a * S + b]
+        for a in range(n):
+            for b in range(n):
+                Ph[i, a, b] = w[n + a * n + b]
     if level >= 2 and Sp.shape[0] > 0:
-        for a in range(S):
+        for a in range(n):
             for k in range(NPm):
-                Sp[i, a, k] = w[S + S * S + a * NPm + k]
+                Sp[i, a, k] = w[n + n * n + a * NPm + k]
 
 @njit(**JIT)
 def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
@@ -220,7 +228,7 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, h, s, Fh, P, sqrtw, y0, tol, maxit, r
     Y, Ph = np.empty((L + 1, S)), np.empty((L + 1, S, S))
     Sp = np.zeros((L + 1 if jac else 0, S, NPm))
     Ft, G = np.empty(L), np.empty((L, NPm))
-    fy, fp = np.empty(S), np.empty(NPm)
+    fy, fp, fu = np.empty(S), np.empty(NPm), np.empty(2)
     ok = True
     for j in range(M):
         status[j] = periodic(p[j], Xh[j], XDh[j], h[j], s, y0[j], tol, maxit, jac, Y, Ph, Sp)
@@ -230,7 +238,7 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, h, s, Fh, P, sqrtw, y0, tol, maxit, r
                 r[j * K + kk] = np.nan
             continue
         for i in range(L):
-            Ft[i] = m * xdd[j, i] + force(p[j], x[j, i], xd[j, i], Y[i], fy, fp)
+            Ft[i] = m * xdd[j, i] + force(p[j], x[j, i], xd[j, i], Y[i], fy, fp, fu)
             if jac:
                 for k in range(NPm):
                     acc = fp[k]
@@ -271,9 +279,9 @@ def transient_jac(p, X, XD, h, s, x, xd, Y, F, G):
     Ph = np.empty((n, S, S))
     Sp = np.empty((n, S, NPm))
     ok = rk4(p, X, XD, h, s, w, 2, Y, Ph, Sp)
-    fy, fp = np.empty(S), np.empty(NPm)
+    fy, fp, fu = np.empty(S), np.empty(NPm), np.empty(2)
     for i in range(n):
-        F[i] = force(p, x[i], xd[i], Y[i], fy, fp)
+        F[i] = force(p, x[i], xd[i], Y[i], fy, fp, fu)
         for k in range(NPm):
             acc = fp[k]
             for a in range(S):
@@ -285,6 +293,248 @@ def transient_jac(p, X, XD, h, s, x, xd, Y, F, G):
 @njit(**JIT)
 def forces(p, x, xd, Y, F):
     """The restoring force F (n,) at the states Y (n, S) along x, xd."""
-    fy, fp = np.empty(S), np.empty(NPm)
+    fy, fp, fu = np.empty(S), np.empty(NPm), np.empty(2)
     for i in range(F.shape[0]):
-        F[i] = force(p, x[i], xd[i], Y[i], fy, fp)
+        F[i] = force(p, x[i], xd[i], Y[i], fy, fp, fu)
+
+
+# ---------------------------------------------------------------------------
+# Force control with a mass m > 0 (eq. 7): u = (x, v, y), m v' = F(t) - r(x, v, y)
+# ---------------------------------------------------------------------------
+
+
+@njit(**JIT)
+def deriv_mass(p, m, F, w, level, f, fy, fp, fu, gy, gp, gu, A, out):
+    """dw/dt into ``out`` for force control with mass, w = (u, Phi, Sp) with u = (x, v, y):
+    x' = v, v' = (F - r(x, v, y)) / m, y' = rate(p, x, v, y); then (level >= 1) Phi' = A Phi
+    and (level 2) Sp' = A Sp + B, A = du'/du (NU, NU, into ``A``) and B = du'/dp. ``F`` the
+    applied force at this instant; f, fy, fp, fu and gy, gp, gu scratch for the law.
+
+    Examples
+    --------
+    >>> w, out = np.zeros(NWM), np.empty(NWM)
+    >>> w[:3] = 1.0, 2.0, 0.0  # x, v, z
+    >>> p = np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0])  # b, alpha, beta, gamma, n, c, F0
+    >>> deriv_mass(p, 0.5, 4.0, w, 0, np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2)),
+    ...            np.empty(S), np.empty(NPm), np.empty(2), np.empty((NU, NU)), out)
+    >>> out[:3].tolist()  # v, (F - b x - z) / m, v alpha
+    [2.0, 6.0, 4.0]
+    """
+    x, v = w[0], w[1]
+    rate(p, x, v, w[2:NU], f, fy, fp, fu)
+    r = force(p, x, v, w[2:NU], gy, gp, gu)
+    out[0] = v
+    out[1] = (F - r) / m
+    for a in range(S):
+        out[2 + a] = f[a]
+    if level < 1:
+        return
+    for a in range(NU):
+        for b in range(NU):
+            A[a, b] = 0.0
+    A[0, 1] = 1.0
+    A[1, 0] = -gu[0] / m
+    A[1, 1] = -gu[1] / m
+    for b in range(S):
+        A[1, 2 + b] = -gy[b] / m
+    for a in range(S):
+        A[2 + a, 0] = fu[a, 0]
+        A[2 + a, 1] = fu[a, 1]
+        for b in range(S):
+            A[2 + a, 2 + b] = fy[a, b]
+    for a in range(NU):
+        for b in range(NU):
+            acc = 0.0
+            for c in range(NU):
+                acc += A[a, c] * w[NU + c * NU + b]
+            out[NU + a * NU + b] = acc
+    if level >= 2:
+        o = NU + NU * NU
+        for a in range(NU):
+            for k in range(NPm):
+                if a == 0:
+                    acc = 0.0
+                elif a == 1:
+                    acc = -gp[k] / m
+                else:
+                    acc = fp[a - 2, k]
+                for c in range(NU):
+                    acc += A[a, c] * w[o + c * NPm + k]
+                out[o + a * NPm + k] = acc
+
+
+@njit(**JIT)
+def rk4_mass(p, m, Fh, h, s, w, level, Y, Ph, Sp):
+    """:func:`rk4` under force control with mass: RK4 steps of size ``h`` over the half-step
+    force ``Fh`` from ``w`` (NWM,; updated in place), recording u = (x, v, y) into Y (n, NU)
+    every ``s``-th step (and the start), and Phi, Sp into Ph (n, NU, NU), Sp (n, NU, P) where
+    ``level`` computes them and they have rows. Returns False where the state became non-finite."""
+    n = NU if level == 0 else (NU + NU * NU if level == 1 else NWM)
+    nsteps = (Fh.shape[0] - 1) // 2
+    k1, k2, k3, k4, tmp = np.empty(NWM), np.empty(NWM), np.empty(NWM), np.empty(NWM), np.empty(NWM)
+    f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
+    gy, gp, gu, A = np.empty(S), np.empty(NPm), np.empty(2), np.empty((NU, NU))
+    _record(w, NU, level, 0, Y, Ph, Sp)
+    for q in range(nsteps):
+        deriv_mass(p, m, Fh[2 * q], w, level, f, fy, fp, fu, gy, gp, gu, A, k1)
+        for i in range(n):
+            tmp[i] = w[i] + 0.5 * h * k1[i]
+        deriv_mass(p, m, Fh[2 * q + 1], tmp, level, f, fy, fp, fu, gy, gp, gu, A, k2)
+        for i in range(n):
+            tmp[i] = w[i] + 0.5 * h * k2[i]
+        deriv_mass(p, m, Fh[2 * q + 1], tmp, level, f, fy, fp, fu, gy, gp, gu, A, k3)
+        for i in range(n):
+            tmp[i] = w[i] + h * k3[i]
+        deriv_mass(p, m, Fh[2 * q + 2], tmp, level, f, fy, fp, fu, gy, gp, gu, A, k4)
+        for i in range(n):
+            w[i] += h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
+        if (q + 1) % s == 0:
+            _record(w, NU, level, (q + 1) // s, Y, Ph, Sp)
+    for a in range(NU):
+        if not np.isfinite(w[a]):
+            return False
+    return True
+
+
+@njit(**JIT)
+def periodic_mass(p, m, Fh, h, s, u0, tol, maxit, jac, Y, Ph, Sp):
+    """Periodic steady state under force control with mass by Newton shooting on u(0) =
+    (x, v, y)(0) (``u0`` (NU,), updated in place; all zeros: a cold start, three periods
+    from rest first, as kernels.mass_periodic). ``Fh`` the force over one period on the
+    half-step grid. On return Y (L+1, NU) is the periodic state, Ph its du/du(0) and, with
+    ``jac``, Sp (L+1, NU, P) the steady state's parameter sensitivities (the shift of u(0)
+    included). Converged when every component's Newton step is <= sqrt(tol) of its range over
+    the period, finished by the linear correction. Returns the passes taken, -1 if none converged.
+
+    Examples
+    --------
+    >>> L, s = 32, 8
+    >>> tau = np.linspace(0.0, 2 * np.pi, 2 * s * L + 1)  # F = 3 cos t on the half-step grid
+    >>> Y, Ph, Sp = np.empty((L + 1, NU)), np.empty((L + 1, NU, NU)), np.empty((L + 1, NU, NPm))
+    >>> p = np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.2, 0.0])  # b, alpha, beta, gamma, n, c, F0
+    >>> periodic_mass(p, 0.1, 3 * np.cos(tau), 2 * np.pi / (s * L), s, np.zeros(NU), 1e-12, 50, True, Y, Ph, Sp) > 0
+    True
+    >>> bool(np.abs(Y[L] - Y[0]).max() < 1e-9)  # periodic: back to its start
+    True
+    """
+    L = Y.shape[0] - 1
+    level = 2 if jac else 1
+    w = np.zeros(NWM)
+    cold = True
+    for a in range(NU):
+        cold = cold and u0[a] == 0.0
+    if cold:
+        for _ in range(3):
+            w[:NU] = u0
+            if not rk4_mass(p, m, Fh, h, s, w, 0, Y, Ph, Sp):
+                return -1
+            u0[:] = w[:NU]
+    stol = np.sqrt(tol)
+    A = np.empty((NU, NU))
+    G = np.empty(NU)
+    for it in range(maxit):
+        w[:] = 0.0
+        w[:NU] = u0
+        for a in range(NU):
+            w[NU + a * NU + a] = 1.0
+        if not rk4_mass(p, m, Fh, h, s, w, level, Y, Ph, Sp):
+            return -1
+        for a in range(NU):
+            G[a] = w[a] - u0[a]
+            for b in range(NU):
+                A[a, b] = w[NU + a * NU + b] - (1.0 if a == b else 0.0)
+        du = solve(A, -G.reshape((NU, 1)))[:, 0]
+        small = True
+        for a in range(NU):
+            if not np.isfinite(du[a]):
+                return -1
+            scale = 1e-30
+            for i in range(L + 1):
+                scale = max(scale, abs(Y[i, a]))
+            if abs(du[a]) > stol * scale:
+                small = False
+        if small:
+            for i in range(L + 1):  # first-order step onto the fixed point
+                for a in range(NU):
+                    for b in range(NU):
+                        Y[i, a] += Ph[i, a, b] * du[b]
+            if jac:
+                B = np.empty((NU, NPm))
+                for a in range(NU):
+                    for k in range(NPm):
+                        B[a, k] = -w[NU + NU * NU + a * NPm + k]
+                d0 = solve(A, B)  # du(0)/dp of the fixed point
+                for i in range(L + 1):
+                    for a in range(NU):
+                        for k in range(NPm):
+                            acc = 0.0
+                            for b in range(NU):
+                                acc += Ph[i, a, b] * d0[b, k]
+                            Sp[i, a, k] += acc
+            for a in range(NU):
+                u0[a] += du[a]
+            return it + 1
+        for a in range(NU):
+            u0[a] += du[a]
+    return -1
+
+
+@njit(**JIT)
+def output_mass(p, m, Fh, h, s, xh, P, sqrtw, u0, tol, maxit, r, J, status):
+    """Measured displacement harmonics minus those of the periodic steady state, force control
+    with mass m > 0, M tests (the analogue of :func:`output_disp`, and of
+    kernels.output_residual_mass): ``p`` (M, P) each test's parameter row; ``Fh`` (M, 2 s L +
+    1) the force on the half-step grid, ``h`` (M,) the RK4 step; ``xh`` (M, K) the measured
+    displacement harmonics; ``u0`` (M, NU) shooting starts of (x, v, y), updated. The
+    Jacobian ``J`` (M K, P) = -sqrt(w) P dx/dp is skipped when it has no rows. Returns True
+    when every test converged (``status[j]``: the passes, -1 where not; its r NaN)."""
+    M = Fh.shape[0]
+    K, L = P.shape
+    jac = J.shape[0] > 0
+    Y, Ph = np.empty((L + 1, NU)), np.empty((L + 1, NU, NU))
+    Sp = np.zeros((L + 1 if jac else 0, NU, NPm))
+    xt, G = np.empty(L), np.empty((L, NPm))
+    ok = True
+    for j in range(M):
+        status[j] = periodic_mass(p[j], m, Fh[j], h[j], s, u0[j], tol, maxit, jac, Y, Ph, Sp)
+        if status[j] < 0:
+            ok = False
+            for kk in range(K):
+                r[j * K + kk] = np.nan
+            continue
+        for i in range(L):
+            xt[i] = Y[i, 0]
+        for kk in range(K):
+            acc = 0.0
+            for i in range(L):
+                acc += P[kk, i] * xt[i]
+            r[j * K + kk] = sqrtw[j] * (xh[j, kk] - acc)
+        if jac:
+            for i in range(L):
+                for k in range(NPm):
+                    G[i, k] = Sp[i, 0, k]
+            PG = P @ G
+            for kk in range(K):
+                for k in range(NPm):
+                    J[j * K + kk, k] = -sqrtw[j] * PG[kk, k]
+    return ok
+
+
+@njit(**JIT)
+def transient_mass(p, m, Fh, h, s, u0, U):
+    """From state ``u0`` = (x, v, y)(0) along a force record, force control with mass: RK4
+    steps of ``h`` over the half-step force ``Fh``, recording u into U (n, NU) every ``s``
+    steps. Returns False where the state became non-finite."""
+    w = np.zeros(NWM)
+    w[:NU] = u0
+    return rk4_mass(p, m, Fh, h, s, w, 0, U, np.empty((0, NU, NU)), np.empty((0, NU, NPm)))
+
+
+@njit(**JIT)
+def transient_mass_jac(p, m, Fh, h, s, u0, U, Sp):
+    """:func:`transient_mass` with the parameter sensitivities du/dp into Sp (n, NU, P) at
+    the samples (the variational equations along with the states; u0 is data). Returns
+    False where the state became non-finite."""
+    w = np.zeros(NWM)
+    w[:NU] = u0
+    return rk4_mass(p, m, Fh, h, s, w, 2, U, np.empty((0, NU, NU)), Sp)

@@ -367,11 +367,10 @@ def _figures(f) -> list:
     out = [("h2", "Figures")]
     if f.spec.report is not None:
         out += f.spec.report.paragraphs(f)
-    own = dict(f.spec.report.FIGURES) if f.spec.report is not None else {}  # the class's own figures
-    for name in ("engineering.png", "first_harmonic.png", "corner.png", "beta_gamma.png", "n_sensitivity.png",
-                 "diagnostics.png"):
-        if name not in own or own[name] in f.spec.figures:
-            out.append(("figure", name, dict(FIGURES)[name]))
+    own = [name for name, hook in (f.spec.report.FIGURES if f.spec.report is not None else ())
+           if hook in f.spec.figures]  # the class's own figures (Bouc-Wen's beta-gamma ridge and n)
+    for name in ("engineering.png", "first_harmonic.png", "corner.png", *own, "diagnostics.png"):
+        out.append(("figure", name, dict(FIGURES)[name]))
     return out
 
 

@@ -46,7 +46,7 @@ def _check_control(control, mass, params):
     if control == "force" and mass == 0.0 and getattr(params, "c", 0.0) != 0.0:
         raise ModelError("force control with a viscous term needs mass > 0")
     from ..models import get
-    get(params.model).require(control=control)
+    get(params.model).require(control=control, mass=mass)
 
 
 def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: float = 0.0,
@@ -71,7 +71,7 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
         return np.ascontiguousarray(half_steps(h_in, L, s, omega=omega, deriv=d))
 
     if params.model != DEFAULT:
-        return _class_steady_state(params, h_in, omega, mass, L, s, tol, half)
+        return _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half)
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
         Z = np.empty((L + 1, 1))
@@ -103,13 +103,23 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
     return Periodic(t, x, F, z)
 
 
-def _class_steady_state(params, h_in, omega, mass, L, s, tol, half) -> Periodic:
-    """:func:`steady_state` of a model class other than Bouc-Wen (displacement control), by
-    its generated shooting kernel (bwuq.numerics.generic); ``z`` its first state."""
+def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half) -> Periodic:
+    """:func:`steady_state` of a model class other than Bouc-Wen (displacement control, or
+    force control with mass: the state (x, xdot, y)), by its generated shooting kernel
+    (bwuq.numerics.generic); ``z`` its first state."""
     from ..models import get
     from ..numerics.generic import compiled
     spec = get(params.model)
     S, P = len(spec.states), len(spec.parameters)
+    if control == "force":  # with mass > 0 (_check_control)
+        NU = S + 2
+        Y = np.empty((L + 1, NU))
+        it = compiled(spec).periodic_mass(params.to_array(), mass, half(0), 2 * np.pi / omega / (s * L), s,
+                                          np.zeros(NU), tol, MAXIT, False, Y, np.empty((L + 1, NU, NU)),
+                                          np.empty((0, NU, P)))
+        if it < 0:
+            raise ModelError("no periodic steady state found (the shooting did not converge)")
+        return Periodic(np.arange(L) * (2 * np.pi / omega / L), Y[:L, 0], synthesize(h_in, L, omega), Y[:L, 2])
     Y = np.empty((L + 1, S))
     it = compiled(spec).periodic(params.to_array(), half(0), half(1), 2 * np.pi / omega / (s * L), s, np.zeros(S),
                                  tol, MAXIT, False, Y, np.empty((L + 1, S, S)), np.empty((0, S, P)))
@@ -202,7 +212,7 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     p = params.to_array()
     n = t.size
     if params.model != DEFAULT:
-        return _class_transient(params, t, u, mass, s, spl, tau, dt)
+        return _class_transient(params, control, t, u, mass, s, spl, tau, dt)
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
         Z = np.empty((n, 1))
@@ -221,14 +231,21 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     return Y[:, 0], u, Y[:, 2]
 
 
-def _class_transient(params, t, u, mass, s, spl, tau, dt):
-    """:func:`transient` of a model class other than Bouc-Wen (displacement control): its
-    generated kernel (bwuq.numerics.generic), RK4 at ``s`` steps of ``dt`` per sample on the
-    spline's x and xdot. Returns (x, F, states (n,) or (n, S))."""
+def _class_transient(params, control, t, u, mass, s, spl, tau, dt):
+    """:func:`transient` of a model class other than Bouc-Wen: its generated kernel
+    (bwuq.numerics.generic), RK4 at ``s`` steps of ``dt`` per sample on the spline's x and
+    xdot (displacement control) or F (force control with mass, from x = xdot = 0 and the
+    states 0). Returns (x, F, states (n,) or (n, S))."""
     from ..models import get
     from ..numerics.generic import compiled
     spec = get(params.model)
     c = np.ascontiguousarray
+    if control == "force":  # with mass > 0 (_check_control)
+        NU = len(spec.states) + 2
+        U = np.empty((t.size, NU))
+        if not compiled(spec).transient_mass(params.to_array(), mass, c(spl(tau)), dt, s, np.zeros(NU), U):
+            raise ModelError(f"model {spec.name}: the state became non-finite along the record")
+        return U[:, 0], u, U[:, 2] if NU == 3 else U[:, 2:]
     Y, F = np.empty((t.size, len(spec.states))), np.empty(t.size)
     if not compiled(spec).transient(params.to_array(), c(spl(tau)), c(spl(tau, 1)), dt, s, c(u), c(spl(t, 1)),
                                     np.zeros(len(spec.states)), Y, F):

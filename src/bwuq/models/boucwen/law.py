@@ -5,7 +5,8 @@ against the hand-tuned kernels of bwuq.numerics.kernels.
 Examples
 --------
 >>> from bwuq.models.boucwen.law import force
->>> float(force(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 3.0]), 2.0, 0.0, np.array([1.0]), np.empty(1), np.empty(7)))
+>>> float(force(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 3.0]), 2.0, 0.0, np.array([1.0]), np.empty(1), np.empty(7),
+...             np.empty(2)))
 6.0
 """
 
@@ -18,16 +19,17 @@ TINY = 1e-300  # |z| is floored here before its logarithm
 
 
 @njit(error_model="numpy", fastmath={"contract"}, cache=True)
-def rate(p, x, xd, y, f, fy, fp):
+def rate(p, x, xd, y, f, fy, fp, fu):
     """zdot = xdot h(z), h = alpha - (beta sgn(xdot) sgn(z) + gamma) |z|^n (eq. 3), with
-    d zdot/dz and d zdot/dp over p = (b, alpha, beta, gamma, n, c, F0).
+    d zdot/dz, d zdot/dp over p = (b, alpha, beta, gamma, n, c, F0) and d zdot/d(x, xdot)
+    = (0, h) (sgn(xdot) is constant where it has a derivative).
 
     Examples
     --------
-    >>> f, fy, fp = np.empty(1), np.empty((1, 1)), np.empty((1, 7))
-    >>> rate(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0]), 0.0, 1.0, np.array([0.0]), f, fy, fp)
-    >>> float(f[0])
-    2.0
+    >>> f, fy, fp, fu = np.empty(1), np.empty((1, 1)), np.empty((1, 7)), np.empty((1, 2))
+    >>> rate(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0]), 0.0, 1.0, np.array([1.0]), f, fy, fp, fu)
+    >>> float(f[0]), fu.tolist()  # h = 2 - (0.5 + 0.5) 1
+    (1.0, [[0.0, 1.0]])
     """
     z = y[0]
     sx = 1.0 if xd > 0 else (-1.0 if xd < 0 else 0.0)
@@ -38,6 +40,8 @@ def rate(p, x, xd, y, f, fy, fp):
     q = p[2] * sx * sz + p[3]
     f[0] = xd * (p[1] - q * zn)
     fy[0, 0] = -xd * p[4] * zn / a * (p[2] * sx + p[3] * sz)
+    fu[0, 0] = 0.0
+    fu[0, 1] = p[1] - q * zn
     fp[0, 0] = 0.0
     fp[0, 1] = xd
     fp[0, 2] = -xd * sx * sz * zn
@@ -48,16 +52,18 @@ def rate(p, x, xd, y, f, fy, fp):
 
 
 @njit(error_model="numpy", fastmath={"contract"}, cache=True)
-def force(p, x, xd, y, fy, fp):
-    """r = F0 + b x + c xdot + z, with dr/dz and dr/dp.
+def force(p, x, xd, y, fy, fp, fu):
+    """r = F0 + b x + c xdot + z, with dr/dz, dr/dp and dr/d(x, xdot) = (b, c).
 
     Examples
     --------
-    >>> fy, fp = np.empty(1), np.empty(7)
-    >>> float(force(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 3.0]), 2.0, 0.0, np.array([1.0]), fy, fp))
-    6.0
+    >>> fy, fp, fu = np.empty(1), np.empty(7), np.empty(2)
+    >>> float(force(np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.2, 3.0]), 2.0, 0.0, np.array([1.0]), fy, fp, fu)), fu.tolist()
+    (6.0, [1.0, 0.2])
     """
     fy[0] = 1.0
+    fu[0] = p[0]
+    fu[1] = p[5]
     fp[0] = x
     fp[1] = 0.0
     fp[2] = 0.0
