@@ -138,6 +138,32 @@ def _record(w, n, level, i, Y, Ph, Sp):
                 Sp[i, a, k] = w[n + n * n + a * NPm + k]
 
 @njit(**JIT)
+def onto_fixed_point(A, dy, w, n, jac, Y, Ph, Sp):
+    """The shooting's last Newton step ``dy`` (n,) taken to first order along the period
+    (Y += Phi dy) and, with ``jac``, the fixed point's parameter sensitivities (Sp += Phi
+    dy(0)/dp, dy(0)/dp = -A^-1 dy(T)/dp; A = Phi(T) - I): for the n integrated states, whose
+    dy/dp at the period's end ``w`` holds after y and Phi."""
+    for i in range(Y.shape[0]):
+        for a in range(n):
+            for b in range(n):
+                Y[i, a] += Ph[i, a, b] * dy[b]
+    if not jac:
+        return
+    B = np.empty((n, NPm))
+    for a in range(n):
+        for k in range(NPm):
+            B[a, k] = -w[n + n * n + a * NPm + k]
+    d0 = solve(A, B)  # dy(0)/dp of the fixed point
+    for i in range(Y.shape[0]):
+        for a in range(n):
+            for k in range(NPm):
+                acc = 0.0
+                for b in range(n):
+                    acc += Ph[i, a, b] * d0[b, k]
+                Sp[i, a, k] += acc
+
+
+@njit(**JIT)
 def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     """Periodic steady state by Newton shooting on y(0) (``y0`` (S,), updated in place;
     all zeros: a cold start, one period from rest first). On return Y (L+1, S) is the
@@ -156,7 +182,6 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     >>> bool(abs(Y[L, 0] - Y[0, 0]) < 1e-9)  # periodic: back to its start
     True
     """
-    L = Y.shape[0] - 1
     level = 2 if jac else 1
     w = np.zeros(NW)
     cold = True
@@ -190,23 +215,7 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
         if not np.isfinite(step):
             return -1
         if step <= stol * big:
-            for i in range(L + 1):  # first-order step onto the fixed point
-                for a in range(S):
-                    for b in range(S):
-                        Y[i, a] += Ph[i, a, b] * dy[b]
-            if jac:
-                B = np.empty((S, NPm))
-                for a in range(S):
-                    for k in range(NPm):
-                        B[a, k] = -w[S + S * S + a * NPm + k]
-                d0 = solve(A, B)  # dy(0)/dp of the fixed point
-                for i in range(L + 1):
-                    for a in range(S):
-                        for k in range(NPm):
-                            acc = 0.0
-                            for b in range(S):
-                                acc += Ph[i, a, b] * d0[b, k]
-                            Sp[i, a, k] += acc
+            onto_fixed_point(A, dy, w, S, jac, Y, Ph, Sp)
             for a in range(S):
                 y0[a] += dy[a]
             return it + 1
@@ -454,23 +463,7 @@ def periodic_mass(p, m, Fh, h, s, u0, tol, maxit, jac, Y, Ph, Sp):
             if abs(du[a]) > stol * scale:
                 small = False
         if small:
-            for i in range(L + 1):  # first-order step onto the fixed point
-                for a in range(NU):
-                    for b in range(NU):
-                        Y[i, a] += Ph[i, a, b] * du[b]
-            if jac:
-                B = np.empty((NU, NPm))
-                for a in range(NU):
-                    for k in range(NPm):
-                        B[a, k] = -w[NU + NU * NU + a * NPm + k]
-                d0 = solve(A, B)  # du(0)/dp of the fixed point
-                for i in range(L + 1):
-                    for a in range(NU):
-                        for k in range(NPm):
-                            acc = 0.0
-                            for b in range(NU):
-                                acc += Ph[i, a, b] * d0[b, k]
-                            Sp[i, a, k] += acc
+            onto_fixed_point(A, du, w, NU, jac, Y, Ph, Sp)
             for a in range(NU):
                 u0[a] += du[a]
             return it + 1
