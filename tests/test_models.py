@@ -18,7 +18,7 @@ def test_names_and_help_import_no_numba():
     code = ("import sys; from bwuq import models; from bwuq.cli import build_parser; build_parser(); "
             "print(models.names(), 'numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "('boucwen',) False"
+    assert out.strip() == "('boucwen', 'asymmetric', 'pinched') False"
 
 
 def test_boucwen_declares_the_kernels_parameters_with_units():
@@ -44,8 +44,9 @@ def test_models_command_lists_parameters_symbols_and_units(capsys):
     for name, sym in (("alpha", "α"), ("beta", "β"), ("gamma", "γ"), ("F0", "F₀")):
         assert any(line.split()[:2] == [name, sym] for line in out.splitlines()), name
     assert main(["models", "--json"]) == 0
-    (d,) = json.loads(capsys.readouterr().out)
-    assert [p["name"] for p in d["parameters"]] == list(ALL_NAMES)
+    listed = {d["name"]: d for d in json.loads(capsys.readouterr().out)}
+    assert list(listed) == list(models.names())  # every registered class, in registration order
+    assert [p["name"] for p in listed["boucwen"]["parameters"]] == list(ALL_NAMES)
 
 
 def test_outputs_name_their_model_and_unknown_models_exit_2(tmp_path, set1_folder, capsys):
@@ -72,7 +73,7 @@ def test_outputs_name_their_model_and_unknown_models_exit_2(tmp_path, set1_folde
     assert len(err) == 1 and "isolator.toml: unknown model 'dahl'; known models: boucwen" in err[0]
     with pytest.raises(SystemExit) as e:  # argparse's one line
         main(["identify", str(set1_folder), "--model", "dahl"])
-    assert e.value.code == 2 and "invalid choice: 'dahl' (choose from 'boucwen')" in capsys.readouterr().err
+    assert e.value.code == 2 and f"invalid choice: 'dahl' (choose from {', '.join(map(repr, models.names()))})" in capsys.readouterr().err
 
 
 def test_a_fingerprint_without_a_model_is_boucwens():

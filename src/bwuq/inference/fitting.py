@@ -196,11 +196,47 @@ def _lm(res: Residual, par: Coordinates, theta0, max_nfev, free=None):
         J = res.jacobian(p) @ T[:, free]
         return np.where(np.isfinite(J), J, 0.0)
 
+    u0 = theta0[free]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        sol = least_squares(fun, theta0[free], jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                            max_nfev=max_nfev, x_scale="jac")
+        # a class on the generated kernels: the directions the data do not fix at the start are held there
+        B = fixed_directions(jac(u0)) if isinstance(par, Coordinates) and free.size else None
+        if B is None:
+            sol = least_squares(fun, u0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                                max_nfev=max_nfev, x_scale="jac")
+        else:
+            sol = least_squares(lambda xi: fun(u0 + B @ xi), np.zeros(B.shape[1]), jac=lambda xi: jac(u0 + B @ xi) @ B,
+                                method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev, x_scale="jac")
+            sol.x = u0 + B @ sol.x
     return full(sol.x), sol
+
+
+def fixed_directions(J) -> np.ndarray | None:
+    """An orthonormal basis (in the coordinates of J's columns) of the directions the data fix
+    at a start: the complement of the null vectors of the column-scaled Jacobian ``J``
+    (:data:`UNIDENTIFIED`); None when there are none to hold. LM steps in this basis, so that
+    a class richer than the tests (the generalised Bouc-Wen's psi on the sign combinations
+    they never visit) keeps its start there (Bouc-Wen's fit) instead of wandering along
+    them at no cost; their standard errors are infinite (:func:`_covariance`).
+
+    Examples
+    --------
+    >>> B = fixed_directions(np.array([[1.0, 1.0], [2.0, 2.0]]))  # only u0 + u1 is fixed
+    >>> np.abs(B.ravel() * np.sqrt(2)).round(12).tolist()
+    [1.0, 1.0]
+    >>> fixed_directions(np.eye(2)) is None
+    True
+    """
+    J = np.where(np.isfinite(J), J, 0.0)
+    scale = np.linalg.norm(J, axis=0)
+    scale[~(scale > 0)] = 1.0
+    _, sv, Vt = np.linalg.svd(J / scale, full_matrices=True)
+    sv = np.r_[sv, np.zeros(Vt.shape[0] - sv.size)]  # more parameters than residuals: the rest is null too
+    null = sv <= UNIDENTIFIED * sv[:1].max(initial=0.0)
+    if not null.any() or null.all():
+        return None
+    Q, _ = np.linalg.qr((Vt[~null] * scale).T)  # the row space, back in J's own coordinates
+    return Q
 
 
 def run_start(res: Residual, par: Coordinates, start: Params, label: dict, max_nfev=2000,
@@ -234,6 +270,26 @@ def run_start(res: Residual, par: Coordinates, start: Params, label: dict, max_n
     return StartResult(label, params, cost, status, sol.message, nfev, theta)
 
 
+UNIDENTIFIED = 1e-10  # a singular value of the column-scaled J below this share of the largest: a direction unfixed
+
+
+def unidentified(null, T) -> np.ndarray:
+    """(P,) True for the entries of p that move along a direction of theta the data do not fix:
+    ``null`` (k, free) the null vectors of the column-scaled Jacobian (its singular values
+    below UNIDENTIFIED of the largest), mapped by dp/dtheta ``T``. An over-parameterised class
+    shows them: the generalised Bouc-Wen's psi on the sign combinations the tests never visit.
+
+    Examples
+    --------
+    >>> unidentified(np.array([[0.6, 0.8, 0.0]]), np.eye(3)).tolist()
+    [True, True, False]
+    >>> unidentified(np.empty((0, 3)), np.eye(3)).tolist()
+    [False, False, False]
+    """
+    loose = np.any(np.abs(null) > 1e-6, axis=0)  # theta's entries along such a direction
+    return np.any(np.abs(T[:, loose]) > 0, axis=1) if loose.any() else np.zeros(T.shape[0], dtype=bool)
+
+
 def _covariance(J, T, par: Coordinates, s2: float = 1.0) -> tuple[dict, np.ndarray]:
     """Standard errors and correlation of the reported parameters from ``s2 (J^T J)^-1`` in
     theta (J over the free entries), mapped by dp/dtheta ``T`` (delta method)."""
@@ -244,10 +300,16 @@ def _covariance(J, T, par: Coordinates, s2: float = 1.0) -> tuple[dict, np.ndarr
     scale = np.linalg.norm(J, axis=0)
     scale[~(scale > 0)] = 1.0
     Js = J / scale
-    cov_t = s2 * np.linalg.pinv(Js.T @ Js) / np.outer(scale, scale)
+    _, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    fixed = sv > UNIDENTIFIED * sv[:1].max(initial=0.0)  # the directions the data fix
+    cov_t = s2 * (Vt[fixed].T / sv[fixed] ** 2) @ Vt[fixed] / np.outer(scale, scale)  # (J^T J)^-1 on them
     keys, P = par.reported, len(par.p_names)
     idx = [par.p_names.index(n) for n in keys]
     full = T @ cov_t @ T.T
+    loose = unidentified(Vt[~fixed], T)  # on the others the variance is infinite, not the 0 a pseudo-inverse gives
+    full[loose, :] = np.nan
+    full[:, loose] = np.nan
+    full[loose, loose] = np.inf
     cov = full[np.ix_(idx, idx)]
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(all="ignore"):

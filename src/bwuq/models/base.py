@@ -245,7 +245,8 @@ class Model:
         >>> m.derived_text(m.params(b=1.0, alpha=2.0, beta=0.5, gamma=0.5, n=1.0))
         'z_m = 2 (eq. 6)'
         """
-        return "; ".join(f"{d.name} = {getattr(params, d.name):.6g}" + (f" ({d.equation})" if d.equation else "")
+        values = self.derived_values(params.to_array()[None, :])
+        return "; ".join(f"{d.name} = {float(values[d.name][0]):.6g}" + (f" ({d.equation})" if d.equation else "")
                          for d in self.derived)
 
     @property
