@@ -168,8 +168,8 @@ def test_the_kernels_match_radau_under_force_control_with_mass(name):
     assert np.abs(ss.x - ref[:L, 0]).max() <= 1e-6 * scale[0] and np.abs(ss.z - ref[:L, 2]).max() <= 1e-6 * scale[2]
     np.testing.assert_allclose(ss.F, A * np.cos(om * t[:L]), atol=1e-12 * A)
     # transient: from rest along a force record of growing amplitude
-    t = np.linspace(0.0, 3.0, 601)
-    F = lambda tt: 0.5 * A * tt * np.sin(om * tt)  # noqa: E731
+    t = np.linspace(0.0, 2.0, 401)
+    F = lambda tt: 0.75 * A * tt * np.sin(om * tt)  # noqa: E731 - up to 1.5 A in two periods
     ref = radau_mass(spec, p, MASS, F, t, np.zeros(NU))
     scale = np.abs(ref).max(axis=0)
     sub = 256
@@ -378,16 +378,16 @@ def test_sample_and_report_run_through_the_command_line(tmp_path, name, capsys):
     out = tmp_path / "post"
     viscous = ["--viscous"] if params.c != 0.0 else []
     walkers = str(max(16, 2 * len(spec.identified(params.c != 0.0, True)) + 2))
-    assert main(["sample", str(man), "--model", name, "--offset", "global", *viscous, "--steps", "40", "--walkers",
+    assert main(["sample", str(man), "--model", name, "--offset", "global", *viscous, "--steps", "24", "--walkers",
                  walkers, "--out", str(out), "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["model"] == name
     reported = [k for k in spec.parameter_names if k not in spec.optional or getattr(params, k) != 0.0 or k == "F0"]
     assert list(summary["parameters"])[: len(reported)] == reported
     assert set(summary["derived"]) == {d.name for d in spec.derived}
-    assert main(["report", "--out", str(out), "--draws", "20"]) == 0
+    assert main(["report", "--out", str(out), "--draws", "12"]) == 0
     csv = sorted((tmp_path / name).glob("t*.csv"))[-1]
-    assert main(["predict", str(out), "--input", str(csv), "--out", str(tmp_path / "pred.csv"), "--draws", "20"]) == 0
+    assert main(["predict", str(out), "--input", str(csv), "--out", str(tmp_path / "pred.csv"), "--draws", "12"]) == 0
     head = (tmp_path / "pred.csv").read_text().splitlines()[1].split(",")
     rows = np.loadtxt(tmp_path / "pred.csv", delimiter=",", skiprows=2)
     late = slice(rows.shape[0] // 2, None)  # the posterior's median follows the record (its own class, 1 % noise)

@@ -116,16 +116,15 @@ def strengths(P) -> dict:
 
 
 def starts(exp) -> list:
-    """The symmetric Bouc-Wen fit (its pipeline, hand-tuned and fast) with beta = beta1 and the
-    asymmetric terms 0, and Bouc-Wen's start from the loops' geometry mapped the same way."""
+    """The symmetric Bouc-Wen fit (its equation residual: hand-tuned and fast) with beta = beta1 and the
+    asymmetric terms 0 (the class nests it), or, where it fails, Bouc-Wen's start from the
+    loops' geometry mapped the same way."""
     from ..inference.fitting import IdentificationError, identify
     from .boucwen.starts import loop_start
-    pairs = []
     try:
-        pairs.append(("boucwen fit", identify(exp, viscous=True).params))
-    except IdentificationError:
-        pass
-    pairs.append(("loop geometry", loop_start(exp)))
+        pairs = [("boucwen fit", identify(exp, residual="equation", viscous=True).params)]
+    except IdentificationError:  # no symmetric fit to start from
+        pairs = [("loop geometry", loop_start(exp))]
     return [(o, _from_boucwen(s)) for o, s in pairs]
 
 

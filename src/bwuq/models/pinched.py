@@ -112,17 +112,15 @@ def force(p, x, xd, y, fy, fp, fu):
 
 
 def starts(exp) -> list:
-    """The symmetric Bouc-Wen fit (its pipeline) and Bouc-Wen's start from the loops'
-    geometry, each with a shallow and a deep pinch (zeta1 0.1 and 0.5) of width 0.3 z_u
+    """The symmetric Bouc-Wen fit (its equation residual; where it fails, Bouc-Wen's start from the
+    loops' geometry) with a shallow and a deep pinch (zeta1 0.1 and 0.5) of width 0.3 z_u
     centred at q = 0.1."""
     from ..inference.fitting import IdentificationError, identify
     from .boucwen.starts import loop_start
-    pairs = []
     try:
-        pairs.append(("boucwen fit", identify(exp, viscous=True).params))
-    except IdentificationError:
-        pass
-    pairs.append(("loop geometry", loop_start(exp)))
+        pairs = [("boucwen fit", identify(exp, residual="equation", viscous=True).params)]
+    except IdentificationError:  # no symmetric fit to start from
+        pairs = [("loop geometry", loop_start(exp))]
     out = []
     for o, s in pairs:
         zu = z_max(s.alpha, s.beta, s.gamma, s.n)
