@@ -105,6 +105,7 @@ def generic(name: str) -> None:
     from bwuq import models
     from bwuq.inference.residuals import ModelResidual
     from bwuq.numerics.generic import compiled
+    from bwuq.errors import ModelError
     from bwuq.response.simulation import sine_experiment, steady_state, transient
     models.register("dahl", "dahl_model:MODEL")  # tests/ is this script's folder: on the path
     spec = models.get(name)
@@ -123,7 +124,10 @@ def generic(name: str) -> None:
     exp = sine_experiment(models.get().params(**dict(models.get().example)), "force", [(20.0, 1.0)], N=3, L=16,
                           mass=1.0)
     ModelResidual(exp, spec).both(params.to_array())
-    steady_state(params, "force", np.array([0.0, 20.0, 0.0]), mass=1.0, L=16, substeps=2)
+    try:  # compiled by its first call, whether this class's shooting converges at this force or not
+        steady_state(params, "force", np.array([0.0, 20.0, 0.0]), mass=1.0, L=16, substeps=2)
+    except ModelError:
+        pass
     transient(params, "force", t, 20.0 * np.sin(t), mass=1.0, substeps=2)
     compiled(spec).transient_mass_jac(params.to_array(), 1.0, F, 0.05, 2, np.zeros(S + 2), np.empty((16, S + 2)),
                                       np.empty((16, S + 2, P)))
