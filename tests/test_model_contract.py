@@ -181,6 +181,20 @@ def test_the_kernels_match_radau_under_force_control_with_mass(name):
     assert np.abs(z.reshape(t.size, -1)[:, 0] - ref[:, 2]).max() <= 1e-6 * scale[2]
 
 
+def test_a_class_predicts_the_displacement_of_a_force_record():
+    """predict's simulation under force control with a mass (prediction.simulate_record) gives a
+    generated class's displacement from rest, against Radau (it gave back the input force once)."""
+    from bwuq.response.prediction import simulate_record
+    spec, params = example("dahl")
+    p, NU = params.to_array(), len(spec.states) + 2
+    A = loop_force(params)
+    t = np.linspace(0.0, 2.0, 401)
+    F = lambda tt: 0.75 * A * tt * np.sin(2 * np.pi * tt)  # noqa: E731
+    ref = radau_mass(spec, p, MASS, F, t, np.zeros(NU))[:, 0]
+    (x,) = simulate_record(p[None, :], "force", t, F(t), MASS, substeps=64, model="dahl")
+    assert np.abs(x - ref).max() <= 1e-5 * np.abs(ref).max()
+
+
 def force_experiment(name, eps=0.0, **kw):
     """A force-controlled experiment with mass of the class's example: two tests, the loops
     about 2.5 and 4 wide."""

@@ -144,7 +144,8 @@ def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8,
         spec = get(model)
         for d, q in enumerate(P):
             try:
-                out[d] = transient(spec.params(q), control, t, u, mass, substeps)[1]
+                x, F, _ = transient(spec.params(q), control, t, u, mass, substeps)
+                out[d] = F if control == "displacement" else x  # the output: the force, or the displacement
             except ModelError:
                 pass
         return out
