@@ -27,6 +27,7 @@ from .evaluators import make_residual
 from .residuals import Residual
 
 PENALTY = 1e30  # residual entries where the model has no steady state
+UNIDENTIFIED = 1e-10  # a singular value of the column-scaled J below this share of the largest: a direction unfixed
 
 
 @dataclasses.dataclass(frozen=True)
@@ -211,10 +212,32 @@ def _lm(res: Residual, par: Coordinates, theta0, max_nfev, free=None):
     return full(sol.x), sol
 
 
+def scaled_svd(J):
+    """The column-scaled Jacobian's singular directions: (scale, Vt, fixed, sv). ``J``'s non-finite
+    entries count as 0 (as LM's Jacobian has them); its columns are scaled to unit norm first
+    (theta's entries differ by many orders: beta ~ z_m^-n). ``Vt`` (k, k) holds the right
+    singular vectors, ``fixed`` (k,) marks those whose singular value is above UNIDENTIFIED of
+    the largest (the directions the data fix; with fewer rows than columns, the others are
+    not), ``sv`` (k,) the singular values (0 past the rows).
+
+    Examples
+    --------
+    >>> scale, Vt, fixed, sv = scaled_svd(np.array([[1.0, 1.0], [2.0, 2.0]]))
+    >>> scale.round(6).tolist(), fixed.tolist()
+    ([2.236068, 2.236068], [True, False])
+    """
+    J = np.where(np.isfinite(J), J, 0.0)
+    scale = np.linalg.norm(J, axis=0)
+    scale[~(scale > 0)] = 1.0
+    _, sv, Vt = np.linalg.svd(J / scale, full_matrices=True)
+    sv = np.r_[sv, np.zeros(Vt.shape[0] - sv.size)]  # more parameters than residuals: the rest is null too
+    return scale, Vt, sv > UNIDENTIFIED * sv[:1].max(initial=0.0), sv
+
+
 def fixed_directions(J) -> np.ndarray | None:
     """An orthonormal basis (in the coordinates of J's columns) of the directions the data fix
     at a start: the complement of the null vectors of the column-scaled Jacobian ``J``
-    (:data:`UNIDENTIFIED`); None when there are none to hold. LM steps in this basis, so that
+    (:func:`scaled_svd`); None when there are none to hold. LM steps in this basis, so that
     a class richer than the tests (the generalised Bouc-Wen's psi on the sign combinations
     they never visit) keeps its start there (Bouc-Wen's fit) instead of wandering along
     them at no cost; their standard errors are infinite (:func:`_covariance`).
@@ -227,15 +250,10 @@ def fixed_directions(J) -> np.ndarray | None:
     >>> fixed_directions(np.eye(2)) is None
     True
     """
-    J = np.where(np.isfinite(J), J, 0.0)
-    scale = np.linalg.norm(J, axis=0)
-    scale[~(scale > 0)] = 1.0
-    _, sv, Vt = np.linalg.svd(J / scale, full_matrices=True)
-    sv = np.r_[sv, np.zeros(Vt.shape[0] - sv.size)]  # more parameters than residuals: the rest is null too
-    null = sv <= UNIDENTIFIED * sv[:1].max(initial=0.0)
-    if not null.any() or null.all():
+    scale, Vt, fixed, _ = scaled_svd(J)
+    if fixed.all() or not fixed.any():
         return None
-    Q, _ = np.linalg.qr((Vt[~null] * scale).T)  # the row space, back in J's own coordinates
+    Q, _ = np.linalg.qr((Vt[fixed] * scale).T)  # the row space, back in J's own coordinates
     return Q
 
 
@@ -270,9 +288,6 @@ def run_start(res: Residual, par: Coordinates, start: Params, label: dict, max_n
     return StartResult(label, params, cost, status, sol.message, nfev, theta)
 
 
-UNIDENTIFIED = 1e-10  # a singular value of the column-scaled J below this share of the largest: a direction unfixed
-
-
 def unidentified(null, T) -> np.ndarray:
     """(P,) True for the entries of p that move along a direction of theta the data do not fix:
     ``null`` (k, free) the null vectors of the column-scaled Jacobian (its singular values
@@ -293,15 +308,9 @@ def unidentified(null, T) -> np.ndarray:
 def _covariance(J, T, par: Coordinates, s2: float = 1.0) -> tuple[dict, np.ndarray]:
     """Standard errors and correlation of the reported parameters from ``s2 (J^T J)^-1`` in
     theta (J over the free entries), mapped by dp/dtheta ``T`` (delta method)."""
-    # non-finite entries as the LM's Jacobian has them (_lm): 0. The time-domain residual from
-    # rest meets them where z = 0 with n < 1 (d|z|^n/dn = |z|^n ln|z|)
-    J = np.where(np.isfinite(J), J, 0.0)
-    # columns scaled to unit norm first: theta's entries differ by many orders (beta ~ z_m^-n)
-    scale = np.linalg.norm(J, axis=0)
-    scale[~(scale > 0)] = 1.0
-    Js = J / scale
-    _, sv, Vt = np.linalg.svd(Js, full_matrices=False)
-    fixed = sv > UNIDENTIFIED * sv[:1].max(initial=0.0)  # the directions the data fix
+    # non-finite entries count as 0 (scaled_svd): the time-domain residual from rest meets them
+    # where z = 0 with n < 1 (d|z|^n/dn = |z|^n ln|z|)
+    scale, Vt, fixed, sv = scaled_svd(J)
     cov_t = s2 * (Vt[fixed].T / sv[fixed] ** 2) @ Vt[fixed] / np.outer(scale, scale)  # (J^T J)^-1 on them
     keys, P = par.reported, len(par.p_names)
     idx = [par.p_names.index(n) for n in keys]
