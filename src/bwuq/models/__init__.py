@@ -9,7 +9,7 @@ Examples
 --------
 >>> from bwuq import models
 >>> models.names()
-('boucwen',)
+('boucwen', 'asymmetric', 'pinched')
 >>> models.get("boucwen").parameter_names
 ('b', 'alpha', 'beta', 'gamma', 'n', 'c', 'F0')
 """
@@ -25,6 +25,8 @@ __all__ = ["DEFAULT", "REGISTRY", "UnknownModelError", "get", "named_in", "names
 DEFAULT = "boucwen"
 REGISTRY: dict[str, str] = {
     "boucwen": "bwuq.models.boucwen.spec:MODEL",
+    "asymmetric": "bwuq.models.asymmetric:MODEL",
+    "pinched": "bwuq.models.pinched:MODEL",
 }
 
 
@@ -72,7 +74,7 @@ def get(name: str | None = None):
     >>> get("dahl")
     Traceback (most recent call last):
     ...
-    bwuq.models.UnknownModelError: unknown model 'dahl'; known models: boucwen
+    bwuq.models.UnknownModelError: unknown model 'dahl'; known models: boucwen, asymmetric, pinched
     """
     key = DEFAULT if name is None else name
     if key not in REGISTRY:
@@ -92,7 +94,7 @@ def named_in(data: dict, where) -> str:
     >>> named_in({"model": "lugre"}, "fit.json")
     Traceback (most recent call last):
     ...
-    bwuq.errors.RecordError: fit.json: unknown model 'lugre'; known models: boucwen
+    bwuq.errors.RecordError: fit.json: unknown model 'lugre'; known models: boucwen, asymmetric, pinched
     """
     from ..errors import RecordError
     name = data.get("model", DEFAULT) if isinstance(data, dict) else DEFAULT  # not a table: the caller says so

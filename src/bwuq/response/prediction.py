@@ -130,6 +130,30 @@ def load_source(path, draws: int = 200, seed: int = 0) -> Source:
     return src
 
 
+RECORD_TOL = 1e-4  # a class's transient: substeps doubled until the output moves by less than this part of its range
+RECORD_SUBSTEPS_MAX = 1024
+
+
+def _class_record(params, control, t, u, mass, substeps) -> np.ndarray:
+    """The output of a generated-kernel class along a record from rest (RK4 at fixed substeps
+    a sample): the substeps doubled from ``substeps`` until doubling them moves the output by
+    less than RECORD_TOL of its range (a stiff fit, as an MR damper's, needs hundreds; a fixed
+    count diverges), up to RECORD_SUBSTEPS_MAX. NaN where it never settles."""
+    from .simulation import transient
+    s, last = max(int(substeps), 1), None
+    while s <= RECORD_SUBSTEPS_MAX:
+        try:
+            y = transient(params, control, t, u, mass, s)[1 if control == "displacement" else 0]
+        except ModelError:
+            y = None
+        if y is not None and np.all(np.isfinite(y)):
+            if last is not None and np.max(np.abs(y - last)) <= RECORD_TOL * max(float(np.ptp(y)), 1e-300):
+                return y
+            last = y
+        s *= 2
+    return np.full(np.asarray(t).size, np.nan)
+
+
 def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8, model: str = DEFAULT):
     """The output along a record from rest for each parameter row of p (D, 7): the force
     under displacement control (z along the displacement path by kernels.path_z, to a
@@ -140,14 +164,9 @@ def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8,
     t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
     out = np.full((P.shape[0], t.size), np.nan)
     if model != DEFAULT:
-        from .simulation import transient
         spec = get(model)
         for d, q in enumerate(P):
-            try:
-                x, F, _ = transient(spec.params(q), control, t, u, mass, substeps)
-                out[d] = F if control == "displacement" else x  # the output: the force, or the displacement
-            except ModelError:
-                pass
+            out[d] = _class_record(spec.params(q), control, t, u, mass, substeps)
         return out
     if control == "displacement":
         nodes, at, xd, xdd = displacement_path(t, u)

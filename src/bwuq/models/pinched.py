@@ -1,0 +1,173 @@
+"""Bouc-Wen with Baber-Noori pinching, without degradation, as a registered class: a smooth
+stand-in for slack and backlash, where the loop narrows as the force passes through a band
+around q z_u after each reversal.
+
+    r = F0 + b x + c xdot + z
+    zdot = h(z) xdot [alpha - |z|^n (beta sgn(xdot z) + gamma)]
+    h(z) = 1 - zeta1 exp(-(z sgn(xdot) - q z_u)^2 / zeta2^2),  z_u = z_m = (alpha / (beta + gamma))^(1/n)
+
+0 <= zeta1 < 1 (the depth of the pinch), zeta2 > 0 (its width), q its centre as a share of
+z_u. With zeta1 = 0 it is Bouc-Wen's eq. 3; z_u is eq. 6's z_m.
+
+Examples
+--------
+>>> from bwuq import models
+>>> m = models.get("pinched")
+>>> m.parameter_names
+('b', 'alpha', 'beta', 'gamma', 'n', 'zeta1', 'zeta2', 'q', 'c', 'F0')
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .base import Model, Parameter, State
+from .boucwen.params import N_RANGE, z_max
+
+__all__ = ["MODEL", "force", "rate"]
+
+TINY = 1e-300  # |z| is floored here before its logarithm
+JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
+
+
+@njit(**JIT)
+def rate(p, x, xd, y, f, fy, fp, fu):
+    """zdot = h(z) g, g = xdot (alpha - |z|^n psi), psi = beta sgn(xdot z) + gamma, with its
+    derivatives by z, p = (b, alpha, beta, gamma, n, zeta1, zeta2, q, c, F0) and (x, xdot).
+
+    Examples
+    --------
+    >>> f, fy, fp, fu = np.empty(1), np.empty((1, 1)), np.empty((1, 10)), np.empty((1, 2))
+    >>> p = np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.5, 0.2, 0.0, 0.0])
+    >>> rate(p, 0.0, 1.0, np.array([1.0]), f, fy, fp, fu)
+    >>> float(f[0])  # zeta1 = 0: Bouc-Wen's 2 - (0.5 + 0.5) 1
+    1.0
+    """
+    z = y[0]
+    alpha, beta, gamma, n, z1, z2, q = p[1], p[2], p[3], p[4], p[5], p[6], p[7]
+    sd = 1.0 if xd > 0 else (-1.0 if xd < 0 else 0.0)
+    sz = 1.0 if z > 0 else -1.0
+    a = max(abs(z), TINY)
+    la = np.log(a)
+    zn = np.exp(n * la)
+    psi = beta * sd * sz + gamma
+    k = alpha - zn * psi
+    g = xd * k
+    gz = -xd * n * zn / a * sz * psi
+    # the pinch: h = 1 - zeta1 E, E = exp(-u^2 / zeta2^2), u = z sgn(xdot) - q z_u
+    s = beta + gamma
+    E, hz, hzu, zu, lzu = 0.0, 0.0, 0.0, 0.0, 0.0
+    if s > 0 and alpha > 0 and n > 0:
+        lzu = (np.log(alpha) - np.log(s)) / n
+        zu = np.exp(lzu)
+        u = z * sd - q * zu
+        E = np.exp(-(u * u) / (z2 * z2))
+        c2 = 2.0 * z1 * E * u / (z2 * z2)  # -zeta1 dE/du
+        hz = c2 * sd
+        hzu = -c2 * q
+        fp[0, 5] = -E * g
+        fp[0, 6] = -z1 * E * 2.0 * u * u / (z2 * z2 * z2) * g
+        fp[0, 7] = -c2 * zu * g
+    else:
+        fp[0, 5] = 0.0
+        fp[0, 6] = 0.0
+        fp[0, 7] = 0.0
+    h = 1.0 - z1 * E
+    f[0] = h * g
+    fy[0, 0] = h * gz + g * hz
+    fu[0, 0] = 0.0
+    fu[0, 1] = h * k
+    # through g, and through z_u = (alpha / s)^(1/n) in h
+    gzu = g * hzu * zu
+    fp[0, 0] = 0.0
+    fp[0, 1] = h * xd + gzu / (n * alpha) if alpha > 0 else h * xd
+    fp[0, 2] = -h * xd * zn * sd * sz - (gzu / (n * s) if s > 0 else 0.0)
+    fp[0, 3] = -h * xd * zn - (gzu / (n * s) if s > 0 else 0.0)
+    fp[0, 4] = -h * xd * psi * zn * la - gzu * lzu / n
+    fp[0, 8] = 0.0
+    fp[0, 9] = 0.0
+
+
+@njit(**JIT)
+def force(p, x, xd, y, fy, fp, fu):
+    """r = F0 + b x + c xdot + z; dr/d(x, xdot) = (b, c).
+
+    Examples
+    --------
+    >>> fy, fp, fu = np.empty(1), np.empty(10), np.empty(2)
+    >>> p = np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.3, 0.5, 0.2, 0.0, 3.0])
+    >>> float(force(p, 2.0, 0.0, np.array([1.0]), fy, fp, fu))
+    6.0
+    """
+    fy[0] = 1.0
+    for k in range(10):
+        fp[k] = 0.0
+    fp[0] = x
+    fp[8] = xd
+    fp[9] = 1.0
+    fu[0] = p[0]
+    fu[1] = p[8]
+    return p[9] + p[0] * x + p[8] * xd + y[0]
+
+
+def starts(exp) -> list:
+    """The symmetric Bouc-Wen fit (its equation residual; where it fails, Bouc-Wen's start from the
+    loops' geometry) with a shallow and a deep pinch (zeta1 0.1 and 0.5) of width 0.3 z_u
+    centred at q = 0.1."""
+    from ..inference.fitting import IdentificationError, identify
+    from .boucwen.starts import loop_start
+    pairs = [("loop geometry", loop_start(exp))]
+    try:
+        pairs.insert(0, ("boucwen fit", identify(exp, viscous=True).params))
+    except IdentificationError:  # no symmetric fit to start from
+        pass
+    out = []
+    for o, s in pairs:
+        zu = z_max(s.alpha, s.beta, s.gamma, s.n)
+        width = 0.3 * zu if np.isfinite(zu) and zu > 0 else float(np.median(exp.force_amplitude))
+        out += [(f"{o}, pinch {d}", MODEL.params(b=s.b, alpha=s.alpha, beta=s.beta, gamma=s.gamma, n=s.n, zeta1=d,
+                                                  zeta2=width, q=0.1, c=s.c, F0=s.F0)) for d in (0.1, 0.5)]
+    return out
+
+
+def runaway(params, exp) -> bool:
+    """Bouc-Wen's rule (b or alpha beyond 1e3 K, alpha below 1e-6 K, n outside N_RANGE), and a
+    pinch outside 0 <= zeta1 < 1."""
+    from ..data.loops import data_scales
+    K, _ = data_scales(exp)
+    return (abs(params.b) > 1e3 * K or abs(params.alpha) > 1e3 * K or params.alpha < 1e-6 * K
+            or not N_RANGE[0] <= params.n <= N_RANGE[1] or not 0.0 <= params.zeta1 < 1.0)
+
+
+_SHAPE = "force_power_per_displacement"
+MODEL = Model(
+    name="pinched",
+    title="Bouc-Wen with Baber-Noori pinching",
+    equations=("r = F0 + b x + c xdot + z",
+               "zdot = h(z) xdot [alpha - |z|^n (beta sgn(xdot z) + gamma)]",
+               "h(z) = 1 - zeta1 exp(-(z sgn(xdot) - q z_u)^2 / zeta2^2), z_u = (alpha / (beta + gamma))^(1/n)"),
+    parameters=(Parameter("b", "b", "stiffness", "post-yield (elastic) stiffness"),
+                Parameter("alpha", "α", "stiffness", "hysteretic stiffness", (0.0, None)),
+                Parameter("beta", "β", _SHAPE, "shape of the loop (with gamma: z_u)"),
+                Parameter("gamma", "γ", _SHAPE, "shape of the loop (with beta)"),
+                Parameter("n", "n", "dimensionless", "smoothness of the yield", N_RANGE),
+                Parameter("zeta1", "ζ₁", "dimensionless", "depth of the pinch", (0.0, 1.0)),
+                Parameter("zeta2", "ζ₂", "force", "width of the pinch", (0.0, None)),
+                Parameter("q", "q", "dimensionless", "centre of the pinch, a share of z_u"),
+                Parameter("c", "c", "damping", "viscous coefficient (--viscous)"),
+                Parameter("F0", "F₀", "force", "force offset (--offset global)")),
+    states=(State("z", "z", "force", "hysteretic force"),),
+    residuals=("output", "time"),
+    derived=(Parameter("z_u", "z_u", "force", "the largest |z| of a loop, [alpha / (beta + gamma)]^(1/n) (eq. 6)",
+                       equation="eq. 6"),),
+    rate=rate,
+    force=force,
+    starts=starts,
+    runaway=runaway,
+    controls=("displacement", "force"),
+    derive=lambda P: {"z_u": z_max(P[:, 1], P[:, 2], P[:, 3], P[:, 4])},
+    trace="zeta1",
+    example=(("b", 0.05), ("alpha", 1.0), ("beta", 0.5), ("gamma", 0.3), ("n", 1.5), ("zeta1", 0.6),
+             ("zeta2", 0.25), ("q", 0.1), ("c", 0.0), ("F0", 0.0)),
+)
