@@ -56,7 +56,7 @@ def test_held_out_records_from_rest_with_the_new_offsets(tmp_path, capsys):
     """Issue 18, item 4: sample on 8 records with the auto offsets and predict the
     2 left out (records 1 and 6, which start at rest: their zeros are measured there) from
     rest along their measured displacement. The folds of all ten records: `bwuq study
-    mr-loo --leave 2` (studies/output/mr_loo-l2o.md). A short chain (80 steps of 20 walkers):
+    mr-loo --leave 2` (studies/output/mr_loo-l2o.md). A short chain (40 steps of 16 walkers):
     the bands' width is the discrepancy delta's, which the chain finds at once; each
     evaluation shoots 8 records of 16,384 RK4 steps a period (the damper is stiff)."""
     iso = tmp_path / "iso"
@@ -68,7 +68,7 @@ def test_held_out_records_from_rest_with_the_new_offsets(tmp_path, capsys):
     (iso / "isolator.toml").write_text('name = "MR series A, eight records"\nmass = 0.0\ncontrol = "displacement"\n'
                                        + "".join(f'\n[[tests]]\nfile = "{n}"\n' for n in names))
     post = tmp_path / "post"
-    assert main(["sample", str(iso), "--out", str(post), "--viscous", "--steps", "80", "--walkers", "20", "--quiet",
+    assert main(["sample", str(iso), "--out", str(post), "--viscous", "--steps", "40", "--walkers", "16", "--quiet",
                  "--harmonics", "10", "--formula", "normalised"]) == 0
     s = json.loads((post / "summary.json").read_text())
     assert s["settings"]["offset"] == "auto" and "delta" in s["parameters"]

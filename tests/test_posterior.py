@@ -198,14 +198,14 @@ def test_calibration_twenty_replicates():
     """The study of studies/calibration.py at 20 replicates: >= 14 of 20 90 % intervals cover.
 
     A calibrated posterior covers with p = 0.9: P(X <= 13 | Binomial(20, 0.9)) = 0.24 % per
-    parameter is the false alarm. 200 steps x 32 walkers (tau ~ 12-14 steps, 5 tau
-    discarded) leave an ESS of ~350 per replicate (1,200 with 600 steps): the HDI ends then
-    carry a Monte Carlo error of ~0.13 posterior sd, which lowers the coverage by
-    z phi(z) s^2 = 0.3 % (0.07 % with 600 steps), and the false alarm rises to 0.27 %; the
-    replicates and the threshold, hence the power, are unchanged. workers=1: the replicates
+    parameter is the false alarm. 120 steps x 32 walkers (tau ~ 12-14 steps, 5 tau
+    discarded) leave an ESS of ~130 per replicate: the HDI ends then carry a Monte Carlo
+    error of ~0.19 posterior sd, which lowers the coverage by z phi(z) s^2 = 0.6 %, and the
+    false alarm rises to ~0.35 %; the replicates and the threshold, hence the power, are
+    unchanged (measured: 17-19 of 20 cover at 200 steps, 17 at 120, in 42 and 30 s). workers=1: the replicates
     run in this process (the test already has a core of its own under pytest-xdist)."""
     import calibration
-    rows = calibration.run(replicates=20, seed=101, steps=200, walkers=32, workers=1, progress=False,
+    rows = calibration.run(replicates=20, seed=101, steps=120, walkers=32, workers=1, progress=False,
                            kinds=("output",))
     cov = calibration.coverage(rows)["output"]
     assert set(cov) == set(calibration.NAMES)

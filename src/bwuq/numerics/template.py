@@ -189,7 +189,7 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
         cold = cold and y0[a] == 0.0
     if cold:
         w[:S] = y0
-        if not rk4(p, X, XD, h, s, w, 0, Y, Ph, Sp):
+        if not rk4(p, X, XD, h, s, w, np.int64(0), Y, Ph, Sp):
             return -1
         y0[:] = w[:S]
     stol = np.sqrt(tol)
@@ -215,7 +215,7 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
         if not np.isfinite(step):
             return -1
         if step <= stol * big:
-            onto_fixed_point(A, dy, w, S, jac, Y, Ph, Sp)
+            onto_fixed_point(A, dy, w, np.int64(S), jac, Y, Ph, Sp)
             for a in range(S):
                 y0[a] += dy[a]
             return it + 1
@@ -273,7 +273,7 @@ def transient(p, X, XD, h, s, x, xd, y0, Y, F):
     the samples' x, xd. Returns False where the state became non-finite."""
     w = np.zeros(NW)
     w[:S] = y0
-    ok = rk4(p, X, XD, h, s, w, 0, Y, Y[:0].reshape((0, S, S)), Y[:0].reshape((0, S, NPm)))
+    ok = rk4(p, X, XD, h, s, w, np.int64(0), Y, Y[:0].reshape((0, S, S)), Y[:0].reshape((0, S, NPm)))
     forces(p, x, xd, Y, F)
     return ok
 
@@ -287,7 +287,7 @@ def transient_jac(p, X, XD, h, s, x, xd, Y, F, G):
     w = np.zeros(NW)
     Ph = np.empty((n, S, S))
     Sp = np.empty((n, S, NPm))
-    ok = rk4(p, X, XD, h, s, w, 2, Y, Ph, Sp)
+    ok = rk4(p, X, XD, h, s, w, np.int64(2), Y, Ph, Sp)
     fy, fp, fu = np.empty(S), np.empty(NPm), np.empty(2)
     for i in range(n):
         F[i] = force(p, x[i], xd[i], Y[i], fy, fp, fu)
@@ -435,7 +435,7 @@ def periodic_mass(p, m, Fh, h, s, u0, tol, maxit, jac, Y, Ph, Sp):
     if cold:
         for _ in range(3):
             w[:NU] = u0
-            if not rk4_mass(p, m, Fh, h, s, w, 0, Y, Ph, Sp):
+            if not rk4_mass(p, m, Fh, h, s, w, np.int64(0), Y, Ph, Sp):
                 return -1
             u0[:] = w[:NU]
     stol = np.sqrt(tol)
@@ -463,7 +463,7 @@ def periodic_mass(p, m, Fh, h, s, u0, tol, maxit, jac, Y, Ph, Sp):
             if abs(du[a]) > stol * scale:
                 small = False
         if small:
-            onto_fixed_point(A, du, w, NU, jac, Y, Ph, Sp)
+            onto_fixed_point(A, du, w, np.int64(NU), jac, Y, Ph, Sp)
             for a in range(NU):
                 u0[a] += du[a]
             return it + 1
@@ -520,7 +520,7 @@ def transient_mass(p, m, Fh, h, s, u0, U):
     steps. Returns False where the state became non-finite."""
     w = np.zeros(NWM)
     w[:NU] = u0
-    return rk4_mass(p, m, Fh, h, s, w, 0, U, np.empty((0, NU, NU)), np.empty((0, NU, NPm)))
+    return rk4_mass(p, m, Fh, h, s, w, np.int64(0), U, np.empty((0, NU, NU)), np.empty((0, NU, NPm)))
 
 
 @njit(**JIT)
@@ -530,4 +530,4 @@ def transient_mass_jac(p, m, Fh, h, s, u0, U, Sp):
     False where the state became non-finite."""
     w = np.zeros(NWM)
     w[:NU] = u0
-    return rk4_mass(p, m, Fh, h, s, w, 2, U, np.empty((0, NU, NU)), Sp)
+    return rk4_mass(p, m, Fh, h, s, w, np.int64(2), U, np.empty((0, NU, NU)), Sp)
