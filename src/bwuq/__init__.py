@@ -13,11 +13,11 @@ Names are imported on first use (PEP 562), so that ``bwuq --help`` stays fast.
 
 __version__ = "0.1.0"
 
-__all__ = ["load", "identify", "sample", "predict", "report", "simulate",
+__all__ = ["load", "identify", "sample", "predict", "report", "simulate", "compare",
            "BoucWen", "Experiment", "Fit", "Posterior", "Prior", "Prediction",
            "BwuqError", "RecordError", "ModelError", "IdentificationError", "__version__"]
 
-_WHERE = {"load": "pipeline", "identify": "pipeline", "sample": "pipeline", "predict": "pipeline",
+_WHERE = {"compare": "pipeline", "load": "pipeline", "identify": "pipeline", "sample": "pipeline", "predict": "pipeline",
           "report": "pipeline", "simulate": "pipeline", "BoucWen": "models.boucwen", "Experiment": "data.experiment",
           "Fit": "inference.fitting", "Posterior": "results", "Prior": "inference.posterior",
           "Prediction": "response.prediction", "BwuqError": "errors", "RecordError": "errors", "ModelError": "errors",

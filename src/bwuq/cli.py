@@ -493,6 +493,56 @@ def cmd_sample(args) -> int:
     return 0
 
 
+COMPARE_OUTPUTS = ("compare.json", "compare.md", "compare.html", "figures/elpd.png", "figures/held_out.png")
+
+
+def compare_models(text) -> list[str]:
+    """The classes of --models (comma-separated, each registered); every one when None."""
+    from .models import UnknownModelError, get, names
+    if text is None:
+        return list(names())
+    chosen = [m.strip() for m in text.split(",") if m.strip()]
+    if not chosen:
+        raise BwuqError("--models is empty: name at least one class (bwuq models lists them)")
+    for m in chosen:
+        try:
+            get(m)
+        except UnknownModelError as e:
+            raise BwuqError(f"--models: {e}") from None
+    return chosen
+
+
+def cmd_compare(args) -> int:
+    """Every class of --models identified and sampled (or, --fast, drawn from its Laplace
+    approximation) into OUT/<class>/, ranked by PSIS-LOO over tests with held-out
+    predictions from rest (bwuq.pipeline.compare); compare.json, compare.md, compare.html."""
+    from .outputs import FolderLock
+    from .pipeline import compare
+    from .reports.comparereport import write
+    models = compare_models(args.models)
+    if args.steps is not None and args.steps < 1:
+        raise BwuqError(f"--steps must be at least 1 (got {args.steps})")
+    if args.workers < 1:
+        raise BwuqError(f"--workers must be at least 1 (got {args.workers})")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise RecordError(out, "exists and is not a folder")
+    inputs = manifest_inputs(args.manifest)
+    for name in COMPARE_OUTPUTS + tuple(f"{m}/{f}" for m in models for f in (*SAMPLE_OUTPUTS, "chain.h5")):
+        check_writable(out / name, inputs, args.force)
+    manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period)
+    if exp.M < 2:
+        raise RecordError(manifest.path, f"leave-one-test-out needs two tests at least; the records give {exp.M}")
+    context = {"manifest": str(Path(manifest.path).resolve()), "isolator": manifest.name}
+    with FolderLock(out):
+        c = compare(exp, models, out, steps=args.steps, workers=args.workers, fast=args.fast, seed=args.seed,
+                    viscous=args.viscous, progress=not args.quiet, context=context)
+        paths = write(c, out, exp.units, exp.control)
+    print(c.text())
+    print(f"wrote {paths['compare.json']}, {paths['compare.md']} and {paths['compare.html']}")
+    return 0
+
+
 def _predict_paths(args):
     """Validate SOURCE, --input and --out before anything is computed or written."""
     src, rec, out = Path(args.source), Path(args.input), Path(args.out)
@@ -851,6 +901,22 @@ def build_parser() -> argparse.ArgumentParser:
                          "record's leading rest when it starts at rest, else none; 0 applies none)")
     pr.add_argument("--force", action="store_true", help="write over files that are not bwuq outputs")
     pr.set_defaults(func=cmd_predict)
+
+    cp = sub.add_parser("compare", help="rank the model classes by held-out prediction (PSIS-LOO over tests)")
+    cp.add_argument("manifest", help="isolator.toml (or its folder)")
+    cp.add_argument("--out", required=True, help="output folder: compare.{json,md,html} and a sample folder per class")
+    cp.add_argument("--models", default=None, help="comma-separated classes (default: every registered one)")
+    cp.add_argument("--steps", type=int, default=None, help="chain length (default: until 50 autocorrelation times)")
+    cp.add_argument("--workers", type=int, default=1, help="processes evaluating the walkers")
+    cp.add_argument("--fast", action="store_true",
+                    help="the Laplace approximation at each posterior's mode instead of the chains (approximate)")
+    cp.add_argument("--viscous", action="store_true", help="a viscous term c in every class that has one")
+    cp.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
+    cp.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)
+    cp.add_argument("--seed", type=int, default=0)
+    cp.add_argument("--quiet", action="store_true", help="no progress bars")
+    cp.add_argument("--force", action="store_true", help="write over files in OUT that are not bwuq outputs")
+    cp.set_defaults(func=cmd_compare)
 
     m = sub.add_parser("models", help="the registered model classes: parameters (symbols, units), states, residuals")
     m.add_argument("--json", action="store_true", help="as JSON")

@@ -14,10 +14,11 @@ from .errors import ModelError
 
 __all__ = ["DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset", "offset_mode",
            "likelihood_settings",
-           "check_sampleable", "fit_warnings", "identify", "sample", "predict", "report", "simulate"]
+           "check_sampleable", "compare", "fit_warnings", "identify", "log_posterior", "sample", "predict", "report", "simulate"]
 
 DEFAULT_HARMONICS = 15  # N
 DEFAULT_SAMPLES = 256  # L, samples per period
+LAPLACE_CHAINS = 4  # method="laplace": its independent draws stored as this many chains
 
 
 def load_manifest_experiment(manifest, harmonics: int = DEFAULT_HARMONICS, samples: int = DEFAULT_SAMPLES,
@@ -66,8 +67,8 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     loops are not centred on its zero at rest) are issued as RecordWarning; what was done
     and why is ``settings["offsets"]``. ``model``: a registered class (bwuq.models; None:
     Bouc-Wen), another than Bouc-Wen identified on its output residual from its own starts
-    (bwuq.inference.fitting.identify_class; ``formula``, ``constraint``, ``starts`` and ``z0`` are
-    Bouc-Wen's)."""
+    or ``starts`` given as a list of its Params (bwuq.inference.fitting.identify_class;
+    ``formula``, ``constraint``, "linear" starts and ``z0`` are Bouc-Wen's)."""
     import warnings
 
     from .errors import RecordWarning
@@ -80,8 +81,9 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     from .models import DEFAULT
     if model not in (None, DEFAULT):
         from .inference.fitting import identify_class
-        result = identify_class(exp, model, residual, weights, viscous, offset=plan.global_F0, fixed=fixed,
-                                offsets=plan.tests)
+        given = None if starts in (None, "paper") else list(starts)  # a list of the class's Params
+        result = identify_class(exp, model, residual, weights, viscous, starts=given, offset=plan.global_F0,
+                                fixed=fixed, offsets=plan.tests)
     else:
         result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint,
                      viscous=viscous, starts=_starts(exp, starts, viscous), offset=plan.global_F0,
@@ -138,10 +140,27 @@ def fit_warnings(fit, discrepancy: bool) -> list[str]:
     return [f"the model does not fit the records down to their noise: {misfit_words(a)} at the LM estimate; {what}"]
 
 
+def log_posterior(exp, fit, residual: str = "output", discrepancy: bool = True, priors: dict | None = None,
+                  offsets=None):
+    """The log-posterior (bwuq.inference.posterior.LogPosterior) ``sample`` draws from, for
+    ``fit`` on ``exp``: its formula, viscous term, offsets, z(0) and substeps, the default
+    priors with ``priors`` over them; ``offsets`` {test: F0_j} in place of the fit's own
+    (a held-out test's)."""
+    from .inference.posterior import LogPosterior, default_priors, priors_from_manifest
+    formula, viscous = int(fit.settings.get("formula", 1)), bool(fit.settings["viscous"])
+    offset, nz = "F0" in fit.names, exp.M if fit.settings.get("z0") is not None else 0
+    offsets = fit.test_offsets if offsets is None else offsets
+    pri = priors_from_manifest({k: str(v) for k, v in (priors or {}).items()},
+                               default_priors(exp, fit.params, formula, viscous, offset, nz, tuple(offsets)))
+    return LogPosterior(exp, fit.params, kind=residual, formula=formula, viscous=viscous, priors=pri,
+                        offset=offset, discrepancy=discrepancy, z0=fit.settings.get("z0"),
+                        substeps=fit.settings["substeps"], fixed=fit.settings.get("fixed") or {}, offsets=offsets)
+
+
 def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, seed: int = 0, workers: int = 1,
            priors: dict | None = None, out=None, resume: bool = False, residual: str = "output",
            discrepancy: bool = True, max_steps: int = 20000, progress: bool = True, context: dict | None = None,
-           on_replace=None):
+           on_replace=None, method: str = "emcee", draws: int = 400, engineering: bool = True):
     """The posterior (a :class:`bwuq.results.Posterior`) by emcee on the residual the LM
     used, started around ``fit`` (identified here when None); ``walkers`` None:
     sampling.default_walkers (32, or twice the sampled coordinates). In memory by default; with
@@ -150,27 +169,27 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     meanwhile). ``priors``: {name: Prior or "uniform(a, b)"} over the defaults
     (posterior.default_priors); ``context``: settings recorded beside the run's own (the
     manifest, the isolator's name); ``on_replace()`` is called when a fresh chain replaces an
-    older one in ``out``. Start warnings are issued as RecordWarning."""
+    older one in ``out``. Start warnings are issued as RecordWarning. ``method`` "laplace":
+    ``draws`` draws of the Laplace approximation at the posterior's mode
+    (bwuq.inference.laplace) instead of the chains, a first look (``bwuq compare --fast``):
+    nothing is written to ``out`` then, and the settings and warnings say it. ``engineering``
+    False leaves out the engineering quantities (a held-out fold's posterior, which needs none)."""
     import json
     import warnings
 
     from .inference import sampling
     from .errors import RecordWarning
     from .outputs import fingerprint, resolved
-    from .inference.posterior import LogPosterior, default_priors, priors_from_manifest
     from .results import Posterior
     if fit is None:
         fit = identify(exp, residual={"output": "pipeline"}.get(residual, residual))
-    formula, viscous = int(fit.settings.get("formula", 1)), bool(fit.settings["viscous"])
-    offset, nz = "F0" in fit.names, exp.M if fit.settings.get("z0") is not None else 0
-    pri = priors_from_manifest({k: str(v) for k, v in (priors or {}).items()},
-                               default_priors(exp, fit.params, formula, viscous, offset, nz, tuple(fit.test_offsets)))
-    logpost = LogPosterior(exp, fit.params, kind=residual, formula=formula, viscous=viscous, priors=pri,
-                           offset=offset, discrepancy=discrepancy, z0=fit.settings.get("z0"),
-                           substeps=fit.settings["substeps"], fixed=fit.settings.get("fixed") or {},
-                           offsets=fit.test_offsets)
+    viscous, offset = bool(fit.settings["viscous"]), "F0" in fit.names
+    logpost = log_posterior(exp, fit, residual, discrepancy, priors)
+    pri = logpost.priors
     q, se = sampling.lm_start(fit, logpost.coords)
     walkers = sampling.default_walkers(logpost.ndim) if walkers is None else walkers
+    if method == "laplace":
+        walkers = LAPLACE_CHAINS
     st = sampling.Settings(nwalkers=walkers, steps=steps, max_steps=max_steps, seed=seed, workers=workers,
                            progress=progress)
     lik = likelihood_settings(exp, fit, residual, discrepancy, walkers, pri)
@@ -183,7 +202,13 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
                 "selection": list(exp.selection), "units": exp.units.as_dict() if exp.units is not None else None}
     for w in sampling.start_warnings(logpost, q):
         warnings.warn(RecordWarning(w), stacklevel=2)
-    if out is None:
+    approx = None
+    if method == "laplace":
+        from .inference.laplace import backend as laplace_backend, laplace
+        approx = laplace(logpost, np.r_[q, logpost.initial_extra()], np.r_[se, np.full(len(logpost.extra_names), 0.1)])
+        backend = laplace_backend(logpost, approx, draws, walkers, seed)
+        settings.update(approximation="laplace", steps=backend.iteration)
+    elif out is None:
         backend = sampling.run(logpost, q, se, None, st)
     else:
         from .outputs import FolderLock
@@ -192,13 +217,22 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     dt = sampling.build_datatree(logpost, backend, st, settings)
     dt.attrs["bwuq_fingerprint"] = json.dumps(fp)
     dt.attrs["bwuq_model"] = fit.model
+    if approx is not None:
+        dt.attrs["bwuq_laplace"] = json.dumps({"mode": approx.mode.tolist(), "cov": approx.cov.tolist(),
+                                               "names": list(logpost.all_names), "free": approx.free})
     summary = sampling.summarize(dt, logpost, backend, st, settings)
     summary["fingerprint"] = fp
     summary["model"] = fit.model
     summary["lack_of_fit"] = fit.to_json()["lack_of_fit"]
     summary["diagnostics"]["warnings"] += fit_warnings(fit, discrepancy)
+    if approx is not None:
+        from .inference.laplace import FREE_SD
+        summary["diagnostics"]["warnings"].insert(0, (
+            f"approximate: {backend.iteration * walkers} draws of the Laplace approximation at the posterior's mode "
+            f"(a normal distribution; {approx.free} direction(s) the records do not fix left at an sd of {FREE_SD:g} coordinate scales), not "
+            "of the chains: run bwuq sample for the posterior itself"))
     summary["engineering"] = engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]),
-                                                 model=fit.model)
+                                                 model=fit.model) if engineering else None
     summary["units"] = exp.units.derived(fit.model) if exp.units is not None else None
     return Posterior(dt, summary, fit)
 
@@ -260,3 +294,23 @@ def simulate(out, params=None, control: str = "displacement", amplitudes=(2.0, 4
         raise ModelError(f"unknown control mode {control!r}")
     freqs = list(frequencies) if frequencies else [1.0 / (2 * np.pi)]
     return synthetic_isolator(Path(out), params or SET1, control, list(amplitudes), freqs, **kw)
+
+
+def compare(exp, models=None, out=None, steps: int | None = None, workers: int = 1, fast: bool = False,
+            seed: int = 0, viscous: bool = False, draws: int = 400, progress: bool = True, context: dict | None = None):
+    """The model classes ``models`` (names; None: every registered one) ranked by held-out
+    prediction on ``exp`` (bwuq.inference.comparison): each identified and sampled (``steps``
+    None: to convergence; ``fast``: ``draws`` draws of the Laplace approximation at its
+    posterior's mode instead), into ``out/<name>/`` (a sample folder) when ``out`` is given;
+    ``viscous``: the viscous term c in each class that has one. Returns a Comparison.
+
+    Examples
+    --------
+    >>> import bwuq
+    >>> c = bwuq.compare(bwuq.load(bwuq.simulate(tmp / "iso", eps=0.02, seed=3, periods=3), harmonics=5),
+    ...                  models=["boucwen"], fast=True, draws=400, progress=False)  # doctest: +SKIP
+    >>> c.best  # doctest: +SKIP
+    'boucwen'
+    """
+    from .inference.comparison import Run, compare as run
+    return run(exp, models, out, Run(steps, workers, fast, seed, viscous, draws, progress), context)

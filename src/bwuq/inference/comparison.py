@@ -1,0 +1,412 @@
+"""Which hysteresis class do the records support? Held-out prediction over tests.
+
+Each class is identified and sampled (or, ``fast``, drawn from the Laplace approximation
+at its posterior's mode: bwuq.inference.laplace) on all the tests. Then:
+
+- **PSIS-LOO over tests.** A test's log-likelihood is the sum over its harmonics (the
+  posterior's ``log_likelihood`` group), so that a fold leaves out a whole test. A fold
+  whose Pareto k is above :data:`K_MAX` is refitted exactly: the class identified and
+  sampled on the other tests, and the left-out test's log predictive density averaged over
+  those draws (:func:`fold_elpd`), as ArviZ's reloo does. Laplace draws are corrected by
+  their importance ratios (``arviz_stats.loo_approximate_posterior``).
+- **Leave-one-test-out prediction.** The posterior given the other tests (the refitted
+  fold's draws, else the full posterior's draws resampled by the fold's smoothed
+  importance weights) predicts the left-out test's force from rest along its whole
+  record; its NRMSE, rms(predicted - measured) / std(measured), and the share of measured
+  samples inside the 90 % band.
+
+The ranking is by elpd. Where the top two differ by less than :data:`SEPARATION` standard
+errors of their difference, the data cannot separate them and the simpler (fewer
+identified parameters) is named best.
+
+Examples
+--------
+>>> import numpy as np
+>>> round(float(logmeanexp(np.log([1.0, 3.0]))), 6) == round(float(np.log(2.0)), 6)
+True
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", "compare", "fold_elpd",
+           "fold_log_weights", "logmeanexp", "psis_loo", "loglik_per_test"]
+
+K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
+SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
+PREDICT_DRAWS = 40  # draws per held-out prediction from rest
+
+
+def logmeanexp(a, axis=None):
+    """log(mean(exp(a))) without overflow.
+
+    Examples
+    --------
+    >>> float(logmeanexp(np.array([1000.0, 1000.0])))
+    1000.0
+    """
+    a = np.asarray(a, dtype=float)
+    m = np.max(a, axis=axis, keepdims=True)
+    out = m + np.log(np.mean(np.exp(a - m), axis=axis, keepdims=True))
+    return np.squeeze(out, axis=axis) if axis is not None else float(out.reshape(()))
+
+
+def loglik_per_test(dt) -> np.ndarray:
+    """The posterior's log-likelihood per test (chain, draw, test): its ``log_likelihood``
+    group summed over the harmonics.
+
+    Examples
+    --------
+    >>> import arviz as az
+    >>> dt = az.from_dict({"posterior": {"a": np.zeros((1, 4))},
+    ...                    "log_likelihood": {"F": np.ones((1, 4, 3, 5))}}, dims={"F": ["test", "harmonic"]})
+    >>> loglik_per_test(dt).shape, float(loglik_per_test(dt)[0, 0, 0])
+    ((1, 4, 3), 5.0)
+    """
+    ll = dt["log_likelihood"].to_dataset()
+    (name,) = list(ll.data_vars)
+    v = ll[name]
+    return np.asarray(v.sum("harmonic") if "harmonic" in v.dims else v, dtype=float)
+
+
+def _loo_tree(dt):
+    import arviz as az
+    ll = loglik_per_test(dt)
+    return az.from_dict({"posterior": {"draw_index": np.zeros(ll.shape[:2])}, "log_likelihood": {"y": ll}},
+                        dims={"y": ["test"]})
+
+
+def psis_loo(dt):
+    """PSIS-LOO over tests (arviz_stats), pointwise; draws of a Laplace approximation
+    (attribute ``bwuq_laplace``) weighted by their importance ratios p / q."""
+    import json
+
+    import arviz_stats as azs
+    tree = _loo_tree(dt)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the high Pareto k's are handled here: refitted
+        if "bwuq_laplace" not in dt.attrs:
+            return azs.loo(tree, pointwise=True)
+        from .laplace import Laplace
+        info = json.loads(dt.attrs["bwuq_laplace"])
+        post = dt["posterior"].to_dataset()
+        theta = np.stack([np.asarray(post[n]).reshape(-1) for n in info["names"]], axis=1)
+        approx = Laplace(np.array(info["mode"]), np.array(info["cov"]), math.nan, 0, 0)
+        log_p = np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1)
+        return azs.loo_approximate_posterior(tree, log_p, approx.logpdf(theta), pointwise=True)
+
+
+def fold_log_weights(dt) -> np.ndarray:
+    """The Pareto-smoothed log importance weights (tests, draws) of each test's fold: the
+    ratio of the posterior given the other tests to the one the draws are from, 1 / p(y_i |
+    theta) (times p / q for Laplace draws), normalised per test (arviz_stats' psislw)."""
+    import json
+
+    from arviz_stats.base import array_stats
+    ll = loglik_per_test(dt)
+    M = ll.shape[-1]
+    log_r = -ll.reshape(-1, M).T
+    if "bwuq_laplace" in dt.attrs:
+        from .laplace import Laplace
+        info = json.loads(dt.attrs["bwuq_laplace"])
+        post = dt["posterior"].to_dataset()
+        theta = np.stack([np.asarray(post[n]).reshape(-1) for n in info["names"]], axis=1)
+        approx = Laplace(np.array(info["mode"]), np.array(info["cov"]), math.nan, 0, 0)
+        log_p = np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1)
+        log_r = log_r + (log_p - approx.logpdf(theta))[None, :]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lw, _ = array_stats.psislw(log_r - log_r.max(axis=1, keepdims=True), 1.0, axis=-1)
+    return lw - logmeanexp(lw, axis=1)[:, None] - math.log(lw.shape[1])
+
+
+def fold_elpd(exp, i: int, fit_full, fold_dt) -> float:
+    """The exact log predictive density of test ``i`` given the other tests: the mean over
+    the draws of ``fold_dt`` (the posterior of the fold without test i) of test i's
+    likelihood, the same density as the full posterior's ``log_likelihood`` (its noise, the
+    draw's discrepancy, its offset integrated out where it has one of its own; a sampled
+    noise scale of test i at its LM residual level)."""
+    from ..models import get
+    from ..pipeline import log_posterior
+    from ..response.prediction import posterior_source
+    offsets = {0: fit_full.test_offsets[i]} if i in fit_full.test_offsets else {}
+    single = log_posterior(exp.subset([i]), fit_full, "output", True, offsets=offsets)
+    src = posterior_source(fold_dt, exp.control, exp.mass, 10 ** 9, 0, "fold")
+    spec = get(src.model)
+    rows = [single.coords.from_params(spec.params(p), None, offsets) for p in src.params]
+    extra = np.column_stack([np.log(src.delta)] + [np.full(len(rows), v) for v in single.log_s_lm])
+    ll = single.log_likelihood_pointwise(np.column_stack([np.array(rows), extra]))
+    return float(logmeanexp(ll.reshape(ll.shape[0], -1).sum(axis=1)))
+
+
+@dataclasses.dataclass(frozen=True)
+class ClassResult:
+    """One class's figures: elpd and its se (PSIS-LOO over tests, exact where refitted),
+    each test's elpd, Pareto k and held-out prediction, the LM fit's chi2/dof and
+    parameters, the identified parameters' count, the wall time and its sample folder."""
+
+    name: str
+    title: str
+    elpd: float
+    se: float
+    elpd_i: tuple
+    pareto_k: tuple
+    refitted: tuple
+    loto: tuple  # per test: {"file", "nrmse", "coverage", "draws", "failed"}
+    chi2_per_dof: float | None
+    parameters: dict
+    n_parameters: int
+    seconds: float
+    folder: str | None
+    loo: object = dataclasses.field(default=None, repr=False, compare=False)  # arviz_stats' ELPDData
+
+    @property
+    def loto_nrmse(self) -> float:
+        """The held-out NRMSE averaged over the tests."""
+        v = [r["nrmse"] for r in self.loto if r.get("nrmse") is not None]
+        return float(np.mean(v)) if v else math.nan
+
+    @property
+    def loto_coverage(self) -> float:
+        """The share of all held-out measured samples inside their 90 % bands."""
+        n = sum(r["samples"] for r in self.loto if r.get("coverage") is not None)
+        return float(sum(r["coverage"] * r["samples"] for r in self.loto if r.get("coverage") is not None) / n) \
+            if n else math.nan
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """The classes ranked by elpd, with each one's difference from the top (and its se), the
+    stacking weights, the best class and whether the data separate the top two.
+
+    Examples
+    --------
+    >>> r = ClassResult("a", "A", -10.0, 1.0, (-5.0, -5.0), (0.1, 0.2), (), (), None, {}, 2, 1.0, None)
+    >>> c = Comparison((r,), (0.0,), (0.0,), (1.0,), "a", True, False, ("t1", "t2"), 0, 1.0)
+    >>> c
+    <Comparison: best a (elpd -10.0 ± 1.0) of 1 class, PSIS-LOO over 2 tests>
+    """
+
+    classes: tuple  # ClassResult, best elpd first
+    d_elpd: tuple
+    dse: tuple
+    weights: tuple
+    best: str
+    separated: bool
+    fast: bool
+    tests: tuple
+    seed: int
+    seconds: float
+
+    def __repr__(self) -> str:
+        top = self.classes[0]
+        n = len(self.classes)
+        return (f"<Comparison: best {self.best} (elpd {top.elpd:.1f} ± {top.se:.1f}) of {n} class"
+                f"{'es' if n > 1 else ''}, PSIS-LOO over {len(self.tests)} tests{', approximate' if self.fast else ''}>")
+
+    def text(self) -> str:
+        """The ranking as a plain-text table, then the verdict (what ``bwuq compare`` prints)."""
+        from ..reports.comparereport import text
+        return text(self)
+
+    def __str__(self) -> str:
+        return self.text()
+
+    def verdict(self) -> str:
+        """The result in words."""
+        from ..reports.comparereport import verdict
+        return verdict(self)
+
+    def to_json(self) -> dict:
+        """compare.json's content."""
+        def num(v):
+            return None if v is None or not math.isfinite(v) else float(v)
+        models = []
+        for c, d, s, w in zip(self.classes, self.d_elpd, self.dse, self.weights):
+            models.append({"name": c.name, "elpd_loo": num(c.elpd), "se": num(c.se), "d_elpd": num(d), "dse": num(s),
+                           "weight": num(w), "pareto_k_max": num(max(c.pareto_k)),
+                           "loto_nrmse": num(c.loto_nrmse), "loto_coverage": num(c.loto_coverage),
+                           "chi2_per_dof": num(c.chi2_per_dof), "parameters": c.parameters,
+                           "seconds": num(c.seconds), "title": c.title, "n_parameters": c.n_parameters,
+                           "folder": c.folder,
+                           "tests": [{"test": t, "elpd": num(e), "pareto_k": num(k), "refitted": j in c.refitted,
+                                      **{key: (num(v) if isinstance(v, float) else v) for key, v in r.items()
+                                         if key != "curve"}}
+                                     for j, (t, e, k, r) in enumerate(zip(self.tests, c.elpd_i, c.pareto_k,
+                                                                          c.loto or [{}] * len(self.tests)))]})
+        return {"best": self.best, "separated": self.separated, "approximate": self.fast,
+                "method": "Laplace approximation at the mode (--fast)" if self.fast else "emcee chains",
+                "tests": list(self.tests), "seed": self.seed, "seconds": self.seconds, "verdict": self.verdict(),
+                "models": models}
+
+    def markdown(self) -> str:
+        """compare.md's content."""
+        from ..reports.comparereport import markdown
+        return markdown(self)
+
+    def _repr_html_(self) -> str:
+        from ..reports.comparereport import table_html
+        return table_html(self)
+
+
+def _rank(results: list[ClassResult]):
+    """(classes best first, d_elpd, dse, stacking weights, best, separated): the difference
+    from the top and its se sqrt(M var(elpd_top,i - elpd_i)); the stacking weights by
+    arviz_stats.compare on each class's pointwise elpd (the refitted folds' exact values in
+    place of their PSIS estimates)."""
+    import arviz_stats as azs
+    order = sorted(results, key=lambda r: -r.elpd)
+    if len(order) == 1:
+        return order, [0.0], [0.0], [1.0], order[0].name, True
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        table = azs.compare({r.name: r.loo for r in order})
+    top = np.array(order[0].elpd_i)
+    d = [order[0].elpd - r.elpd for r in order]
+    dse = [float(np.sqrt(top.size * np.var(top - np.array(r.elpd_i)))) for r in order]
+    weights = [float(table.loc[r.name, "weight"]) for r in order]
+    separated = d[1] >= SEPARATION * dse[1]
+    best = order[1] if not separated and order[1].n_parameters < order[0].n_parameters else order[0]
+    return order, d, dse, weights, best.name, separated
+
+
+def _corrected(loo, elpd_i):
+    """The PSIS-LOO result with the refitted folds' exact elpds, its total and se recomputed."""
+    loo.elpd_i.values[...] = elpd_i
+    loo.elpd = float(elpd_i.sum())
+    loo.se = float(np.sqrt(elpd_i.size * np.var(elpd_i)))
+    return loo
+
+
+def _resampled(src, weights, n, rng):
+    """``n`` rows of a posterior Source drawn by ``weights`` (the fold's importance weights)."""
+    idx = rng.choice(src.params.shape[0], size=n, replace=True, p=weights)
+    delta = None if src.delta is None else src.delta[idx]
+    return dataclasses.replace(src, params=src.params[idx], delta=delta)
+
+
+def _loto(full, j: int, src) -> dict:
+    """Test ``j``'s record predicted from rest by ``src`` (its zeros as conditioning left them)."""
+    from ..errors import ModelError
+    from ..response.prediction import predict
+    t, x, F = full.records[j]
+    file = Path(full.files[j]).name if full.files else f"test {j + 1}"
+    try:
+        pred = predict(src, t, x if full.control == "displacement" else F,
+                       measured=F if full.control == "displacement" else x, zero=None)
+    except ModelError as e:
+        return {"file": file, "nrmse": None, "coverage": None, "samples": int(t.size), "draws": 0,
+                "failed": int(src.params.shape[0]), "error": str(e)}
+    step = max(1, t.size // 1500)
+    curve = {"input": pred.prescribed[::step], "measured": pred.measured[::step], "median": pred.predicted[::step],
+             "lower": pred.lower[::step], "upper": pred.upper[::step]}
+    return {"file": file, "nrmse": pred.nrmse(), "coverage": pred.coverage(), "samples": int(t.size),
+            "draws": pred.draws, "failed": pred.failed, "curve": curve}
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """How each class is fitted and sampled (the ``compare`` arguments)."""
+
+    steps: int | None = None
+    workers: int = 1
+    fast: bool = False
+    seed: int = 0
+    viscous: bool = False
+    draws: int = 400  # fast: the Laplace draws of each posterior
+    progress: bool = True
+
+    def fit(self, exp, name: str, start=None):
+        """The class's LM fit (from its own starts, or from ``start``: a fold's from the full fit)."""
+        from ..models import get
+        from ..pipeline import identify
+        viscous = self.viscous and "c" in get(name).parameter_names
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return identify(exp, viscous=viscous, model=name, starts="paper" if start is None else [start])
+
+    def posterior(self, exp, fit, out=None, progress: bool = False, context=None, fold: bool = False):
+        """The class's posterior (a fold's: without the engineering quantities)."""
+        from ..pipeline import sample
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return sample(exp, fit, steps=self.steps, seed=self.seed, workers=self.workers, out=out,
+                          progress=progress, context=context, method="laplace" if self.fast else "emcee",
+                          draws=self.draws, engineering=not fold)
+
+
+def _parameters(fit) -> dict:
+    return {k: {"value": float(getattr(fit.params, k)), "se": (float(fit.standard_errors[k])
+                                                               if math.isfinite(fit.standard_errors[k]) else None)}
+            for k in fit.names}
+
+
+def _refit(exp, j: int, name: str, run: Run, fit):
+    """The class's posterior on every test but ``j``, its LM started from the full ``fit``."""
+    sub = exp.subset([i for i in range(exp.M) if i != j])
+    return run.posterior(sub, run.fit(sub, name, start=fit.params), fold=True)
+
+
+def compare_class(exp, name: str, run: Run, folder=None, context=None) -> ClassResult:
+    """One class: identified and sampled on every test (into ``folder``, a sample folder),
+    PSIS-LOO over tests with the folds above K_MAX refitted, every test predicted from rest
+    by the posterior given the others."""
+    from ..errors import BwuqError
+    from ..models import get
+    from ..response.prediction import posterior_source
+    t0 = time.perf_counter()
+    spec = get(name)
+    fit = run.fit(exp, name)
+    post = run.posterior(exp, fit, out=folder if not run.fast else None, progress=run.progress, context=context)
+    if folder is not None:
+        post.save(folder)
+    loo = psis_loo(post.datatree)
+    elpd_i = np.asarray(loo.elpd_i, dtype=float).copy()
+    k = np.asarray(loo.pareto_k, dtype=float)
+    lw = fold_log_weights(post.datatree)
+    src = posterior_source(post.datatree, exp.control, exp.mass, 10 ** 9, run.seed, name)
+    rng = np.random.default_rng([run.seed, 7])
+    refitted, loto, failed = [], [], {}
+    for j in range(exp.M):
+        fold_src = None
+        if k[j] > K_MAX and exp.M > 1:
+            try:
+                fold = _refit(exp, j, name, run, fit)
+            except BwuqError as e:  # its PSIS estimate kept, and said
+                failed[j] = str(e)
+            else:
+                elpd_i[j] = fold_elpd(exp, j, fit, fold.datatree)
+                fold_src = posterior_source(fold.datatree, exp.control, exp.mass, PREDICT_DRAWS, run.seed, name)
+                refitted.append(j)
+        if exp.records:
+            if fold_src is None:
+                w = np.exp(lw[j] - lw[j].max())
+                fold_src = _resampled(src, w / w.sum(), PREDICT_DRAWS, rng)
+            loto.append({**_loto(exp, j, fold_src), **({"refit_error": failed[j]} if j in failed else {})})
+    loo = _corrected(loo, elpd_i)
+    return ClassResult(name, spec.title, loo.elpd, loo.se, tuple(elpd_i.tolist()), tuple(k.tolist()),
+                       tuple(refitted), tuple(loto), fit.adequacy.get("chi2_per_dof"), _parameters(fit),
+                       len(fit.names), time.perf_counter() - t0, None if folder is None else str(folder), loo)
+
+
+def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Comparison:
+    """Every class of ``models`` (names; None: every registered one) compared on ``exp``
+    (module docstring); each one's sample folder ``out/<name>/`` when ``out`` is given."""
+    from ..models import names
+    from ..errors import ModelError
+    t0 = time.perf_counter()
+    models = list(names() if models is None else models)
+    if exp.M < 2:
+        raise ModelError(f"leave-one-test-out needs two tests at least; the records have {exp.M}")
+    results = [compare_class(exp, m, run, None if out is None else Path(out) / m, context) for m in models]
+    order, d, dse, w, best, sep = _rank(results)
+    tests = tuple(Path(f).name for f in exp.files) if exp.files else tuple(f"test {j + 1}" for j in range(exp.M))
+    return Comparison(tuple(order), tuple(d), tuple(dse), tuple(w), best, sep, run.fast, tests, run.seed,
+                      time.perf_counter() - t0)

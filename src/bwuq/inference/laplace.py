@@ -1,0 +1,211 @@
+"""The Laplace approximation of a posterior: a normal distribution at its mode, with the
+inverse of the negative Hessian of the log-posterior there as its covariance.
+
+``bwuq compare --fast`` draws from it instead of running the chains: a first look in
+about a minute. The mode is found by Newton steps from the LM optimum (the gradient and
+Hessian by finite differences, each stencil in one batched call of the log-posterior);
+directions the records fix less than that keep a standard deviation of :data:`FREE_SD`
+coordinate scales (the LM standard errors) rather than a larger or infinite one, and a
+draw outside the priors' support is drawn again. The draws are stored
+as an emcee chain (:func:`backend`), so that everything that reads a chain reads them;
+what they are is said in the run's settings (``approximation``) and its warnings.
+
+Examples
+--------
+>>> import numpy as np
+>>> class Gauss:  # log-density of N((1, 2), diag(4, 1)), batched as LogPosterior.batch
+...     ndim = 2
+...     def batch(self, t):
+...         t = np.atleast_2d(t)
+...         return -0.5 * ((t[:, 0] - 1) ** 2 / 4 + (t[:, 1] - 2) ** 2)
+>>> fit = laplace(Gauss(), np.zeros(2), np.ones(2))
+>>> np.round(fit.mode, 6).tolist(), np.round(np.diag(fit.cov), 4).tolist()
+([1.0, 2.0], [4.0, 1.0])
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["FREE_SD", "Laplace", "backend", "laplace"]
+
+FREE_SD = 10.0  # the largest standard deviation of any direction, in coordinate scales (the LM SEs)
+STEP = 0.05  # the finite-difference step, in coordinate scales
+NEWTON = 8  # Newton iterations at most
+TRIES = 20  # redraws of the draws outside the priors' support
+
+
+@dataclasses.dataclass(frozen=True)
+class Laplace:
+    """The normal approximation: ``mode`` (d,), ``cov`` (d, d), the log-posterior at the mode,
+    the Newton iterations taken and the directions floored at FREE_SD scales.
+
+    Examples
+    --------
+    >>> L = Laplace(np.zeros(2), np.eye(2), 0.0, 1, 0)
+    >>> float(L.logpdf(np.zeros((1, 2)))[0]) == -math.log(2 * math.pi)
+    True
+    """
+
+    mode: np.ndarray
+    cov: np.ndarray
+    lp: float
+    iterations: int
+    free: int
+
+    def logpdf(self, thetas) -> np.ndarray:
+        """log N(theta; mode, cov) of each row of ``thetas``."""
+        d = np.atleast_2d(thetas) - self.mode
+        w, V = np.linalg.eigh(self.cov)
+        y = (d @ V) / np.sqrt(w)
+        return -0.5 * np.sum(y ** 2, axis=1) - 0.5 * np.sum(np.log(w)) - 0.5 * d.shape[1] * math.log(2 * math.pi)
+
+    def draw(self, n: int, rng) -> np.ndarray:
+        """``n`` draws (n, d)."""
+        return rng.multivariate_normal(self.mode, self.cov, size=n, method="eigh")
+
+
+def _stencil(x, h):
+    """The points of a forward-mixed finite-difference gradient and Hessian at x with steps h:
+    x, x +- h_i e_i, x + h_i e_i + h_j e_j (i < j)."""
+    d = x.size
+    pts = [x]
+    for i in range(d):
+        for s in (1.0, -1.0):
+            e = x.copy()
+            e[i] += s * h[i]
+            pts.append(e)
+    for i in range(d):
+        for j in range(i + 1, d):
+            e = x.copy()
+            e[i] += h[i]
+            e[j] += h[j]
+            pts.append(e)
+    return np.array(pts)
+
+
+def _derivatives(f, x, h, retries: int = 4):
+    """(f(x), gradient, Hessian) from one batched call of ``f`` on :func:`_stencil`, the
+    steps quartered (up to ``retries`` times) while a point of it falls outside the priors'
+    support; ModelError when one still does."""
+    from ..errors import ModelError
+    d = x.size
+    for _ in range(retries + 1):
+        v = f(_stencil(x, h))
+        if np.all(np.isfinite(v)):
+            break
+        h = h / 4
+    else:
+        raise ModelError("the log-posterior is not finite around its mode (a prior's bound there): no Laplace "
+                         "approximation; run the chains (without --fast)")
+    f0, plus, minus = v[0], v[1:2 * d + 1:2], v[2:2 * d + 1:2]
+    g = (plus - minus) / (2 * h)
+    H = np.diag((plus - 2 * f0 + minus) / h ** 2)
+    k = 2 * d + 1
+    for i in range(d):
+        for j in range(i + 1, d):
+            H[i, j] = H[j, i] = (v[k] - plus[i] - plus[j] + f0) / (h[i] * h[j])
+            k += 1
+    return f0, g, H
+
+
+def _precision(H, scale):
+    """The negative Hessian made positive definite: its eigenvalues in scaled coordinates
+    (coordinate / scale), the negative ones taken by magnitude, and none below 1 / FREE_SD^2
+    (a direction the records fix less than that, as a ridge or a discrepancy below the
+    noise, keeps a standard deviation of FREE_SD scales). Returns (precision, directions
+    floored)."""
+    S = np.diag(scale)
+    w, V = np.linalg.eigh(-(S @ H @ S))
+    w = np.abs(w)
+    free = w < 1.0 / FREE_SD ** 2
+    w = np.where(free, 1.0 / FREE_SD ** 2, w)
+    Si = np.diag(1.0 / scale)
+    return Si @ (V * w) @ V.T @ Si, int(free.sum())
+
+
+def _inside(f, x, h, tries: int = 4):
+    """``x`` moved off a prior's bound: each coordinate whose step one way leaves the support
+    moved two steps the other way (an LM optimum held on a bound, as a pinch depth of 0)."""
+    d = x.size
+    for _ in range(tries):
+        pts = np.repeat(x[None, :], 2 * d, axis=0)
+        pts[np.arange(d), np.arange(d)] += h
+        pts[d + np.arange(d), np.arange(d)] -= h
+        v = f(pts)
+        up, down = np.isfinite(v[:d]), np.isfinite(v[d:])
+        if np.all(up & down):
+            break
+        x = x + 2 * h * (up & ~down) - 2 * h * (down & ~up)
+    return x
+
+
+def laplace(logpost, start, scale, iterations: int = NEWTON) -> Laplace:
+    """The Laplace approximation of ``logpost`` (an object with ``batch(thetas)``, the
+    log-posterior of each row) from ``start`` (d,), ``scale`` (d,) the coordinates' typical
+    spread (the LM standard errors): Newton steps on finite differences (step STEP scales),
+    each halved up to 6 times until it raises the log-posterior with its whole stencil
+    inside the priors' support (a mode on a prior's bound stays a stencil's width inside)."""
+    from ..errors import ModelError
+    x = np.asarray(start, dtype=float).copy()
+    scale = np.where(np.isfinite(scale) & (np.asarray(scale) > 0), scale, 1e-3 * (np.abs(x) + 1e-3))
+    h = STEP * scale
+    f = logpost.batch
+    x = _inside(f, x, h)
+    f0, g, H = _derivatives(f, x, h)
+    if not math.isfinite(f0):
+        raise ModelError("the log-posterior is not finite at the LM optimum: no Laplace approximation there")
+    it = 0
+    for it in range(1, iterations + 1):
+        P, _ = _precision(H, scale)
+        step = np.linalg.solve(P, g)
+        gain = float(g @ step)
+        for _ in range(7):
+            try:
+                moved = _derivatives(f, x + step, h, retries=0)
+            except ModelError:
+                moved = None
+            if moved is not None and moved[0] >= f0:
+                break
+            step = step / 2
+        else:
+            break
+        x = x + step
+        f0, g, H = moved
+        if gain < 1e-3:  # the predicted rise of the log-posterior: the mode to ~0.001 of a unit
+            break
+    P, free = _precision(H, scale)
+    cov = np.linalg.inv(P)
+    return Laplace(x, 0.5 * (cov + cov.T), float(f0), it, free)
+
+
+def backend(logpost, approx: Laplace, draws: int, nwalkers: int, seed: int):
+    """An in-memory emcee backend holding ``draws`` draws of ``approx`` inside the priors'
+    support (as ``nwalkers`` walkers over the steps needed, a tenth more for the discard a
+    chain reader takes), with their log-posteriors; ``seed`` seeds numpy's default_rng."""
+    import emcee
+    rng = np.random.default_rng(seed)
+    steps = int(math.ceil(draws / nwalkers / 0.9)) + 1
+    n = steps * nwalkers
+    thetas, lp = np.empty((0, approx.mode.size)), np.empty(0)
+    for _ in range(TRIES):
+        cand = approx.draw(n - thetas.shape[0], rng)
+        val = logpost.batch(cand)
+        keep = np.isfinite(val)
+        thetas, lp = np.vstack([thetas, cand[keep]]), np.r_[lp, val[keep]]
+        if thetas.shape[0] >= n:
+            break
+    if thetas.shape[0] < n:
+        from ..errors import ModelError
+        raise ModelError(f"the Laplace approximation puts {100 * (1 - thetas.shape[0] / n):.0f} % of its draws "
+                         "outside the priors' support: run the chains (without --fast)")
+    b = emcee.backends.Backend()
+    b.reset(nwalkers, approx.mode.size)
+    b.grow(steps, None)
+    for s in range(steps):
+        rows = slice(s * nwalkers, (s + 1) * nwalkers)
+        b.save_step(emcee.State(thetas[rows], log_prob=lp[rows]), np.ones(nwalkers, dtype=bool))
+    return b

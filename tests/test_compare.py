@@ -1,0 +1,143 @@
+"""bwuq compare (issue 20): the Laplace approximation against known Gaussians, the exact
+fold's density against the posterior's own log-likelihood, and a comparison on a class's
+own rig records (it ranks that class first, writes its outputs, its folders are predict
+sources), with the bad inputs that exit 2 in one line."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bwuq import models
+from bwuq.cli import main
+from bwuq.errors import ModelError
+from bwuq.inference.comparison import Run, fold_elpd, logmeanexp, loglik_per_test
+from bwuq.inference.laplace import FREE_SD, laplace
+from bwuq.models.boucwen import SET1
+from bwuq.pipeline import load, sample
+from bwuq.response.simulation import Rig, synthetic_isolator
+
+
+class Quadratic:
+    """log N(mu, C) with a support bound on the first coordinate (x0 > lower), batched."""
+
+    def __init__(self, mu, C, lower=-np.inf):
+        self.mu, self.P, self.lower = np.asarray(mu, float), np.linalg.inv(C), lower
+
+    def batch(self, t):
+        d = np.atleast_2d(t) - self.mu
+        v = -0.5 * np.einsum("ij,jk,ik->i", d, self.P, d)
+        return np.where(np.atleast_2d(t)[:, 0] > self.lower, v, -np.inf)
+
+
+def test_laplace_recovers_a_correlated_gaussian_from_a_distant_start():
+    C = np.array([[4.0, 1.2, 0.0], [1.2, 1.0, -0.3], [0.0, -0.3, 0.25]])
+    approx = laplace(Quadratic([1.0, -2.0, 0.5], C), np.array([3.0, 0.0, 0.0]), np.sqrt(np.diag(C)))
+    assert np.allclose(approx.mode, [1.0, -2.0, 0.5], atol=1e-8)
+    assert np.allclose(approx.cov, C, rtol=1e-6) and approx.free == 0
+
+
+def test_laplace_floors_a_direction_the_data_do_not_fix_and_steps_off_a_bound():
+    """A flat coordinate keeps FREE_SD scales of spread (not an infinite one); a start on a
+    support bound is moved inside before the stencil is taken."""
+    class Flat(Quadratic):
+        def batch(self, t):
+            t = np.atleast_2d(t)
+            return np.where(t[:, 1] > 0.0, -0.5 * (t[:, 0] - 1.0) ** 2, -np.inf)
+    approx = laplace(Flat([0.0], np.eye(1)), np.array([0.0, 0.0]), np.array([1.0, 0.5]))
+    assert approx.mode[1] > 0.0 and approx.free == 1
+    assert np.isclose(np.sqrt(approx.cov[1, 1]), FREE_SD * 0.5) and np.isclose(approx.mode[0], 1.0, atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory):
+    """Bouc-Wen rig records (rest, ramps, 2 % noise): 4 tests, coarse harmonics for speed."""
+    man = synthetic_isolator(tmp_path_factory.mktemp("rig") / "iso", SET1, "displacement", (2.0, 5.0), (0.16, 0.32),
+                             fs=32.0, n_periods=4, eps=0.02, seed=3, rig=Rig(rest=2.0, ramp_periods=1.0))
+    with pytest.warns(Warning):
+        exp = load(man, harmonics=5, samples=64)
+    return man, exp
+
+
+def test_the_exact_fold_density_is_the_posteriors_own_log_likelihood(rig):
+    """fold_elpd at the full posterior's own draws equals the mean of exp(test j's summed
+    log_likelihood) over them: the single-test likelihood is the one the posterior stores."""
+    _, exp = rig
+    fit = Run().fit(exp, "boucwen")
+    post = sample(exp, fit, method="laplace", draws=200, seed=2, progress=False)
+    ll = loglik_per_test(post.datatree)
+    for j in (0, 3):
+        assert fold_elpd(exp, j, fit, post.datatree) == pytest.approx(logmeanexp(ll[..., j].ravel()), abs=1e-3)
+
+
+@pytest.fixture(scope="module")
+def compared(rig, tmp_path_factory):
+    models.register("dahl", "dahl_model:MODEL")
+    man, _ = rig
+    out = tmp_path_factory.mktemp("cmp") / "out"
+    try:
+        code = main(["compare", str(man), "--out", str(out), "--models", "boucwen,dahl", "--fast", "--harmonics", "5",
+                     "--samples-per-period", "64", "--quiet", "--seed", "4"])
+    finally:
+        del models.REGISTRY["dahl"]
+    return code, out
+
+
+def test_compare_fast_ranks_the_records_own_class_first(compared, capsys):
+    code, out = compared
+    assert code == 0
+    data = json.loads((out / "compare.json").read_text())
+    assert data["best"] == "boucwen" and data["approximate"] is True and data["seed"] == 4
+    first, second = data["models"]
+    assert (first["name"], second["name"]) == ("boucwen", "dahl")
+    assert first["d_elpd"] == 0.0 and second["d_elpd"] > 2 * second["dse"] and data["separated"]
+    assert abs(first["weight"] + second["weight"] - 1.0) < 1e-6 and first["weight"] > 0.5
+    keys = {"name", "elpd_loo", "se", "d_elpd", "dse", "weight", "pareto_k_max", "loto_nrmse", "loto_coverage",
+            "chi2_per_dof", "parameters", "seconds"}
+    assert keys <= set(first)
+    assert first["loto_nrmse"] < 0.06 < second["loto_nrmse"]  # its own class predicts from rest to ~the noise
+    assert 0.8 <= first["loto_coverage"] <= 1.0
+    assert len(first["tests"]) == 4 and all(t["pareto_k"] is not None for t in first["tests"])
+    html = (out / "compare.html").read_text()
+    assert "data:image/png;base64," in html and "approximate" in html and "src=\"http" not in html
+    assert "cannot separate" not in data["verdict"] and "boucwen predicts the held-out tests best" in data["verdict"]
+
+
+def test_each_class_folder_is_a_predict_source(compared, rig, tmp_path, capsys):
+    _, out = compared
+    man, _ = rig
+    summary = json.loads((out / "boucwen" / "summary.json").read_text())
+    assert summary["settings"]["approximation"] == "laplace"
+    assert summary["diagnostics"]["warnings"][0].startswith("approximate:")
+    csv = sorted(man.parent.glob("t*.csv"))[0]
+    assert main(["predict", str(out / "boucwen"), "--input", str(csv), "--out", str(tmp_path / "p.csv"),
+                 "--draws", "10"]) == 0
+
+
+@pytest.mark.parametrize("models_arg, message", [
+    ("lugre", "bwuq compare: error: --models: unknown model 'lugre'; known models: "),
+    (",", "bwuq compare: error: --models is empty: name at least one class (bwuq models lists them)"),
+])
+def test_bad_models_exit_2_in_one_line_before_writing(rig, tmp_path, capsys, models_arg, message):
+    man, _ = rig
+    out = tmp_path / "out"
+    assert main(["compare", str(man), "--out", str(out), "--models", models_arg, "--fast"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(message) and not out.exists()
+
+
+def test_a_single_test_exits_2_naming_the_manifest(tmp_path, capsys):
+    man = synthetic_isolator(tmp_path / "one", SET1, "displacement", (2.0,), (0.16,), fs=32.0, n_periods=3, eps=0.02,
+                             seed=1)
+    out = tmp_path / "out"
+    assert main(["compare", str(man), "--out", str(out), "--fast"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == f"bwuq compare: error: {man}: leave-one-test-out needs two tests at least; the records give 1"
+    assert not (out / "compare.json").exists()
+
+
+def test_the_library_refuses_one_test(rig):
+    from bwuq.inference.comparison import compare
+    _, exp = rig
+    with pytest.raises(ModelError, match="two tests at least"):
+        compare(exp.subset([0]), ["boucwen"], run=Run(fast=True))
