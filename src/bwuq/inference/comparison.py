@@ -143,7 +143,8 @@ def fold_elpd(exp, i: int, fit_full, fold_dt) -> float:
     rows = [single.coords.from_params(spec.params(p), None, offsets) for p in src.params]
     extra = np.column_stack([np.log(src.delta)] + [np.full(len(rows), v) for v in single.log_s_lm])
     ll = single.log_likelihood_pointwise(np.column_stack([np.array(rows), extra]))
-    return float(logmeanexp(ll.reshape(ll.shape[0], -1).sum(axis=1)))
+    ll = ll.reshape(ll.shape[0], -1).sum(axis=1)
+    return float(logmeanexp(np.where(np.isfinite(ll), ll, -np.inf)))  # a draw that cannot simulate it: density 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,6 +205,7 @@ class Comparison:
     tests: tuple
     seed: int
     seconds: float
+    failed: dict = dataclasses.field(default_factory=dict)  # {class: why it could not be compared}
 
     def __repr__(self) -> str:
         top = self.classes[0]
@@ -244,7 +246,7 @@ class Comparison:
         return {"best": self.best, "separated": self.separated, "approximate": self.fast,
                 "method": "Laplace approximation at the mode (--fast)" if self.fast else "emcee chains",
                 "tests": list(self.tests), "seed": self.seed, "seconds": self.seconds, "verdict": self.verdict(),
-                "models": models}
+                "models": models, "failed": [{"name": k, "error": v} for k, v in self.failed.items()]}
 
     def markdown(self) -> str:
         """compare.md's content."""
@@ -327,10 +329,15 @@ class Run:
         """The class's LM fit (from its own starts, or from ``start``: a fold's from the full fit)."""
         from ..models import get
         from ..pipeline import identify
-        viscous = self.viscous and "c" in get(name).parameter_names
+        spec = get(name)
+        viscous = self.viscous and "c" in spec.parameter_names
+        # a class with sampled forms of its own (Bouc-Wen's) in its normalised one: a posterior that keeps
+        # off the admissible region's edge (beta + gamma > 0 along a friction-like ridge), which LOO needs
+        formula = "normalised" if spec.forms is not None else 1
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return identify(exp, viscous=viscous, model=name, starts="paper" if start is None else [start])
+            return identify(exp, viscous=viscous, model=name, formula=formula,
+                            starts="paper" if start is None else [start])
 
     def posterior(self, exp, fit, out=None, progress: bool = False, context=None, fold: bool = False):
         """The class's posterior (a fold's: without the engineering quantities)."""
@@ -400,13 +407,20 @@ def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Compa
     """Every class of ``models`` (names; None: every registered one) compared on ``exp``
     (module docstring); each one's sample folder ``out/<name>/`` when ``out`` is given."""
     from ..models import names
-    from ..errors import ModelError
+    from ..errors import BwuqError, ModelError
     t0 = time.perf_counter()
     models = list(names() if models is None else models)
     if exp.M < 2:
         raise ModelError(f"leave-one-test-out needs two tests at least; the records have {exp.M}")
-    results = [compare_class(exp, m, run, None if out is None else Path(out) / m, context) for m in models]
+    results, failed = [], {}
+    for m in models:
+        try:
+            results.append(compare_class(exp, m, run, None if out is None else Path(out) / m, context))
+        except BwuqError as e:  # the others are still compared; the failure is said
+            failed[m] = str(e)
+    if not results:
+        raise ModelError("no class could be compared: " + "; ".join(f"{m}: {e}" for m, e in failed.items()))
     order, d, dse, w, best, sep = _rank(results)
     tests = tuple(Path(f).name for f in exp.files) if exp.files else tuple(f"test {j + 1}" for j in range(exp.M))
     return Comparison(tuple(order), tuple(d), tuple(dse), tuple(w), best, sep, run.fast, tests, run.seed,
-                      time.perf_counter() - t0)
+                      time.perf_counter() - t0, failed)

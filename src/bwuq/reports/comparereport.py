@@ -34,7 +34,7 @@ def verdict(c) -> str:
     top = c.classes[0]
     if len(c.classes) == 1:
         return f"{top.name} ({top.title}) is the only class compared: elpd {top.elpd:.1f} ± {top.se:.1f} over " \
-               f"{len(c.tests)} tests."
+               f"{len(c.tests)} tests." + "".join(f" {m} could not be compared: {e}." for m, e in c.failed.items())
     second, d, s = c.classes[1], c.d_elpd[1], c.dse[1]
     head = (f"{top.name} predicts the held-out tests best: elpd {top.elpd:.1f} ± {top.se:.1f}, "
             f"{d:.1f} ± {s:.1f} above {second.name}")
@@ -49,7 +49,8 @@ def verdict(c) -> str:
     tail = f" Held-out NRMSE from rest: {', '.join(held)}." if held else ""
     approx = " Approximate (--fast: the Laplace approximation at each posterior's mode, not the chains)." \
         if c.fast else ""
-    return text + best + tail + approx
+    failed = "".join(f" {m} could not be compared: {e}." for m, e in c.failed.items())
+    return text + best + tail + approx + failed
 
 
 def _rows(c):
@@ -133,7 +134,7 @@ def fig_elpd(c):
                     ms=4, label="top - d_elpd ± dse")
     ax.set_yticks(y, [r.name for r in c.classes])
     ax.set_xlabel("elpd_loo (log predictive density over the tests' harmonics, nats)")
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     return fig
 
