@@ -162,7 +162,8 @@ def test_the_kernels_match_radau_under_force_control_with_mass(name):
     assert np.all(np.abs(ref - Y) <= 1e-6 * scale)
     assert np.all(np.abs(ref[L] - Y[0]) <= 1e-6 * scale)  # periodic: back to its start after one period
     ss = steady_state(params, "force", h, om, mass=MASS, L=L)
-    assert np.abs(ss.x - ref[:L, 0]).max() <= 1e-6 * scale[0] and np.abs(ss.z - ref[:L, 2]).max() <= 1e-6 * scale[2]
+    assert np.abs(ss.x - ref[:L, 0]).max() <= 1e-6 * scale[0]
+    assert np.all(np.abs(ss.z.reshape(L, -1) - ref[:L, 2:]) <= 1e-6 * scale[2:])  # every state
     np.testing.assert_allclose(ss.F, A * np.cos(om * t[:L]), atol=1e-12 * A)
     # transient: from rest along a force record of growing amplitude
     t = np.linspace(0.0, 2.0, 401)

@@ -9,7 +9,7 @@ Examples
 --------
 >>> from bwuq import models
 >>> models.names()
-('boucwen', 'asymmetric', 'pinched')
+('boucwen', 'asymmetric', 'pinched', 'spencer')
 >>> models.get("boucwen").parameter_names
 ('b', 'alpha', 'beta', 'gamma', 'n', 'c', 'F0')
 """
@@ -27,6 +27,7 @@ REGISTRY: dict[str, str] = {
     "boucwen": "bwuq.models.boucwen.spec:MODEL",
     "asymmetric": "bwuq.models.asymmetric:MODEL",
     "pinched": "bwuq.models.pinched:MODEL",
+    "spencer": "bwuq.models.spencer:MODEL",
 }
 
 
@@ -74,7 +75,7 @@ def get(name: str | None = None):
     >>> get("dahl")
     Traceback (most recent call last):
     ...
-    bwuq.models.UnknownModelError: unknown model 'dahl'; known models: boucwen, asymmetric, pinched
+    bwuq.models.UnknownModelError: unknown model 'dahl'; known models: boucwen, asymmetric, pinched, spencer
     """
     key = DEFAULT if name is None else name
     if key not in REGISTRY:
@@ -94,7 +95,7 @@ def named_in(data: dict, where) -> str:
     >>> named_in({"model": "lugre"}, "fit.json")
     Traceback (most recent call last):
     ...
-    bwuq.errors.RecordError: fit.json: unknown model 'lugre'; known models: boucwen, asymmetric, pinched
+    bwuq.errors.RecordError: fit.json: unknown model 'lugre'; known models: boucwen, asymmetric, pinched, spencer
     """
     from ..errors import RecordError
     name = data.get("model", DEFAULT) if isinstance(data, dict) else DEFAULT  # not a table: the caller says so

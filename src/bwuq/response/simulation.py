@@ -30,7 +30,8 @@ from ..choices import NOISE_MODELS  # noqa: E402 - one source, re-exported
 
 @dataclasses.dataclass(frozen=True)
 class Periodic:
-    """One period of a steady state sampled at t_i = i T / L: displacement, force, z."""
+    """One period of a steady state sampled at t_i = i T / L: displacement, force, z (L,); a
+    class of several states (bwuq.models): all of them, (L, S), z the first."""
 
     t: np.ndarray
     x: np.ndarray
@@ -106,7 +107,8 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
 def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half) -> Periodic:
     """:func:`steady_state` of a model class other than Bouc-Wen (displacement control, or
     force control with mass: the state (x, xdot, y)), by its generated shooting kernel
-    (bwuq.numerics.generic); ``z`` its first state."""
+    (bwuq.numerics.generic); ``z`` its state (L,), or its states (L, S) where it has several
+    (as :func:`transient` gives them)."""
     from ..models import get
     from ..numerics.generic import compiled
     spec = get(params.model)
@@ -119,7 +121,8 @@ def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half) -> 
                                           np.empty((0, NU, P)))
         if it < 0:
             raise ModelError("no periodic steady state found (the shooting did not converge)")
-        return Periodic(np.arange(L) * (2 * np.pi / omega / L), Y[:L, 0], synthesize(h_in, L, omega), Y[:L, 2])
+        return Periodic(np.arange(L) * (2 * np.pi / omega / L), Y[:L, 0], synthesize(h_in, L, omega),
+                        Y[:L, 2] if S == 1 else Y[:L, 2:])
     Y = np.empty((L + 1, S))
     it = compiled(spec).periodic(params.to_array(), half(0), half(1), 2 * np.pi / omega / (s * L), s, np.zeros(S),
                                  tol, MAXIT, False, Y, np.empty((L + 1, S, S)), np.empty((0, S, P)))
@@ -128,7 +131,7 @@ def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half) -> 
     x, xd, xdd = (np.ascontiguousarray(synthesize(h_in, L, omega, d)) for d in (0, 1, 2))
     F = np.empty(L)
     compiled(spec).forces(params.to_array(), x, xd, np.ascontiguousarray(Y[:L]), F)
-    return Periodic(np.arange(L) * (2 * np.pi / omega / L), x, mass * xdd + F, Y[:L, 0])
+    return Periodic(np.arange(L) * (2 * np.pi / omega / L), x, mass * xdd + F, Y[:L, 0] if S == 1 else Y[:L])
 
 
 def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, L: int = 256,
