@@ -617,7 +617,8 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     """Identify the parameters of a registered model class other than Bouc-Wen (bwuq.models)
     on its output residual (the ``pipeline``) or the time-domain one (``time``, the response
     from rest along the whole records), from its starts (the loops' geometry) or
-    ``starts`` (its Params); the RK4 substeps refined as :func:`identify` does, standard
+    ``starts`` (its Params), each at the RK4 substeps its stiffness needs (the class's ``stiff``,
+    at least ``substeps``); the substeps then refined as :func:`identify` does, standard
     errors both ways, the lack of fit. ``viscous``, ``offset``, ``fixed``, ``offsets`` as
     :func:`identify`.
 
@@ -648,12 +649,19 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     def rebuild(s):
         return make_residual(exp, kind, weights, s, offsets=par.offsets, model=model)
 
-    res = rebuild(substeps)
-    results = [run_start(res, par, s, _label(i, s, o, kind), max_nfev, staged=False,
-                         theta0=par.from_params(s, tail)) for i, (o, s) in enumerate(pairs)]
+    built, results, on = {}, [], []
+    for i, (o, s) in enumerate(pairs):  # each start at the substeps its stiffness needs (the class's stiff)
+        sub = max(substeps, int(spec.stiff(exp, s))) if spec.stiff is not None else substeps
+        if sub not in built:
+            built[sub] = rebuild(sub)
+        label = _label(i, s, o, kind) | ({"substeps": sub} if spec.stiff is not None else {})
+        results.append(run_start(built[sub], par, s, label, max_nfev, staged=False, theta0=par.from_params(s, tail)))
+        on.append(built[sub])
+    res = on[0] if on else rebuild(substeps)
     good, history = _usable(results), []
     if good:
         best0 = min(good, key=lambda s: s.cost)
+        res = on[next(i for i, r in enumerate(results) if r is best0)]
         best1, res, history = check_discretisation(res, par, best0, max_nfev, rebuild)
         results += [best1] if best1 is not best0 else []
         good = [best1]

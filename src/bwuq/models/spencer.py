@@ -13,9 +13,17 @@ and alpha z_m the element's yield force. The spring's free length x0 of the pape
 absorbed by the force offset (F0 = -k1 x0). Note that gamma weighs the sign term here, as in
 the paper (Bouc-Wen's eq. 3 in bwuq calls that one beta).
 
+The kernels' second state is not y but the spring's force w = k0 (x - y) (a force), wdot =
+k0 (xdot - ydot), ydot = (alpha z + c0 xdot + w) / (c0 + c1): the same law for k0 > 0, whose
+periodic shooting stays well conditioned as k0 tends to 0, which fits to real dampers approach.
+There y itself drifts out of the force's reach: its mean is -alpha mean(z) / k0, unbounded,
+and its period map's eigenvalue exp(-k0 T / (c0 + c1)) tends to 1, while w's Newton step
+stays finite (the mean of u = xdot - ydot over a period is 0). At k0 = 0 exactly neither is
+determined; k0 > 0. From rest both are 0.
+
 As c1 grows y stops moving and the model tends to Bouc-Wen with a viscous term: b = k0 + k1,
 c = c0, Bouc-Wen's z = alpha z, its alpha = alpha, its beta = gamma / alpha^n and its gamma =
-beta / alpha^n. With k0 = 0 the state y does not act on anything (it drifts): k0 > 0.
+beta / alpha^n.
 
 The law is stiff (the Bouc-Wen element's travel to saturation is short, and c1 >> c0 in a
 real damper): :func:`stiff_substeps` gives the RK4 substeps a parameter set needs from a
@@ -28,10 +36,10 @@ Examples
 >>> m.parameter_names
 ('alpha', 'beta', 'gamma', 'n', 'c0', 'k0', 'c1', 'k1', 'F0')
 >>> [s.name for s in m.states], m.optional
-(['z', 'y'], ('F0',))
+(['z', 'w'], ('F0',))
 >>> d = m.derived_values(m.params(**dict(m.example)).to_array()[None, :])
 >>> {k: round(float(v[0]), 6) for k, v in d.items()}
-{'z_m': 0.5, 'F_y': 5.0}
+{'z_m': 0.125, 'F_y': 5.0}
 """
 
 from __future__ import annotations
@@ -42,7 +50,7 @@ from numba import njit
 from .base import Model, Parameter, State
 from .boucwen.params import N_RANGE, z_max
 
-__all__ = ["MODEL", "force", "rate", "stiff_substeps", "stiffness_bound"]
+__all__ = ["MODEL", "force", "from_boucwen", "rate", "roll_off_velocity", "starts", "stiff_substeps", "stiffness_bound"]
 
 TINY = 1e-300  # |z| is floored here before its logarithm
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
@@ -51,22 +59,22 @@ NP = 9  # parameters: alpha, beta, gamma, n, c0, k0, c1, k1, F0
 
 @njit(**JIT)
 def rate(p, x, xd, y, f, fy, fp, fu):
-    """(zdot, ydot) with their derivatives by (z, y), p = (alpha, beta, gamma, n, c0, k0, c1,
-    k1, F0) and (x, xdot): u = xdot - ydot, zdot = u g, g = 1 - |z|^n (beta + gamma sgn(u z)).
+    """(zdot, wdot) with their derivatives by the states (z, w), p = (alpha, beta, gamma, n, c0,
+    k0, c1, k1, F0) and (x, xdot): ydot = v = (alpha z + c0 xdot + w) / (c0 + c1), u = xdot - v,
+    zdot = u g with g = 1 - |z|^n (beta + gamma sgn(u z)), and wdot = k0 u.
 
     Examples
     --------
     >>> f, fy, fp, fu = np.empty(2), np.empty((2, 2)), np.empty((2, 9)), np.empty((2, 2))
     >>> p = np.array([10.0, 1.5, 2.5, 2.0, 0.1, 1.0, 1.9, 0.5, 0.0])
     >>> rate(p, 0.0, 2.0, np.array([0.0, 0.0]), f, fy, fp, fu)
-    >>> f.tolist()  # at rest: ydot = c0 xdot / (c0 + c1) = 0.1, zdot = xdot - ydot
-    [1.9, 0.1]
+    >>> f.tolist()  # at rest: ydot = c0 xdot / (c0 + c1) = 0.1, zdot = xdot - ydot, wdot = k0 zdot
+    [1.9, 1.9]
     """
-    z, yy = y[0], y[1]
+    z, w = y[0], y[1]
     alpha, beta, gamma, n, c0, k0, c1 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     D = c0 + c1
-    e = x - yy
-    v = (alpha * z + c0 * xd + k0 * e) / D
+    v = (alpha * z + c0 * xd + w) / D
     u = xd - v
     su = 1.0 if u > 0 else (-1.0 if u < 0 else 0.0)
     sz = 1.0 if z > 0 else -1.0
@@ -76,44 +84,38 @@ def rate(p, x, xd, y, f, fy, fp, fu):
     psi = beta + gamma * su * sz
     g = 1.0 - zn * psi
     gz = -n * zn / a * sz * psi
-    # ydot = v and its derivatives
-    vz, vy, vx, vxd = alpha / D, -k0 / D, k0 / D, c0 / D
-    va, vc0, vk0, vc1 = z / D, u / D, e / D, -v / D
+    # u = xdot - v: du/dz = -alpha / D, du/dw = -1 / D, du/dxdot = c1 / D, du/d(alpha, c0, c1) below
+    uz, uw, uxd = -alpha / D, -1.0 / D, c1 / D
+    ua, uc0, uc1 = -z / D, -u / D, v / D
     f[0] = u * g
-    f[1] = v
-    # zdot = u g: u's derivatives are minus v's (u_xd = 1 - c0 / D)
-    fy[0, 0] = u * gz - g * vz
-    fy[0, 1] = -g * vy
-    fy[1, 0] = vz
-    fy[1, 1] = vy
-    fu[0, 0] = -g * vx
-    fu[0, 1] = g * (1.0 - vxd)
-    fu[1, 0] = vx
-    fu[1, 1] = vxd
-    fp[0, 0] = -g * va
+    f[1] = k0 * u
+    fy[0, 0] = u * gz + g * uz
+    fy[0, 1] = g * uw
+    fy[1, 0] = k0 * uz
+    fy[1, 1] = k0 * uw
+    fu[0, 0] = 0.0
+    fu[0, 1] = g * uxd
+    fu[1, 0] = 0.0
+    fu[1, 1] = k0 * uxd
+    for k in range(NP):
+        fp[0, k] = 0.0
+        fp[1, k] = 0.0
+    fp[0, 0] = g * ua
     fp[0, 1] = -u * zn
     fp[0, 2] = -u * zn * su * sz
     fp[0, 3] = -u * zn * la * psi
-    fp[0, 4] = -g * vc0
-    fp[0, 5] = -g * vk0
-    fp[0, 6] = -g * vc1
-    fp[0, 7] = 0.0
-    fp[0, 8] = 0.0
-    fp[1, 0] = va
-    fp[1, 1] = 0.0
-    fp[1, 2] = 0.0
-    fp[1, 3] = 0.0
-    fp[1, 4] = vc0
-    fp[1, 5] = vk0
-    fp[1, 6] = vc1
-    fp[1, 7] = 0.0
-    fp[1, 8] = 0.0
+    fp[0, 4] = g * uc0
+    fp[0, 6] = g * uc1
+    fp[1, 0] = k0 * ua
+    fp[1, 4] = k0 * uc0
+    fp[1, 5] = u
+    fp[1, 6] = k0 * uc1
 
 
 @njit(**JIT)
 def force(p, x, xd, y, fy, fp, fu):
-    """r = F0 + c1 ydot + k1 x with ydot = [alpha z + c0 xdot + k0 (x - y)] / (c0 + c1), and
-    its derivatives by (z, y), p and (x, xdot).
+    """r = F0 + c1 ydot + k1 x with ydot = (alpha z + c0 xdot + w) / (c0 + c1), and its
+    derivatives by (z, w), p and (x, xdot).
 
     Examples
     --------
@@ -122,23 +124,20 @@ def force(p, x, xd, y, fy, fp, fu):
     >>> float(force(p, 2.0, 0.0, np.array([0.5, 1.0]), fy, fp, fu))  # 3 + 1.9 (5 + 1) / 2 + 0.5 * 2
     9.7
     """
-    z, yy = y[0], y[1]
-    alpha, c0, k0, c1, k1 = p[0], p[4], p[5], p[6], p[7]
+    z, w = y[0], y[1]
+    alpha, c0, c1, k1 = p[0], p[4], p[6], p[7]
     D = c0 + c1
-    e = x - yy
-    v = (alpha * z + c0 * xd + k0 * e) / D
+    v = (alpha * z + c0 * xd + w) / D
     u = xd - v
-    w = c1 / D
-    fy[0] = w * alpha
-    fy[1] = -w * k0
-    fu[0] = w * k0 + k1
-    fu[1] = w * c0
-    fp[0] = w * z
-    fp[1] = 0.0
-    fp[2] = 0.0
-    fp[3] = 0.0
-    fp[4] = w * u  # d(c1 v)/dc0 = c1 (xdot - v) / D
-    fp[5] = w * e
+    r = c1 / D
+    fy[0] = r * alpha
+    fy[1] = r
+    fu[0] = k1
+    fu[1] = r * c0
+    for k in range(NP):
+        fp[k] = 0.0
+    fp[0] = r * z
+    fp[4] = r * u  # d(c1 v)/dc0 = c1 (xdot - v) / D
     fp[6] = v * c0 / D  # v + c1 dv/dc1 = v (1 - c1 / D)
     fp[7] = x
     fp[8] = 1.0
@@ -146,18 +145,19 @@ def force(p, x, xd, y, fy, fp, fu):
 
 
 def stiffness_bound(params, V: float, X: float) -> float:
-    """A bound on |lambda| of the rate's Jacobian d(zdot, ydot)/d(z, y) (its infinity norm)
-    along a loop with |xdot| <= V and |x| <= X: with |z| <= z_m, |x - y| <= 2 X,
-    G = 1 + (|beta| + |gamma|) z_m^n >= |g| and U = (c1 V + alpha z_m + 2 k0 X) / (c0 + c1)
-    >= |xdot - ydot|, it is n (|beta| + |gamma|) z_m^(n-1) U + G (alpha + k0) / (c0 + c1).
-    Infinite where the element does not saturate (beta + gamma <= 0) or c0 + c1 <= 0.
+    """A bound on |lambda| of the rate's Jacobian d(zdot, wdot)/d(z, w) along a loop with
+    |xdot| <= V and |x| <= X: its infinity norm with w scaled by alpha (eigenvalues do not
+    change). With |z| <= z_m, |w| <= alpha z_m + 2 k0 X (the mean of k0 (x - y) balances
+    alpha z's), G = 1 + (|beta| + |gamma|) z_m^n >= |g| and U = (c1 V + 2 alpha z_m + 2 k0 X) /
+    (c0 + c1) >= |xdot - ydot|, it is n (|beta| + |gamma|) z_m^(n-1) U + 2 (G alpha + k0) /
+    (c0 + c1). Infinite where the element does not saturate (beta + gamma <= 0) or c0 + c1 <= 0.
 
     Examples
     --------
     >>> from bwuq import models
     >>> q = models.get("spencer").params(**dict(models.get("spencer").example))
-    >>> stiffness_bound(q, 10.0, 2.0)  # 4 U + 2 (alpha + k0) / D, U = (1.9 V + alpha z_m + 2 k0 X) / D = 14
-    67.0
+    >>> round(stiffness_bound(q, 10.0, 2.0), 1)  # 16 U + 2 (2 alpha + k0) / D, U = (c1 V + 2 alpha z_m + 2 k0 X) / D
+    457.8
     """
     alpha, beta, gamma, n = params.alpha, params.beta, params.gamma, params.n
     D = params.c0 + params.c1
@@ -165,9 +165,10 @@ def stiffness_bound(params, V: float, X: float) -> float:
     if not (np.isfinite(zm) and zm > 0 and D > 0):
         return np.inf
     B = abs(beta) + abs(gamma)
-    U = (params.c1 * V + abs(alpha) * zm + 2.0 * abs(params.k0) * X) / D
+    a, k0 = abs(alpha), abs(params.k0)
+    U = (params.c1 * V + 2.0 * a * zm + 2.0 * k0 * X) / D
     G = 1.0 + B * zm ** n
-    return float(n * B * zm ** (n - 1.0) * U + G * (abs(alpha) + abs(params.k0)) / D)
+    return float(n * B * zm ** (n - 1.0) * U + 2.0 * (G * a + k0) / D)
 
 
 SUBSTEPS_MAX = 256  # stiff_substeps' largest answer
@@ -186,8 +187,8 @@ def stiff_substeps(exp, params) -> int:
     >>> m = models.get("spencer")
     >>> q = m.params(**dict(m.example))
     >>> exp = sine_experiment(q, "displacement", [(4.0, 2.0)], N=5, L=64, n_periods=3)
-    >>> stiff_substeps(exp, q)  # |lambda| <= 227 at |xdot| <= 50, over 128 samples a second
-    2
+    >>> stiff_substeps(exp, q)  # |lambda| h <= 8.8 at 128 samples a second (|xdot| <= 50): 16 substeps
+    16
     """
     from ..data.loops import period_loop
     need = 1.0
@@ -202,9 +203,17 @@ def stiff_substeps(exp, params) -> int:
 
 def from_boucwen(s, ratio: float, V: float):
     """Spencer's parameters at c1 = ``ratio`` c0 whose c1 -> infinity limit is the Bouc-Wen
-    fit ``s`` (the module docstring): alpha = alpha_BW, gamma = beta_BW alpha^n, beta =
-    gamma_BW alpha^n, c0 = c_BW (or a tenth of the yield force over the velocity scale V where
-    c_BW is not positive), k0 = k1 = b / 2 (k0 at least 1e-3 alpha)."""
+    model ``s`` (its BoucWen; the module docstring): alpha = alpha_BW, gamma = beta_BW alpha^n,
+    beta = gamma_BW alpha^n, c0 = c_BW (or a tenth of z_m over the velocity scale V where c_BW
+    is not positive), k0 = k1 = b / 2 (k0 at least 1e-3 alpha), F0 = F0_BW.
+
+    Examples
+    --------
+    >>> from bwuq.models.boucwen import BoucWen
+    >>> q = from_boucwen(BoucWen(1.0, 2.0, 0.5, 0.25, 2.0, c=0.1), 100.0, 10.0)
+    >>> q.beta, q.gamma, q.c1, q.k0 + q.k1
+    (1.0, 2.0, 10.0, 1.0)
+    """
     an = s.alpha ** s.n
     zm = s.z_m if np.isfinite(s.z_m) and s.z_m > 0 else s.alpha
     c0 = s.c if s.c > 0 else 0.1 * zm / V
@@ -213,28 +222,78 @@ def from_boucwen(s, ratio: float, V: float):
                         k1=s.b - k0, F0=s.F0)
 
 
-RATIOS = (10.0, 100.0)  # c1 / c0 of the starts from a Bouc-Wen fit
+def roll_off_velocity(exp, strength: float) -> float:
+    """The velocity at which the measured force, rising from a reversal, reaches half the yield
+    force ``strength`` (the median over the tests and both directions): Spencer's loop rises as
+    c1 xdot towards the roll-off velocity F_y / c1, then follows F_y + c0 xdot, and the element
+    lags the velocity (it relaxes against c1 at the rate alpha / (c0 + c1)), so that this is
+    close to F_y / c1 itself. Each test's loop on one period from its harmonics, its branches'
+    mean line taken out (conditioning.branch_line); NaN where no branch crosses.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> m = models.get("spencer")
+    >>> q = m.params(**dict(m.example))
+    >>> exp = sine_experiment(q, "displacement", [(4.0, 1.0)], N=7, L=128, n_periods=3)
+    >>> round(roll_off_velocity(exp, 5.0), 1)  # F_y / c1 = 5: a start's scale
+    6.5
+    """
+    from ..data.conditioning import branch_line
+    from ..data.loops import period_loop
+    from ..data.signals import synthesize
+    found = []
+    for j in range(exp.M):
+        x, v, F = period_loop(exp, j)
+        a = synthesize(exp.x[j], exp.L, float(exp.omega[j]), 2)
+        slope, icpt = branch_line(x, v, F)
+        Fc = F - icpt - slope * x
+        for sign in (1.0, -1.0):  # the force rising from a reversal: speeding up in one direction
+            on = (sign * v > 0) & (sign * a > 0)
+            if on.sum() < 3:
+                continue
+            order = np.argsort(sign * v[on])
+            speed, rise = sign * v[on][order], sign * Fc[on][order]
+            up = np.flatnonzero(rise >= 0.5 * strength)
+            if up.size and up[0] > 0:
+                i = up[0]
+                found.append(float(np.interp(0.5 * strength, [rise[i - 1], rise[i]], [speed[i - 1], speed[i]])))
+    return float(np.median(found)) if found else float("nan")
+
+
+SHARE_C1 = (1.0, 3.0)  # the starts' c1 over the roll-off's estimate
+RELAX = (4.0, 1.0)  # ... their alpha / ((c0 + c1) w): how fast the element relaxes against c1, per radian
 
 
 def starts(exp) -> list:
-    """The symmetric Bouc-Wen fit with a viscous term (its pipeline; where it fails, Bouc-Wen's
-    start from the loops' geometry) mapped to Spencer's parameters (:func:`from_boucwen`) at
-    c1 = 10 c0 and 100 c0, and one whose c1 puts the roll-off velocity, the yield force over
-    c1, at a fifth of the records' largest velocity."""
-    from ..data.loops import period_loop
-    from ..inference.fitting import IdentificationError, identify
-    from .boucwen.starts import loop_start
+    """Starts from the loops' geometry (bwuq.data.loops.loop_geometry, Spencer's reading of it):
+    the element's yield force F_y = alpha z_m the characteristic strength Qd, c0 the viscous
+    slope of the gap (a tenth of Qd over the largest velocity V where that is not positive),
+    c1 = F_y / v_half with v_half the velocity at which the force rising from a reversal
+    reaches F_y / 2 (:func:`roll_off_velocity`; V / 10 where none is found) and 3 times that,
+    alpha = 4 (c0 + c1) w and (c0 + c1) w at the first (w the median test frequency: the
+    element relaxes against c1 within a quarter or one radian), n = 2 (Spencer's), beta = gamma
+    = 1 / (2 z_m^n) (z_m = F_y / alpha), k0 + k1 = Kd, split in half (k0 at least 1e-3 K), F0 the
+    loops' offset: three starts."""
+    from ..data.loops import data_scales, loop_geometry, period_loop
+    g = loop_geometry(exp)
+    K, _ = data_scales(exp)
     V = max(float(np.abs(period_loop(exp, j)[1]).max()) for j in range(exp.M))
-    try:
-        origin, s = "boucwen fit", identify(exp, viscous=True).params
-    except IdentificationError:  # no symmetric fit to start from
-        origin, s = "loop geometry", loop_start(exp)
-    out = [(f"{origin}, c1 = {r:g} c0", from_boucwen(s, r, V)) for r in RATIOS]
-    base = out[0][1]
-    zm = z_max(1.0, base.beta, base.gamma, base.n)
-    if np.isfinite(zm) and zm > 0:
-        c1 = base.alpha * zm / (0.2 * V)
-        out.append((f"{origin}, roll-off at V / 5", base.replace(c1=max(c1, base.c0))))
+    w = float(np.median(exp.omega))
+    Fy = g["Qd"] if g["Qd"] > 0 else float(np.median(exp.force_amplitude))
+    c0 = g["c"] if g["c"] > 0 else 0.1 * Fy / V
+    v_half = roll_off_velocity(exp, Fy)
+    c1 = Fy / v_half if np.isfinite(v_half) and v_half > 0 else 10.0 * Fy / V
+    k0 = max(0.5 * g["Kd"], 1e-3 * K)
+    out = []
+    for share, relax in ((SHARE_C1[0], RELAX[0]), (SHARE_C1[0], RELAX[1]), (SHARE_C1[1], RELAX[0])):
+        c = max(share * c1, c0)
+        alpha = relax * (c0 + c) * w
+        bg = 0.5 * (alpha / Fy) ** 2.0
+        out.append((f"loop geometry, c1 = {share:g} x roll-off, relaxation {relax:g}",
+                    MODEL.params(alpha=alpha, beta=bg, gamma=bg, n=2.0, c0=c0, k0=k0, c1=c, k1=g["Kd"] - k0,
+                                 F0=g["F0"])))
     return out
 
 
@@ -273,7 +332,7 @@ MODEL = Model(
                 Parameter("k1", "k₁", "stiffness", "accumulator stiffness"),
                 Parameter("F0", "F₀", "force", "force offset (--offset global; absorbs k1 x0)")),
     states=(State("z", "z", "displacement", "travel of the Bouc-Wen element"),
-            State("y", "y", "displacement", "internal displacement")),
+            State("w", "w", "force", "force of the spring k0, k0 (x - y)")),
     residuals=("output", "time"),
     derived=(Parameter("z_m", "z_m", "displacement", "the element's travel to saturation, (1 / (beta + gamma))^(1/n)"),
              Parameter("F_y", "F_y", "force", "the element's yield force alpha z_m")),
@@ -286,6 +345,6 @@ MODEL = Model(
     optional=("F0",),
     derive=derive,
     trace="c1",
-    example=(("alpha", 10.0), ("beta", 1.5), ("gamma", 2.5), ("n", 2.0), ("c0", 0.1), ("k0", 1.0), ("c1", 1.9),
-             ("k1", 0.5), ("F0", 0.0)),
+    example=(("alpha", 40.0), ("beta", 24.0), ("gamma", 40.0), ("n", 2.0), ("c0", 0.05), ("k0", 0.01), ("c1", 1.0),
+             ("k1", 0.3), ("F0", 0.0)),
 )

@@ -65,7 +65,25 @@ def source(model) -> str:
     law = "".join(f"from {f.__module__} import {getattr(f, 'py_func', f).__name__} as {alias}\n"
                   for f, alias in ((model.rate, "rate"), (model.force, "force")))
     sizes = f"\nS, NPm = {len(model.states)}, {len(model.parameters)}  # states, parameters ({', '.join(sorted(mods))})\n"
-    return head + BEGIN + law + sizes + END + tail
+    return head + BEGIN + law + sizes + _law_stamp(mods) + END + tail
+
+
+def _law_stamp(modules) -> str:
+    """A comment naming the digest of the law's modules' source: numba's cache knows a kernel
+    module by its own file, not by what it imports and inlines, so an edited law must change
+    that file (else the kernels compiled from the old law are loaded again).
+
+    Examples
+    --------
+    >>> _law_stamp(["bwuq.models.boucwen.law"]).startswith("# law source sha256 ")
+    True
+    """
+    h = hashlib.sha256()
+    for name in sorted(modules):
+        spec = importlib.util.find_spec(name)
+        origin = getattr(spec, "origin", None) if spec is not None else None
+        h.update(Path(origin).read_bytes() if origin and Path(origin).is_file() else name.encode())
+    return f"# law source sha256 {h.hexdigest()[:16]}\n"
 
 
 def compiled(model):

@@ -5,12 +5,14 @@ Everything between the two ``MODEL`` marker lines is replaced per class by the i
 caches. As it stands (the Bouc-Wen law) it is the generic Bouc-Wen, which the tests check
 against the hand-tuned kernels of :mod:`bwuq.numerics.kernels`.
 
-Displacement control integrates ``w = (y, Phi, Sp)``: the S states, Phi = dy/dy(0) (S x S,
-row major) and Sp = dy/dp (S x P, row major); RK4 on it is the forward derivative of RK4 on
-y. Force control with a mass m > 0 (eq. 7) integrates the NU = 2 + S states ``u = (x, v, y)``,
-x' = v, m v' = F(t) - r(x, v, y), y' = rate(x, v, y), and their Phi (NU x NU) and Sp (NU x
-P) the same way (the ``*_mass`` kernels). Without a mass x is not given by an ODE for a
-general law: quasi-static force control is Bouc-Wen's alone (bwuq.numerics.kernels).
+Displacement control integrates ``w = (y, Psi, Sp)``: the S states, Psi = Phi - I with Phi =
+dy/dy(0) (S x S, row major; Psi' = J (I + Psi), so that the shooting's Phi(T) - I carries no
+cancellation: a direction the period map barely contracts keeps its digits) and Sp = dy/dp
+(S x P, row major); RK4 on it is the forward derivative of RK4 on y. Force control with a
+mass m > 0 (eq. 7) integrates the NU = 2 + S states ``u = (x, v, y)``, x' = v, m v' = F(t) -
+r(x, v, y), y' = rate(x, v, y), and their Phi (NU x NU, as Psi again) and Sp (NU x P) the
+same way (the ``*_mass`` kernels). Without a mass x is not given by an ODE for a general law:
+quasi-static force control is Bouc-Wen's alone (bwuq.numerics.kernels).
 """
 
 import numpy as np
@@ -72,14 +74,14 @@ def solve(A, B):
 
 @njit(**JIT)
 def deriv(p, x, xd, w, level, f, fy, fp, fu, out):
-    """dw/dt into ``out``: the states' rates, then (level >= 1) Phi's, (level 2) Sp's."""
+    """dw/dt into ``out``: the states' rates, then (level >= 1) Psi's, J (I + Psi), (level 2) Sp's."""
     rate(p, x, xd, w[:S], f, fy, fp, fu)
     for a in range(S):
         out[a] = f[a]
     if level >= 1:
         for a in range(S):
             for b in range(S):
-                acc = 0.0
+                acc = fy[a, b]
                 for c in range(S):
                     acc += fy[a, c] * w[S + c * S + b]
                 out[S + a * S + b] = acc
@@ -94,9 +96,12 @@ def deriv(p, x, xd, w, level, f, fy, fp, fu, out):
 @njit(**JIT)
 def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
     """RK4 steps of size ``h`` over the half-step inputs X, XD from ``w`` (updated in
-    place); every ``s``-th step (and the start) records y into Y, and Phi, Sp into Ph, Sp
-    where ``level`` computes them. Returns False where the state became non-finite."""
+    place); every ``s``-th step (and the start) records y into Y, and Phi = I + Psi, Sp into
+    Ph, Sp where ``level`` computes them. A ``w`` of NW + S entries sums the states' steps into
+    its last S (their change over the pass without the cancellation of y(T) - y(0)). Returns
+    False where the state became non-finite."""
     n = S if level == 0 else (S + S * S if level == 1 else NW)
+    acc = w.shape[0] >= NW + S
     nsteps = (X.shape[0] - 1) // 2
     k1, k2, k3, k4, tmp = np.empty(NW), np.empty(NW), np.empty(NW), np.empty(NW), np.empty(NW)
     f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
@@ -113,7 +118,10 @@ def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
             tmp[i] = w[i] + h * k3[i]
         deriv(p, X[2 * q + 2], XD[2 * q + 2], tmp, level, f, fy, fp, fu, k4)
         for i in range(n):
-            w[i] += h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
+            d = h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
+            w[i] += d
+            if acc and i < S:
+                w[NW + i] += d
         if (q + 1) % s == 0:
             _record(w, S, level, (q + 1) // s, Y, Ph, Sp)
     for a in range(S):
@@ -123,7 +131,7 @@ def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
 
 @njit(**JIT)
 def _record(w, n, level, i, Y, Ph, Sp):
-    """Record ``n`` states of ``w`` (and their Phi, Sp where ``level`` has them) as entry i."""
+    """Record ``n`` states of ``w`` (and their Phi = I + Psi, Sp where ``level`` has them) as entry i."""
     if i >= Y.shape[0]:
         return
     for a in range(n):
@@ -131,7 +139,7 @@ def _record(w, n, level, i, Y, Ph, Sp):
     if level >= 1 and Ph.shape[0] > 0:
         for a in range(n):
             for b in range(n):
-                Ph[i, a, b] = w[n + a * n + b]
+                Ph[i, a, b] = w[n + a * n + b] + (1.0 if a == b else 0.0)
     if level >= 2 and Sp.shape[0] > 0:
         for a in range(n):
             for k in range(NPm):
@@ -142,7 +150,7 @@ def onto_fixed_point(A, dy, w, n, jac, Y, Ph, Sp):
     """The shooting's last Newton step ``dy`` (n,) taken to first order along the period
     (Y += Phi dy) and, with ``jac``, the fixed point's parameter sensitivities (Sp += Phi
     dy(0)/dp, dy(0)/dp = -A^-1 dy(T)/dp; A = Phi(T) - I): for the n integrated states, whose
-    dy/dp at the period's end ``w`` holds after y and Phi."""
+    dy/dp at the period's end ``w`` holds after y and Psi."""
     for i in range(Y.shape[0]):
         for a in range(n):
             for b in range(n):
@@ -169,7 +177,11 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     all zeros: a cold start, one period from rest first). On return Y (L+1, S) is the
     periodic state, Ph its dy/dy(0) and, with ``jac``, Sp (L+1, S, P) the steady state's
     parameter sensitivities (the shift of y(0) included). A Newton step |dy| <= sqrt(tol)
-    |y| is finished by the linear correction. Returns the passes taken, -1 if none converged.
+    |y| is finished by the linear correction. The period's defect y(T) - y(0) is the sum of
+    the RK4 steps and Phi(T) - I is integrated as such (Psi): both keep their digits along a
+    direction the period map barely contracts (Spencer's spring force as k0 -> 0, where both
+    are proportional to k0 and the step their ratio). Returns the passes taken, -1 if none
+    converged.
 
     Examples
     --------
@@ -183,7 +195,7 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     True
     """
     level = 2 if jac else 1
-    w = np.zeros(NW)
+    w = np.zeros(NW + S)  # the last S: the states' change over the period
     cold = True
     for a in range(S):
         cold = cold and y0[a] == 0.0
@@ -196,18 +208,16 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     A = np.empty((S, S))
     G = np.empty(S)
     for it in range(maxit):
-        w[:] = 0.0
+        w[:] = 0.0  # Psi(0) = 0, the change 0
         w[:S] = y0
-        for a in range(S):
-            w[S + a * S + a] = 1.0
         if not rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
             return -1
         big = 1e-30
         for a in range(S):
-            G[a] = w[a] - y0[a]
+            G[a] = w[NW + a]  # y(T) - y(0)
             big = max(big, abs(w[a]), abs(y0[a]))
             for b in range(S):
-                A[a, b] = w[S + a * S + b] - (1.0 if a == b else 0.0)
+                A[a, b] = w[S + a * S + b]  # Phi(T) - I
         dy = solve(A, -G.reshape((S, 1)))[:, 0]
         step = 0.0
         for a in range(S):
@@ -316,7 +326,8 @@ def forces(p, x, xd, Y, F):
 def deriv_mass(p, m, F, w, level, f, fy, fp, fu, gy, gp, gu, A, out):
     """dw/dt into ``out`` for force control with mass, w = (u, Phi, Sp) with u = (x, v, y):
     x' = v, v' = (F - r(x, v, y)) / m, y' = rate(p, x, v, y); then (level >= 1) Phi' = A Phi
-    and (level 2) Sp' = A Sp + B, A = du'/du (NU, NU, into ``A``) and B = du'/dp. ``F`` the
+    and (level 2) Sp' = A Sp + B, A = du'/du (NU, NU, into ``A``) and B = du'/dp; Phi held as
+    Psi = Phi - I, Psi' = A (I + Psi). ``F`` the
     applied force at this instant; f, fy, fp, fu and gy, gp, gu scratch for the law.
 
     Examples
@@ -353,7 +364,7 @@ def deriv_mass(p, m, F, w, level, f, fy, fp, fu, gy, gp, gu, A, out):
             A[2 + a, 2 + b] = fy[a, b]
     for a in range(NU):
         for b in range(NU):
-            acc = 0.0
+            acc = A[a, b]
             for c in range(NU):
                 acc += A[a, c] * w[NU + c * NU + b]
             out[NU + a * NU + b] = acc
@@ -377,8 +388,10 @@ def rk4_mass(p, m, Fh, h, s, w, level, Y, Ph, Sp):
     """:func:`rk4` under force control with mass: RK4 steps of size ``h`` over the half-step
     force ``Fh`` from ``w`` (NWM,; updated in place), recording u = (x, v, y) into Y (n, NU)
     every ``s``-th step (and the start), and Phi, Sp into Ph (n, NU, NU), Sp (n, NU, P) where
-    ``level`` computes them and they have rows. Returns False where the state became non-finite."""
+    ``level`` computes them and they have rows; a ``w`` of NWM + NU entries sums the steps of u
+    into its last NU. Returns False where the state became non-finite."""
     n = NU if level == 0 else (NU + NU * NU if level == 1 else NWM)
+    acc = w.shape[0] >= NWM + NU
     nsteps = (Fh.shape[0] - 1) // 2
     k1, k2, k3, k4, tmp = np.empty(NWM), np.empty(NWM), np.empty(NWM), np.empty(NWM), np.empty(NWM)
     f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
@@ -396,7 +409,10 @@ def rk4_mass(p, m, Fh, h, s, w, level, Y, Ph, Sp):
             tmp[i] = w[i] + h * k3[i]
         deriv_mass(p, m, Fh[2 * q + 2], tmp, level, f, fy, fp, fu, gy, gp, gu, A, k4)
         for i in range(n):
-            w[i] += h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
+            d = h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
+            w[i] += d
+            if acc and i < NU:
+                w[NWM + i] += d
         if (q + 1) % s == 0:
             _record(w, NU, level, (q + 1) // s, Y, Ph, Sp)
     for a in range(NU):
@@ -413,7 +429,8 @@ def periodic_mass(p, m, Fh, h, s, u0, tol, maxit, jac, Y, Ph, Sp):
     half-step grid. On return Y (L+1, NU) is the periodic state, Ph its du/du(0) and, with
     ``jac``, Sp (L+1, NU, P) the steady state's parameter sensitivities (the shift of u(0)
     included). Converged when every component's Newton step is <= sqrt(tol) of its range over
-    the period, finished by the linear correction. Returns the passes taken, -1 if none converged.
+    the period, finished by the linear correction (the defect and Phi(T) - I integrated as
+    :func:`periodic` does). Returns the passes taken, -1 if none converged.
 
     Examples
     --------
@@ -428,7 +445,7 @@ def periodic_mass(p, m, Fh, h, s, u0, tol, maxit, jac, Y, Ph, Sp):
     """
     L = Y.shape[0] - 1
     level = 2 if jac else 1
-    w = np.zeros(NWM)
+    w = np.zeros(NWM + NU)  # the last NU: the change of u over the period
     cold = True
     for a in range(NU):
         cold = cold and u0[a] == 0.0
@@ -442,16 +459,14 @@ def periodic_mass(p, m, Fh, h, s, u0, tol, maxit, jac, Y, Ph, Sp):
     A = np.empty((NU, NU))
     G = np.empty(NU)
     for it in range(maxit):
-        w[:] = 0.0
+        w[:] = 0.0  # Psi(0) = 0, the change 0
         w[:NU] = u0
-        for a in range(NU):
-            w[NU + a * NU + a] = 1.0
         if not rk4_mass(p, m, Fh, h, s, w, level, Y, Ph, Sp):
             return -1
         for a in range(NU):
-            G[a] = w[a] - u0[a]
+            G[a] = w[NWM + a]  # u(T) - u(0)
             for b in range(NU):
-                A[a, b] = w[NU + a * NU + b] - (1.0 if a == b else 0.0)
+                A[a, b] = w[NU + a * NU + b]  # Phi(T) - I
         du = solve(A, -G.reshape((NU, 1)))[:, 0]
         small = True
         for a in range(NU):
