@@ -1,7 +1,8 @@
 """The model classes for real dampers (issue 20), each against oracles of its own beyond the
 contract every registered class passes (test_model_contract.py): the nesting of Bouc-Wen,
 an independent scipy integration of the equations as the issue writes them, and the
-strengths each direction saturates at."""
+strengths each direction saturates at; Spencer's MR damper: its Bouc-Wen limit, its roll-off
+and its noisy records identified back."""
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from scipy.integrate import solve_ivp
 from bwuq import models
 from bwuq.inference.residuals import ModelResidual, Residual
 from bwuq.models.boucwen import WIRE_CABLE
-from bwuq.response.simulation import sine_experiment, transient
+from bwuq.response.simulation import sine_experiment, steady_state, transient
 
 ASYM = models.get("asymmetric")
 TRUTH = ASYM.params(**dict(ASYM.example))
@@ -129,3 +130,124 @@ def test_pinched_transient_matches_an_independent_radau_integration():
     _, F_bw, _ = transient(PINCH_TRUTH.replace(zeta1=0.0), "displacement", t, x, substeps=64)
     area = [abs(np.trapezoid(f[1000:], x[1000:])) for f in (F, F_bw)]  # the second period's loop
     assert area[0] < 0.9 * area[1]
+
+
+SPENCER = models.get("spencer")
+SPENCER_TRUTH = SPENCER.params(**dict(SPENCER.example))
+
+
+def _spencer_equations(q, x, xd):
+    """Spencer, Dyke, Sain and Carlson's (1997) equations as the issue writes them, in the
+    states (z, y) (bwuq's kernels carry w = k0 (x - y) instead), A = 1: the right-hand side
+    for solve_ivp and the force F = F0 + c1 ydot + k1 x."""
+    D = q["c0"] + q["c1"]
+
+    def ydot(t, z, y):
+        return (q["alpha"] * z + q["c0"] * xd(t) + q["k0"] * (x(t) - y)) / D
+
+    def rhs(t, s):
+        z, y = s
+        yd = ydot(t, z, y)
+        u = xd(t) - yd
+        return [-q["gamma"] * abs(u) * z * abs(z) ** (q["n"] - 1) - q["beta"] * u * abs(z) ** q["n"] + u, yd]
+
+    def force(t, z, y):
+        return q["F0"] + q["c1"] * ydot(t, z, y) + q["k1"] * x(t)
+
+    return rhs, force
+
+
+def test_spencer_matches_an_independent_radau_integration_periodic_and_from_rest():
+    """The periodic steady state along x = A cos(w t) (the generated shooting), integrated over
+    a period by scipy Radau of the equations in (z, y) from its start (y(0) = x(0) - w(0) / k0),
+    and the transient from rest along x = A sin(w t) (1.5 periods): force within 1e-5 of its
+    range, and the period closes."""
+    q = SPENCER_TRUTH.as_dict(offset=True)
+    A, om, L = 4.0, 2 * np.pi, 64
+    x, xd = (lambda t: A * np.cos(om * t)), (lambda t: -A * om * np.sin(om * t))
+    ss = steady_state(SPENCER_TRUTH, "displacement", np.array([0.0, A, 0.0]), om, L=L)
+    assert ss.z.shape == (L, 2)  # (z, w)
+    rhs, force = _spencer_equations(q, x, xd)
+    t = np.arange(L + 1) / L
+    s0 = [ss.z[0, 0], x(0.0) - ss.z[0, 1] / q["k0"]]
+    sol = solve_ivp(rhs, (0.0, 1.0), s0, method="Radau", rtol=1e-10, atol=1e-12, t_eval=t, max_step=t[1] / 4)
+    F_ref = force(t, sol.y[0], sol.y[1])
+    assert np.abs(F_ref[:L] - ss.F).max() <= 1e-5 * np.ptp(ss.F)
+    assert abs(sol.y[0, L] - s0[0]) <= 1e-6 * abs(s0[0]) and abs(sol.y[1, L] - s0[1]) <= 1e-6 * np.ptp(sol.y[1])
+    np.testing.assert_allclose(q["k0"] * (x(t[:L]) - sol.y[1, :L]), ss.z[:, 1], atol=1e-6 * np.abs(ss.z[:, 1]).max())
+    # from rest along a sine
+    x, xd = (lambda t: A * np.sin(om * t)), (lambda t: A * om * np.cos(om * t))
+    rhs, force = _spencer_equations(q, x, xd)
+    t = np.linspace(0.0, 1.5, 301)
+    sol = solve_ivp(rhs, (0.0, 1.5), [0.0, 0.0], method="Radau", rtol=1e-10, atol=1e-12, t_eval=t, max_step=t[1])
+    F_ref = force(t, sol.y[0], sol.y[1])
+    _, F, states = transient(SPENCER_TRUTH, "displacement", t, x(t), substeps=32)
+    assert np.abs(F - F_ref).max() <= 1e-5 * np.ptp(F_ref)
+    np.testing.assert_allclose(states[:, 0], sol.y[0], atol=1e-5 * np.abs(sol.y[0]).max())
+
+
+def test_spencer_tends_to_boucwen_with_a_viscous_term_as_c1_grows():
+    """c1 -> infinity stops y: Spencer's force tends to Bouc-Wen's with b = k0 + k1, c = c0,
+    alpha, beta_BW = gamma alpha^(1-n), gamma_BW = beta alpha^(1-n) (spencer.from_boucwen's
+    map), the gap shrinking as 1 / c1: 1.9 % of the force at c1 = 1e3 c0, 0.19 % at 1e4 c0."""
+    from bwuq.models.boucwen import BoucWen
+    from bwuq.models.spencer import from_boucwen
+    bw = BoucWen(1.0, 40.0, 1.0, 0.6, 2.0, c=0.05)
+    h, L = np.array([0.0, 4.0, 0.0]), 128
+    F_bw = steady_state(bw, "displacement", h, 2 * np.pi, L=L).F
+    gap = [np.abs(steady_state(from_boucwen(bw, r, 25.0), "displacement", h, 2 * np.pi, L=L, substeps=16).F
+                  - F_bw).max() / np.abs(F_bw).max() for r in (1e3, 1e4)]
+    assert gap[1] < 3e-3 and 8 < gap[0] / gap[1] < 12
+
+
+def test_spencer_force_rolls_off_before_the_velocity_reverses():
+    """The MR damper's roll-off: below the velocity F_y / c1 the force follows c1 xdot, so it
+    falls well before the displacement peak (where xdot = 0): at the peak of a 4-wide 1 Hz loop
+    the example's force is under 70 % of its largest, which comes an eighth of a period
+    before; with c1 a hundred times larger (the Bouc-Wen limit) it is still over 90 % there."""
+    h, L = np.array([0.0, 4.0, 0.0]), 256  # x = 4 cos(2 pi t): its peak at t = 0
+    mr = steady_state(SPENCER_TRUTH, "displacement", h, 2 * np.pi, L=L, substeps=16)
+    bw_like = steady_state(SPENCER_TRUTH.replace(c1=100.0), "displacement", h, 2 * np.pi, L=L, substeps=16)
+    assert np.argmax(mr.x) == 0 and np.argmax(bw_like.x) == 0
+    assert mr.F[0] < 0.7 * mr.F.max() and bw_like.F[0] > 0.9 * bw_like.F.max()
+    lead = (L - np.argmax(mr.F)) / L  # the share of a period the force peak precedes the displacement's
+    assert 0.08 < lead < 0.2
+
+
+def test_spencer_identifies_its_own_noisy_sine_tests_back():
+    """Six displacement-controlled sine tests of the example (amplitudes 2, 4, 6 at 1 and 2 Hz,
+    2 % noise): identify (the class's starts from the loops' geometry) converges and every
+    parameter lies within 3 standard errors of the truth. k0 is barely identified (its
+    standard error is of the order of its value: the spring acts slowly, over D / k0 = 105 s)."""
+    from bwuq.inference.fitting import identify_class
+    tests = [(A, f) for A in (2.0, 4.0, 6.0) for f in (1.0, 2.0)]
+    exp = sine_experiment(SPENCER_TRUTH, "displacement", tests, N=7, L=128, n_periods=4, eps=0.02, seed=1)
+    fit = identify_class(exp, "spencer")
+    assert fit.converged and fit.names == SPENCER.parameter_names[:-1]
+    # each start ran at the RK4 substeps its stiffness asks for (the class's stiff), at least the default 2
+    from bwuq.models.spencer import starts, stiff_substeps
+    assert [s.start["substeps"] for s in fit.starts[:3]] == [max(2, stiff_substeps(exp, q)) for _, q in starts(exp)]
+    for k in fit.names:
+        se = fit.standard_errors[k]
+        assert np.isfinite(se) and abs(getattr(fit.params, k) - getattr(SPENCER_TRUTH, k)) <= 3 * se, k
+    # the well-determined ones to a few per cent
+    for k in ("alpha", "c0", "c1", "k1"):
+        assert fit.standard_errors[k] < 0.05 * abs(getattr(SPENCER_TRUTH, k)), k
+
+
+def test_spencer_steady_state_stays_continuous_as_k0_tends_to_zero():
+    """k0 -> 0, where fits to real MR dampers go: the spring force w's period map tends to the
+    identity (its defect and Phi(T) - I both proportional to k0). The shooting still converges
+    at k0 = 1e-14, on an asymmetric loop (x with a second harmonic: mean(z) != 0), to the
+    periodic balance mean(w) = -alpha mean(z) (the mean of xdot - ydot is 0), and the force is
+    continuous: k0 = 1e-10 and 1e-14 give the same loop as 1e-6 to 3e-7 of its range."""
+    h = np.array([0.5, 4.0, 1.5, 0.0, 0.0])  # x = 0.25 + 4 cos(w t) + 1.5 cos(2 w t)
+    F = {}
+    for k0 in (1e-6, 1e-10, 1e-14):
+        ss = steady_state(SPENCER_TRUTH.replace(k0=k0), "displacement", h, 2 * np.pi, L=64, substeps=16)
+        z, w = ss.z[:, 0], ss.z[:, 1]
+        assert abs(z.mean()) > 1e-3 * np.abs(z).max()  # asymmetric
+        assert abs(w.mean() + SPENCER_TRUTH.alpha * z.mean()) <= 0.02 * abs(SPENCER_TRUTH.alpha * z.mean())
+        F[k0] = ss.F
+    for k0 in (1e-10, 1e-14):
+        assert np.abs(F[k0] - F[1e-6]).max() <= 3e-7 * np.ptp(F[1e-6])

@@ -73,6 +73,26 @@ def test_the_laws_derivatives_match_finite_differences(name):
             np.testing.assert_allclose(gu[a], (up[3] - dn[3]) / (2 * h), rtol=1e-6, atol=1e-7 * abs(F))
 
 
+def test_an_edited_law_is_another_generated_module(tmp_path, monkeypatch):
+    """numba's cache knows a generated kernel module by its own text: the text names a digest
+    of the law's source, so that editing a class's rate or force (here a copy of the Dahl
+    class's module) gives another module, compiled anew, not the old law's cached kernels."""
+    import importlib
+    import sys
+    from pathlib import Path
+    from bwuq.numerics.generic import source
+    law = tmp_path / "dahl_copy.py"
+    law.write_text(Path(__file__).with_name("dahl_model.py").read_text())
+    monkeypatch.syspath_prepend(str(tmp_path))
+    copy = importlib.import_module("dahl_copy")
+    monkeypatch.setitem(sys.modules, "dahl_copy", copy)  # gone again after the test
+    spec = dataclasses.replace(copy.MODEL, name="dahl-copy")
+    before = source(spec)
+    assert "from dahl_copy import rate as rate" in before and "# law source sha256 " in before
+    law.write_text(law.read_text() + "\n# an edit\n")
+    assert source(spec) != before
+
+
 def radau(spec, p, x, xd, t, y0):
     """The states along x(t) by scipy's Radau at rtol 1e-10 (the oracle)."""
     S, P = len(spec.states), len(spec.parameters)

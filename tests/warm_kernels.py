@@ -95,7 +95,7 @@ def force() -> int:
     return _tries(lambda: residual(SET1, 0.0), lambda: residual(light, 0.05),
                   lambda: steady_state(SET1, "force", np.array([0.0, 1.0, 0.0]), L=64, substeps=4),
                   lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4),
-                  lambda: generic("dahl"), lambda: generic("asymmetric"))
+                  lambda: generic("dahl"), lambda: generic("asymmetric"), lambda: generic("spencer"))
 
 
 def generic(name: str) -> None:
@@ -112,7 +112,10 @@ def generic(name: str) -> None:
     params = spec.params(**dict(spec.example))
     exp = sine_experiment(models.get().params(**dict(models.get().example)), "displacement", [(2.0, 1.0)], N=3, L=16)
     ModelResidual(exp, spec).both(params.to_array())
-    steady_state(params, "displacement", np.array([0.0, 2.0, 0.0]), L=16, substeps=2)
+    try:  # compiled by its first call, converged or not (2 substeps of 16 samples are too few for a stiff class)
+        steady_state(params, "displacement", np.array([0.0, 2.0, 0.0]), L=16, substeps=2)
+    except ModelError:
+        pass
     t = np.arange(16) * 0.1
     transient(params, "displacement", t, np.sin(t), substeps=2)
     S, P = len(spec.states), len(spec.parameters)

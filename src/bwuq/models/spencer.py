@@ -1,7 +1,8 @@
 """The phenomenological model of a magnetorheological (MR) damper of Spencer, Dyke, Sain and
 Carlson (1997), at fixed current, as a registered class: a Bouc-Wen element in parallel with
-a dashpot c0 and a spring k0, in series with a dashpot c1 and beside a spring k1, whose
-force rolls off at low velocity, before the velocity reverses.
+a dashpot c0 and a spring k0 (between x and an internal displacement y), in series with a
+dashpot c1 (from y), and the accumulator's spring k1 beside them; its force rolls off at low
+velocity, before the velocity reverses.
 
     r = F0 + c1 ydot + k1 x
     zdot = -gamma |xdot - ydot| z |z|^(n-1) - beta (xdot - ydot) |z|^n + A (xdot - ydot)
@@ -15,15 +16,17 @@ the paper (Bouc-Wen's eq. 3 in bwuq calls that one beta).
 
 The kernels' second state is not y but the spring's force w = k0 (x - y) (a force), wdot =
 k0 (xdot - ydot), ydot = (alpha z + c0 xdot + w) / (c0 + c1): the same law for k0 > 0, whose
-periodic shooting stays well conditioned as k0 tends to 0, which fits to real dampers approach.
-There y itself drifts out of the force's reach: its mean is -alpha mean(z) / k0, unbounded,
-and its period map's eigenvalue exp(-k0 T / (c0 + c1)) tends to 1, while w's Newton step
-stays finite (the mean of u = xdot - ydot over a period is 0). At k0 = 0 exactly neither is
-determined; k0 > 0. From rest both are 0.
+periodic shooting stays well posed as k0 tends to 0, where fits to real dampers go. There y's
+periodic mean, -alpha mean(z) / k0, grows without bound, while w's stays finite (-alpha
+mean(z): the mean of u = xdot - ydot over a period is 0); the defect of its period map and
+Phi(T) - I along it are both proportional to k0, which the generated kernels integrate
+without cancellation (bwuq.numerics.template). At k0 = 0 exactly w is not determined; k0 > 0.
+From rest both are 0. The spring acts slowly, over (c0 + c1) / k0 in saturation: a record
+from rest reaches the periodic w, which the output residual fits, only after a few of those.
 
 As c1 grows y stops moving and the model tends to Bouc-Wen with a viscous term: b = k0 + k1,
-c = c0, Bouc-Wen's z = alpha z, its alpha = alpha, its beta = gamma / alpha^n and its gamma =
-beta / alpha^n.
+c = c0, Bouc-Wen's z = alpha z, its alpha = alpha, its beta = gamma alpha^(1-n) and its
+gamma = beta alpha^(1-n) (and its z_m = alpha z_m).
 
 The law is stiff (the Bouc-Wen element's travel to saturation is short, and c1 >> c0 in a
 real damper): :func:`stiff_substeps` gives the RK4 substeps a parameter set needs from a
@@ -203,18 +206,18 @@ def stiff_substeps(exp, params) -> int:
 
 def from_boucwen(s, ratio: float, V: float):
     """Spencer's parameters at c1 = ``ratio`` c0 whose c1 -> infinity limit is the Bouc-Wen
-    model ``s`` (its BoucWen; the module docstring): alpha = alpha_BW, gamma = beta_BW alpha^n,
-    beta = gamma_BW alpha^n, c0 = c_BW (or a tenth of z_m over the velocity scale V where c_BW
-    is not positive), k0 = k1 = b / 2 (k0 at least 1e-3 alpha), F0 = F0_BW.
+    model ``s`` (its BoucWen; the module docstring): alpha = alpha_BW, gamma = beta_BW
+    alpha^(n-1), beta = gamma_BW alpha^(n-1), c0 = c_BW (or a tenth of z_m over the velocity
+    scale V where c_BW is not positive), k0 = k1 = b / 2 (k0 at least 1e-3 alpha), F0 = F0_BW.
 
     Examples
     --------
     >>> from bwuq.models.boucwen import BoucWen
     >>> q = from_boucwen(BoucWen(1.0, 2.0, 0.5, 0.25, 2.0, c=0.1), 100.0, 10.0)
-    >>> q.beta, q.gamma, q.c1, q.k0 + q.k1
-    (1.0, 2.0, 10.0, 1.0)
+    >>> q.beta, q.gamma, q.c1, q.k0 + q.k1  # alpha^(n-1) = 2
+    (0.5, 1.0, 10.0, 1.0)
     """
-    an = s.alpha ** s.n
+    an = s.alpha ** (s.n - 1.0)
     zm = s.z_m if np.isfinite(s.z_m) and s.z_m > 0 else s.alpha
     c0 = s.c if s.c > 0 else 0.1 * zm / V
     k0 = max(0.5 * s.b, 1e-3 * s.alpha)
