@@ -73,6 +73,26 @@ def test_the_laws_derivatives_match_finite_differences(name):
             np.testing.assert_allclose(gu[a], (up[3] - dn[3]) / (2 * h), rtol=1e-6, atol=1e-7 * abs(F))
 
 
+def test_an_edited_law_is_another_generated_module(tmp_path, monkeypatch):
+    """numba's cache knows a generated kernel module by its own text: the text names a digest
+    of the law's source, so that editing a class's rate or force (here a copy of the Dahl
+    class's module) gives another module, compiled anew, not the old law's cached kernels."""
+    import importlib
+    import sys
+    from pathlib import Path
+    from bwuq.numerics.generic import source
+    law = tmp_path / "dahl_copy.py"
+    law.write_text(Path(__file__).with_name("dahl_model.py").read_text())
+    monkeypatch.syspath_prepend(str(tmp_path))
+    copy = importlib.import_module("dahl_copy")
+    monkeypatch.setitem(sys.modules, "dahl_copy", copy)  # gone again after the test
+    spec = dataclasses.replace(copy.MODEL, name="dahl-copy")
+    before = source(spec)
+    assert "from dahl_copy import rate as rate" in before and "# law source sha256 " in before
+    law.write_text(law.read_text() + "\n# an edit\n")
+    assert source(spec) != before
+
+
 def radau(spec, p, x, xd, t, y0):
     """The states along x(t) by scipy's Radau at rtol 1e-10 (the oracle)."""
     S, P = len(spec.states), len(spec.parameters)
@@ -162,7 +182,8 @@ def test_the_kernels_match_radau_under_force_control_with_mass(name):
     assert np.all(np.abs(ref - Y) <= 1e-6 * scale)
     assert np.all(np.abs(ref[L] - Y[0]) <= 1e-6 * scale)  # periodic: back to its start after one period
     ss = steady_state(params, "force", h, om, mass=MASS, L=L)
-    assert np.abs(ss.x - ref[:L, 0]).max() <= 1e-6 * scale[0] and np.abs(ss.z - ref[:L, 2]).max() <= 1e-6 * scale[2]
+    assert np.abs(ss.x - ref[:L, 0]).max() <= 1e-6 * scale[0]
+    assert np.all(np.abs(ss.z.reshape(L, -1) - ref[:L, 2:]) <= 1e-6 * scale[2:])  # every state
     np.testing.assert_allclose(ss.F, A * np.cos(om * t[:L]), atol=1e-12 * A)
     # transient: from rest along a force record of growing amplitude
     t = np.linspace(0.0, 2.0, 401)
