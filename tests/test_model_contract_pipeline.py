@@ -22,10 +22,15 @@ from bwuq.response.simulation import Rig, synthetic_isolator
 from test_model_contract import (AMPLITUDES, CLASSES, FREQUENCIES, QUASI_STATIC,  # noqa: F401 - the fixture too
                                  dahl_registered, example)
 
+# the registered classes: the Dahl toy's pipeline runs where the tests below and test_compare.py,
+# test_mr_damper.py use it by name (the registered generated classes cover its kernels' pipeline)
+REGISTERED = list(models.names())
+RECORDS = ((2.0, 6.0), FREQUENCIES)  # 4 tests of each class: two amplitudes, two frequencies
+
 
 def class_records(tmp_path, name, eps=0.0, n_periods=3, fs=256.0):
     spec, params = example(name)
-    man = synthetic_isolator(tmp_path / name, params, "displacement", AMPLITUDES, FREQUENCIES, fs=fs,
+    man = synthetic_isolator(tmp_path / name, params, "displacement", *RECORDS, fs=fs,
                              n_periods=n_periods, eps=eps, seed=3)
     return spec, params, man
 
@@ -63,7 +68,7 @@ def assert_identified_back(fit, params, name, exp, tol=1e-4):
         assert abs(getattr(fit.params, k) - truth) <= bound * max(scale, 1e-3 * np.abs(params.to_array()).max()), k
 
 
-@pytest.mark.parametrize("name", CLASSES)
+@pytest.mark.parametrize("name", REGISTERED)
 def test_noise_free_records_of_its_own_simulator_are_identified_back(tmp_path, name):
     spec, params, man = class_records(tmp_path, name, fs=2048.0)  # 1024 samples a period or more: no aliasing
     _, exp = load_manifest_experiment(man, 15, 256)
@@ -72,7 +77,7 @@ def test_noise_free_records_of_its_own_simulator_are_identified_back(tmp_path, n
     assert_identified_back(fit, params, name, exp)
 
 
-@pytest.mark.parametrize("name", CLASSES)
+@pytest.mark.parametrize("name", REGISTERED)
 def test_the_time_domain_residual_identifies_rig_records_back(tmp_path, name, request):
     """Raw rig records (rest, then a ramp in and out) of the class's own simulator, noise-free:
     the time-domain residual (the response from rest along the whole records) gives the
@@ -85,7 +90,7 @@ def test_the_time_domain_residual_identifies_rig_records_back(tmp_path, name, re
             "known bug (found here): Bouc-Wen's time-domain Jacobian from rest is not finite for n < 1 (24,000 of "
             "42,042 entries for the wire-cable isolator: kernels._path_g's |z|^(n-2) overflows at z = 0, and the "
             "sensitivity equation is singular there); LM stops at cost 2.17, the truth's 0.0032")))
-    man = synthetic_isolator(tmp_path / name, params, "displacement", AMPLITUDES, FREQUENCIES, fs=200.0,
+    man = synthetic_isolator(tmp_path / name, params, "displacement", *RECORDS, fs=200.0,
                              n_periods=4, seed=3, rig=Rig(rest=0.5, ramp_periods=1.0))
     with pytest.warns(RecordWarning, match="periods dropped"):
         _, exp = load_manifest_experiment(man, 15, 256)
@@ -99,7 +104,7 @@ def test_the_time_domain_residual_identifies_rig_records_back(tmp_path, name, re
     assert_identified_back(fit, params, name, exp, tol=2e-3 if name == "spencer" else 1e-4)
 
 
-@pytest.mark.parametrize("name", CLASSES)
+@pytest.mark.parametrize("name", REGISTERED)
 def test_identify_and_predict_run_through_the_command_line(tmp_path, name, capsys):
     spec, params, man = class_records(tmp_path, name, eps=0.01, n_periods=4)
     out = tmp_path / "fit.json"
@@ -119,7 +124,7 @@ def test_identify_and_predict_run_through_the_command_line(tmp_path, name, capsy
     assert nrmse < 0.01  # 1 % noise of the half range: the record's own class predicts it to its noise
 
 
-@pytest.mark.parametrize("name", CLASSES)
+@pytest.mark.parametrize("name", REGISTERED)
 def test_sample_and_report_run_through_the_command_line(tmp_path, name, capsys):
     """A short chain and its report for every class: the posterior names its class, samples
     the class's parameters, and the report shows them (and Bouc-Wen's own figures only for it)."""

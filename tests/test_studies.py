@@ -1,5 +1,5 @@
-"""The studies of studies/: each end to end at a reduced size on the local pool, one of them
-on a dask LocalCluster too (same numbers), a killed study resumed, and the committed tables.
+"""The studies of studies/: each end to end at a reduced size (one on the local pool of two
+processes and on a dask LocalCluster too, with the same numbers), a killed study resumed, and the committed tables.
 
 The dask runs share one LocalCluster, given to `bwuq study` by its address (the
 `--scheduler local` path, which starts a cluster of its own, is run by test_runner.py on
@@ -44,10 +44,11 @@ def _run(name, out, extra=(), workers=2):
 
 @pytest.fixture(scope="module")
 def pool_runs(tmp_path_factory):
-    """Every study once on the local pool (shared by the tests below)."""
+    """Every study once (shared by the tests below): redundancy on the local pool of two
+    processes, the others in this process (no pool to start: 20 s less)."""
     base = tmp_path_factory.mktemp("pool")
-    for name in REDUCED:
-        assert _run(name, base / name) == 0
+    for name in REDUCED:  # one on a pool of two (the dask run's match), the others in this process (the same runner)
+        assert _run(name, base / name, workers=2 if name == "redundancy" else 1) == 0
     return base
 
 

@@ -72,7 +72,7 @@ def harmonic() -> int:
         doctest.run_docstring_examples(module.periodic, vars(module), name="periodic")
 
     return _tries(displacement, steady, time_domain, transient_with_mass, lambda: generic("boucwen"), template,
-                  lambda: generic("pinched"))
+                  lambda: generic("pinched"), lambda: generic("spencer"))
 
 
 def force() -> int:
@@ -95,7 +95,7 @@ def force() -> int:
     return _tries(lambda: residual(SET1, 0.0), lambda: residual(light, 0.05),
                   lambda: steady_state(SET1, "force", np.array([0.0, 1.0, 0.0]), L=64, substeps=4),
                   lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4),
-                  lambda: generic("dahl"), lambda: generic("asymmetric"), lambda: generic("spencer"))
+                  lambda: generic("dahl"), lambda: generic("asymmetric"))
 
 
 def generic(name: str) -> None:

@@ -185,7 +185,10 @@ def laplace(logpost, start, scale, iterations: int = NEWTON) -> Laplace:
 def backend(logpost, approx: Laplace, draws: int, nwalkers: int, seed: int):
     """An in-memory emcee backend holding ``draws`` draws of ``approx`` inside the priors'
     support (as ``nwalkers`` walkers over the steps needed, a tenth more for the discard a
-    chain reader takes), with their log-posteriors; ``seed`` seeds numpy's default_rng."""
+    chain reader takes), with their log-posteriors; ``seed`` seeds numpy's default_rng.
+    Draws outside the support are drawn again, TRIES times at most: where the mode sits on
+    a bound (a spring of stiffness 0) what remains, a quarter of them at least, is kept
+    (the truncated normal; LOO's importance ratios p / q do not need its normalisation)."""
     import emcee
     rng = np.random.default_rng(seed)
     steps = int(math.ceil(draws / nwalkers / 0.9)) + 1
@@ -198,10 +201,11 @@ def backend(logpost, approx: Laplace, draws: int, nwalkers: int, seed: int):
         thetas, lp = np.vstack([thetas, cand[keep]]), np.r_[lp, val[keep]]
         if thetas.shape[0] >= n:
             break
-    if thetas.shape[0] < n:
+    if thetas.shape[0] < n // 4:
         from ..errors import ModelError
         raise ModelError(f"the Laplace approximation puts {100 * (1 - thetas.shape[0] / n):.0f} % of its draws "
                          "outside the priors' support: run the chains (without --fast)")
+    steps = min(steps, thetas.shape[0] // nwalkers)  # a mode on a bound: fewer draws of the truncated normal
     b = emcee.backends.Backend()
     b.reset(nwalkers, approx.mode.size)
     b.grow(steps, None)
