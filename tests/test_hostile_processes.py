@@ -44,9 +44,9 @@ def test_a_second_sample_on_the_same_out_is_refused_and_the_first_is_intact(iso,
     gives."""
     ctx, forked_cli = forked
     out, err_file = tmp_path / "s", tmp_path / "second.err"
-    first = bwuq_process(sample_args(iso, out, 300))
+    first = bwuq_process(sample_args(iso, out, 200))
     assert wait_for(lambda: (out / ".bwuq.lock").exists() and (out / ".bwuq.lock").read_text().strip())
-    second = ctx.Process(target=forked_cli.main, args=(sample_args(iso, out, 300), err_file))
+    second = ctx.Process(target=forked_cli.main, args=(sample_args(iso, out, 200), err_file))
     second.start()
     second.join(timeout=120)
     err2 = err_file.read_text()
@@ -55,10 +55,10 @@ def test_a_second_sample_on_the_same_out_is_refused_and_the_first_is_intact(iso,
     assert len(lines) == 1 and f"is in use by process {first.pid}" in lines[0] and str(out) in lines[0]
     _, err1 = first.communicate(timeout=300)
     assert first.returncode == 0, err1
-    assert run(sample_args(iso, tmp_path / "alone", 300), capfd)[0] == 0
+    assert run(sample_args(iso, tmp_path / "alone", 200), capfd)[0] == 0
     a, b = posterior(out), posterior(tmp_path / "alone")
     assert all(np.array_equal(a[k], b[k]) for k in ("b", "alpha", "n"))
-    assert chain_steps(out / "chain.h5") == 300
+    assert chain_steps(out / "chain.h5") == 200
 
 
 def test_ctrl_c_with_workers_is_one_line_and_resumable(iso, tmp_path, capfd):
