@@ -85,7 +85,19 @@ def _loo_tree(dt):
 
 def psis_loo(dt):
     """PSIS-LOO over tests (arviz_stats), pointwise; draws of a Laplace approximation
-    (attribute ``bwuq_laplace``) weighted by their importance ratios p / q."""
+    (attribute ``bwuq_laplace``) weighted by their importance ratios p / q.
+
+    Examples
+    --------
+    >>> import arviz as az
+    >>> rng = np.random.default_rng(0)
+    >>> ll = -0.5 * (0.1 * rng.normal(size=(4, 250, 3, 5))) ** 2  # (chain, draw, test, harmonic)
+    >>> dt = az.from_dict({"posterior": {"a": np.zeros((4, 250))}, "log_likelihood": {"F": ll}},
+    ...                   dims={"F": ["test", "harmonic"]})
+    >>> loo = psis_loo(dt)
+    >>> loo.elpd_i.shape, bool(np.all(np.asarray(loo.pareto_k) < 0.7))
+    ((3,), True)
+    """
     import json
 
     import arviz_stats as azs
@@ -106,7 +118,18 @@ def psis_loo(dt):
 def fold_log_weights(dt) -> np.ndarray:
     """The Pareto-smoothed log importance weights (tests, draws) of each test's fold: the
     ratio of the posterior given the other tests to the one the draws are from, 1 / p(y_i |
-    theta) (times p / q for Laplace draws), normalised per test (arviz_stats' psislw)."""
+    theta) (times p / q for Laplace draws), normalised per test (arviz_stats' psislw).
+
+    Examples
+    --------
+    >>> import arviz as az
+    >>> ll = np.zeros((2, 100, 3))  # every draw alike: equal weights 1 / 200
+    >>> dt = az.from_dict({"posterior": {"a": np.zeros((2, 100))}, "log_likelihood": {"F": ll}},
+    ...                   dims={"F": ["test"]})
+    >>> lw = fold_log_weights(dt)
+    >>> lw.shape, bool(np.allclose(np.exp(lw), 1 / 200))
+    ((3, 200), True)
+    """
     import json
 
     from arviz_stats.base import array_stats
@@ -121,9 +144,12 @@ def fold_log_weights(dt) -> np.ndarray:
         approx = Laplace(np.array(info["mode"]), np.array(info["cov"]), math.nan, 0, 0)
         log_p = np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1)
         log_r = log_r + (log_p - approx.logpdf(theta))[None, :]
+    lw = np.zeros_like(log_r)  # a test whose ratios are all alike (psislw refuses it): equal weights
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        lw, _ = array_stats.psislw(log_r - log_r.max(axis=1, keepdims=True), 1.0, axis=-1)
+        for j, r in enumerate(log_r):
+            if np.ptp(r) > 0:
+                lw[j] = array_stats.psislw(r - r.max(), 1.0, axis=-1)[0]
     return lw - logmeanexp(lw, axis=1)[:, None] - math.log(lw.shape[1])
 
 

@@ -64,7 +64,13 @@ class Laplace:
         return -0.5 * np.sum(y ** 2, axis=1) - 0.5 * np.sum(np.log(w)) - 0.5 * d.shape[1] * math.log(2 * math.pi)
 
     def draw(self, n: int, rng) -> np.ndarray:
-        """``n`` draws (n, d)."""
+        """``n`` draws (n, d).
+
+        Examples
+        --------
+        >>> Laplace(np.ones(2), np.eye(2), 0.0, 1, 0).draw(3, np.random.default_rng(0)).shape
+        (3, 2)
+        """
         return rng.multivariate_normal(self.mode, self.cov, size=n, method="eigh")
 
 
@@ -188,7 +194,18 @@ def backend(logpost, approx: Laplace, draws: int, nwalkers: int, seed: int):
     chain reader takes), with their log-posteriors; ``seed`` seeds numpy's default_rng.
     Draws outside the support are drawn again, TRIES times at most: where the mode sits on
     a bound (a spring of stiffness 0) what remains, a quarter of them at least, is kept
-    (the truncated normal; LOO's importance ratios p / q do not need its normalisation)."""
+    (the truncated normal; LOO's importance ratios p / q do not need its normalisation).
+
+    Examples
+    --------
+    >>> class Half:  # a standard normal cut at 0
+    ...     def batch(self, t):
+    ...         t = np.atleast_2d(t)
+    ...         return np.where(t[:, 0] > 0, -0.5 * t[:, 0] ** 2, -np.inf)
+    >>> b = backend(Half(), Laplace(np.zeros(1), np.eye(1), 0.0, 0, 0), 100, 4, seed=1)
+    >>> b.iteration * 4 >= 100, bool(np.all(b.get_chain() > 0))
+    (True, True)
+    """
     import emcee
     rng = np.random.default_rng(seed)
     steps = int(math.ceil(draws / nwalkers / 0.9)) + 1
