@@ -42,6 +42,7 @@ __all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", 
 K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
 PREDICT_DRAWS = 40  # draws per held-out prediction from rest
+ALL_DRAWS = 10 ** 9  # posterior_source's draws for every stored draw, in their stored order
 
 
 def logmeanexp(a, axis=None):
@@ -83,6 +84,22 @@ def _loo_tree(dt):
                         dims={"y": ["test"]})
 
 
+def _laplace_densities(dt):
+    """(log p, log q) of each stored draw (flattened as the log-likelihood is) where they are
+    draws of a Laplace approximation (attribute ``bwuq_laplace``): the log-posterior the
+    sampler stored and the approximation's log-density; None for a chain's draws."""
+    import json
+
+    from .laplace import Laplace
+    if "bwuq_laplace" not in dt.attrs:
+        return None
+    info = json.loads(dt.attrs["bwuq_laplace"])
+    post = dt["posterior"].to_dataset()
+    theta = np.stack([np.asarray(post[n]).reshape(-1) for n in info["names"]], axis=1)
+    approx = Laplace(np.array(info["mode"]), np.array(info["cov"]), math.nan, 0, 0)
+    return np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1), approx.logpdf(theta)
+
+
 def psis_loo(dt):
     """PSIS-LOO over tests (arviz_stats), pointwise; draws of a Laplace approximation
     (attribute ``bwuq_laplace``) weighted by their importance ratios p / q.
@@ -98,21 +115,14 @@ def psis_loo(dt):
     >>> loo.elpd_i.shape, bool(np.all(np.asarray(loo.pareto_k) < 0.7))
     ((3,), True)
     """
-    import json
-
     import arviz_stats as azs
     tree = _loo_tree(dt)
+    densities = _laplace_densities(dt)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the high Pareto k's are handled here: refitted
-        if "bwuq_laplace" not in dt.attrs:
+        if densities is None:
             return azs.loo(tree, pointwise=True)
-        from .laplace import Laplace
-        info = json.loads(dt.attrs["bwuq_laplace"])
-        post = dt["posterior"].to_dataset()
-        theta = np.stack([np.asarray(post[n]).reshape(-1) for n in info["names"]], axis=1)
-        approx = Laplace(np.array(info["mode"]), np.array(info["cov"]), math.nan, 0, 0)
-        log_p = np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1)
-        return azs.loo_approximate_posterior(tree, log_p, approx.logpdf(theta), pointwise=True)
+        return azs.loo_approximate_posterior(tree, *densities, pointwise=True)
 
 
 def fold_log_weights(dt) -> np.ndarray:
@@ -130,20 +140,14 @@ def fold_log_weights(dt) -> np.ndarray:
     >>> lw.shape, bool(np.allclose(np.exp(lw), 1 / 200))
     ((3, 200), True)
     """
-    import json
-
     from arviz_stats.base import array_stats
     ll = loglik_per_test(dt)
     M = ll.shape[-1]
     log_r = -ll.reshape(-1, M).T
-    if "bwuq_laplace" in dt.attrs:
-        from .laplace import Laplace
-        info = json.loads(dt.attrs["bwuq_laplace"])
-        post = dt["posterior"].to_dataset()
-        theta = np.stack([np.asarray(post[n]).reshape(-1) for n in info["names"]], axis=1)
-        approx = Laplace(np.array(info["mode"]), np.array(info["cov"]), math.nan, 0, 0)
-        log_p = np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1)
-        log_r = log_r + (log_p - approx.logpdf(theta))[None, :]
+    densities = _laplace_densities(dt)
+    if densities is not None:
+        log_p, log_q = densities
+        log_r = log_r + (log_p - log_q)[None, :]
     lw = np.zeros_like(log_r)  # a test whose ratios are all alike (psislw refuses it): equal weights
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -164,7 +168,7 @@ def fold_elpd(exp, i: int, fit_full, fold_dt) -> float:
     from ..response.prediction import posterior_source
     offsets = {0: fit_full.test_offsets[i]} if i in fit_full.test_offsets else {}
     single = log_posterior(exp.subset([i]), fit_full, "output", True, offsets=offsets)
-    src = posterior_source(fold_dt, exp.control, exp.mass, 10 ** 9, 0, "fold")
+    src = posterior_source(fold_dt, exp.control, exp.mass, ALL_DRAWS, 0, "fold")
     spec = get(src.model)
     rows = [single.coords.from_params(spec.params(p), None, offsets) for p in src.params]
     extra = np.column_stack([np.log(src.delta)] + [np.full(len(rows), v) for v in single.log_s_lm])
@@ -404,7 +408,7 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None) -> ClassR
     elpd_i = np.asarray(loo.elpd_i, dtype=float).copy()
     k = np.asarray(loo.pareto_k, dtype=float)
     lw = fold_log_weights(post.datatree)
-    src = posterior_source(post.datatree, exp.control, exp.mass, 10 ** 9, run.seed, name)
+    src = posterior_source(post.datatree, exp.control, exp.mass, ALL_DRAWS, run.seed, name)
     rng = np.random.default_rng([run.seed, 7])
     refitted, loto, failed = [], [], {}
     for j in range(exp.M):
