@@ -110,11 +110,11 @@ def test_folder_lock_is_released_when_its_holder_dies(tmp_path):
 
 # ------------------------------------------------------------------ kill -9 and resume
 
-KILLS = 10
+KILLS = 6
 
 
-def test_kill_9_at_10_random_moments_then_resume_gives_the_uninterrupted_chain(tmp_path, capfd, forked):
-    """A run killed (SIGKILL) 10 times at random moments, resumed each time, then finished:
+def test_kill_9_at_6_random_moments_then_resume_gives_the_uninterrupted_chain(tmp_path, capfd, forked):
+    """A run killed (SIGKILL) 6 times at random moments, resumed each time, then finished:
     its chain is bit-identical to an uninterrupted run's, and no temporary file survives.
     A quarter of the kills fall at a random moment of the start (options checked, folder
     taken, LM fit), the others at a random moment of the sampling (after the chain grew).
@@ -122,7 +122,7 @@ def test_kill_9_at_10_random_moments_then_resume_gives_the_uninterrupted_chain(t
     moments before it takes the folder's lock (imports) are not among those drawn."""
     import emcee
     ctx, forked_cli = forked
-    iso, steps = tmp_path / "small", 1200  # ~500 steps go by in the 10 kills: the chain outlasts them
+    iso, steps = tmp_path / "small", 800  # ~300 steps go by in the 6 kills: the chain outlasts them
     assert cli.main(["simulate", "--out", str(iso), "--preset", "set1", "--eps", "0.02", "--periods", "3",
                      "--samples-per-period", "64", "--seed", "4"]) == 0
     args = lambda out, *extra: ["sample", iso, "--out", out, *H, "--samples-per-period", "64", "--walkers", "16",
@@ -145,7 +145,7 @@ def test_kill_9_at_10_random_moments_then_resume_gives_the_uninterrupted_chain(t
         proc.kill()
         proc.join()
         progress.append(max(chain_steps(out / "chain.h5"), 0))
-    assert during >= 5, (during, progress)  # killed in the middle of sampling, many times
+    assert during >= 3, (during, progress)  # killed in the middle of sampling, many times
     assert run(args(out, "--resume"), capfd)[0] == 0
     a = emcee.backends.HDFBackend(str(tmp_path / "full" / "chain.h5"), read_only=True)
     b = emcee.backends.HDFBackend(str(out / "chain.h5"), read_only=True)

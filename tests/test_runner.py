@@ -69,35 +69,48 @@ def test_duplicate_keys_are_refused(tmp_path):
 
 SCRIPT = """
 from test_runner import replicate, jobs
-from bwuq.runner import run_replicates
-run_replicates(replicate, jobs(12, sleep=0.4), {store!r}, workers=2, progress=False)
+from bwuq.runner import run_study, study_parser
+args = study_parser("toy", "Toy study.", {out!r}, replicates=12).parse_args(["--out", {out!r}, "--workers", "2"])
+run_study("toy", replicate, jobs(12, sleep=0.4), args, progress=False)
 """
 
 
 def test_killed_study_resumes_to_the_same_results(tmp_path):
+    """A study (run_study, as every `bwuq study` runs) killed by SIGTERM with its pool, as a
+    batch system kills a job: every stored replicate is whole, the resumed run gives the
+    uninterrupted results, and the ledger holds both runs, the killed one marked so."""
     full = run_replicates(replicate, jobs(12), tmp_path / "full", workers=1, progress=False)
-    store = tmp_path / "cut"
-    script = SCRIPT.format(store=str(store))
+    out = tmp_path / "cut"
+    store = out / ".store" / "toy"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(Path(__file__).parent),
                                                                      os.environ.get("PYTHONPATH")]))}
-    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True, env=env)
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT.format(out=str(out))], start_new_session=True, env=env)
     t0 = time.time()
     while time.time() - t0 < 60 and len(list(store.glob("*.json"))) < 3:
         time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGTERM)  # the study and its pool, as a batch system kills a job
+    os.killpg(proc.pid, signal.SIGTERM)
     proc.wait(timeout=30)
     n_done = len(list(store.glob("*.json")))
     assert 3 <= n_done < 12, n_done
     for p in store.glob("*.json"):
         json.loads(p.read_text())  # every stored replicate is whole
-    resumed = run_replicates(replicate, jobs(12), store, workers=2, progress=False)
+    args = study_parser("toy", "Toy study.", out, replicates=12).parse_args(["--out", str(out), "--workers", "2"])
+    resumed, meta = run_study("toy", replicate, jobs(12), args, progress=False)
     assert resumed == full
+    assert meta["stored"] == n_done
+    assert [(r["computed"], r.get("interrupted", False)) for r in meta["runs"]] == [(n_done, True), (12 - n_done, False)]
+    assert meta["wall_seconds"] == pytest.approx(sum(r["seconds"] for r in meta["runs"]))
 
 
-def test_dask_local_cluster_gives_the_same_results(tmp_path):
+def test_dask_cluster_by_address_gives_the_same_results(tmp_path):
     pytest.importorskip("distributed", reason="the dask extra (pip install 'bwuq[dask]') is not installed")
+    from dask.distributed import LocalCluster
     local = run_replicates(replicate, jobs(4), tmp_path / "pool", workers=2, progress=False)
-    dask = run_replicates(replicate, jobs(4), tmp_path / "dask", workers=2, scheduler="local", progress=False)
+    # a running cluster given by its address (`bwuq study --scheduler ADDRESS`; `--scheduler local`, which starts
+    # one of its own, is the study command's test below)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        dask = run_replicates(replicate, jobs(4), tmp_path / "dask", workers=2, scheduler=cluster.scheduler_address,
+                              progress=False)
     assert dask == local
 
 

@@ -65,13 +65,7 @@ def harmonic() -> int:
         t = np.arange(65) * 0.1
         transient(SET1, "force", t, np.sin(t), mass=0.05, substeps=2)
 
-    def template():  # the generic kernels' source as it stands (its examples run in test_doctests.py)
-        import doctest
-
-        from bwuq.numerics import template as module
-        doctest.run_docstring_examples(module.periodic, vars(module), name="periodic")
-
-    return _tries(displacement, steady, time_domain, transient_with_mass, lambda: generic("boucwen"), template,
+    return _tries(displacement, steady, time_domain, transient_with_mass, lambda: generic("boucwen"),
                   lambda: generic("pinched"), lambda: generic("spencer"))
 
 
@@ -95,7 +89,16 @@ def force() -> int:
     return _tries(lambda: residual(SET1, 0.0), lambda: residual(light, 0.05),
                   lambda: steady_state(SET1, "force", np.array([0.0, 1.0, 0.0]), L=64, substeps=4),
                   lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4),
-                  lambda: generic("dahl"), lambda: generic("asymmetric"))
+                  lambda: generic("dahl"), lambda: generic("asymmetric"), template)
+
+
+def template() -> None:
+    """The generic kernels' source as it stands (its examples run in test_doctests.py); in
+    this part, which is the shorter without it (measured in a fresh clone: 50 and 36 s)."""
+    import doctest
+
+    from bwuq.numerics import template as module
+    doctest.run_docstring_examples(module.periodic, vars(module), name="periodic")
 
 
 def generic(name: str) -> None:
