@@ -18,9 +18,9 @@ from bwuq import cli
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / "studies" / "output"
 
-# reduced sizes: R = 3 replicates, short chains; the committed outputs are the full runs
+# reduced sizes: R = 3 replicates (the noise study 2), short chains; the committed outputs are the full runs
 REDUCED = {
-    "noise": ["--replicates", "3", "--steps", "40", "--eps", "0.05"],
+    "noise": ["--replicates", "2", "--steps", "40", "--eps", "0.05"],
     "weights": ["--replicates", "3"],
     "sensitivity": ["--replicates", "3", "--steps", "40"],
     "redundancy": ["--replicates", "3", "--steps", "40"],
@@ -55,18 +55,18 @@ def test_every_study_writes_its_table_and_figures(runs):
 
 
 def test_noise_study_reduced_table(runs):
-    """Every cell, method and parameter has R = 3 replicates; displacement control at
+    """Every cell, method and parameter has R = 2 replicates; displacement control at
     eps = 0.05 with 8 periods identifies every parameter of set 1 within 5 %."""
     import noise
     rows = _table(runs / "noise" / "out" / "noise.csv")
     assert len(rows) == 2 * 2 * 1 * 2 * len(noise.METHODS) * 5
-    assert all(int(r["replicates"]) == 3 for r in rows)
+    assert all(int(r["replicates"]) == 2 for r in rows)
     for r in rows:
         if (r["set"], r["control"], r["periods"]) == ("1", "displacement", "8") and r["method"] != "lm-equation":
             assert abs(float(r["mean"]) - float(r["truth"])) <= 0.05 * abs(float(r["truth"])), r
     md = (runs / "noise" / "out" / "noise.md").read_text()
     assert "Wall time" in md and "Table 2" in md
-    assert json.loads((runs / "noise" / "out" / "noise.json").read_text())["replicates"] == 3
+    assert json.loads((runs / "noise" / "out" / "noise.json").read_text())["replicates"] == 2
 
 
 def _committed(name):

@@ -290,13 +290,13 @@ def sine_test(params: BoucWen, control: str, amplitude: float, frequency: float,
     ss = steady_state(params, control, h, omega, mass, L=Lf)
     T = 1.0 / frequency
     t = np.arange(int(np.ceil(n_periods * T * fs - 1e-9)) + 1) / fs
-    # the steady state is smooth between its samples: evaluate by its Fourier series
+    # the steady state is smooth between its samples: evaluate by its Fourier series, a polynomial in
+    # exp(i w t) (Horner's scheme: no t x harmonics table of exponentials)
     def at(y):
         c = np.fft.rfft(y) / Lf
         k = np.arange(c.size)
-        ph = np.exp(1j * omega * np.outer(t, k))
         wk = np.where((k == 0) | (k == Lf // 2), 1.0, 2.0)
-        return (ph * (wk * c)).real.sum(axis=1)
+        return np.polynomial.polynomial.polyval(np.exp(1j * omega * t), wk * c).real
     xin = amplitude * np.cos(omega * t + phase)
     if control == "displacement":
         F = at(ss.F)
