@@ -32,7 +32,7 @@ from numba import njit
 from .base import Model, Parameter, State
 from .boucwen.params import N_RANGE, z_max
 
-__all__ = ["MODEL", "OCTANTS", "SIGNS", "force", "rate", "strengths", "visits"]
+__all__ = ["MODEL", "OCTANTS", "SIGNS", "force", "rate", "stiff_substeps", "strength_start", "strengths", "visits"]
 
 TINY = 1e-300  # |z| is floored here before its logarithm
 # the sign products psi weighs, in parameter order beta1..beta6: (uses sgn xdot, sgn z, sgn x)
@@ -117,20 +117,68 @@ def strengths(P) -> dict:
 
 def starts(exp) -> list:
     """The symmetric Bouc-Wen fit (its equation residual: hand-tuned and fast) with beta = beta1 and the
-    asymmetric terms 0 (the class nests it), or, where it fails, Bouc-Wen's start from the
-    loops' geometry mapped the same way."""
+    asymmetric terms 0 (the class nests it), and the start from the loops' strengths in each
+    direction (:func:`strength_start`)."""
     from ..inference.fitting import IdentificationError, identify
-    from .boucwen.starts import loop_start
-    pairs = [("loop geometry", loop_start(exp))]
+    pairs = [("loop strengths", strength_start(exp))]
     try:
         pairs.insert(0, ("boucwen fit", identify(exp, viscous=True).params))
     except IdentificationError:  # no symmetric fit to start from
         pass
-    return [(o, _from_boucwen(s)) for o, s in pairs]
+    return [(o, s if s.model == MODEL.name else _from_boucwen(s)) for o, s in pairs]
+
+
+def strength_start(exp, n: float = 2.0):
+    """A start from the loops' geometry (Bouc-Wen's: b = Kd, alpha, c; bwuq.models.boucwen.starts.loop_start)
+    with a strength of its own in each direction: z_m+ and z_m- the 99th percentiles of
+    r - b x - c xdot above and below zero over the loops, beta1 = gamma and beta5 (the weight
+    of sgn z) splitting psi+- = alpha / z_m+-^n between them (eq. 6 each way). Equal strengths
+    give Bouc-Wen's loop start (beta5 = 0). A friction-like device whose strength depends on
+    the sliding direction has its basin here: the symmetric fit's (beta -> 0, the strengths'
+    mean) is far from it.
+
+    Examples
+    --------
+    >>> from bwuq.models.boucwen import SET1
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> exp = sine_experiment(SET1, "displacement", [(2.0, 0.2), (6.0, 0.2)], N=7, L=128)
+    >>> s = strength_start(exp)
+    >>> s.model, s.beta1 == s.gamma, abs(s.beta5 / s.gamma) < 0.05  # set 1 is symmetric: beta5 ~ 0
+    ('asymmetric', True, True)
+    """
+    from ..data.signals import synthesize
+    from .boucwen.starts import loop_start
+    s = loop_start(exp, n=n)
+    z = np.concatenate([synthesize(exp.F[j], exp.L, float(exp.omega[j])) - s.b * synthesize(exp.x[j], exp.L, float(exp.omega[j]))
+                        - s.c * synthesize(exp.x[j], exp.L, float(exp.omega[j]), 1) for j in range(exp.M)])
+    up, down = float(np.quantile(z, 0.99)), -float(np.quantile(z, 0.01))
+    if not (up > 0 and down > 0):  # no loop with a strength each way: Bouc-Wen's start as it is
+        return _from_boucwen(s).replace(F0=0.0)
+    with np.errstate(over="ignore", under="ignore"):
+        pp, pn = s.alpha * np.exp(-n * np.log(up)), s.alpha * np.exp(-n * np.log(down))
+    return MODEL.params(b=s.b, alpha=s.alpha, beta1=(pp + pn) / 4, gamma=(pp + pn) / 4, n=n, beta5=(pp - pn) / 2,
+                        c=s.c)
 
 
 def _from_boucwen(s):
     return MODEL.params(b=s.b, alpha=s.alpha, beta1=s.beta, gamma=s.gamma, n=s.n, c=s.c, F0=s.F0)
+
+
+def stiff_substeps(exp, params) -> int:
+    """RK4 substeps a start needs: Bouc-Wen's rule (bwuq.models.boucwen.starts.rk4_substeps) at
+    the smaller of its strengths z_m+ and z_m- (the steeper saturation).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> q = MODEL.params(b=0.15, alpha=26.0, beta1=2.5e-12, gamma=2.5e-12, n=10.0, beta4=-1e-12)
+    >>> stiff_substeps(SimpleNamespace(amplitude=np.array([16.0]), L=256), q)
+    8
+    """
+    from .boucwen.starts import rk4_substeps
+    zm = strengths(params.to_array())
+    finite = [float(v[0]) for v in zm.values() if np.isfinite(v[0])]
+    return rk4_substeps(exp, params.n, params.alpha, min(finite)) if finite else 1
 
 
 def priors(exp, lm, formula: int = 1) -> dict:
@@ -230,6 +278,7 @@ MODEL = Model(
     force=force,
     starts=starts,
     runaway=runaway,
+    stiff=stiff_substeps,
     controls=("displacement", "force"),
     derive=strengths,
     report=REPORT,

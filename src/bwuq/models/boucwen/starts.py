@@ -21,7 +21,7 @@ from ...errors import ModelError
 from .params import N_RANGE, BoucWen
 
 __all__ = ["PAPER_STARTS", "classify", "default_pairs", "default_starts", "linear_start", "loop_start",
-           "paper_starts", "stiff_substeps"]
+           "paper_starts", "rk4_substeps", "stiff_substeps"]
 
 # The paper's four starting guesses (b, alpha, beta, gamma, n), before scaling to the data.
 PAPER_STARTS = ((0.1, 0.1, 0.1, 0.1, 1.0), (1.0, 1.0, 1.0, 1.0, 1.0),
@@ -99,10 +99,22 @@ def classify(params: BoucWen, cost: float, exp: Experiment, ok: bool) -> str:
 
 def stiff_substeps(exp, params: BoucWen) -> int:
     """RK4 substeps per sample interval that keep a start's steepest decay rate in RK4's
-    accurate range: lam dx <= 1 with lam = n alpha / z_m (the rate near saturation, eq. 6)
-    and dx the largest displacement step, 2 pi A / (L s). A power of two, 1 to 64."""
-    zm = params.z_m
-    if not (np.isfinite(zm) and zm > 0 and params.alpha > 0):
+    accurate range (:func:`rk4_substeps`), lam = n alpha / z_m: the rate near saturation, eq. 6."""
+    return rk4_substeps(exp, params.n, params.alpha, params.z_m)
+
+
+def rk4_substeps(exp, n: float, alpha: float, zm: float) -> int:
+    """RK4 substeps per sample interval with lam dx <= 1, lam = n alpha / zm (a Bouc-Wen-type
+    law's rate near saturation at strength zm, eq. 6) and dx the largest displacement step,
+    2 pi A / (L s). A power of two, 1 to 64; 1 where zm is not a finite strength.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> rk4_substeps(SimpleNamespace(amplitude=np.array([16.0]), L=256), 10.0, 26.0, 17.0)
+    8
+    """
+    if not (np.isfinite(zm) and zm > 0 and alpha > 0):
         return 1
-    need = params.n * params.alpha / zm * 2 * np.pi * float(np.max(exp.amplitude)) / exp.L
+    need = n * alpha / zm * 2 * np.pi * float(np.max(exp.amplitude)) / exp.L
     return int(2 ** np.clip(np.ceil(np.log2(max(need, 1.0))), 0, 6))
