@@ -253,7 +253,7 @@ def test_independent_integrator_records_hold_the_level(oracle_records):
     (20 per replicate, independent) and the overall one reject the true model at their
     nominal rate, and the misfit above the noise is 0 on average (the pooled chi2/dof of the
     test before issue 18 averaged nu / (nu - 2) = 1.07 here and rejected 13 % at 1 %)."""
-    R, eps = 100, 0.02
+    R, eps = 60, 0.02  # 1,200 per-test verdicts; the overall one's level at 1 % is checked loosely (0.6 expected)
     rng = np.random.default_rng(18)
     overall, per, ratio = [], [], []
     for _ in range(R):

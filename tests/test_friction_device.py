@@ -47,10 +47,11 @@ def test_the_asymmetric_class_finds_the_strength_in_each_direction(fits):
     assert asym.adequacy["chi2_per_dof"] < 10 < 100 * 10 < sym.adequacy["chi2_per_dof"]
 
 
-@pytest.mark.xfail(strict=True, raises=bwuq.ModelError, reason="not built (issue 20): the fitted generalised "
-                   "Bouc-Wen collapses z within a step after each reversal (its psi there is millions of times the loading "
-                   "branch's), and the generated kernels' fixed-step RK4 from rest does not settle at 1,024 "
-                   "substeps a sample: an implicit or exponential step is needed")
+@pytest.mark.xfail(strict=True, raises=bwuq.ModelError, reason="not met (issue 20): the fitted generalised "
+                   "Bouc-Wen is unstable where the sine tests' loops barely go (psi = 0.19 in the octants x > 0, "
+                   "xdot > 0, z < 0 and its mirror, 3e7 times the loading branch's: |z| grows without bound once "
+                   "above (alpha / psi)^(1/n) = 2 kN there), and the broadband record goes there; the class needs "
+                   "psi bounded on its unloading octants")
 def test_the_broadband_record_is_predicted_from_rest_at_half_the_symmetric_error(fits):
     """The acceptance: a filtered random displacement with a one-sided stretch, predicted from
     rest by the fits to the sine tests; the best class's NRMSE at most half the symmetric one's
