@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+import bwuq
 from bwuq import models
 from bwuq.inference.residuals import ModelResidual, Residual
 from bwuq.models.boucwen import WIRE_CABLE
@@ -251,3 +252,24 @@ def test_spencer_steady_state_stays_continuous_as_k0_tends_to_zero():
         F[k0] = ss.F
     for k0 in (1e-10, 1e-14):
         assert np.abs(F[k0] - F[1e-6]).max() <= 3e-7 * np.ptp(F[1e-6])
+
+
+def test_the_asymmetric_class_holds_its_x_and_xdot_terms_unless_freed(tmp_path, capsys):
+    """By default a fit holds beta2, beta3, beta4, beta6 at 0 (fixed in the fit, so in its
+    posterior); --free NAME fits one too; freeing what a class does not hold exits 2 in one
+    line naming it."""
+    import json
+
+    from bwuq.cli import main
+    man = bwuq.simulate(tmp_path / "iso", eps=0.01, seed=3, n_periods=3)
+    assert main(["identify", str(man), "--model", "asymmetric", "--harmonics", "5", "--json", str(tmp_path / "a.json")]) == 0
+    held = json.loads((tmp_path / "a.json").read_text())["settings"]["fixed"]
+    assert held == {"beta2": 0.0, "beta3": 0.0, "beta4": 0.0, "beta6": 0.0}
+    assert main(["identify", str(man), "--model", "asymmetric", "--harmonics", "5", "--free", "beta4",
+                 "--json", str(tmp_path / "b.json")]) == 0
+    assert "beta4" not in json.loads((tmp_path / "b.json").read_text())["settings"]["fixed"]
+    capsys.readouterr()
+    assert main(["identify", str(man), "--free", "beta4", "--json", str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds no parameter beta4" in err[0], err
+    assert not (tmp_path / "c.json").exists()

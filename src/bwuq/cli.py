@@ -67,6 +67,11 @@ def _fix(text):
     return out
 
 
+def free_args(args) -> tuple:
+    """The --free options: the names of a class's held parameters to fit too."""
+    return tuple(k.strip() for text in (getattr(args, "free", None) or []) for k in text.split(",") if k.strip())
+
+
 def fixed_args(args) -> dict:
     """The --fix options merged into one {name: value}."""
     out = {}
@@ -227,7 +232,7 @@ def run_identify(manifest_path, args):
     resolve_offset(args, exp)  # a plan the records cannot have is an error before any work
     fit = identify(exp, residual=args.residual, weights=args.weights, formula=args.formula,
                    constraint=args.constraint, viscous=args.viscous, offset=args.offset, fixed=fixed_args(args),
-                   starts=start, z0=getattr(args, "z0", "rest"), model=model)
+                   starts=start, z0=getattr(args, "z0", "rest"), model=model, free=free_args(args))
     return manifest, fit, identify_json(manifest, exp, fit, time.perf_counter() - t0, start)
 
 
@@ -389,7 +394,8 @@ def _sample_fit(args, exp):
         residual = args.residual
     try:
         return identify(exp, residual=residual, formula=args.formula, viscous=args.viscous, offset=args.offset,
-                        fixed=fixed_args(args), starts=args.start, z0=args.z0, model=getattr(args, "model", None))
+                        fixed=fixed_args(args), starts=args.start, z0=args.z0, model=getattr(args, "model", None),
+                        free=free_args(args))
     except IdentificationError as e:
         raise RecordError(args.manifest, str(e)) from None
 
@@ -749,6 +755,9 @@ def add_model_options(p) -> None:
     g.add_argument("--no-offset", dest="offset", action="store_const", const="none", help="no force offset (none)")
     p.add_argument("--fix", type=_fix, action="append", metavar="NAME=VALUE",
                    help="hold a parameter at a value in LM and the posterior, e.g. --fix n=1 (repeatable)")
+    p.add_argument("--free", action="append", metavar="NAME[,NAME]",
+                   help="fit a parameter the class holds by default too (the asymmetric class's beta2, beta3, "
+                        "beta4, beta6: 0 unless freed)")
     from .models import names
     p.add_argument("--model", choices=names(), default=None,
                    help="the model class (bwuq models lists them; default: the manifest's, else boucwen)")

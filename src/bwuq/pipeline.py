@@ -57,7 +57,7 @@ def _starts(exp, starts, viscous):
 
 def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, constraint: str = "none",
              viscous: bool = False, offset=None, fixed: dict | None = None, starts="paper",
-             z0: str = "rest", model: str | None = None):
+             z0: str = "rest", model: str | None = None, free=()):
     """The LM estimate (bwuq.inference.fitting.identify) with the CLI's defaults: ``offset`` None is
     auto (bwuq.data.offsets: the sensor zero measured at rest, an offset of its own for a test
     without a rest segment), "none", "global" (one F0) or "per-test"; ``starts`` "paper"
@@ -68,7 +68,9 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     and why is ``settings["offsets"]``. ``model``: a registered class (bwuq.models; None:
     Bouc-Wen), another than Bouc-Wen identified on its output residual from its own starts
     or ``starts`` given as a list of its Params (bwuq.inference.fitting.identify_class;
-    ``formula``, ``constraint``, "linear" starts and ``z0`` are Bouc-Wen's)."""
+    ``formula``, ``constraint``, "linear" starts and ``z0`` are Bouc-Wen's); ``free``: the
+    names of the class's held parameters (its ``held``: the generalised Bouc-Wen's beta2,
+    beta3, beta4, beta6) to fit too."""
     import warnings
 
     from .errors import RecordWarning
@@ -78,12 +80,15 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     plan = resolve_offset(offset, exp)
     for w in plan.warnings(exp):
         warnings.warn(RecordWarning(w), stacklevel=2)
-    from .models import DEFAULT
+    from .models import DEFAULT, get
+    from .inference.fitting import held_fixed
+    if model in (None, DEFAULT) and free:
+        held_fixed(get(DEFAULT), free)  # Bouc-Wen holds none: the error names it
     if model not in (None, DEFAULT):
         from .inference.fitting import identify_class
         given = None if starts in (None, "paper") else list(starts)  # a list of the class's Params
         result = identify_class(exp, model, residual, weights, viscous, starts=given, offset=plan.global_F0,
-                                fixed=fixed, offsets=plan.tests)
+                                fixed=fixed, offsets=plan.tests, free=tuple(free))
     else:
         result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint,
                      viscous=viscous, starts=_starts(exp, starts, viscous), offset=plan.global_F0,
@@ -307,7 +312,7 @@ def compare(exp, models=None, out=None, steps: int | None = None, workers: int =
     Examples
     --------
     >>> import bwuq
-    >>> c = bwuq.compare(bwuq.load(bwuq.simulate(tmp / "iso", eps=0.02, seed=3, periods=3), harmonics=5),
+    >>> c = bwuq.compare(bwuq.load(bwuq.simulate(tmp / "iso", eps=0.02, seed=3, n_periods=3), harmonics=5),
     ...                  models=["boucwen"], fast=True, draws=400, progress=False)  # doctest: +SKIP
     >>> c.best  # doctest: +SKIP
     'boucwen'

@@ -611,16 +611,40 @@ def _finish(exp, kind, res, par, good, results, settings) -> Fit:
                adequacy, noise_se, error_model)
 
 
+def held_fixed(spec, free=(), fixed: dict | None = None) -> dict:
+    """The parameters held in a fit of class ``spec``: its ``held`` ones at their values, but
+    for those named in ``free``, and ``fixed`` (which wins). A name in ``free`` that the class
+    does not hold is a ModelError.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> held_fixed(models.get("asymmetric"), free=("beta4",), fixed={"n": 2.0})
+    {'beta2': 0.0, 'beta3': 0.0, 'beta6': 0.0, 'n': 2.0}
+    >>> held_fixed(models.get("boucwen"), free=("beta",))
+    Traceback (most recent call last):
+    ...
+    bwuq.errors.ModelError: model boucwen holds no parameter beta to free (it holds none)
+    """
+    held = dict(spec.held)
+    unknown = [k for k in free if k not in held]
+    if unknown:
+        raise ModelError(f"model {spec.name} holds no parameter {', '.join(unknown)} to free "
+                         f"(it holds {', '.join(held) or 'none'})")
+    return {**{k: v for k, v in held.items() if k not in free}, **(fixed or {})}
+
+
 def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weights: str = "unit",
                    viscous: bool = False, starts=None, substeps: int = 2, max_nfev: int = 2000, offset: bool = False,
-                   fixed: dict | None = None, offsets=()) -> Fit:
+                   fixed: dict | None = None, offsets=(), free=()) -> Fit:
     """Identify the parameters of a registered model class other than Bouc-Wen (bwuq.models)
     on its output residual (the ``pipeline``) or the time-domain one (``time``, the response
     from rest along the whole records), from its starts (the loops' geometry) or
     ``starts`` (its Params), each at the RK4 substeps its stiffness needs (the class's ``stiff``,
     at least ``substeps``); the substeps then refined as :func:`identify` does, standard
     errors both ways, the lack of fit. ``viscous``, ``offset``, ``fixed``, ``offsets`` as
-    :func:`identify`.
+    :func:`identify`; the class's ``held`` parameters are fixed at their values too, but for
+    those named in ``free``.
 
     Examples
     --------
@@ -639,7 +663,7 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     if starts is None and spec.starts is None:
         raise ModelError(f"model {model} declares no starts: give them (starts=)")
     spec.require(control=exp.control, mass=exp.mass)
-    fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in (fixed or {}).items()}
+    fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in held_fixed(spec, free, fixed).items()}
     par = Coordinates(model, viscous, offset, 0, tuple(sorted(fixed.items())), tuple(int(j) for j in offsets))
     switch = {k: 0.0 for k, on in (("c", viscous), ("F0", offset)) if not on and k in spec.parameter_names}
     pairs = [(o, s.replace(**switch)) for o, s in (spec.starts(exp) if starts is None else

@@ -11,6 +11,16 @@ saturates (xdot, z and x of one sign) z tends to z_m+ = (alpha / psi+)^(1/n), ps
 beta1 + ... + beta6, in the positive direction, and to -z_m- with psi- = gamma + beta1 +
 beta2 + beta3 - beta4 - beta5 - beta6 in the negative one: the strengths in each direction.
 
+By default a fit holds beta2, beta3, beta4 and beta6 at 0 (``held``; ``--free`` fits them
+too): psi = gamma + beta1 sgn(xdot z) + beta5 sgn(z), a strength of its own each way
+(psi+- = gamma + beta1 +- beta5) on a law that is stable wherever the record goes (beta1 >= 0:
+psi on an unloading branch is at most the loading one's, so |z| never grows past its
+strength). Centred sine tests never visit two of the eight sign combinations ((x > 0, xdot > 0,
+z < 0) and its mirror: z crosses zero before x does), and the terms in x and xdot set psi there
+freely: a friction-like device's sine tests fitted with all six (tests/test_friction_device.py)
+gave psi = 0.19 there, 3e7 times the loading branch's, and the fit's |z| grew without bound
+from rest along a broadband record that went there.
+
 Examples
 --------
 >>> from bwuq import models
@@ -284,6 +294,7 @@ MODEL = Model(
     report=REPORT,
     priors=priors,
     trace="n",
+    held=(("beta2", 0.0), ("beta3", 0.0), ("beta4", 0.0), ("beta6", 0.0)),
     example=(("b", 0.05), ("alpha", 1.0), ("beta1", 0.45), ("gamma", 0.35), ("n", 1.5), ("beta2", 0.0),
-             ("beta3", 0.0), ("beta4", 0.15), ("beta5", 0.05), ("beta6", 0.0), ("c", 0.0), ("F0", 0.0)),
+             ("beta3", 0.0), ("beta4", 0.0), ("beta5", 0.15), ("beta6", 0.0), ("c", 0.0), ("F0", 0.0)),
 )

@@ -120,6 +120,7 @@ class Model:
     runaway: Callable | None = None  # runaway(params, exp) -> True for a start that ran away
     controls: tuple[str, ...] = ("displacement",)
     optional: tuple[str, ...] = ("c", "F0")  # parameters switched on by --viscous and --offset global
+    held: tuple = ()  # ((name, value), ...): held at the value unless freed (--free): terms the data rarely fix
     make: Callable | None = None  # the class's own parameter dataclass (Bouc-Wen's), else Params
     example: tuple = ()  # ((name, value), ...): a typical device (the contract tests' truth, simulate's default)
     derive: Callable | None = None  # derive(P (D, parameters)) -> {derived name: (D,) values}
