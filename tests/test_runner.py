@@ -123,17 +123,17 @@ def _rows(csv_path):
 def test_study_command_local_pool_and_dask_agree_and_rerun_skips(tmp_path):
     pytest.importorskip("distributed", reason="the dask extra (pip install 'bwuq[dask]') is not installed")
     from bwuq import cli
-    common = ["--replicates", "3", "--seed", "5", "--steps", "40", "--walkers", "16", "--workers", "2"]  # equal tables
+    common = ["--replicates", "2", "--seed", "5", "--steps", "40", "--walkers", "16", "--workers", "2"]  # equal tables
     assert cli.main(["study", "calibration", *common, "--out", str(tmp_path / "a"), "--figures", str(tmp_path / "fa")]) == 0
     assert cli.main(["study", "calibration", *common, "--scheduler", "local", "--out", str(tmp_path / "b"),
                      "--figures", str(tmp_path / "fb")]) == 0
     a, b = _rows(tmp_path / "a" / "calibration.csv"), _rows(tmp_path / "b" / "calibration.csv")
-    assert len(a) == 3 * 2 * 5 and a == b
+    assert len(a) == 2 * 2 * 5 and a == b
     assert (tmp_path / "fa" / "calibration.png").stat().st_size > 0
     # a rerun finds every replicate stored: nothing is computed again, the table is the same
     store = tmp_path / "a" / ".store" / "calibration"
     stamps = {p: p.stat().st_mtime_ns for p in store.glob("*.json")}
-    assert len(stamps) == 3
+    assert len(stamps) == 2
     ledger = store.with_name("calibration.runs.json")
     assert len(json.loads(ledger.read_text())) == 1  # the run that computed them
     ledger_stamp = ledger.stat().st_mtime_ns

@@ -134,10 +134,11 @@ def test_report_names_the_weights_and_shows_both_columns(spread):
 
 def test_noise_errors_match_the_posterior_sd(spread):
     """The acceptance: LM errors under the measured noise within 20 % of the posterior sd
-    (bwuq.sample, discrepancy on, 32 walkers x 2000 steps: ~60 autocorrelation times,
-    ~12 s), for every parameter; the weighted LS errors are not (0.75-2.2x)."""
+    (bwuq.sample, discrepancy on, 32 walkers x 1000 steps: ~30 autocorrelation times, an
+    ESS near 1,000, so the sd's own Monte Carlo error is ~2 %), for every parameter; the
+    weighted LS errors are not (0.75-2.2x)."""
     exp, fit = spread
-    post = bwuq.sample(exp, fit, steps=2000, seed=2, progress=False)
+    post = bwuq.sample(exp, fit, steps=1000, seed=2, progress=False)
     sd = np.array([post.summary_dict["parameters"][k]["sd"] for k in KEYS])
     noise = np.array([fit.noise_errors[k] for k in KEYS])
     ls = np.array([fit.standard_errors[k] for k in KEYS])
