@@ -3,7 +3,7 @@
 A replicate is (truth class, seed). Eight displacement-controlled rig-like tests of the
 class's example device (bwuq.models: each class's ``example``): amplitudes 2, 4, 6, 8 at
 frequencies 1 and 2 (the example's units), 4 steady periods at 128 samples a period, 0.5 s at
-rest, a period of ramp in and out, a displacement drift of 2 % of the amplitude, 2 % noise
+rest, a period of ramp in and out, a displacement drift of 2 % of the amplitude (``--drift``), 2 % noise
 (eq. 19). Then:
 
 - the truth class is identified (the default pipeline; ``--viscous`` where its example has a
@@ -42,7 +42,7 @@ def replicate(job) -> dict:
     spec = models.get(job["truth"])
     truth = spec.params(**dict(spec.example))
     viscous = getattr(truth, "c", 0.0) != 0.0
-    rig = Rig(rest=0.5, ramp_periods=1.0, drift=0.02)
+    rig = Rig(rest=0.5, ramp_periods=1.0, drift=job.get("drift", 0.02))
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         man = synthetic_isolator(Path(tmp) / "iso", truth, "displacement", AMPLITUDES, FREQUENCIES, n_periods=4,
@@ -60,9 +60,9 @@ def replicate(job) -> dict:
         "seconds": time.perf_counter() - t0}
 
 
-def jobs(truths, seeds, models_, eps=0.02) -> list[dict]:
-    return [{"key": f"{t}-{s}-{eps}-{'+'.join(models_)}", "truth": t, "seed": s, "eps": eps, "models": list(models_)}
-            for t in truths for s in seeds]
+def jobs(truths, seeds, models_, eps=0.02, drift=0.02) -> list[dict]:
+    return [{"key": f"{t}-{s}-{eps}-d{drift}-{'+'.join(models_)}", "truth": t, "seed": s, "eps": eps, "drift": drift,
+             "models": list(models_)} for t in truths for s in seeds]
 
 
 def table(results) -> list[dict]:
@@ -109,14 +109,15 @@ def main(argv=None):
     ap.add_argument("--truths", default=",".join(models.names()), help="the truth classes (default: every one)")
     ap.add_argument("--models", default=",".join(models.names()), help="the classes compared (default: every one)")
     ap.add_argument("--eps", type=float, default=0.02)
+    ap.add_argument("--drift", type=float, default=0.02, help="the displacement's drift over a record, x its amplitude")
     a = ap.parse_args(argv)
     truths, compared = a.truths.split(","), a.models.split(",")
     for m in truths + compared:
         if m not in models.names():
             ap.error(str(models.UnknownModelError(m)))
     seeds = [a.seed + i for i in range(a.replicates)]
-    results, meta = run_study("classes", replicate, jobs(truths, seeds, compared, a.eps), a)
-    meta.update({"eps": a.eps, "models": compared, "truths": truths})
+    results, meta = run_study("classes", replicate, jobs(truths, seeds, compared, a.eps, a.drift), a)
+    meta.update({"eps": a.eps, "drift": a.drift, "models": compared, "truths": truths})
     write(results, Path(a.out), meta)
     print(f"classes: {Path(a.out) / 'classes.md'}")
     return 0
