@@ -50,7 +50,8 @@ def replicate(job) -> dict:
         exp = bwuq.load(man)
         fit = bwuq.identify(exp, model=job["truth"], viscous=viscous)
         z = {k: (float(getattr(fit.params, k)) - float(getattr(truth, k))) / float(fit.standard_errors[k])
-             for k in fit.names if k in dict(spec.example) and np.isfinite(fit.standard_errors[k])}
+             for k in fit.names if k in dict(spec.example) and k not in (fit.settings.get("fixed") or {})
+             and np.isfinite(fit.standard_errors[k]) and fit.standard_errors[k] > 0}
         cmp = bwuq.compare(exp, models=job["models"], fast=True, seed=job["seed"], viscous=True, progress=False)
     order = [r.name for r in cmp.classes]
     return {"key": job["key"], "truth": job["truth"], "seed": job["seed"], "z": z,

@@ -108,3 +108,21 @@ def test_committed_noise_table_shows_the_papers_findings():
     assert "eps = 0.10: bias and coverage" in md and "Wall time" in md
     meta = json.loads((OUTPUT / "noise.json").read_text())
     assert meta["replicates"] == 100 and meta["seconds"] > 0
+
+
+def test_the_class_study_counts_its_verdicts():
+    """studies/classes.py's table from replicate results (its compare runs are minutes each:
+    `bwuq study classes` in full, not here): the z shares, the truth ranked first, the best
+    (the simpler of two the data do not separate) and, on symmetric truth, a richer class
+    preferred by more than 2 dse."""
+    import classes
+    res = [{"truth": "boucwen", "z": {"b": 0.5, "n": -3.5}, "order": ["asymmetric", "boucwen"], "best": "boucwen",
+            "d_elpd": {"asymmetric": 0.0, "boucwen": 7.1}, "dse": {"asymmetric": 0.0, "boucwen": 6.4}, "seconds": 70.0},
+           {"truth": "boucwen", "z": {"b": 1.0, "n": 2.0}, "order": ["asymmetric", "boucwen"], "best": "asymmetric",
+            "d_elpd": {"asymmetric": 0.0, "boucwen": 46.2}, "dse": {"asymmetric": 0.0, "boucwen": 17.4}, "seconds": 86.0},
+           {"truth": "spencer", "z": {"c0": 0.1}, "order": ["spencer", "boucwen"], "best": "spencer",
+            "d_elpd": {"spencer": 0.0, "boucwen": 400.0}, "dse": {"spencer": 0.0, "boucwen": 20.0}, "seconds": 90.0}]
+    bw, sp = classes.table(res)
+    assert (bw["truth"], bw["replicates"], bw["within_3se"], bw["within_90"]) == ("boucwen", 2, 0.75, 0.5)
+    assert (bw["ranked_first"], bw["best"], bw["richer_by_2dse"], bw["seconds"]) == (0, 1, 1, 78.0)
+    assert (sp["ranked_first"], sp["best"], sp["within_3se"]) == (1, 1, 1.0)

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", "compare", "fold_elpd",
+__all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", "compare", "finite", "fold_elpd",
            "fold_log_weights", "logmeanexp", "psis_loo", "loglik_per_test"]
 
 K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
@@ -288,6 +288,31 @@ class Comparison:
         return table_html(self)
 
 
+def finite(results: list[ClassResult], failed: dict) -> list[ClassResult]:
+    """The results whose held-out elpd of every test is finite; the others go to ``failed``
+    (in place) with the reason: no ranking holds them (a test's density at 0, a draw's
+    simulation lost).
+
+    Examples
+    --------
+    >>> a = ClassResult("a", "A", -10.0, 1.0, (-5.0, -5.0), (0.1, 0.2), (), (), None, {}, 2, 1.0, None)
+    >>> b = ClassResult("b", "B", float("nan"), float("nan"), (-5.0, float("nan")), (0.1, 0.2), (), (), None, {}, 2,
+    ...                 1.0, None)
+    >>> failed = {}
+    >>> [r.name for r in finite([a, b], failed)], failed
+    (['a'], {'b': 'the held-out log-likelihood of test 2 is not finite'})
+    """
+    kept = []
+    for r in results:
+        bad = [j + 1 for j, v in enumerate(r.elpd_i) if not np.isfinite(v)]
+        if bad or not (np.isfinite(r.elpd) and np.isfinite(r.se)):
+            failed[r.name] = (f"the held-out log-likelihood of test {', '.join(map(str, bad))} is not finite" if bad
+                              else "its elpd or se is not finite")
+        else:
+            kept.append(r)
+    return kept
+
+
 def _rank(results: list[ClassResult]):
     """(classes best first, d_elpd, dse, stacking weights, best, separated): the difference
     from the top and its se sqrt(M var(elpd_top,i - elpd_i)); the stacking weights by
@@ -448,6 +473,7 @@ def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Compa
             results.append(compare_class(exp, m, run, None if out is None else Path(out) / m, context))
         except BwuqError as e:  # the others are still compared; the failure is said
             failed[m] = str(e)
+    results = finite(results, failed)
     if not results:
         raise ModelError("no class could be compared: " + "; ".join(f"{m}: {e}" for m, e in failed.items()))
     order, d, dse, w, best, sep = _rank(results)
