@@ -46,8 +46,8 @@ def pytest_collection_modifyitems(config, items):
 def pytest_configure(config):
     """Under pytest-xdist (`make test`: -n 2), before the workers start: the files handed
     out in the order the workers collect them (SLOW_FIRST), and bwuq's numba kernels
-    compiled into their cache by tests/warm_kernels.py, its two parts side by side (a
-    minute of CPU in a fresh clone, each kernel compiled once; two or three seconds when
+    compiled into their cache by tests/warm_kernels.py, its two parts side by side (150 s
+    of CPU in a fresh clone, each kernel compiled once; two or three seconds when
     the cache holds them already)."""
     import subprocess
     from pathlib import Path

@@ -3,8 +3,8 @@
     python tests/warm_kernels.py harmonic|force
 
 In a fresh clone the cache (src/bwuq/__pycache__/*.nbi, *.nbc) is empty and every process
-compiles the kernels it calls (20 overloads, about a minute of CPU in all): both
-pytest-xdist workers compile the same ones at once, and so do the `bwuq` processes, pools
+compiles the kernels it calls (Bouc-Wen's tuned overloads and five generated classes:
+about 150 s of CPU in all, 77 s on two cores): both pytest-xdist workers compile the same ones at once, and so do the `bwuq` processes, pools
 and dask workers the tests start before the cache holds them. conftest.py runs the two
 parts of this script side by side before the workers start (`make test`); afterwards
 every process loads the kernels from the cache. Tiny problems: what is compiled is the
@@ -94,7 +94,7 @@ def force() -> int:
 
 def template() -> None:
     """The generic kernels' source as it stands (its examples run in test_doctests.py); in
-    this part, which is the shorter without it (measured in a fresh clone: 50 and 36 s)."""
+    this part, the shorter without it (a fresh clone, the parts side by side: 77 s and, with it, 71 s)."""
     import doctest
 
     from bwuq.numerics import template as module
