@@ -7,9 +7,9 @@ compiles the kernels it calls (Bouc-Wen's tuned overloads and five generated cla
 about 150 s of CPU in all, 77 s on two cores): both pytest-xdist workers compile the same
 ones at once, and so do the `bwuq` processes, pools and dask workers the tests start
 before the cache holds them. conftest.py runs the two parts of this script side by side
-before the workers start (`make test`); afterwards every process loads the kernels from the cache. Tiny problems: what is compiled is the
-kernels' types, not their sizes. A part that fails only leaves its kernels to be
-compiled where first used.
+before the workers start (`make test`); afterwards every process loads the kernels from
+the cache. Tiny problems: what is compiled is the kernels' types, not their sizes. A part
+that fails only leaves its kernels to be compiled where first used.
 """
 
 import sys
