@@ -6,7 +6,6 @@ by 10-30 % from the truth so that r is far from zero.
 """
 
 import functools
-from pathlib import Path
 
 import numpy as np
 import pytest

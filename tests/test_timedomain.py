@@ -2,7 +2,6 @@
 plain-Python path integrator of reference.py, central differences for its Jacobian, and
 scipy's Radau integration of the Bouc-Wen ODE in time for its accuracy."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ from scipy.interpolate import make_interp_spline
 import reference as ref
 
 from bwuq.numerics import kernels
-from bwuq.models.boucwen import SET1, BoucWen
+from bwuq.models.boucwen import BoucWen
 from bwuq.data.experiment import Experiment
 from bwuq.response.simulation import Rig, rig_test, transient
 from bwuq.inference.timedomain import ZTOL, TimeResidual, displacement_path
