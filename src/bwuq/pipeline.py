@@ -82,17 +82,15 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
         warnings.warn(RecordWarning(w), stacklevel=2)
     from .models import DEFAULT, get
     from .inference.fitting import held_fixed
-    if model in (None, DEFAULT) and free:
-        held_fixed(get(DEFAULT), free)  # Bouc-Wen holds none: the error names it
     if model not in (None, DEFAULT):
         from .inference.fitting import identify_class
         given = None if starts in (None, "paper") else list(starts)  # a list of the class's Params
         result = identify_class(exp, model, residual, weights, viscous, starts=given, offset=plan.global_F0,
                                 fixed=fixed, offsets=plan.tests, free=tuple(free))
-    else:
+    else:  # the class's held parameters as identify_class takes them (Bouc-Wen holds none: a --free is an error)
         result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint,
                      viscous=viscous, starts=_starts(exp, starts, viscous), offset=plan.global_F0,
-                     fit_z0=z0 == "fit", fixed=fixed, offsets=plan.tests)
+                     fit_z0=z0 == "fit", fixed=held_fixed(get(DEFAULT), free, fixed), offsets=plan.tests)
     result.settings["offset_reason"] = plan.reason
     result.settings["offsets"] = {**plan.summary(exp), "fitted": result.settings["offsets"]["fitted"]}
     return result

@@ -156,11 +156,11 @@ def strength_start(exp, n: float = 2.0):
     >>> s.model, s.beta1 == s.gamma, abs(s.beta5 / s.gamma) < 0.05  # set 1 is symmetric: beta5 ~ 0
     ('asymmetric', True, True)
     """
-    from ..data.signals import synthesize
+    from ..data.loops import period_loop
     from .boucwen.starts import loop_start
     s = loop_start(exp, n=n)
-    z = np.concatenate([synthesize(exp.F[j], exp.L, float(exp.omega[j])) - s.b * synthesize(exp.x[j], exp.L, float(exp.omega[j]))
-                        - s.c * synthesize(exp.x[j], exp.L, float(exp.omega[j]), 1) for j in range(exp.M)])
+    loops = [period_loop(exp, j) for j in range(exp.M)]
+    z = np.concatenate([F - s.b * x - s.c * xd for x, xd, F in loops])
     up, down = float(np.quantile(z, 0.99)), -float(np.quantile(z, 0.01))
     if not (up > 0 and down > 0):  # no loop with a strength each way: Bouc-Wen's start as it is
         return _from_boucwen(s).replace(F0=0.0)
