@@ -70,6 +70,19 @@ def test_the_exact_fold_density_is_the_posteriors_own_log_likelihood(rig):
         assert fold_elpd(exp, j, fit, post.datatree) == pytest.approx(logmeanexp(ll[..., j].ravel()), abs=1e-3)
 
 
+def test_laplace_starts_inside_the_priors_from_an_lm_optimum_outside_them(rig):
+    """An inviscid device fitted with --viscous can put the LM's c below 0, outside its
+    prior c >= 0 (every stencil point around it is then outside too): the Laplace
+    approximation starts from c clipped into the support, and its draws keep c >= 0."""
+    import dataclasses
+    _, exp = rig
+    fit = Run(viscous=True).fit(exp, "boucwen")
+    below = dataclasses.replace(fit.params, c=-0.5 * fit.standard_errors["c"])
+    post = sample(exp, dataclasses.replace(fit, params=below), method="laplace", draws=200, seed=2, progress=False)
+    c = np.asarray(post.datatree["posterior"]["c"]).ravel()
+    assert c.size >= 200 and np.all(c >= 0.0) and np.all(np.isfinite(c))
+
+
 @pytest.fixture(scope="module")
 def compared(rig, tmp_path_factory):
     models.register("dahl", "dahl_model:MODEL")

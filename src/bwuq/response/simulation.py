@@ -310,8 +310,8 @@ def sine_test(params: BoucWen, control: str, amplitude: float, frequency: float,
 class Rig:
     """What a rig does to a sine test (all off by default): ``rest`` seconds at rest first,
     ``ramp_periods`` periods of amplitude ramp (smoothstep) in and out around the steady
-    ones, a displacement mean drifting linearly by ``drift`` x the amplitude over the
-    record, a force offset ``offset`` (force units), a load cell ringing at reversals
+    ones, a displacement mean drifting linearly by ``drift`` x the amplitude from the end of
+    the rest to the end of the record (the actuator holds its position at rest), a force offset ``offset`` (force units), a load cell ringing at reversals
     (``ringing``: its amplitude relative to the force amplitude, at ``ring_frequency`` x the
     test frequency, decaying within a tenth of a period)."""
 
@@ -355,7 +355,8 @@ def rig_test(params: BoucWen, control: str, amplitude: float, frequency: float, 
     ramp = rig.ramp_periods * T
     env = (np.ones_like(tf) if ramp == 0 else
            _smoothstep(tau / ramp) * _smoothstep((total - rig.rest - tau) / ramp)) * (tau >= 0)
-    u = amplitude * env * np.sin(2 * np.pi * frequency * tau) + rig.drift * amplitude * tf / max(tf[-1], 1e-300)
+    moving = np.clip(tau, 0.0, None) / max(total - rig.rest, 1e-300)  # the actuator holds its position at rest
+    u = amplitude * env * np.sin(2 * np.pi * frequency * tau) + rig.drift * amplitude * moving
     x, F, _ = transient(params, control, tf, u, mass=mass, substeps=max(1, substeps // fine))
     t, x, F, tau = tf[::fine], x[::fine], F[::fine], tau[::fine]
     steady = (tau >= ramp) & (tau <= ramp + n_periods * T)
