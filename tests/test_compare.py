@@ -154,3 +154,21 @@ def test_the_library_refuses_one_test(rig):
     _, exp = rig
     with pytest.raises(ModelError, match="two tests at least"):
         compare(exp.subset([0]), ["boucwen"], run=Run(fast=True))
+
+
+def test_fast_folds_refitted_in_two_processes_give_the_same_figures(rig):
+    """--fast --workers 2 refits the held-out folds in two spawned processes (a class
+    registered at run time included): the same elpd of each test and the same held-out
+    predictions as in this process, every fold refitted."""
+    from bwuq.pipeline import compare
+    _, exp = rig
+    models.register("dahl", "dahl_model:MODEL")
+    try:
+        one, two = (compare(exp, ["dahl"], fast=True, seed=5, workers=w, progress=False) for w in (1, 2))
+    finally:
+        del models.REGISTRY["dahl"]
+    assert not one.failed and not two.failed
+    for a, b in zip(one.classes, two.classes):
+        assert a.name == b.name and a.refitted == b.refitted and len(a.refitted) > 0
+        assert np.allclose(a.elpd_i, b.elpd_i, rtol=0, atol=1e-9)
+        assert [t["nrmse"] for t in a.loto] == pytest.approx([t["nrmse"] for t in b.loto], abs=1e-12)

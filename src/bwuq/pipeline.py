@@ -57,7 +57,7 @@ def _starts(exp, starts, viscous):
 
 def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, constraint: str = "none",
              viscous: bool = False, offset=None, fixed: dict | None = None, starts="paper",
-             z0: str = "rest", model: str | None = None, free=()):
+             z0: str = "rest", model: str | None = None, free=(), substeps: int = 2):
     """The LM estimate (bwuq.inference.fitting.identify) with the CLI's defaults: ``offset`` None is
     auto (bwuq.data.offsets: the sensor zero measured at rest, an offset of its own for a test
     without a rest segment), "none", "global" (one F0) or "per-test"; ``starts`` "paper"
@@ -70,7 +70,8 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     or ``starts`` given as a list of its Params (bwuq.inference.fitting.identify_class;
     ``formula``, ``constraint``, "linear" starts and ``z0`` are Bouc-Wen's); ``free``: the
     names of the class's held parameters (its ``held``: the generalised Bouc-Wen's beta2,
-    beta3, beta4, beta6) to fit too."""
+    beta3, beta4, beta6) to fit too; ``substeps``: the RK4 steps per sample interval to start
+    from (refined as the fit needs; a held-out fold takes its full fit's)."""
     import warnings
 
     from .errors import RecordWarning
@@ -86,11 +87,12 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
         from .inference.fitting import identify_class
         given = None if starts in (None, "paper") else list(starts)  # a list of the class's Params
         result = identify_class(exp, model, residual, weights, viscous, starts=given, offset=plan.global_F0,
-                                fixed=fixed, offsets=plan.tests, free=tuple(free))
+                                fixed=fixed, offsets=plan.tests, free=tuple(free), substeps=substeps)
     else:  # the class's held parameters as identify_class takes them (Bouc-Wen holds none: a --free is an error)
         result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint,
                      viscous=viscous, starts=_starts(exp, starts, viscous), offset=plan.global_F0,
-                     fit_z0=z0 == "fit", fixed=held_fixed(get(DEFAULT), free, fixed), offsets=plan.tests)
+                     fit_z0=z0 == "fit", fixed=held_fixed(get(DEFAULT), free, fixed), offsets=plan.tests,
+                     substeps=substeps)
     result.settings["offset_reason"] = plan.reason
     result.settings["offsets"] = {**plan.summary(exp), "fitted": result.settings["offsets"]["fitted"]}
     return result
@@ -163,7 +165,8 @@ def log_posterior(exp, fit, residual: str = "output", discrepancy: bool = True, 
 def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, seed: int = 0, workers: int = 1,
            priors: dict | None = None, out=None, resume: bool = False, residual: str = "output",
            discrepancy: bool = True, max_steps: int = 20000, progress: bool = True, context: dict | None = None,
-           on_replace=None, method: str = "emcee", draws: int = 400, engineering: bool = True):
+           on_replace=None, method: str = "emcee", draws: int = 400, engineering: bool = True,
+           pointwise: bool = True):
     """The posterior (a :class:`bwuq.results.Posterior`) by emcee on the residual the LM
     used, started around ``fit`` (identified here when None); ``walkers`` None:
     sampling.default_walkers (32, or twice the sampled coordinates). In memory by default; with
@@ -176,7 +179,8 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     ``draws`` draws of the Laplace approximation at the posterior's mode
     (bwuq.inference.laplace) instead of the chains, a first look (``bwuq compare --fast``):
     nothing is written to ``out`` then, and the settings and warnings say it. ``engineering``
-    False leaves out the engineering quantities (a held-out fold's posterior, which needs none)."""
+    False leaves out the engineering quantities, ``pointwise`` False the log-likelihood and
+    posterior predictive groups (a held-out fold's posterior, read for its draws alone)."""
     import json
     import warnings
 
@@ -218,7 +222,7 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
         from .outputs import FolderLock
         with FolderLock(out):  # one run per folder (re-entrant: bwuq sample holds it already)
             backend = sampling.run(logpost, q, se, out, st, resume=resume, fingerprint=fp, on_replace=on_replace)
-    dt = sampling.build_datatree(logpost, backend, st, settings)
+    dt = sampling.build_datatree(logpost, backend, st, settings, pointwise=pointwise)
     dt.attrs["bwuq_fingerprint"] = json.dumps(fp)
     dt.attrs["bwuq_model"] = fit.model
     if approx is not None:
@@ -306,7 +310,8 @@ def compare(exp, models=None, out=None, steps: int | None = None, workers: int =
     prediction on ``exp`` (bwuq.inference.comparison): each identified and sampled (``steps``
     None: to convergence; ``fast``: ``draws`` draws of the Laplace approximation at its
     posterior's mode instead), into ``out/<name>/`` (a sample folder) when ``out`` is given;
-    ``viscous``: the viscous term c in each class that has one. Returns a Comparison.
+    ``viscous``: the viscous term c in each class that has one; ``workers``: the processes
+    evaluating the walkers, or under ``fast`` refitting the held-out folds. Returns a Comparison.
 
     Examples
     --------

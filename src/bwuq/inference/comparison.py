@@ -28,6 +28,7 @@ True
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
@@ -381,7 +382,8 @@ class Run:
     progress: bool = True
 
     def fit(self, exp, name: str, start=None):
-        """The class's LM fit (from its own starts, or from ``start``: a fold's from the full fit)."""
+        """The class's LM fit (from its own starts, or from ``start``: a fold's from the full
+        fit, a Fit, at its substeps)."""
         from ..models import get
         from ..pipeline import identify
         spec = get(name)
@@ -392,7 +394,8 @@ class Run:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return identify(exp, viscous=viscous, model=name, formula=formula,
-                            starts="paper" if start is None else [start])
+                            starts="paper" if start is None else [start.params],
+                            substeps=2 if start is None else int(start.settings["substeps"]))
 
     def posterior(self, exp, fit, out=None, progress: bool = False, context=None, fold: bool = False):
         """The class's posterior (a fold's: without the engineering quantities)."""
@@ -401,7 +404,7 @@ class Run:
             warnings.simplefilter("ignore")
             return sample(exp, fit, steps=self.steps, seed=self.seed, workers=self.workers, out=out,
                           progress=progress, context=context, method="laplace" if self.fast else "emcee",
-                          draws=self.draws, engineering=not fold)
+                          draws=self.draws, engineering=not fold, pointwise=not fold)
 
 
 def _parameters(fit) -> dict:
@@ -411,16 +414,43 @@ def _parameters(fit) -> dict:
 
 
 def _refit(exp, j: int, name: str, run: Run, fit):
-    """The class's posterior on every test but ``j``, its LM started from the full ``fit``."""
+    """The class's posterior on every test but ``j``, its LM started from the full ``fit``, or
+    from the class's own starts where that one runs away (a parameter held at its bound by
+    the full fit, as spencer's c0 ~ 0 on records without a dashpot, crosses it)."""
+    from ..errors import BwuqError
     sub = exp.subset([i for i in range(exp.M) if i != j])
-    return run.posterior(sub, run.fit(sub, name, start=fit.params), fold=True)
+    try:
+        fold = run.fit(sub, name, start=fit)
+    except BwuqError:
+        fold = run.fit(sub, name)
+    return run.posterior(sub, fold, fold=True)
 
 
-def compare_class(exp, name: str, run: Run, folder=None, context=None) -> ClassResult:
+def _fold(exp, j: int, name: str, run: Run, fit):
+    """Test ``j`` refitted out: (its exact held-out elpd, the fold's posterior source for the
+    prediction from rest, None), or (None, None, the reason it could not be)."""
+    from ..errors import BwuqError
+    from ..response.prediction import posterior_source
+    try:
+        fold = _refit(exp, j, name, run, fit)
+    except BwuqError as e:
+        return None, None, str(e)
+    return (fold_elpd(exp, j, fit, fold.datatree),
+            posterior_source(fold.datatree, exp.control, exp.mass, PREDICT_DRAWS, run.seed, name), None)
+
+
+def _folds(exp, todo, name: str, run: Run, fit, pool=None) -> dict:
+    """{j: :func:`_fold`} of the tests ``todo``, over ``pool`` (a process pool) when given."""
+    if pool is None or len(todo) < 2:
+        return {j: _fold(exp, j, name, run, fit) for j in todo}
+    futures = {j: pool.submit(_fold, exp, j, name, run, fit) for j in todo}
+    return {j: f.result() for j, f in futures.items()}
+
+
+def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None) -> ClassResult:
     """One class: identified and sampled on every test (into ``folder``, a sample folder),
     PSIS-LOO over tests with the folds above K_MAX refitted, every test predicted from rest
-    by the posterior given the others."""
-    from ..errors import BwuqError
+    by the posterior given the others; the refits over ``pool`` (a process pool) when given."""
     from ..models import get
     from ..response.prediction import posterior_source
     t0 = time.perf_counter()
@@ -436,17 +466,14 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None) -> ClassR
     src = posterior_source(post.datatree, exp.control, exp.mass, ALL_DRAWS, run.seed, name)
     rng = np.random.default_rng([run.seed, 7])
     refitted, loto, failed = [], [], {}
+    folds = _folds(exp, [j for j in range(exp.M) if k[j] > K_MAX and exp.M > 1], name, run, fit, pool)
     for j in range(exp.M):
-        fold_src = None
-        if k[j] > K_MAX and exp.M > 1:
-            try:
-                fold = _refit(exp, j, name, run, fit)
-            except BwuqError as e:  # its PSIS estimate kept, and said
-                failed[j] = str(e)
-            else:
-                elpd_i[j] = fold_elpd(exp, j, fit, fold.datatree)
-                fold_src = posterior_source(fold.datatree, exp.control, exp.mass, PREDICT_DRAWS, run.seed, name)
-                refitted.append(j)
+        elpd_j, fold_src, error = folds.get(j, (None, None, None))
+        if error is not None:  # its PSIS estimate kept, and said
+            failed[j] = error
+        elif fold_src is not None:
+            elpd_i[j] = elpd_j
+            refitted.append(j)
         if exp.records:
             if fold_src is None:
                 w = np.exp(lw[j] - lw[j].max())
@@ -456,6 +483,28 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None) -> ClassR
     return ClassResult(name, spec.title, loo.elpd, loo.se, tuple(elpd_i.tolist()), tuple(k.tolist()),
                        tuple(refitted), tuple(loto), fit.adequacy.get("chi2_per_dof"), _parameters(fit),
                        len(fit.names), time.perf_counter() - t0, None if folder is None else str(folder), loo)
+
+
+@contextlib.contextmanager
+def _fold_pool(run: Run):
+    """``run.workers`` processes for the refitted folds under --fast (None otherwise: the
+    chains have their own workers), each with one numba / BLAS thread."""
+    if not (run.fast and run.workers > 1):
+        yield None
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from ..models import REGISTRY
+    from ..runner import single_threaded_children
+    with single_threaded_children(), ProcessPoolExecutor(run.workers, mp_context=multiprocessing.get_context("spawn"),
+                                                         initializer=_registered, initargs=(dict(REGISTRY),)) as pool:
+        yield pool
+
+
+def _registered(registry: dict) -> None:
+    """A fold worker's classes: the parent's registry (classes registered at run time too)."""
+    from ..models import REGISTRY
+    REGISTRY.update(registry)
 
 
 def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Comparison:
@@ -468,11 +517,12 @@ def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Compa
     if exp.M < 2:
         raise ModelError(f"leave-one-test-out needs two tests at least; the records have {exp.M}")
     results, failed = [], {}
-    for m in models:
-        try:
-            results.append(compare_class(exp, m, run, None if out is None else Path(out) / m, context))
-        except BwuqError as e:  # the others are still compared; the failure is said
-            failed[m] = str(e)
+    with _fold_pool(run) as pool:
+        for m in models:
+            try:
+                results.append(compare_class(exp, m, run, None if out is None else Path(out) / m, context, pool))
+            except BwuqError as e:  # the others are still compared; the failure is said
+                failed[m] = str(e)
     results = finite(results, failed)
     if not results:
         raise ModelError("no class could be compared: " + "; ".join(f"{m}: {e}" for m, e in failed.items()))

@@ -551,7 +551,7 @@ def manifest_labels(files, manifest=None) -> list[str]:
     return [os.path.relpath(os.path.abspath(f), common) for f in files]
 
 
-def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: dict):
+def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: dict, pointwise: bool = True):
     """ArviZ DataTree: posterior, sample_stats, log_likelihood, posterior_predictive,
     observed_data, constant_data.
 
@@ -583,6 +583,10 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
 
     Coordinates: ``test`` the file of each test as written in the manifest
     (:func:`manifest_labels`), ``harmonic`` DC, a1..aN, b1..bN (:func:`harmonic_labels`).
+
+    ``pointwise`` False leaves out log_likelihood and posterior_predictive (a held-out fold's
+    posterior, read for its draws alone), unless per-test offsets integrated out of the
+    likelihood need the evaluation for their draws.
     """
     import arviz as az
     discard, chain, lp, tau = draws(backend)
@@ -609,7 +613,9 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     inp = "F" if out == "x" else "x"
     y_obs, _ = exp.output()
     thetas = chain.reshape(-1, chain.shape[2])
-    ll, pred, off_mean, off_sd = logpost.evaluate_offsets(thetas, predict=logpost.kind == "output")
+    ll = pred = None
+    if pointwise or logpost.marginal:
+        ll, pred, off_mean, off_sd = logpost.evaluate_offsets(thetas, predict=pointwise and logpost.kind == "output")
     if logpost.marginal:  # integrated out of the likelihood: drawn from their conditionals given each draw
         rng = np.random.default_rng([settings.seed, 3])
         for i, j in enumerate(logpost.offset_tests):
@@ -617,7 +623,6 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     data = {
         "posterior": post,
         "sample_stats": {"lp": lp, "acceptance_fraction": np.broadcast_to(accepted[:, None], shape).copy()},
-        "log_likelihood": {out: ll.reshape(*shape, *ll.shape[1:]).astype(np.float32)},  # 7 digits: ample
         "observed_data": {out: y_obs},
         "constant_data": {
             inp: exp.F if out == "x" else exp.x, "x_var": exp.x_var, "F_var": exp.F_var,
@@ -630,10 +635,13 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
             "noise_sample_sd": exp.output_noise_sd(),
         },
     }
-    attrs = {"log_likelihood": {"residual": logpost.kind, "observed": out,
-                                "entries": "harmonics of the output residual" if logpost.kind == "output" else
-                                ("harmonics of the determining function D(t)" if logpost.kind == "equation" else
-                                 "raw samples, summed per test")}}
+    attrs = {}
+    if pointwise:
+        data["log_likelihood"] = {out: ll.reshape(*shape, *ll.shape[1:]).astype(np.float32)}  # 7 digits: ample
+        attrs["log_likelihood"] = {"residual": logpost.kind, "observed": out,
+                                   "entries": "harmonics of the output residual" if logpost.kind == "output" else
+                                   ("harmonics of the determining function D(t)" if logpost.kind == "equation" else
+                                    "raw samples, summed per test")}
     if pred is not None:
         rng = np.random.default_rng([settings.seed, 2])
         pp = pred + logpost.noise_draw(thetas, rng)
