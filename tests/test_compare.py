@@ -127,6 +127,16 @@ def test_each_class_folder_is_a_predict_source(compared, rig, tmp_path, capsys):
                  "--draws", "10"]) == 0
 
 
+def test_each_class_folder_is_a_report_source(compared, capsys):
+    """bwuq report on a class folder of compare (its manifest read from the run's summary):
+    the report names the class and says its posterior is the Laplace approximation's."""
+    _, out = compared
+    assert main(["report", "--out", str(out / "boucwen"), "--draws", "20"]) == 0
+    html = (out / "boucwen" / "report.html").read_text()
+    md = (out / "boucwen" / "report.md").read_text()
+    assert "bouc-wen" in md.lower() and "approximate:" in md and "approximate:" in html
+
+
 @pytest.mark.parametrize("models_arg, message", [
     ("lugre", "bwuq compare: error: --models: unknown model 'lugre'; known models: "),
     (",", "bwuq compare: error: --models is empty: name at least one class (bwuq models lists them)"),
