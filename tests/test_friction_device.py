@@ -1,6 +1,6 @@
 """Issue 20's friction-like device (tests/friction_device.py: slack, and a strength that depends
 on the sliding direction, simulated outside bwuq): which class the sine tests support, and
-the prediction of a broadband record from rest."""
+the prediction of a broadband record from rest by the symmetric, asymmetric and slack classes."""
 
 import warnings
 
@@ -10,6 +10,7 @@ import pytest
 import bwuq
 from bwuq import models
 from bwuq.data.records import write_isolator
+from bwuq.models import slack
 
 from friction_device import Device, broadband_record, sine_record
 
@@ -31,7 +32,13 @@ def fits(tmp_path_factory):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         exp = bwuq.load(man)
-        return exp, {m: bwuq.identify(exp, model=m, viscous=True) for m in ("boucwen", "asymmetric")}
+        fit = {m: bwuq.identify(exp, model=m, viscous=True) for m in ("boucwen", "asymmetric")}
+        # the slack class from the asymmetric fit with a gap of 5 % of the smallest amplitude (the second
+        # of its own starts; the first, the same from the symmetric fit, reaches the same optimum)
+        a = fit["asymmetric"].params
+        start = models.get("slack").params(**{k: getattr(a, k) for k in slack.ELEMENT}, gap=slack.GAPS[0] * 4.0)
+        fit["slack"] = bwuq.identify(exp, model="slack", viscous=True, starts=[start])
+        return exp, fit
 
 
 def test_the_asymmetric_class_finds_the_strength_in_each_direction(fits):
@@ -50,7 +57,7 @@ def test_the_asymmetric_class_finds_the_strength_in_each_direction(fits):
 @pytest.fixture(scope="module")
 def broadband(fits):
     """A filtered random displacement with a one-sided stretch (20 s), predicted from rest by
-    the two fits: their NRMSEs (measured: 0.21 symmetric, 0.12 asymmetric)."""
+    the three fits: their NRMSEs (measured: 0.21 symmetric, 0.12 asymmetric, 0.06 slack)."""
     _, fit = fits
     t, x = broadband_record(0, seconds=20.0)
     F = DEVICE.force(t, x)
@@ -64,9 +71,13 @@ def test_the_asymmetric_fit_predicts_a_broadband_record_from_rest_better(broadba
     assert broadband["asymmetric"] < 0.7 * broadband["boucwen"], broadband
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="not met (issue 20): the slack is what is left; "
-                   "NRMSE 0.12 against the symmetric 0.21 on this record (0.21-0.24 against 0.28-0.30 on 40 s "
-                   "records, seeds 0-2), and the pinched class's fit does not settle from rest")
-def test_the_best_class_halves_the_symmetric_error(broadband):
-    """The acceptance: the best class's NRMSE at most half the symmetric one's."""
-    assert broadband["asymmetric"] <= 0.5 * broadband["boucwen"], broadband
+def test_the_slack_class_fits_the_loops_best_and_halves_the_symmetric_error(fits, broadband):
+    """The acceptance: the best class's NRMSE at most half the symmetric one's. The slack class
+    (the asymmetric law behind a play operator) fits the sine loops closer than the
+    asymmetric one (the slack is what that one left) and predicts the broadband record from
+    rest at under half the symmetric error (measured: 0.06 against 0.21; on 40 s records,
+    seeds 0-2, 0.11-0.13 against 0.28-0.30)."""
+    _, fit = fits
+    assert fit["slack"].adequacy["chi2_per_dof"] < fit["asymmetric"].adequacy["chi2_per_dof"]
+    assert broadband["slack"] <= 0.5 * broadband["boucwen"], broadband
+    assert broadband["slack"] < broadband["asymmetric"], broadband

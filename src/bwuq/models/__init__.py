@@ -28,6 +28,7 @@ REGISTRY: dict[str, str] = {
     "asymmetric": "bwuq.models.asymmetric:MODEL",
     "pinched": "bwuq.models.pinched:MODEL",
     "spencer": "bwuq.models.spencer:MODEL",
+    "slack": "bwuq.models.slack:MODEL",
 }
 
 
