@@ -18,7 +18,7 @@ def test_names_and_help_import_no_numba():
     code = ("import sys; from bwuq import models; from bwuq.cli import build_parser; build_parser(); "
             "print(models.names(), 'numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "('boucwen', 'asymmetric', 'pinched', 'spencer') False"
+    assert out.strip() == "('boucwen', 'asymmetric', 'pinched', 'spencer', 'slack') False"
 
 
 def test_boucwen_declares_the_kernels_parameters_with_units():

@@ -9,7 +9,7 @@ Examples
 --------
 >>> from bwuq import models
 >>> models.names()
-('boucwen', 'asymmetric', 'pinched', 'spencer')
+('boucwen', 'asymmetric', 'pinched', 'spencer', 'slack')
 >>> models.get("boucwen").parameter_names
 ('b', 'alpha', 'beta', 'gamma', 'n', 'c', 'F0')
 """
@@ -76,7 +76,7 @@ def get(name: str | None = None):
     >>> get("dahl")
     Traceback (most recent call last):
     ...
-    bwuq.models.UnknownModelError: unknown model 'dahl'; known models: boucwen, asymmetric, pinched, spencer
+    bwuq.models.UnknownModelError: unknown model 'dahl'; known models: boucwen, asymmetric, pinched, spencer, slack
     """
     key = DEFAULT if name is None else name
     if key not in REGISTRY:
@@ -96,7 +96,7 @@ def named_in(data: dict, where) -> str:
     >>> named_in({"model": "lugre"}, "fit.json")
     Traceback (most recent call last):
     ...
-    bwuq.errors.RecordError: fit.json: unknown model 'lugre'; known models: boucwen, asymmetric, pinched, spencer
+    bwuq.errors.RecordError: fit.json: unknown model 'lugre'; known models: boucwen, asymmetric, pinched, spencer, slack
     """
     from ..errors import RecordError
     name = data.get("model", DEFAULT) if isinstance(data, dict) else DEFAULT  # not a table: the caller says so

@@ -65,7 +65,7 @@ def rate(p, x, xd, y, f, fy, fp, fu):
     >>> float(f[0]), float(f[1])
     (0.0, 1.0)
     >>> rate(p, 0.0, -1.0, np.array([0.1, 1.0]), f, fy, fp, fu)  # crossing back: the element stays
-    >>> float(f[0]), float(f[1])
+    >>> float(f[0]), abs(float(f[1]))
     (-1.0, 0.0)
     """
     e, z = y[0], y[1]
