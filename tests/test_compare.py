@@ -182,3 +182,23 @@ def test_fast_folds_refitted_in_two_processes_give_the_same_figures(rig):
         assert a.name == b.name and a.refitted == b.refitted and len(a.refitted) > 0
         assert np.allclose(a.elpd_i, b.elpd_i, rtol=0, atol=1e-9)
         assert [t["nrmse"] for t in a.loto] == pytest.approx([t["nrmse"] for t in b.loto], abs=1e-12)
+
+
+def test_a_held_out_record_without_a_measured_zero_is_scored_up_to_it(rig):
+    """A test whose record did not start at rest has no sensor zero the others can tell: its
+    held-out prediction is moved by the mean of measured - predicted (reported as its
+    ``offset``) before it is scored. Here test 1's record carries a sensor offset of 0.5 that
+    no zero at rest took out: the offset comes back, and its band covers the record as the
+    zeroed tests' bands cover theirs."""
+    import dataclasses
+    from bwuq.pipeline import compare
+    _, exp = rig
+    t, x, F = exp.records[0]
+    zeros = exp.zeros.copy()
+    zeros[0] = np.nan
+    moved = dataclasses.replace(exp, records=((t, x, F + 0.5),) + tuple(exp.records[1:]), zeros=zeros)
+    (r,) = compare(moved, ["boucwen"], fast=True, seed=1, progress=False).classes
+    assert r.loto[0]["offset"] == pytest.approx(0.5, abs=0.05)
+    assert all(lo["offset"] is None for lo in r.loto[1:])
+    others = np.mean([lo["coverage"] for lo in r.loto[1:]])
+    assert abs(r.loto[0]["coverage"] - others) < 0.1 and r.loto[0]["nrmse"] < 0.06  # unmoved: NRMSE 0.03 here

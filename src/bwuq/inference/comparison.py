@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", "compare", "finite", "fold_elpd",
-           "fold_log_weights", "logmeanexp", "psis_loo", "loglik_per_test"]
+           "fold_log_weights", "logmeanexp", "psis_loo", "loglik_per_test", "unzeroed"]
 
 K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
@@ -350,8 +350,31 @@ def _resampled(src, weights, n, rng):
     return dataclasses.replace(src, params=src.params[idx], delta=delta)
 
 
+def unzeroed(exp, j: int) -> bool:
+    """Whether test ``j``'s force has no sensor zero measured at rest (a record that does not
+    start at rest, under displacement control): its zero is unknown to any fit of the others.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> e = SimpleNamespace(control="displacement", zeros=np.array([[0.1, 0.01], [np.nan, np.nan]]))
+    >>> unzeroed(e, 0), unzeroed(e, 1)
+    (False, True)
+    """
+    return exp.control == "displacement" and exp.zeros is not None and not np.isfinite(exp.zeros[j, 0])
+
+
+def _shifted(pred, offset: float):
+    """The prediction, its band and median moved by ``offset`` (the held-out record's zero)."""
+    return dataclasses.replace(pred, predicted=pred.predicted + offset, lower=pred.lower + offset,
+                               upper=pred.upper + offset)
+
+
 def _loto(full, j: int, src) -> dict:
-    """Test ``j``'s record predicted from rest by ``src`` (its zeros as conditioning left them)."""
+    """Test ``j``'s record predicted from rest by ``src`` (its zeros as conditioning left them).
+    A record without a zero measured at rest (:func:`unzeroed`) is scored up to that zero:
+    the prediction is moved by the mean of measured - predicted (one number, ``offset``),
+    which no other test can tell."""
     from ..errors import ModelError
     from ..response.prediction import predict
     t, x, F = full.records[j]
@@ -362,11 +385,15 @@ def _loto(full, j: int, src) -> dict:
     except ModelError as e:
         return {"file": file, "nrmse": None, "coverage": None, "samples": int(t.size), "draws": 0,
                 "failed": int(src.params.shape[0]), "error": str(e)}
+    offset = None
+    if unzeroed(full, j) and pred.lower is not None:
+        offset = float(np.mean(pred.measured - pred.predicted))
+        pred = _shifted(pred, offset)
     step = max(1, t.size // 1500)
     curve = {"input": pred.prescribed[::step], "measured": pred.measured[::step], "median": pred.predicted[::step],
              "lower": pred.lower[::step], "upper": pred.upper[::step]}
     return {"file": file, "nrmse": pred.nrmse(), "coverage": pred.coverage(), "samples": int(t.size),
-            "draws": pred.draws, "failed": pred.failed, "curve": curve}
+            "draws": pred.draws, "failed": pred.failed, "offset": offset, "curve": curve}
 
 
 @dataclasses.dataclass(frozen=True)

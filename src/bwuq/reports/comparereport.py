@@ -89,10 +89,14 @@ def _blocks(c, figures: bool):
         for r in c.classes:
             lo = r.loto[j] if r.loto else {}
             mark = "*" if j in r.refitted else ""
-            row += [_f(r.elpd_i[j], ".1f") + mark, _f(r.pareto_k[j], ".2f"), _f(lo.get("nrmse")),
-                    _f(None if lo.get("coverage") is None else 100 * lo["coverage"], ".1f")]
+            zero = "" if lo.get("offset") is None else "†"
+            row += [_f(r.elpd_i[j], ".1f") + mark, _f(r.pareto_k[j], ".2f"), _f(lo.get("nrmse")) + zero,
+                    _f(None if lo.get("coverage") is None else 100 * lo["coverage"], ".1f") + zero]
         rows.append(row)
-    blocks += [("table", head, rows, "tests"), ("p", "* refitted exactly (its Pareto k above 0.7).")]
+    blocks += [("table", head, rows, "tests"), ("p", "* refitted exactly (its Pareto k above 0.7). † a record "
+                                                     "without a zero measured at rest: scored up to its zero (the "
+                                                     "prediction moved by the mean of measured - predicted), which "
+                                                     "no other test can tell.")]
     blocks.append(("h2", "Parameters (LM, each class on every test)"))
     for r in c.classes:
         blocks.append(("table", [f"{r.name}", "value", "se"],
