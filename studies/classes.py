@@ -62,8 +62,9 @@ def replicate(job) -> dict:
 
 
 def jobs(truths, seeds, models_, eps=0.02, drift=0.02) -> list[dict]:
+    """The replicates seed by seed, every truth class in each (a run stopped early covers them all)."""
     return [{"key": f"{t}-{s}-{eps}-d{drift}-{'+'.join(models_)}", "truth": t, "seed": s, "eps": eps, "drift": drift,
-             "models": list(models_)} for t in truths for s in seeds]
+             "models": list(models_)} for s in seeds for t in truths]
 
 
 def table(results) -> list[dict]:
