@@ -212,7 +212,7 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     approx = None
     if method == "laplace":
         from .inference.laplace import backend as laplace_backend, laplace
-        q = np.array([logpost.priors[k].clip(float(v)) for k, v in zip(logpost.names, q)])  # an LM c < 0: inside
+        q, se = sampling.laplace_start(logpost, q, se)
         approx = laplace(logpost, np.r_[q, logpost.initial_extra()], np.r_[se, np.full(len(logpost.extra_names), 0.1)])
         backend = laplace_backend(logpost, approx, draws, walkers, seed)
         settings.update(approximation="laplace", steps=backend.iteration)

@@ -269,6 +269,36 @@ def lm_start(fit, coords) -> tuple[np.ndarray, np.ndarray]:
     return q, np.where(np.isfinite(se), se, 1e-3 * np.abs(q) + 1e-3 * float(np.median(np.abs(q[:2]))))
 
 
+def laplace_start(logpost: LogPosterior, q, se) -> tuple[np.ndarray, np.ndarray]:
+    """The Laplace approximation's start and coordinate scales from the LM's (:func:`lm_start`):
+    each scale at most a hundredth of its uniform prior's width (a coordinate the records
+    leave free, its SE not finite, gets that), and the start inside each prior by three of
+    the approximation's finite-difference steps (an LM optimum on or past a bound, as an
+    inviscid device's c < 0 under --viscous or spencer's k0 ~ 0, then has its stencil
+    inside the support).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from bwuq.inference.posterior import Prior
+    >>> lp = SimpleNamespace(names=["c"], priors={"c": Prior("uniform", 0.0, 1.0)})
+    >>> q, scale = laplace_start(lp, np.array([-0.2]), np.array([np.inf]))
+    >>> float(scale[0]), round(float(q[0]), 6)
+    (0.01, 0.0015)
+    """
+    from .laplace import STEP
+    q, scale = np.array(q, dtype=float), np.array(se, dtype=float)
+    for i, name in enumerate(logpost.names):
+        pr = logpost.priors[name]
+        q[i] = pr.clip(float(q[i]))
+        if pr.kind == "uniform":
+            w = pr.b - pr.a
+            scale[i] = min(scale[i], w / 100) if np.isfinite(scale[i]) and scale[i] > 0 else w / 100
+            margin = 3 * STEP * scale[i]
+            q[i] = min(max(q[i], pr.a + margin), pr.b - margin)
+    return q, scale
+
+
 def posterior_draws(exp, fit, kind: str = "output", nwalkers: int | None = None, steps: int = 1500,
                     seed: int = 0, formula: int = 1, discrepancy: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """A fixed-length run without files kept, for studies: (draws (n, ndim) of the
