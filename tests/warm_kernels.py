@@ -3,7 +3,7 @@
     python tests/warm_kernels.py harmonic|force
 
 In a fresh clone the cache (src/bwuq/__pycache__/*.nbi, *.nbc) is empty and every process
-compiles the kernels it calls (Bouc-Wen's tuned overloads and five generated classes:
+compiles the kernels it calls (Bouc-Wen's tuned overloads and six generated classes:
 about 150 s of CPU in all, 77 s on two cores): both pytest-xdist workers compile the same
 ones at once, and so do the `bwuq` processes, pools and dask workers the tests start
 before the cache holds them. conftest.py runs the two parts of this script side by side
@@ -89,7 +89,7 @@ def force() -> int:
     return _tries(lambda: residual(SET1, 0.0), lambda: residual(light, 0.05),
                   lambda: steady_state(SET1, "force", np.array([0.0, 1.0, 0.0]), L=64, substeps=4),
                   lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4),
-                  lambda: generic("dahl"), lambda: generic("asymmetric"), template)
+                  lambda: generic("dahl"), lambda: generic("asymmetric"), lambda: generic("slack"), template)
 
 
 def template() -> None:
