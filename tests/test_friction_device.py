@@ -10,7 +10,7 @@ import pytest
 import bwuq
 from bwuq import models
 from bwuq.data.records import write_isolator
-from bwuq.models import slack
+from bwuq.models import asymmetric, slack
 
 from friction_device import Device, broadband_record, sine_record
 
@@ -32,7 +32,13 @@ def fits(tmp_path_factory):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         exp = bwuq.load(man)
-        fit = {m: bwuq.identify(exp, model=m, viscous=True) for m in ("boucwen", "asymmetric")}
+        fit = {"boucwen": bwuq.identify(exp, viscous=True)}
+        # the asymmetric class's own two starts, the first from the symmetric fit just made
+        asym = models.get("asymmetric")
+        b = fit["boucwen"].params
+        starts = [asym.params(b=b.b, alpha=b.alpha, beta1=b.beta, gamma=b.gamma, n=b.n, c=b.c, F0=b.F0),
+                  asymmetric.strength_start(exp)]
+        fit["asymmetric"] = bwuq.identify(exp, model="asymmetric", viscous=True, starts=starts)
         # the slack class from the asymmetric fit with a gap of 5 % of the smallest amplitude (the second
         # of its own starts; the first, the same from the symmetric fit, reaches the same optimum)
         a = fit["asymmetric"].params

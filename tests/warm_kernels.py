@@ -66,7 +66,7 @@ def harmonic() -> int:
         transient(SET1, "force", t, np.sin(t), mass=0.05, substeps=2)
 
     return _tries(displacement, steady, time_domain, transient_with_mass, lambda: generic("boucwen"),
-                  lambda: generic("pinched"), lambda: generic("spencer"))
+                  lambda: generic("pinched"), lambda: generic("spencer"), lambda: generic("dahl"))
 
 
 def force() -> int:
@@ -89,7 +89,7 @@ def force() -> int:
     return _tries(lambda: residual(SET1, 0.0), lambda: residual(light, 0.05),
                   lambda: steady_state(SET1, "force", np.array([0.0, 1.0, 0.0]), L=64, substeps=4),
                   lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4),
-                  lambda: generic("dahl"), lambda: generic("asymmetric"), lambda: generic("slack"), template)
+                  lambda: generic("asymmetric"), lambda: generic("slack"), template)
 
 
 def template() -> None:
