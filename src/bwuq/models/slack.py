@@ -32,7 +32,6 @@ from numba import njit
 
 from . import asymmetric
 from .base import Model, Parameter, State
-from .boucwen.params import N_RANGE
 
 __all__ = ["MODEL", "SHARPNESS", "force", "rate"]
 
@@ -170,26 +169,23 @@ def stiff_substeps(exp, params) -> int:
 
 
 _SHAPE = "force_power_per_displacement"
+_ELEMENT_PARAMETERS = tuple(p for p in asymmetric.MODEL.parameters if p.name in ("b", "alpha", "gamma", "n", "c", "F0"))
 MODEL = Model(
     name="slack",
     title="generalised Bouc-Wen behind a slack (backlash)",
     equations=("r = F0 + b u + c udot + z, u = x - e",
                "edot = xdot [1 - (|e| / gap)^m H(xdot e)], m = 10",
                "zdot = udot [alpha - |z|^n psi], psi = gamma + beta1 sgn(udot z) + beta5 sgn(z)"),
-    parameters=(Parameter("b", "b", "stiffness", "post-yield (elastic) stiffness"),
-                Parameter("alpha", "α", "stiffness", "hysteretic stiffness", (0.0, None)),
+    parameters=(*_ELEMENT_PARAMETERS[:2],
                 Parameter("beta1", "β₁", _SHAPE, "weight of sgn(udot z) (Bouc-Wen's beta)"),
-                Parameter("gamma", "γ", _SHAPE, "the constant part of psi"),
-                Parameter("n", "n", "dimensionless", "smoothness of the yield", N_RANGE),
+                *_ELEMENT_PARAMETERS[2:4],
                 Parameter("beta5", "β₅", _SHAPE, "weight of sgn(z): the strengths' difference"),
                 Parameter("gap", "g", "displacement", "half-width of the slack", (0.0, None)),
-                Parameter("c", "c", "damping", "viscous coefficient (--viscous)"),
-                Parameter("F0", "F₀", "force", "force offset (--offset global)")),
+                *_ELEMENT_PARAMETERS[4:]),
     states=(State("e", "e", "displacement", "the rod's place inside the gap"),
             State("z", "z", "force", "hysteretic force")),
     residuals=("output", "time"),
-    derived=(Parameter("z_m_plus", "z_m⁺", "force", "strength in the positive direction, (alpha / psi+)^(1/n)"),
-             Parameter("z_m_minus", "z_m⁻", "force", "strength in the negative direction, (alpha / psi-)^(1/n)")),
+    derived=asymmetric.MODEL.derived,  # z_m+ and z_m-
     rate=rate,
     force=force,
     starts=starts,
