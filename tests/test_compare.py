@@ -3,6 +3,7 @@ fold's density against the posterior's own log-likelihood, and a comparison on a
 own rig records (it ranks that class first, writes its outputs, its folders are predict
 sources), with the bad inputs that exit 2 in one line."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -15,6 +16,7 @@ from bwuq.inference.comparison import Run, fold_elpd, logmeanexp, loglik_per_tes
 from bwuq.inference.laplace import FREE_SD, laplace
 from bwuq.models.boucwen import SET1
 from bwuq.pipeline import load, sample
+from bwuq.response.prediction import posterior_source
 from bwuq.response.simulation import Rig, synthetic_isolator
 
 
@@ -67,7 +69,8 @@ def test_the_exact_fold_density_is_the_posteriors_own_log_likelihood(rig):
     post = sample(exp, fit, method="laplace", draws=200, seed=2, progress=False)
     ll = loglik_per_test(post.datatree)
     for j in (0, 3):
-        assert fold_elpd(exp, j, fit, post.datatree) == pytest.approx(logmeanexp(ll[..., j].ravel()), abs=1e-3)
+        every = posterior_source(post.datatree, exp.control, exp.mass, 10 ** 9, 0, "fold")
+        assert fold_elpd(exp, j, fit, every) == pytest.approx(logmeanexp(ll[..., j].ravel()), abs=1e-3)
 
 
 def test_laplace_starts_inside_the_priors_from_an_lm_optimum_outside_them(rig):
@@ -174,12 +177,13 @@ def test_fast_folds_refitted_in_two_processes_give_the_same_figures(rig):
     _, exp = rig
     models.register("dahl", "dahl_model:MODEL")
     try:
-        one, two = (compare(exp, ["dahl"], fast=True, seed=5, workers=w, progress=False) for w in (1, 2))
+        one, two = (compare(exp, ["dahl"], fast=True, seed=5, workers=w, progress=False, refit=True) for w in (1, 2))
     finally:
         del models.REGISTRY["dahl"]
     assert not one.failed and not two.failed
     for a, b in zip(one.classes, two.classes):
         assert a.name == b.name and a.refitted == b.refitted and len(a.refitted) > 0
+        assert {t["fold"] for j, t in enumerate(a.loto) if j in a.refitted} == {"refit"}
         assert np.allclose(a.elpd_i, b.elpd_i, rtol=0, atol=1e-9)
         assert [t["nrmse"] for t in a.loto] == pytest.approx([t["nrmse"] for t in b.loto], abs=1e-12)
 
@@ -202,3 +206,34 @@ def test_a_held_out_record_without_a_measured_zero_is_scored_up_to_it(rig):
     assert all(lo["offset"] is None for lo in r.loto[1:])
     others = np.mean([lo["coverage"] for lo in r.loto[1:]])
     assert abs(r.loto[0]["coverage"] - others) < 0.1 and r.loto[0]["nrmse"] < 0.06  # unmoved: NRMSE 0.03 here
+
+
+def test_a_fold_from_the_full_laplace_matches_the_folds_own_laplace(rig):
+    """leave_out's fold (one stencil at the full mode, a Newton step) agrees with the
+    Laplace approximation of the posterior sampled on the other tests alone, from their own
+    LM fit: the model coordinates' modes within 0.1 sd, their sds within 15 %; and the
+    held-out elpd of its draws with that of the fold's own draws within 0.5."""
+    from bwuq.inference.comparison import stored_laplace
+    from bwuq.inference.laplace import draw_inside, leave_out
+    from bwuq.pipeline import log_posterior
+    _, exp = rig
+    fit = Run().fit(exp, "boucwen")
+    full = sample(exp, fit, method="laplace", draws=400, seed=2, progress=False)
+    logpost = log_posterior(exp, fit)
+    k = len(logpost.names)
+    for j in (0, 2):
+        fold = leave_out(logpost.test_terms, stored_laplace(full.datatree)[0], [1 + j])[1 + j]
+        sub = exp.subset([i for i in range(exp.M) if i != j])
+        fit_j = Run().fit(sub, "boucwen", start=fit)
+        own = sample(sub, fit_j, method="laplace", draws=400, seed=2, progress=False)
+        ref, names = stored_laplace(own.datatree)
+        assert names[:k] == logpost.names
+        sd = np.sqrt(np.diag(ref.cov)[:k])
+        assert np.all(np.abs(fold.mode[:k] - ref.mode[:k]) < 0.1 * sd)
+        assert np.sqrt(np.diag(fold.cov)[:k]) == pytest.approx(sd, rel=0.15)
+        thetas, _ = draw_inside(fold, 400, np.random.default_rng(0), logpost.log_priors)
+        src = posterior_source(full.datatree, exp.control, exp.mass, 10 ** 9, 0, "full")
+        mine = dataclasses.replace(src, params=np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, :logpost.n_model],
+                                   delta=np.exp(thetas[:, k]))
+        theirs = posterior_source(own.datatree, exp.control, exp.mass, 10 ** 9, 0, "fold")
+        assert fold_elpd(exp, j, fit, mine) == pytest.approx(fold_elpd(exp, j, fit, theirs), abs=0.5)

@@ -542,7 +542,7 @@ def cmd_compare(args) -> int:
     context = {"manifest": str(Path(manifest.path).resolve()), "isolator": manifest.name}
     with FolderLock(out):
         c = compare(exp, models, out, steps=args.steps, workers=args.workers, fast=args.fast, seed=args.seed,
-                    viscous=args.viscous, progress=not args.quiet, context=context)
+                    viscous=args.viscous, progress=not args.quiet, context=context, refit=args.refit_folds)
         paths = write(c, out, exp.units, exp.control)
     print(c.text())
     print(f"wrote {paths['compare.json']}, {paths['compare.md']} and {paths['compare.html']}")
@@ -916,9 +916,12 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", required=True, help="output folder: compare.{json,md,html} and a sample folder per class")
     cp.add_argument("--models", default=None, help="comma-separated classes (default: every registered one)")
     cp.add_argument("--steps", type=int, default=None, help="chain length (default: until 50 autocorrelation times)")
-    cp.add_argument("--workers", type=int, default=1, help="processes evaluating the walkers (--fast: refitting the held-out folds)")
+    cp.add_argument("--workers", type=int, default=1, help="processes evaluating the walkers (--fast --refit-folds: refitting the held-out folds)")
     cp.add_argument("--fast", action="store_true",
                     help="the Laplace approximation at each posterior's mode instead of the chains (approximate)")
+    cp.add_argument("--refit-folds", action="store_true",
+                    help="--fast: refit each held-out fold by LM on the other tests (default: Newton steps from the "
+                         "full posterior's Laplace approximation)")
     cp.add_argument("--viscous", action="store_true", help="a viscous term c in every class that has one")
     cp.add_argument("--harmonics", type=int, default=DEFAULT_HARMONICS)
     cp.add_argument("--samples-per-period", type=int, default=DEFAULT_SAMPLES)

@@ -227,7 +227,8 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     dt.attrs["bwuq_model"] = fit.model
     if approx is not None:
         dt.attrs["bwuq_laplace"] = json.dumps({"mode": approx.mode.tolist(), "cov": approx.cov.tolist(),
-                                               "names": list(logpost.all_names), "free": approx.free})
+                                               "names": list(logpost.all_names), "free": approx.free,
+                                               "scale": approx.scale.tolist(), "lp": approx.lp})
     summary = sampling.summarize(dt, logpost, backend, st, settings)
     summary["fingerprint"] = fp
     summary["model"] = fit.model
@@ -305,13 +306,16 @@ def simulate(out, params=None, control: str = "displacement", amplitudes=(2.0, 4
 
 
 def compare(exp, models=None, out=None, steps: int | None = None, workers: int = 1, fast: bool = False,
-            seed: int = 0, viscous: bool = False, draws: int = 400, progress: bool = True, context: dict | None = None):
+            seed: int = 0, viscous: bool = False, draws: int = 400, progress: bool = True, context: dict | None = None,
+            refit: bool = False):
     """The model classes ``models`` (names; None: every registered one) ranked by held-out
     prediction on ``exp`` (bwuq.inference.comparison): each identified and sampled (``steps``
     None: to convergence; ``fast``: ``draws`` draws of the Laplace approximation at its
     posterior's mode instead), into ``out/<name>/`` (a sample folder) when ``out`` is given;
     ``viscous``: the viscous term c in each class that has one; ``workers``: the processes
-    evaluating the walkers, or under ``fast`` refitting the held-out folds. Returns a Comparison.
+    evaluating the walkers, or under ``fast`` with ``refit`` refitting the held-out folds; ``refit``: under
+    ``fast``, each fold's posterior from an LM fit to the other tests instead of from the
+    full posterior's Laplace approximation (bwuq.inference.laplace.leave_out). Returns a Comparison.
 
     Examples
     --------
@@ -322,4 +326,4 @@ def compare(exp, models=None, out=None, steps: int | None = None, workers: int =
     'boucwen'
     """
     from .inference.comparison import Run, compare as run
-    return run(exp, models, out, Run(steps, workers, fast, seed, viscous, draws, progress), context)
+    return run(exp, models, out, Run(steps, workers, fast, seed, viscous, draws, progress, refit), context)

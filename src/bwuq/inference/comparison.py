@@ -8,7 +8,11 @@ at its posterior's mode: bwuq.inference.laplace) on all the tests. Then:
   whose Pareto k is above :data:`K_MAX` is refitted exactly: the class identified and
   sampled on the other tests, and the left-out test's log predictive density averaged over
   those draws (:func:`fold_elpd`), as ArviZ's reloo does. Laplace draws are corrected by
-  their importance ratios (``arviz_stats.loo_approximate_posterior``).
+  their importance ratios (``arviz_stats.loo_approximate_posterior``). Under ``fast`` a
+  fold's posterior is the Laplace approximation of the log-posterior without that test,
+  found by Newton steps from the full one's mode (bwuq.inference.laplace.leave_out) rather
+  than by an LM refit on the other tests (``Run.refit``; a fold whose approximation cannot
+  be found so is refitted).
 - **Leave-one-test-out prediction.** The posterior given the other tests (the refitted
   fold's draws, else the full posterior's draws resampled by the fold's smoothed
   importance weights) predicts the left-out test's force from rest along its whole
@@ -38,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", "compare", "finite", "fold_elpd",
-           "fold_log_weights", "logmeanexp", "psis_loo", "loglik_per_test", "unzeroed"]
+           "fold_log_weights", "logmeanexp", "psis_loo", "loglik_per_test", "stored_laplace", "unzeroed"]
 
 K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
@@ -89,16 +93,27 @@ def _laplace_densities(dt):
     """(log p, log q) of each stored draw (flattened as the log-likelihood is) where they are
     draws of a Laplace approximation (attribute ``bwuq_laplace``): the log-posterior the
     sampler stored and the approximation's log-density; None for a chain's draws."""
+    stored = stored_laplace(dt)
+    if stored is None:
+        return None
+    approx, names = stored
+    post = dt["posterior"].to_dataset()
+    theta = np.stack([np.asarray(post[n]).reshape(-1) for n in names], axis=1)
+    return np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1), approx.logpdf(theta)
+
+
+def stored_laplace(dt):
+    """(the Laplace approximation, its coordinates' names) a posterior's draws are of (its
+    attribute ``bwuq_laplace``), or None for a chain's draws."""
     import json
 
     from .laplace import Laplace
     if "bwuq_laplace" not in dt.attrs:
         return None
     info = json.loads(dt.attrs["bwuq_laplace"])
-    post = dt["posterior"].to_dataset()
-    theta = np.stack([np.asarray(post[n]).reshape(-1) for n in info["names"]], axis=1)
-    approx = Laplace(np.array(info["mode"]), np.array(info["cov"]), math.nan, 0, 0)
-    return np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1), approx.logpdf(theta)
+    scale = np.array(info["scale"]) if "scale" in info else None
+    return (Laplace(np.array(info["mode"]), np.array(info["cov"]), float(info.get("lp", math.nan)), 0,
+                    int(info.get("free", 0)), scale), tuple(info["names"]))
 
 
 def psis_loo(dt):
@@ -158,18 +173,17 @@ def fold_log_weights(dt) -> np.ndarray:
     return lw - logmeanexp(lw, axis=1)[:, None] - math.log(lw.shape[1])
 
 
-def fold_elpd(exp, i: int, fit_full, fold_dt) -> float:
+def fold_elpd(exp, i: int, fit_full, src) -> float:
     """The exact log predictive density of test ``i`` given the other tests: the mean over
-    the draws of ``fold_dt`` (the posterior of the fold without test i) of test i's
-    likelihood, the same density as the full posterior's ``log_likelihood`` (its noise, the
-    draw's discrepancy, its offset integrated out where it has one of its own; a sampled
-    noise scale of test i at its LM residual level)."""
+    the draws of ``src`` (a prediction source of the posterior of the fold without test i:
+    bwuq.response.prediction.posterior_source) of test i's likelihood, the same density as
+    the full posterior's ``log_likelihood`` (its noise, the draw's discrepancy, its offset
+    integrated out where it has one of its own; a sampled noise scale of test i at its LM
+    residual level)."""
     from ..models import get
     from ..pipeline import log_posterior
-    from ..response.prediction import posterior_source
     offsets = {0: fit_full.test_offsets[i]} if i in fit_full.test_offsets else {}
     single = log_posterior(exp.subset([i]), fit_full, "output", True, offsets=offsets)
-    src = posterior_source(fold_dt, exp.control, exp.mass, ALL_DRAWS, 0, "fold")
     spec = get(src.model)
     rows = [single.coords.from_params(spec.params(p), None, offsets) for p in src.params]
     extra = np.column_stack([np.log(src.delta)] + [np.full(len(rows), v) for v in single.log_s_lm])
@@ -407,6 +421,7 @@ class Run:
     viscous: bool = False
     draws: int = 400  # fast: the Laplace draws of each posterior
     progress: bool = True
+    refit: bool = False  # fast: a fold refitted from the LM on, not found from the full Laplace approximation
 
     def fit(self, exp, name: str, start=None):
         """The class's LM fit (from its own starts, or from ``start``: a fold's from the full
@@ -462,8 +477,38 @@ def _fold(exp, j: int, name: str, run: Run, fit):
         fold = _refit(exp, j, name, run, fit)
     except BwuqError as e:
         return None, None, str(e)
-    return (fold_elpd(exp, j, fit, fold.datatree),
+    every = posterior_source(fold.datatree, exp.control, exp.mass, ALL_DRAWS, 0, "fold")
+    return (fold_elpd(exp, j, fit, every),
             posterior_source(fold.datatree, exp.control, exp.mass, PREDICT_DRAWS, run.seed, name), None)
+
+
+def _laplace_folds(exp, fit, post, todo, run: Run, src) -> dict:
+    """--fast: {j: (exact held-out elpd, prediction source, None)} of the folds ``todo``
+    whose posterior without test j has a Laplace approximation found from the full one
+    (bwuq.inference.laplace.leave_out: no LM refit); the others are left out of it (refitted)."""
+    from ..pipeline import log_posterior
+    from .laplace import draw_inside, leave_out
+    stored = stored_laplace(post.datatree)
+    if stored is None or stored[0].scale is None or not todo:
+        return {}
+    logpost = log_posterior(exp, fit, "output", True, None)
+    k = len(logpost.names)
+    approx = leave_out(logpost.test_terms, stored[0], [1 + j for j in todo])
+    out = {}
+    for j in todo:
+        fold = approx[1 + j]
+        if isinstance(fold, Exception):
+            continue
+        thetas, _ = draw_inside(fold, run.draws, np.random.default_rng([run.seed, 11, j]), logpost.log_priors)
+        if thetas.shape[0] < run.draws // 4:
+            continue
+        params = np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, : logpost.n_model]
+        delta = np.exp(thetas[:, k]) if logpost.discrepancy else None
+        every = dataclasses.replace(src, params=params, delta=delta, path="fold")
+        head = dataclasses.replace(every, params=params[:PREDICT_DRAWS],
+                                   delta=None if delta is None else delta[:PREDICT_DRAWS])
+        out[j] = (fold_elpd(exp, j, fit, every), head, None)
+    return out
 
 
 def _folds(exp, todo, name: str, run: Run, fit, pool=None) -> dict:
@@ -493,7 +538,9 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
     src = posterior_source(post.datatree, exp.control, exp.mass, ALL_DRAWS, run.seed, name)
     rng = np.random.default_rng([run.seed, 7])
     refitted, loto, failed = [], [], {}
-    folds = _folds(exp, [j for j in range(exp.M) if k[j] > K_MAX and exp.M > 1], name, run, fit, pool)
+    todo = [j for j in range(exp.M) if k[j] > K_MAX and exp.M > 1]
+    updated = _laplace_folds(exp, fit, post, todo, run, src) if run.fast and not run.refit else {}
+    folds = {**updated, **_folds(exp, [j for j in todo if j not in updated], name, run, fit, pool)}
     for j in range(exp.M):
         elpd_j, fold_src, error = folds.get(j, (None, None, None))
         if error is not None:  # its PSIS estimate kept, and said
@@ -505,7 +552,8 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
             if fold_src is None:
                 w = np.exp(lw[j] - lw[j].max())
                 fold_src = _resampled(src, w / w.sum(), PREDICT_DRAWS, rng)
-            loto.append({**_loto(exp, j, fold_src), **({"refit_error": failed[j]} if j in failed else {})})
+            how = "laplace" if j in updated else ("refit" if j in refitted else "psis")
+            loto.append({**_loto(exp, j, fold_src), "fold": how, **({"refit_error": failed[j]} if j in failed else {})})
     loo = _corrected(loo, elpd_i)
     return ClassResult(name, spec.title, loo.elpd, loo.se, tuple(elpd_i.tolist()), tuple(k.tolist()),
                        tuple(refitted), tuple(loto), fit.adequacy.get("chi2_per_dof"), _parameters(fit),
@@ -514,9 +562,10 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
 
 @contextlib.contextmanager
 def _fold_pool(run: Run):
-    """``run.workers`` processes for the refitted folds under --fast (None otherwise: the
-    chains have their own workers), each with one numba / BLAS thread."""
-    if not (run.fast and run.workers > 1):
+    """``run.workers`` processes for the refitted folds under --fast --refit-folds (None
+    otherwise: the chains have their own workers, and the Laplace folds are found in this
+    process), each with one numba / BLAS thread."""
+    if not (run.fast and run.refit and run.workers > 1):
         yield None
         return
     import multiprocessing

@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-__all__ = ["FREE_SD", "Laplace", "backend", "laplace"]
+__all__ = ["FREE_SD", "Laplace", "backend", "draw_inside", "laplace", "leave_out"]
 
 FREE_SD = 10.0  # the largest standard deviation of any direction, in coordinate scales (the LM SEs)
 STEP = 0.05  # the finite-difference step, in coordinate scales
@@ -55,6 +55,7 @@ class Laplace:
     lp: float
     iterations: int
     free: int
+    scale: np.ndarray | None = None  # the coordinates' scales its finite differences were taken in
 
     def logpdf(self, thetas) -> np.ndarray:
         """log N(theta; mode, cov) of each row of ``thetas``."""
@@ -93,29 +94,41 @@ def _stencil(x, h):
     return np.array(pts)
 
 
-def _derivatives(f, x, h, retries: int = 4):
-    """(f(x), gradient, Hessian) from one batched call of ``f`` on :func:`_stencil`, the
-    steps quartered (up to ``retries`` times) while a point of it falls outside the priors'
-    support; ModelError when one still does."""
-    from ..errors import ModelError
-    d = x.size
-    for _ in range(retries + 1):
-        v = f(_stencil(x, h))
-        if np.all(np.isfinite(v)):
-            break
-        h = h / 4
-    else:
-        raise ModelError("the log-posterior is not finite around its mode (a prior's bound there): no Laplace "
-                         "approximation; run the chains (without --fast)")
-    f0, plus, minus = v[0], v[1:2 * d + 1:2], v[2:2 * d + 1:2]
+def _stencil_derivatives(v, h):
+    """(f(x), gradient, Hessian) of each column of ``v`` (points of :func:`_stencil`, C):
+    shapes (C,), (C, d), (C, d, d)."""
+    d = h.size
+    v = v.reshape(v.shape[0], -1)
+    f0, plus, minus = v[0], v[1:2 * d + 1:2].T, v[2:2 * d + 1:2].T
     g = (plus - minus) / (2 * h)
-    H = np.diag((plus - 2 * f0 + minus) / h ** 2)
+    H = np.zeros((v.shape[1], d, d))
+    H[:, np.arange(d), np.arange(d)] = (plus - 2 * f0[:, None] + minus) / h ** 2
     k = 2 * d + 1
     for i in range(d):
         for j in range(i + 1, d):
-            H[i, j] = H[j, i] = (v[k] - plus[i] - plus[j] + f0) / (h[i] * h[j])
+            H[:, i, j] = H[:, j, i] = (v[k] - plus[:, i] - plus[:, j] + f0) / (h[i] * h[j])
             k += 1
     return f0, g, H
+
+
+def _finite_stencil(f, x, h, retries: int = 4):
+    """(values of ``f`` on :func:`_stencil`, its steps) from one batched call, the steps
+    quartered (up to ``retries`` times) while a point of it falls outside the priors'
+    support; ModelError when one still does."""
+    from ..errors import ModelError
+    for _ in range(retries + 1):
+        v = f(_stencil(x, h))
+        if np.all(np.isfinite(v)):
+            return v, h
+        h = h / 4
+    raise ModelError("the log-posterior is not finite around its mode (a prior's bound there): no Laplace "
+                     "approximation; run the chains (without --fast)")
+
+
+def _derivatives(f, x, h, retries: int = 4):
+    """(f(x), gradient, Hessian) of a scalar ``f`` by :func:`_finite_stencil`."""
+    f0, g, H = _stencil_derivatives(*_finite_stencil(f, x, h, retries))
+    return f0[0], g[0], H[0]
 
 
 def _precision(H, scale):
@@ -184,8 +197,12 @@ def laplace(logpost, start, scale, iterations: int = NEWTON) -> Laplace:
         if gain < 1e-3:  # the predicted rise of the log-posterior: the mode to ~0.001 of a unit
             break
     P, free = _precision(H, scale)
+    return Laplace(x, _covariance(P), float(f0), it, free, scale)
+
+
+def _covariance(P):
     cov = np.linalg.inv(P)
-    return Laplace(x, 0.5 * (cov + cov.T), float(f0), it, free)
+    return 0.5 * (cov + cov.T)
 
 
 def backend(logpost, approx: Laplace, draws: int, nwalkers: int, seed: int):
@@ -207,19 +224,11 @@ def backend(logpost, approx: Laplace, draws: int, nwalkers: int, seed: int):
     (True, True)
     """
     import emcee
-    rng = np.random.default_rng(seed)
+    from ..errors import ModelError
     steps = int(math.ceil(draws / nwalkers / 0.9)) + 1
     n = steps * nwalkers
-    thetas, lp = np.empty((0, approx.mode.size)), np.empty(0)
-    for _ in range(TRIES):
-        cand = approx.draw(n - thetas.shape[0], rng)
-        val = logpost.batch(cand)
-        keep = np.isfinite(val)
-        thetas, lp = np.vstack([thetas, cand[keep]]), np.r_[lp, val[keep]]
-        if thetas.shape[0] >= n:
-            break
+    thetas, lp = draw_inside(approx, n, np.random.default_rng(seed), logpost.batch)
     if thetas.shape[0] < n // 4:
-        from ..errors import ModelError
         raise ModelError(f"the Laplace approximation puts {100 * (1 - thetas.shape[0] / n):.0f} % of its draws "
                          "outside the priors' support: run the chains (without --fast)")
     steps = min(steps, thetas.shape[0] // nwalkers)  # a mode on a bound: fewer draws of the truncated normal
@@ -230,3 +239,78 @@ def backend(logpost, approx: Laplace, draws: int, nwalkers: int, seed: int):
         rows = slice(s * nwalkers, (s + 1) * nwalkers)
         b.save_step(emcee.State(thetas[rows], log_prob=lp[rows]), np.ones(nwalkers, dtype=bool))
     return b
+
+
+def draw_inside(approx: Laplace, n: int, rng, f, tries: int = TRIES):
+    """Up to ``n`` draws of ``approx`` at which ``f`` (batched, as LogPosterior.batch) is
+    finite, and its values there: (thetas, values), the others drawn again ``tries`` times
+    at most (fewer than ``n`` where the mode sits on a bound).
+
+    Examples
+    --------
+    >>> f = lambda t: np.where(np.atleast_2d(t)[:, 0] > 0, 0.0, -np.inf)
+    >>> t, v = draw_inside(Laplace(np.zeros(1), np.eye(1), 0.0, 0, 0), 50, np.random.default_rng(0), f)
+    >>> t.shape, bool(np.all(t > 0))
+    ((50, 1), True)
+    """
+    thetas, values = np.empty((0, approx.mode.size)), np.empty(0)
+    for _ in range(tries):
+        cand = approx.draw(n - thetas.shape[0], rng)
+        val = np.asarray(f(cand), dtype=float)
+        keep = np.isfinite(val)
+        thetas, values = np.vstack([thetas, cand[keep]]), np.r_[values, val[keep]]
+        if thetas.shape[0] >= n:
+            break
+    return thetas[:n], values[:n]
+
+
+class _Dropped:
+    """The sum of ``terms``' columns but column ``c``, batched: a fold's log-density."""
+
+    def __init__(self, terms, c: int):
+        self.terms, self.c = terms, c
+
+    def batch(self, thetas) -> np.ndarray:
+        return np.delete(np.asarray(self.terms(np.atleast_2d(thetas)), dtype=float), self.c, axis=1).sum(axis=1)
+
+
+def leave_out(terms, approx: Laplace, drop, iterations: int = NEWTON) -> dict:
+    """Each fold's Laplace approximation, found from the full one ``approx`` (of :func:`laplace`).
+
+    ``terms(thetas)`` gives (W, C) terms whose sum over a row is the full log-density (the
+    prior, then one column per test); fold ``c`` (each of ``drop``) is the density without
+    column c. One stencil of ``terms`` at the full mode gives every fold's gradient and
+    Hessian there, and so a Newton step towards each fold's mode; :func:`laplace` on the
+    fold goes on from the end of that step to the fold's own mode. Returns {c: Laplace, or
+    the ModelError where the fold has none}.
+
+    Examples
+    --------
+    >>> def terms(t):  # a prior N(0, 1) and two unit observations at 1 and 3 of a normal mean
+    ...     t = np.atleast_2d(t)[:, 0]
+    ...     return np.column_stack([-0.5 * t ** 2, -0.5 * (t - 1) ** 2, -0.5 * (t - 3) ** 2])
+    >>> class Full:
+    ...     def batch(self, t):
+    ...         return terms(t).sum(axis=1)
+    >>> fold = leave_out(terms, laplace(Full(), np.zeros(1), np.ones(1)), [2])[2]
+    >>> round(float(fold.mode[0]), 6), round(float(fold.cov[0, 0]), 6)  # N(0.5, 1/2): the prior and y = 1
+    (0.5, 0.5)
+    """
+    from ..errors import ModelError
+    drop = list(drop)
+    try:
+        v, h = _finite_stencil(terms, approx.mode, STEP * approx.scale)
+    except ModelError as e:
+        return {c: e for c in drop}
+    _, g, H = _stencil_derivatives(v, h)
+    out = {}
+    for c in drop:
+        keep = np.arange(v.shape[1]) != c
+        P, _ = _precision(H[keep].sum(axis=0), approx.scale)
+        for start in (approx.mode + np.linalg.solve(P, g[keep].sum(axis=0)), approx.mode):
+            try:
+                out[c] = laplace(_Dropped(terms, c), start, approx.scale, iterations)
+                break
+            except ModelError as e:  # from the full mode itself where the step left the support
+                out[c] = e
+    return out

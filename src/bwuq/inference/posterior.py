@@ -437,6 +437,35 @@ class LogPosterior:
                 return -math.inf
         return lp
 
+    def log_priors(self, thetas) -> np.ndarray:
+        """The log-prior of each row of ``thetas`` (W, ndim), -inf where the class cannot
+        simulate its parameters."""
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        k = len(self.names)
+        prior = np.array([self.log_prior(t) for t in thetas])
+        ps = np.array([self.coords.to_p(t[:k]) for t in thetas])
+        return np.where(self.coords.admissible(ps), prior, -np.inf)
+
+    def test_terms(self, thetas) -> np.ndarray:
+        """(W, 1 + M): each row's log-prior, then each test's log-likelihood (:meth:`evaluate`'s,
+        its entries summed; NaN where it cannot be simulated). A row's sum is :meth:`batch`
+        plus a constant; leaving a column out gives a fold's log-posterior.
+
+        Examples
+        --------
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=64, eps=0.01)
+        >>> lp = LogPosterior(exp, SET1)
+        >>> t = np.vstack([lp.lm_theta, 1.01 * lp.lm_theta])
+        >>> c = lp.test_terms(t).sum(axis=1) - lp.batch(t)  # the same constant for both rows
+        >>> lp.test_terms(t).shape, bool(np.isclose(c[0], c[1]))
+        ((2, 3), True)
+        """
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        ll = self.log_likelihood_pointwise(thetas)
+        return np.column_stack([self.log_priors(thetas), ll.reshape(ll.shape[0], ll.shape[1], -1).sum(axis=2)])
+
     def variances(self, thetas) -> np.ndarray:
         """(W, M) variance per residual entry v_j = s_j^2 + delta^2 d_j of each row of thetas."""
         thetas = np.atleast_2d(thetas)

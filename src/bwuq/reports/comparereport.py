@@ -73,7 +73,7 @@ def _blocks(c, figures: bool):
                                "not from the chains; run without --fast for the posterior itself"))
     blocks += [("h2", "Ranking"), ("table", HEAD, _rows(c), "ranking"),
                ("p", f"PSIS-LOO over the {len(c.tests)} tests (a test's log-likelihood: the sum over its "
-                     f"harmonics), from {method}; a fold with Pareto k above 0.7 is refitted exactly. d_elpd and dse: "
+                     f"harmonics), from {method}; a fold with Pareto k above 0.7 is recomputed without its test. d_elpd and dse: "
                      "the difference from the top class and its standard error; weight: stacking. Held-out NRMSE: "
                      "rms(predicted - measured) / std(measured) of each test's force predicted from rest by the "
                      f"posterior given the other tests, averaged over the tests. Seed {c.seed}; {c.seconds:.0f} s.")]
@@ -88,12 +88,15 @@ def _blocks(c, figures: bool):
         row = [t]
         for r in c.classes:
             lo = r.loto[j] if r.loto else {}
-            mark = "*" if j in r.refitted else ""
+            mark = ("°" if lo.get("fold") == "laplace" else "*") if j in r.refitted else ""
             zero = "" if lo.get("offset") is None else "†"
             row += [_f(r.elpd_i[j], ".1f") + mark, _f(r.pareto_k[j], ".2f"), _f(lo.get("nrmse")) + zero,
                     _f(None if lo.get("coverage") is None else 100 * lo["coverage"], ".1f") + zero]
         rows.append(row)
-    blocks += [("table", head, rows, "tests"), ("p", "* refitted exactly (its Pareto k above 0.7). † a record "
+    blocks += [("table", head, rows, "tests"), ("p", "* refitted exactly (its Pareto k above 0.7); ° its Pareto k "
+                                                     "above 0.7, the posterior without it found from the full "
+                                                     "Laplace approximation (Newton steps to that posterior's own "
+                                                     "mode, --fast; --refit-folds refits it). † a record "
                                                      "without a zero measured at rest: scored up to its zero (the "
                                                      "prediction moved by the mean of measured - predicted), which "
                                                      "no other test can tell.")]
