@@ -160,6 +160,21 @@ def loop_force(params, amplitude=4.0, om=2 * np.pi):
 
 
 @pytest.mark.parametrize("name", CLASSES)
+def test_a_batch_of_rows_is_each_rows_residual_without_its_jacobian(name):
+    """ModelResidual.batch skips the variational equations: its rows equal the residual the
+    Jacobian's evaluation gives at each row (anchored, so that the order does not matter)."""
+    spec, params = example(name)
+    exp = sine_experiment(params, "displacement", [(2.0, 1.0), (5.0, 2.0)], N=5, L=64, eps=0.01, seed=4)
+    res = ModelResidual(exp, spec, substeps=4)
+    p = params.to_array()
+    res.anchor(p)
+    ps = p * (1 + 0.01 * np.random.default_rng(2).standard_normal((3, p.size)))
+    with_j = np.array([res.both(q)[0] for q in ps])
+    assert np.isfinite(with_j).all()
+    assert np.allclose(res.batch(ps), with_j, rtol=0, atol=1e-12 * np.abs(with_j).max())
+
+
+@pytest.mark.parametrize("name", CLASSES)
 def test_the_kernels_match_radau_under_force_control_with_mass(name):
     """Force control with a mass (eq. 7): the generated kernels' periodic steady state of (x,
     xdot, y) and their transient from rest along a force record against Radau, component by

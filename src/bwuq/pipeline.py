@@ -209,12 +209,14 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
                 "selection": list(exp.selection), "units": exp.units.as_dict() if exp.units is not None else None}
     for w in sampling.start_warnings(logpost, q):
         warnings.warn(RecordWarning(w), stacklevel=2)
-    approx = None
+    approx = evaluations = None
     if method == "laplace":
         from .inference.laplace import backend as laplace_backend, laplace
         q, se = sampling.laplace_start(logpost, q, se)
-        approx = laplace(logpost, np.r_[q, logpost.initial_extra()], np.r_[se, np.full(len(logpost.extra_names), 0.1)])
-        backend = laplace_backend(logpost, approx, draws, walkers, seed)
+        scale = np.r_[se, np.full(len(logpost.extra_names), 0.1)]
+        approx = laplace(logpost, np.r_[q, logpost.initial_extra()], scale)
+        evaluations = sampling.Evaluations(logpost)  # each draw simulated once, for the backend and ArviZ
+        backend = laplace_backend(evaluations, approx, draws, walkers, seed)
         settings.update(approximation="laplace", steps=backend.iteration)
     elif out is None:
         backend = sampling.run(logpost, q, se, None, st)
@@ -222,7 +224,8 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
         from .outputs import FolderLock
         with FolderLock(out):  # one run per folder (re-entrant: bwuq sample holds it already)
             backend = sampling.run(logpost, q, se, out, st, resume=resume, fingerprint=fp, on_replace=on_replace)
-    dt = sampling.build_datatree(logpost, backend, st, settings, pointwise=pointwise)
+    dt = sampling.build_datatree(logpost, backend, st, settings, pointwise=pointwise,
+                                 evaluations=evaluations)
     dt.attrs["bwuq_fingerprint"] = json.dumps(fp)
     dt.attrs["bwuq_model"] = fit.model
     if approx is not None:

@@ -146,6 +146,23 @@ def _precision(H, scale):
     return Si @ (V * w) @ V.T @ Si, int(free.sum())
 
 
+def _line_search(f, x, step, h, f0, halvings: int = 7):
+    """(the step, f's derivatives at its end) for the longest of ``step`` / 2^i (i <
+    ``halvings``) whose end raises ``f`` above ``f0`` with its whole stencil finite; the
+    ends in one batched call of ``f``. None where none does."""
+    from ..errors import ModelError
+    steps = step[None, :] / 2.0 ** np.arange(halvings)[:, None]
+    ends = np.asarray(f(x + steps), dtype=float)
+    for s, v in zip(steps, ends):
+        if not (math.isfinite(v) and v >= f0):
+            continue
+        try:
+            return s, _derivatives(f, x + s, h, retries=0)
+        except ModelError:
+            continue
+    return None
+
+
 def _inside(f, x, h, tries: int = 4):
     """``x`` moved off a prior's bound: each coordinate whose step one way leaves the support
     moved two steps the other way (an LM optimum held on a bound, as a pinch depth of 0)."""
@@ -167,7 +184,9 @@ def laplace(logpost, start, scale, iterations: int = NEWTON) -> Laplace:
     log-posterior of each row) from ``start`` (d,), ``scale`` (d,) the coordinates' typical
     spread (the LM standard errors): Newton steps on finite differences (step STEP scales),
     each halved up to 6 times until it raises the log-posterior with its whole stencil
-    inside the priors' support (a mode on a prior's bound stays a stencil's width inside)."""
+    inside the priors' support (a mode on a prior's bound stays a stencil's width inside).
+    The halvings are tried at their end points first, all in one batched call, and the
+    stencil is taken only at the longest one that raises the log-posterior."""
     from ..errors import ModelError
     x = np.asarray(start, dtype=float).copy()
     scale = np.where(np.isfinite(scale) & (np.asarray(scale) > 0), scale, 1e-3 * (np.abs(x) + 1e-3))
@@ -182,18 +201,11 @@ def laplace(logpost, start, scale, iterations: int = NEWTON) -> Laplace:
         P, _ = _precision(H, scale)
         step = np.linalg.solve(P, g)
         gain = float(g @ step)
-        for _ in range(7):
-            try:
-                moved = _derivatives(f, x + step, h, retries=0)
-            except ModelError:
-                moved = None
-            if moved is not None and moved[0] >= f0:
-                break
-            step = step / 2
-        else:
+        moved = _line_search(f, x, step, h, f0)
+        if moved is None:
             break
+        step, (f0, g, H) = moved
         x = x + step
-        f0, g, H = moved
         if gain < 1e-3:  # the predicted rise of the log-posterior: the mode to ~0.001 of a unit
             break
     P, free = _precision(H, scale)
@@ -280,9 +292,11 @@ def leave_out(terms, approx: Laplace, drop, iterations: int = NEWTON) -> dict:
     ``terms(thetas)`` gives (W, C) terms whose sum over a row is the full log-density (the
     prior, then one column per test); fold ``c`` (each of ``drop``) is the density without
     column c. One stencil of ``terms`` at the full mode gives every fold's gradient and
-    Hessian there, and so a Newton step towards each fold's mode; :func:`laplace` on the
-    fold goes on from the end of that step to the fold's own mode. Returns {c: Laplace, or
-    the ModelError where the fold has none}.
+    Hessian there. Each fold's mode is then found by Newton steps with that Hessian held
+    (a gradient by central differences at each step's end, the steps halved as in
+    :func:`laplace`), and its covariance is that Hessian's (a fold moves its mode by a
+    fraction of the full posterior's spread, where the curvature changes little). Returns
+    {c: Laplace, or the ModelError where the fold has none}.
 
     Examples
     --------
@@ -302,15 +316,34 @@ def leave_out(terms, approx: Laplace, drop, iterations: int = NEWTON) -> dict:
         v, h = _finite_stencil(terms, approx.mode, STEP * approx.scale)
     except ModelError as e:
         return {c: e for c in drop}
-    _, g, H = _stencil_derivatives(v, h)
+    f0, g, H = _stencil_derivatives(v, h)
     out = {}
     for c in drop:
         keep = np.arange(v.shape[1]) != c
-        P, _ = _precision(H[keep].sum(axis=0), approx.scale)
-        for start in (approx.mode + np.linalg.solve(P, g[keep].sum(axis=0)), approx.mode):
-            try:
-                out[c] = laplace(_Dropped(terms, c), start, approx.scale, iterations)
-                break
-            except ModelError as e:  # from the full mode itself where the step left the support
-                out[c] = e
+        P, free = _precision(H[keep].sum(axis=0), approx.scale)
+        x, lp, it = _held_newton(_Dropped(terms, c).batch, approx.mode, float(f0[keep].sum()), g[keep].sum(axis=0),
+                                 P, h, iterations)
+        out[c] = Laplace(x, _covariance(P), lp, it, free, approx.scale)
     return out
+
+
+def _held_newton(f, x, f0, g, P, h, iterations: int):
+    """(mode, f there, iterations) by Newton steps on ``f`` with the precision ``P`` held,
+    from ``x`` (f0 and gradient g there), gradients by central differences with steps ``h``."""
+    d = x.size
+    it = 0
+    for it in range(1, iterations + 1):
+        step = np.linalg.solve(P, g)
+        if float(g @ step) < 1e-3:  # the predicted rise: the mode to ~0.001 of a unit
+            break
+        ends = x + step[None, :] / 2.0 ** np.arange(7)[:, None]
+        values = np.asarray(f(ends), dtype=float)
+        rise = np.flatnonzero(np.isfinite(values) & (values >= f0))
+        if not rise.size:
+            break
+        pts = ends[rise[0]] + np.vstack([np.diag(h), -np.diag(h)])
+        around = np.asarray(f(pts), dtype=float)
+        if not np.all(np.isfinite(around)):
+            break
+        x, f0, g = ends[rise[0]], float(values[rise[0]]), (around[:d] - around[d:]) / (2 * h)
+    return x, f0, it

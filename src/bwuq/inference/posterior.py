@@ -466,6 +466,28 @@ class LogPosterior:
         ll = self.log_likelihood_pointwise(thetas)
         return np.column_stack([self.log_priors(thetas), ll.reshape(ll.shape[0], ll.shape[1], -1).sum(axis=2)])
 
+    def batch_evaluated(self, thetas):
+        """(:meth:`batch`, :meth:`evaluate_offsets` with the prediction) of each row of
+        ``thetas`` from one residual evaluation: the log-posterior as the sum of the
+        log-prior and the pointwise log-likelihood, less its constants.
+
+        Examples
+        --------
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=64, eps=0.01)
+        >>> lp = LogPosterior(exp, SET1)
+        >>> t = np.vstack([lp.lm_theta, 1.01 * lp.lm_theta])
+        >>> bool(np.allclose(lp.batch_evaluated(t)[0], lp.batch(t)))
+        True
+        """
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        ev = self.evaluate_offsets(thetas, predict=True)
+        with np.errstate(invalid="ignore"):
+            lp = self.log_priors(thetas) + ev[0].reshape(thetas.shape[0], -1).sum(axis=1) \
+                + 0.5 * float(np.sum(np.log(2 * np.pi * self.c)))
+        return np.where(np.isfinite(lp), lp, -math.inf), ev
+
     def variances(self, thetas) -> np.ndarray:
         """(W, M) variance per residual entry v_j = s_j^2 + delta^2 d_j of each row of thetas."""
         thetas = np.atleast_2d(thetas)

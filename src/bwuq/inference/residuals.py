@@ -420,7 +420,7 @@ class ModelResidual(Evaluator):
 
     def _compute(self, p, jac):
         exp = self.exp
-        r, J = np.empty(self.size), np.empty((self.size, self.n_model))
+        r, J = np.empty(self.size), np.empty((self.size if jac else 0, self.n_model))
         if self._anchor is not None:
             self.state[...] = self._anchor
         pm = np.ascontiguousarray(np.repeat(p[None, : self.n_model], exp.M, axis=0))
@@ -437,6 +437,13 @@ class ModelResidual(Evaluator):
             self.state[...] = 0.0  # restart the shooting from rest next time
             r[:], J[:] = np.nan, np.nan
         return r, self.with_offset_columns(J)
+
+    def batch(self, ps) -> np.ndarray:
+        """Residuals of many parameter vectors ``ps`` (W, n_params): (W, M K), NaN rows where
+        a test found no steady state; each row without the Jacobian (the variational
+        equations skipped), the cache left as it is."""
+        ps = np.atleast_2d(np.asarray(ps, dtype=float))
+        return np.array([self._compute(p, False)[0] for p in ps]).reshape(ps.shape[0], self.size)
 
     def anchor(self, p) -> None:
         """Start every later shooting from the steady state at p: the residual becomes a

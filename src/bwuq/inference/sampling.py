@@ -581,7 +581,32 @@ def manifest_labels(files, manifest=None) -> list[str]:
     return [os.path.relpath(os.path.abspath(f), common) for f in files]
 
 
-def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: dict, pointwise: bool = True):
+class Evaluations:
+    """A log-posterior's :meth:`~LogPosterior.batch` and :meth:`~LogPosterior.evaluate_offsets`
+    with each row evaluated once: the rows :meth:`batch` saw are remembered, so that draws
+    stored in a backend (a Laplace approximation's) are not simulated again for the
+    DataTree (:func:`build_datatree`'s ``evaluations``)."""
+
+    def __init__(self, logpost: LogPosterior):
+        self.logpost, self.seen = logpost, {}
+
+    def batch(self, thetas) -> np.ndarray:
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+        lp, ev = self.logpost.batch_evaluated(thetas)
+        for i, t in enumerate(thetas):
+            self.seen[t.tobytes()] = tuple(None if a is None else a[i] for a in ev)
+        return lp
+
+    def evaluate_offsets(self, thetas, predict: bool = True):
+        rows = [self.seen.get(t.tobytes()) for t in np.atleast_2d(thetas)]
+        if not rows or any(r is None for r in rows):
+            return self.logpost.evaluate_offsets(thetas, predict)
+        ll, pred, mean, sd = (None if rows[0][i] is None else np.array([r[i] for r in rows]) for i in range(4))
+        return ll, pred if predict else None, mean, sd
+
+
+def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: dict, pointwise: bool = True,
+                   evaluations: Evaluations | None = None):
     """ArviZ DataTree: posterior, sample_stats, log_likelihood, posterior_predictive,
     observed_data, constant_data.
 
@@ -616,7 +641,8 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
 
     ``pointwise`` False leaves out log_likelihood and posterior_predictive (a held-out fold's
     posterior, read for its draws alone), unless per-test offsets integrated out of the
-    likelihood need the evaluation for their draws.
+    likelihood need the evaluation for their draws. ``evaluations``: the draws' evaluations
+    where the backend's were remembered (:class:`Evaluations`).
     """
     import arviz as az
     discard, chain, lp, tau = draws(backend)
@@ -645,7 +671,8 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     thetas = chain.reshape(-1, chain.shape[2])
     ll = pred = None
     if pointwise or logpost.marginal:
-        ll, pred, off_mean, off_sd = logpost.evaluate_offsets(thetas, predict=pointwise and logpost.kind == "output")
+        ll, pred, off_mean, off_sd = (evaluations or logpost).evaluate_offsets(
+            thetas, predict=pointwise and logpost.kind == "output")
     if logpost.marginal:  # integrated out of the likelihood: drawn from their conditionals given each draw
         rng = np.random.default_rng([settings.seed, 3])
         for i, j in enumerate(logpost.offset_tests):
