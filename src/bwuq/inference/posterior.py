@@ -475,11 +475,10 @@ class LogPosterior:
         --------
         >>> from bwuq.models.boucwen import SET1
         >>> from bwuq.response.simulation import sine_experiment
-        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=64, eps=0.01)
-        >>> lp = LogPosterior(exp, SET1)
-        >>> t = np.vstack([lp.lm_theta, 1.01 * lp.lm_theta])
-        >>> bool(np.allclose(lp.batch_evaluated(t)[0], lp.batch(t)))
-        True
+        >>> lp = LogPosterior(sine_experiment(SET1, "displacement", [(3.0, 1.0)], N=3, L=64, eps=0.01), SET1)
+        >>> values, (ll, predicted, _, _) = lp.batch_evaluated(np.vstack([lp.lm_theta, 0.99 * lp.lm_theta]))
+        >>> bool(np.allclose(values, lp.batch(np.vstack([lp.lm_theta, 0.99 * lp.lm_theta])))), ll.shape
+        (True, (2, 1, 7))
         """
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         ev = self.evaluate_offsets(thetas, predict=True)
