@@ -425,7 +425,8 @@ class Run:
 
     def fit(self, exp, name: str, start=None):
         """The class's LM fit (from its own starts, or from ``start``: a fold's from the full
-        fit, a Fit, at its substeps)."""
+        fit, a Fit, at its substeps, on the output residual from there: Bouc-Wen's first
+        stage on the equation residual can leave the full fit's basin for a worse one)."""
         from ..models import get
         from ..pipeline import identify
         spec = get(name)
@@ -435,8 +436,8 @@ class Run:
         formula = "normalised" if spec.forms is not None else 1
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return identify(exp, viscous=viscous, model=name, formula=formula,
-                            starts="paper" if start is None else [start.params],
+            return identify(exp, residual="pipeline" if start is None else "output", viscous=viscous, model=name,
+                            formula=formula, starts="paper" if start is None else [start.params],
                             substeps=2 if start is None else int(start.settings["substeps"]))
 
     def posterior(self, exp, fit, out=None, progress: bool = False, context=None, fold: bool = False):
