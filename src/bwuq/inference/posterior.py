@@ -439,7 +439,18 @@ class LogPosterior:
 
     def log_priors(self, thetas) -> np.ndarray:
         """The log-prior of each row of ``thetas`` (W, ndim), -inf where the class cannot
-        simulate its parameters."""
+        simulate its parameters.
+
+        Examples
+        --------
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> lp = LogPosterior(sine_experiment(SET1, "displacement", [(3.0, 1.0)], N=3, L=64), SET1)
+        >>> outside = lp.lm_theta.copy()
+        >>> outside[lp.names.index("n")] = -1.0  # n <= 0: not a Bouc-Wen law
+        >>> bool(np.isfinite(lp.log_priors(lp.lm_theta)[0])), float(lp.log_priors(outside)[0])
+        (True, -inf)
+        """
         thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
         k = len(self.names)
         prior = np.array([self.log_prior(t) for t in thetas])

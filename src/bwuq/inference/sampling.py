@@ -585,7 +585,22 @@ class Evaluations:
     """A log-posterior's :meth:`~LogPosterior.batch` and :meth:`~LogPosterior.evaluate_offsets`
     with each row evaluated once: the rows :meth:`batch` saw are remembered, so that draws
     stored in a backend (a Laplace approximation's) are not simulated again for the
-    DataTree (:func:`build_datatree`'s ``evaluations``)."""
+    DataTree (:func:`build_datatree`'s ``evaluations``).
+
+    Examples
+    --------
+    >>> class Counted:  # a log-posterior that counts its evaluations
+    ...     calls = 0
+    ...     def batch_evaluated(self, t):
+    ...         self.calls += 1
+    ...         return -np.sum(t ** 2, axis=1), (t[:, :, None], None, t[:, :0], t[:, :0])
+    ...     def evaluate_offsets(self, t, predict=True):
+    ...         return self.batch_evaluated(t)[1]
+    >>> lp, t = Counted(), np.ones((3, 2))
+    >>> ev = Evaluations(lp)
+    >>> ev.batch(t).tolist(), ev.evaluate_offsets(t)[0].shape, lp.calls  # the second call simulates nothing
+    ([-2.0, -2.0, -2.0], (3, 2, 1), 1)
+    """
 
     def __init__(self, logpost: LogPosterior):
         self.logpost, self.seen = logpost, {}
