@@ -146,16 +146,20 @@ def _precision(H, scale):
     return Si @ (V * w) @ V.T @ Si, int(free.sum())
 
 
-def _line_search(f, x, step, h, f0, halvings: int = 7):
-    """(the step, f's derivatives at its end) for the longest of ``step`` / 2^i (i <
-    ``halvings``) whose end raises ``f`` above ``f0`` with its whole stencil finite; the
-    ends in one batched call of ``f``. None where none does."""
-    from ..errors import ModelError
+def _rising(f, x, step, f0, halvings: int = 7):
+    """(the steps, f at their ends) of those of ``step`` / 2^i (i < ``halvings``) whose end
+    raises ``f`` above ``f0``, the longest first; the ends in one batched call of ``f``."""
     steps = step[None, :] / 2.0 ** np.arange(halvings)[:, None]
-    ends = np.asarray(f(x + steps), dtype=float)
-    for s, v in zip(steps, ends):
-        if not (math.isfinite(v) and v >= f0):
-            continue
+    values = np.asarray(f(x + steps), dtype=float)
+    up = np.isfinite(values) & (values >= f0)
+    return steps[up], values[up]
+
+
+def _line_search(f, x, step, h, f0):
+    """(the step, f's derivatives at its end) for the longest :func:`_rising` step whose
+    whole stencil is finite; None where none is."""
+    from ..errors import ModelError
+    for s, _ in zip(*_rising(f, x, step, f0)):
         try:
             return s, _derivatives(f, x + s, h, retries=0)
         except ModelError:
@@ -294,7 +298,7 @@ def leave_out(terms, approx: Laplace, drop, iterations: int = NEWTON) -> dict:
     column c. One stencil of ``terms`` at the full mode gives every fold's gradient and
     Hessian there. Each fold's mode is then found by Newton steps with that Hessian held
     (a gradient by central differences at each step's end, the steps halved as in
-    :func:`laplace`), and its covariance is that Hessian's (a fold moves its mode by a
+    :func:`laplace`: :func:`_rising`), and its covariance is that Hessian's (a fold moves its mode by a
     fraction of the full posterior's spread, where the curvature changes little). Returns
     {c: Laplace, or the ModelError where the fold has none}.
 
@@ -336,14 +340,12 @@ def _held_newton(f, x, f0, g, P, h, iterations: int):
         step = np.linalg.solve(P, g)
         if float(g @ step) < 1e-3:  # the predicted rise: the mode to ~0.001 of a unit
             break
-        ends = x + step[None, :] / 2.0 ** np.arange(7)[:, None]
-        values = np.asarray(f(ends), dtype=float)
-        rise = np.flatnonzero(np.isfinite(values) & (values >= f0))
-        if not rise.size:
+        steps, values = _rising(f, x, step, f0)
+        if not steps.size:
             break
-        pts = ends[rise[0]] + np.vstack([np.diag(h), -np.diag(h)])
-        around = np.asarray(f(pts), dtype=float)
+        end = x + steps[0]
+        around = np.asarray(f(end + np.vstack([np.diag(h), -np.diag(h)])), dtype=float)
         if not np.all(np.isfinite(around)):
             break
-        x, f0, g = ends[rise[0]], float(values[rise[0]]), (around[:d] - around[d:]) / (2 * h)
+        x, f0, g = end, float(values[0]), (around[:d] - around[d:]) / (2 * h)
     return x, f0, it
