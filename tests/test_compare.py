@@ -209,7 +209,7 @@ def test_a_held_out_record_without_a_measured_zero_is_scored_up_to_it(rig):
 
 
 def test_a_fold_from_the_full_laplace_matches_the_folds_own_laplace(rig):
-    """leave_out's fold (one stencil at the full mode, a Newton step) agrees with the
+    """leave_out's fold (one stencil at the full mode, then Newton steps with its Hessian held) agrees with the
     Laplace approximation of the posterior sampled on the other tests alone, from their own
     LM fit: the model coordinates' modes within 0.1 sd, their sds within 15 %; and the
     held-out elpd of its draws with that of the fold's own draws within 0.5."""
