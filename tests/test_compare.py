@@ -233,7 +233,7 @@ def test_a_fold_from_the_full_laplace_matches_the_folds_own_laplace(rig):
         assert np.sqrt(np.diag(fold.cov)[:k]) == pytest.approx(sd, rel=0.15)
         thetas, _ = draw_inside(fold, 400, np.random.default_rng(0), logpost.log_priors)
         src = posterior_source(full.datatree, exp.control, exp.mass, 10 ** 9, 0, "full")
-        mine = dataclasses.replace(src, params=np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, :logpost.n_model],
-                                   delta=np.exp(thetas[:, k]))
+        params = np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, :logpost.n_model]
+        mine = dataclasses.replace(src, params=params, delta=np.exp(thetas[:, k]))
         theirs = posterior_source(own.datatree, exp.control, exp.mass, 10 ** 9, 0, "fold")
         assert fold_elpd(exp, j, fit, mine) == pytest.approx(fold_elpd(exp, j, fit, theirs), abs=0.5)
