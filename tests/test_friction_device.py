@@ -50,14 +50,15 @@ def fits(tmp_path_factory):
 def test_the_asymmetric_class_finds_the_strength_in_each_direction(fits):
     """The symmetric fit splits the two strengths (20 and 14 kN) and misses the loops by far
     more than their noise; the generalised Bouc-Wen finds each strength within 4 % and fits
-    the loops nearly to their noise (chi2/dof 3 against 1,200: the slack is what is left)."""
+    the loops far closer (chi2/dof 16 against 1,200, its held terms' directions not removed
+    from the test: the slack is what is left)."""
     _, fit = fits
     sym, asym = fit["boucwen"], fit["asymmetric"]
     z = {k: float(v[0]) for k, v in models.get("asymmetric").derive(asym.params.to_array()[None, :]).items()}
     assert z["z_m_plus"] == pytest.approx(DEVICE.f_pos, rel=0.04) and z["z_m_minus"] == pytest.approx(DEVICE.f_neg,
                                                                                                       rel=0.04), z
     assert (DEVICE.f_neg < sym.params.z_m < DEVICE.f_pos)
-    assert asym.adequacy["chi2_per_dof"] < 10 < 100 * 10 < sym.adequacy["chi2_per_dof"]
+    assert asym.adequacy["chi2_per_dof"] < 30 < 30 * 30 < sym.adequacy["chi2_per_dof"]
 
 
 @pytest.fixture(scope="module")
@@ -87,3 +88,22 @@ def test_the_slack_class_fits_the_loops_best_and_halves_the_symmetric_error(fits
     assert fit["slack"].adequacy["chi2_per_dof"] < fit["asymmetric"].adequacy["chi2_per_dof"]
     assert broadband["slack"] <= 0.5 * broadband["boucwen"], broadband
     assert broadband["slack"] < broadband["asymmetric"], broadband
+
+
+def test_the_laplace_approximation_holds_in_the_normalised_strengths(fits):
+    """The asymmetric fit sits on the friction-like ridge (beta1 ~ 1e-27, gamma ~ 1e-16): in
+    its parameters every draw of the Laplace approximation leaves the priors' support, so
+    compare --fast had no posterior of this class (shared MR series A: "not finite around its
+    mode"). In the normalised strengths (z_m+, z_m-, sigma; bwuq.models.strengths) it holds,
+    and its z_m+- are the device's strengths within 4 %."""
+    from bwuq.errors import ModelError
+    from bwuq.inference.comparison import sampled_normalised
+    exp, fit = fits
+    asym = fit["asymmetric"]
+    with pytest.raises(ModelError, match="outside the priors' support"):
+        bwuq.sample(exp, asym, method="laplace", draws=100, seed=0, progress=False)
+    post = bwuq.sample(exp, sampled_normalised(asym), method="laplace", draws=200, seed=0, progress=False).datatree
+    z = {k: np.median(post["posterior"][k].values) for k in ("z_m_plus", "z_m_minus")}
+    assert "sigma" in post["posterior"] and "beta1" in post["posterior"]
+    assert z["z_m_plus"] == pytest.approx(DEVICE.f_pos, rel=0.04) and z["z_m_minus"] == pytest.approx(DEVICE.f_neg,
+                                                                                                      rel=0.04), z

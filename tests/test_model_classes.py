@@ -273,3 +273,46 @@ def test_the_asymmetric_class_holds_its_x_and_xdot_terms_unless_freed(tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "holds no parameter beta4" in err[0], err
     assert not (tmp_path / "c.json").exists()
+
+
+@pytest.mark.parametrize("name", ["asymmetric", "slack"])
+def test_the_normalised_strength_coordinates_map_back_with_their_jacobian(name):
+    """Formula 3 of the generalised classes (bwuq.models.strengths): LM's map gives back the
+    parameters it was made from, its dp/dtheta is the central difference of the map (1e-7),
+    the sampled coordinates go there and back, and z_m+- are the strengths each loading
+    branch saturates at (the class's own derived values)."""
+    from bwuq.inference.posterior import Coordinates as Sampled
+    from bwuq.models.strengths import StrengthCoordinates
+    spec = models.get(name)
+    terms = dict(beta2=0.03, beta3=-0.02, beta4=0.05, beta6=-0.04) if name == "asymmetric" else dict(gap=0.2)
+    s = spec.params(b=0.1, alpha=1.3, beta1=0.5, gamma=0.4, n=1.7, beta5=0.1, c=0.2, F0=0.1, **terms)
+    c = StrengthCoordinates(name, True, True, 2, (), (0,), 3)
+    th = c.from_params(s, [0.3, 0.1, -0.2])
+    p, T = c.to_p(th)
+    assert np.allclose(p, np.r_[s.to_array(), 0.3, 0.1, -0.2], rtol=1e-12, atol=1e-14)
+    h = 1e-6
+    fd = np.array([(c.to_p(th + h * e)[0] - c.to_p(th - h * e)[0]) / (2 * h) for e in np.eye(th.size)]).T
+    assert np.abs(fd - T).max() <= 1e-7 * np.abs(T).max()
+    q = Sampled(3, True, True, model=name)
+    values = q.from_params(s)
+    assert np.allclose(q.to_p(values), s.to_array(), rtol=1e-12)
+    z = {k: float(v[0]) for k, v in spec.derived_values(s.to_array()[None, :]).items()}
+    named = dict(zip(q.names, values))
+    assert named["z_m_plus"] == pytest.approx(z["z_m_plus"]) and named["z_m_minus"] == pytest.approx(z["z_m_minus"])
+
+
+def test_the_normalised_strengths_nest_boucwens_normalised_form():
+    """With beta5 (and the other terms) 0 the generalised law's normalised coordinates are
+    Bouc-Wen's (z_m+ = z_m- = its z_m, the same sigma), and a loop that does not saturate
+    one way (psi- <= 0) is refused with the branch named."""
+    from bwuq.models.boucwen.coordinates import slot_values
+    from bwuq.errors import ModelError
+    form = ASYM.forms
+    bw = WIRE_CABLE
+    q = dict(zip(form.slot_names(3), form.slot_values(ASYM.params(b=bw.b, alpha=bw.alpha, beta1=bw.beta,
+                                                                      gamma=bw.gamma, n=bw.n), 3)))
+    _, _, z_m, sigma, _ = slot_values(bw, 3)
+    assert q["z_m_plus"] == pytest.approx(z_m) and q["z_m_minus"] == pytest.approx(z_m)
+    assert q["sigma"] == pytest.approx(sigma)
+    with pytest.raises(ModelError, match="psi- = -0.1"):
+        form.slot_values(ASYM.params(b=0.1, alpha=1.0, beta1=0.3, gamma=0.2, n=1.0, beta5=0.6), 3)

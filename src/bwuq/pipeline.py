@@ -68,7 +68,8 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     and why is ``settings["offsets"]``. ``model``: a registered class (bwuq.models; None:
     Bouc-Wen), another than Bouc-Wen identified on its output residual from its own starts
     or ``starts`` given as a list of its Params (bwuq.inference.fitting.identify_class;
-    ``formula``, ``constraint``, "linear" starts and ``z0`` are Bouc-Wen's); ``free``: the
+    ``constraint``, formula 2, "linear" starts and ``z0`` are Bouc-Wen's, the normalised
+    form is the generalised Bouc-Wen classes' too); ``free``: the
     names of the class's held parameters (its ``held``: the generalised Bouc-Wen's beta2,
     beta3, beta4, beta6) to fit too; ``substeps``: the RK4 steps per sample interval to start
     from (refined as the fit needs; a held-out fold takes its full fit's)."""
@@ -87,7 +88,7 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
         from .inference.fitting import identify_class
         given = None if starts in (None, "paper") else list(starts)  # a list of the class's Params
         result = identify_class(exp, model, residual, weights, viscous, starts=given, offset=plan.global_F0,
-                                fixed=fixed, offsets=plan.tests, free=tuple(free), substeps=substeps)
+                                fixed=fixed, offsets=plan.tests, free=tuple(free), substeps=substeps, formula=formula)
     else:  # the class's held parameters as identify_class takes them (Bouc-Wen holds none: a --free is an error)
         result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint,
                      viscous=viscous, starts=_starts(exp, starts, viscous), offset=plan.global_F0,

@@ -435,25 +435,36 @@ def with_tail_noise(noise: NoiseModel, exp, params, substeps: int = 2) -> NoiseM
                                nu=np.where(new, nu, noise.nu), source=source)
 
 
-def fitted_columns(params, n_columns: int) -> np.ndarray:
+def fitted_columns(params, n_columns: int, held=()) -> np.ndarray:
     """The Jacobian columns (over the model's p, then the residual's own extra parameters) a
-    fit can move: the model's parameters, its optional ones (c, F0) where non-zero, every
-    extra one. Removing a direction a fit held fixed keeps the test exact (one degree of
-    freedom less)."""
+    fit can move: the model's parameters but those ``held`` (a class's held terms, the
+    generalised Bouc-Wen's beta2.., as a fit of it holds them: without them, the classes'
+    chi2/dof compare at their own degrees of freedom), its optional ones (c, F0) where
+    non-zero, every extra one. Removing a direction a fit held fixed (a --fix) keeps the test
+    exact (one degree of freedom less).
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> q = models.get("slack").params(b=1.0, alpha=1.0, beta1=0.5, gamma=0.5, n=1.0, gap=0.1)
+    >>> fitted_columns(q, 10, held=("beta5",)).tolist()
+    [0, 1, 2, 3, 4, 6, 9]
+    """
     from ..models import get
     spec = get(params.model)
-    base = [i for i, k in enumerate(spec.parameter_names) if k not in spec.optional or getattr(params, k) != 0.0]
+    base = [i for i, k in enumerate(spec.parameter_names)
+            if k not in held and (k not in spec.optional or getattr(params, k) != 0.0)]
     return np.array(base + list(range(len(spec.parameters), n_columns)), dtype=int)
 
 
-def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=None, F0j=None) -> dict:
+def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=None, F0j=None, held=()) -> dict:
     """Lack of fit (:func:`lack_of_fit`) of the LM estimate under the measured noise, on its
     own residual kind (the pipeline's output residual), unweighted; the output residual's
     one-period tests take their noise from the harmonics above N (:func:`with_tail_noise`).
     Plus the force-harmonic NRMSE over harmonics 1-7 on the output residual when the tests
     are periodic. ``z0``: the time-domain residual's fitted z(0) per test; ``F0j``: {test:
     its own force offset} (bwuq.data.offsets). ``n_params`` (the fitted parameters' count) is
-    recorded; the directions removed are :func:`fitted_columns`."""
+    recorded; the directions removed are :func:`fitted_columns` (but the class's ``held`` ones)."""
     from .evaluators import make_residual
 
     kind = "output" if kind == "pipeline" else kind
@@ -465,7 +476,7 @@ def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=No
         noise = with_tail_noise(noise, exp, params, substeps)
     r, J = res.both(p)
     out = {"residual": kind, "n_params": int(n_params),
-           **lack_of_fit(r, noise, J[:, fitted_columns(params, J.shape[1])])}
+           **lack_of_fit(r, noise, J[:, fitted_columns(params, J.shape[1], held)])}
     periodic = exp.periodic_tests()
     if periodic.size:
         ep = exp if periodic.size == exp.M else exp.subset(periodic)

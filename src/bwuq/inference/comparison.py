@@ -429,16 +429,23 @@ class Run:
         stage on the equation residual can leave the full fit's basin for a worse one)."""
         from ..models import get
         from ..pipeline import identify
+        from .fitting import IdentificationError
         spec = get(name)
         viscous = self.viscous and "c" in spec.parameter_names
-        # a class with sampled forms of its own (Bouc-Wen's) in its normalised one: a posterior that keeps
-        # off the admissible region's edge (beta + gamma > 0 along a friction-like ridge), which LOO needs
-        formula = "normalised" if spec.forms is not None else 1
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return identify(exp, residual="pipeline" if start is None else "output", viscous=viscous, model=name,
-                            formula=formula, starts="paper" if start is None else [start.params],
-                            substeps=2 if start is None else int(start.settings["substeps"]))
+        # LM in the coordinates the class's forms name (FIT: Bouc-Wen's normalised one, the generalised
+        # Bouc-Wen's parameters), in formula 1 where no start is a softening loop
+        formulas = [getattr(spec.forms, "FIT", 1), 1] if start is None else [int(start.settings.get("lm_formula", 1))]
+        for i, formula in enumerate(formulas):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    fit = identify(exp, residual="pipeline" if start is None else "output", viscous=viscous,
+                                   model=name, formula=formula, starts="paper" if start is None else [start.params],
+                                   substeps=2 if start is None else int(start.settings["substeps"]))
+                return sampled_normalised(fit)
+            except IdentificationError:
+                if i == len(formulas) - 1:
+                    raise
 
     def posterior(self, exp, fit, out=None, progress: bool = False, context=None, fold: bool = False):
         """The class's posterior (a fold's: without the engineering quantities)."""
@@ -448,6 +455,38 @@ class Run:
             return sample(exp, fit, steps=self.steps, seed=self.seed, workers=self.workers, out=out,
                           progress=progress, context=context, method="laplace" if self.fast else "emcee",
                           draws=self.draws, engineering=not fold, pointwise=not fold)
+
+
+def sampled_normalised(fit):
+    """``fit`` with its posterior in its class's normalised coordinates (formula 3: Bouc-Wen's
+    z_m, sigma; the generalised Bouc-Wen's z_m+-, sigma) where the class has them and they hold
+    its optimum (a softening loop): a posterior that keeps off the admissible region's edge
+    (psi > 0 along a friction-like ridge, where beta1 and gamma move by many times their sum),
+    near-Gaussian, which the Laplace approximation and LOO need. The LM's own coordinates are
+    ``settings["lm_formula"]``; the optimum is the same point.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> from bwuq.inference.fitting import Fit
+    >>> q = models.get("slack").params(b=0.1, alpha=1.0, beta1=0.5, gamma=0.5, n=1.0, beta5=0.25, gap=0.2)
+    >>> sampled_normalised(Fit(q, {}, np.eye(0), (), 0.0, True, (), {"formula": 1})).settings
+    {'formula': 3, 'lm_formula': 1}
+    """
+    from ..errors import ModelError
+    from ..models import get
+    from ..models.boucwen import FORMULA_NAMES
+    NORMALISED = FORMULA_NAMES["normalised"]
+    forms = get(fit.params.model).forms
+    formula = int(fit.settings.get("formula", 1))
+    settings = {**fit.settings, "lm_formula": formula}
+    if forms is not None and formula != NORMALISED:
+        try:
+            forms.slot_values(fit.params, NORMALISED)
+            settings["formula"] = NORMALISED
+        except ModelError:  # not a softening loop: sampled in the LM's coordinates
+            pass
+    return dataclasses.replace(fit, settings=settings)
 
 
 def _parameters(fit) -> dict:

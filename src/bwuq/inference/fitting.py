@@ -605,8 +605,9 @@ def _finish(exp, kind, res, par, good, results, settings) -> Fit:
     for j in F0j:
         noise_se.pop(f"F0[{j}]", None)
     # the time-domain fit's NRMSE on the periodic steady states: at substeps that resolve a stiff loop
+    held = tuple(k for k, _ in get_model(best.params.model).held if k in dict(par.fixed))  # the class's, not --fix
     adequacy = fit_adequacy(exp, kind, best.params, len(par.names) - len(par.fixed),
-                            res.substeps if kind != "time" else 16, z0, F0j)
+                            res.substeps if kind != "time" else 16, z0, F0j, held)
     return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings,
                adequacy, noise_se, error_model)
 
@@ -636,7 +637,7 @@ def held_fixed(spec, free=(), fixed: dict | None = None) -> dict:
 
 def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weights: str = "unit",
                    viscous: bool = False, starts=None, substeps: int = 2, max_nfev: int = 2000, offset: bool = False,
-                   fixed: dict | None = None, offsets=(), free=()) -> Fit:
+                   fixed: dict | None = None, offsets=(), free=(), formula: int = 1) -> Fit:
     """Identify the parameters of a registered model class other than Bouc-Wen (bwuq.models)
     on its output residual (the ``pipeline``) or the time-domain one (``time``, the response
     from rest along the whole records), from its starts (the loops' geometry) or
@@ -644,7 +645,9 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     at least ``substeps``); the substeps then refined as :func:`identify` does, standard
     errors both ways, the lack of fit. ``viscous``, ``offset``, ``fixed``, ``offsets`` as
     :func:`identify`; the class's ``held`` parameters are fixed at their values too, but for
-    those named in ``free``.
+    those named in ``free``. ``formula``: the coordinates LM steps in, 1 (the parameters) or
+    3 (normalised) for a class with its own (its ``coordinates``: the generalised Bouc-Wen's
+    strengths, bwuq.models.strengths).
 
     Examples
     --------
@@ -664,7 +667,8 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
         raise ModelError(f"model {model} declares no starts: give them (starts=)")
     spec.require(control=exp.control, mass=exp.mass)
     fixed = {k: float(v) if isinstance(v, (int, float)) else v for k, v in held_fixed(spec, free, fixed).items()}
-    par = Coordinates(model, viscous, offset, 0, tuple(sorted(fixed.items())), tuple(int(j) for j in offsets))
+    par = _class_coordinates(spec, formula, viscous, offset, tuple(sorted(fixed.items())),
+                             tuple(int(j) for j in offsets))
     switch = {k: 0.0 for k, on in (("c", viscous), ("F0", offset)) if not on and k in spec.parameter_names}
     pairs = [(o, s.replace(**switch)) for o, s in (spec.starts(exp) if starts is None else
                                                    [("given", s) for s in starts])]
@@ -676,8 +680,7 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     built, results, on = {}, [], []
     for i, (o, s) in enumerate(pairs):  # each start at the substeps its stiffness needs (the class's stiff)
         sub = max(substeps, int(spec.stiff(exp, s))) if spec.stiff is not None else substeps
-        if sub not in built:
-            built[sub] = rebuild(sub)
+        sub = _stable_substeps(built, rebuild, par, s, tail, sub)
         label = _label(i, s, o, kind) | ({"substeps": sub} if spec.stiff is not None else {})
         results.append(run_start(built[sub], par, s, label, max_nfev, staged=False, theta0=par.from_params(s, tail)))
         on.append(built[sub])
@@ -689,11 +692,41 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
         best1, res, history = check_discretisation(res, par, best0, max_nfev, rebuild)
         results += [best1] if best1 is not best0 else []
         good = [best1]
-    settings = {"model": model, "residual": residual, "weights": weights, "viscous": viscous, "offset": offset,
-                "fit_z0": False, "harmonics": exp.N, "samples_per_period": exp.L, "substeps": res.substeps,
+    settings = {"model": model, "residual": residual, "weights": weights, "formula": formula, "viscous": viscous,
+                "offset": offset, "fit_z0": False, "harmonics": exp.N, "samples_per_period": exp.L, "substeps": res.substeps,
                 "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
                 "control": exp.control, "mass": exp.mass, "tests": exp.M, "fixed": fixed}
     return _finish(exp, kind, res, par, good, results, settings)
+
+
+STABLE_SUBSTEPS = 256  # the most RK4 substeps a start is given to find a finite residual
+
+
+def _stable_substeps(built: dict, rebuild, par, start, tail, sub: int) -> int:
+    """The fewest substeps from ``sub`` on (doubling, at most STABLE_SUBSTEPS) at which the
+    residual is finite at ``start``: a class's stiffness rule is a guess, and RK4 past its
+    stability limit blows up (a friction-like Bouc-Wen fit of shared MR series A, n = 5.7,
+    needs 64 where the rule gives 4). ``built`` {substeps: residual} gains the ones made."""
+    try:
+        p = par.to_p(par.hold(par.from_params(start, tail)))[0]
+    except ModelError:  # a start the coordinates cannot hold: run_start reports it
+        p = None
+    while True:
+        if sub not in built:
+            built[sub] = rebuild(sub)
+        if p is None or sub >= STABLE_SUBSTEPS or np.all(np.isfinite(built[sub](p))):
+            return sub
+        sub *= 2
+
+
+def _class_coordinates(spec, formula, viscous, offset, fixed, offsets):
+    """The map LM steps in for class ``spec`` (not Bouc-Wen's hand-tuned path): its own
+    (``coordinates``) with ``formula``, else the generic one, which has formula 1 alone."""
+    if spec.coordinates is not None and spec.name != DEFAULT:
+        return spec.coordinates(spec.name, viscous, offset, 0, fixed, offsets, formula)
+    if formula != 1:
+        raise ModelError(f"model {spec.name} has no formula {formula}: its coordinates are its parameters (formula 1)")
+    return Coordinates(spec.name, viscous, offset, 0, fixed, offsets)
 
 
 class IdentificationError(ModelError):

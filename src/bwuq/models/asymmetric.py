@@ -41,6 +41,7 @@ from numba import njit
 
 from .base import Model, Parameter, State
 from .boucwen.params import N_RANGE, z_max
+from .strengths import NORMALISED, StrengthCoordinates, StrengthForm, law_priors
 
 __all__ = ["MODEL", "OCTANTS", "SIGNS", "force", "rate", "stiff_substeps", "strength_start", "strengths", "visits"]
 
@@ -49,6 +50,7 @@ TINY = 1e-300  # |z| is floored here before its logarithm
 SIGNS = (("beta1", "sgn(xdot z)"), ("beta2", "sgn(x xdot)"), ("beta3", "sgn(x z)"),
          ("beta4", "sgn(xdot)"), ("beta5", "sgn(z)"), ("beta6", "sgn(x)"))
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
+FORM = StrengthForm(tuple(k for k, _ in SIGNS[1:]))  # the sampled coordinates: the parameters, or normalised
 
 
 @njit(**JIT)
@@ -128,13 +130,17 @@ def strengths(P) -> dict:
 def starts(exp) -> list:
     """The symmetric Bouc-Wen fit (its equation residual: hand-tuned and fast) with beta = beta1 and the
     asymmetric terms 0 (the class nests it), and the start from the loops' strengths in each
-    direction (:func:`strength_start`)."""
+    direction (:func:`strength_start`). The symmetric fit is made in the normalised form (its
+    basin on a friction-like device: on shared MR series A, chi2/dof 480 against formula 1's
+    basin, whose fit started this class at 538), in formula 1 where that has no softening start."""
     from ..inference.fitting import IdentificationError, identify
     pairs = [("loop strengths", strength_start(exp))]
-    try:
-        pairs.insert(0, ("boucwen fit", identify(exp, viscous=True).params))
-    except IdentificationError:  # no symmetric fit to start from
-        pass
+    for formula in (NORMALISED, 1):
+        try:
+            pairs.insert(0, ("boucwen fit", identify(exp, viscous=True, formula=formula).params))
+            break
+        except IdentificationError:  # no symmetric fit to start from
+            pass
     return [(o, s if s.model == MODEL.name else _from_boucwen(s)) for o, s in pairs]
 
 
@@ -192,23 +198,10 @@ def stiff_substeps(exp, params) -> int:
 
 
 def priors(exp, lm, formula: int = 1) -> dict:
-    """Default priors of the class's own coordinates (c and F0 are the posterior's): b, alpha, n
-    as Bouc-Wen's (U(-10 K, 10 K), U(0, 100 K), U(N_RANGE)), beta1 and gamma U(-B, B) with B =
-    100 S, and the asymmetric terms beta2..beta6 N(0, S): a perturbation of the symmetric loop,
-    S = |beta1_LM| + |gamma_LM| (100 K / F when that is 0; K the data's stiffness scale, F the
-    median force amplitude). Where the tests never visit a sign combination, psi's value
-    there keeps this prior's spread."""
-    from ..data.loops import data_scales
-    from ..inference.posterior import Prior
-    K, _ = data_scales(exp)
-    S = abs(lm.beta1) + abs(lm.gamma)
-    if not S > 0:
-        S = K / float(np.median(exp.force_amplitude))
-    pri = {"b": Prior("uniform", -10 * K, 10 * K), "alpha": Prior("uniform", 0.0, 100 * K),
-           "beta1": Prior("uniform", -100 * S, 100 * S), "gamma": Prior("uniform", -100 * S, 100 * S),
-           "n": Prior("uniform", *N_RANGE)}
-    pri.update({k: Prior("normal", 0.0, S) for k, _ in SIGNS[1:]})
-    return {k: pri[k] for k in MODEL.parameter_names if k in pri}
+    """Default priors of the class's own coordinates under ``formula`` (1 or normalised; c and
+    F0 are the posterior's): bwuq.models.strengths.law_priors, with the asymmetric terms
+    beta2..beta6 N(0, S), a perturbation of the symmetric loop."""
+    return law_priors(exp, lm, FORM, formula)
 
 
 def runaway(params, exp) -> bool:
@@ -293,6 +286,9 @@ MODEL = Model(
     derive=strengths,
     report=REPORT,
     priors=priors,
+    forms=FORM,
+    coordinates=StrengthCoordinates,
+    dimensions=(("sigma", "dimensionless"),),
     trace="n",
     held=(("beta2", 0.0), ("beta3", 0.0), ("beta4", 0.0), ("beta6", 0.0)),
     example=(("b", 0.05), ("alpha", 1.0), ("beta1", 0.45), ("gamma", 0.35), ("n", 1.5), ("beta2", 0.0),

@@ -32,12 +32,14 @@ from numba import njit
 
 from . import asymmetric
 from .base import Model, Parameter, State
+from .strengths import StrengthCoordinates, StrengthForm, law_priors
 
-__all__ = ["MODEL", "SHARPNESS", "force", "rate"]
+__all__ = ["MODEL", "SHARPNESS", "force", "rate", "resolved_gap"]
 
 SHARPNESS = 10.0  # m: the play operator's exponent (a corner within about a tenth of the gap)
 TINY = 1e-300  # |z| is floored here before its logarithm
 ELEMENT = ("b", "alpha", "beta1", "gamma", "n", "beta5", "c", "F0")  # the asymmetric element's parameters
+FORM = StrengthForm(("beta5",))  # the sampled coordinates: the parameters, or normalised (z_m+-, sigma)
 GAPS = (0.05,)  # starts: the gap as these parts of the smallest test amplitude
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
 
@@ -143,18 +145,36 @@ def strengths(P) -> dict:
 
 def starts(exp) -> list:
     """The asymmetric class's starts (the symmetric fit, the loops' strengths), each with a gap
-    of each part :data:`GAPS` of the smallest test amplitude."""
-    amp = float(np.min(exp.amplitude))
+    of each part :data:`GAPS` of the smallest test amplitude (at least twice the
+    :func:`resolved_gap`)."""
+    amp, low = float(np.min(exp.amplitude)), 2 * resolved_gap(exp)
     out = []
     for o, s in asymmetric.starts(exp):
         v = {k: getattr(s, k) for k in ELEMENT}
-        out += [(f"{o}, gap {g:g} x amplitude", MODEL.params(**v, gap=g * amp)) for g in GAPS]
+        out += [(f"{o}, gap {g:g} x amplitude", MODEL.params(**v, gap=max(g * amp, low))) for g in GAPS]
     return out
 
 
 def runaway(params, exp) -> bool:
-    """The asymmetric class's rule, and a gap outside (0, the largest amplitude)."""
-    return asymmetric.runaway(_element(params), exp) or not 0.0 < params.gap < float(np.max(exp.amplitude))
+    """The asymmetric class's rule, and a gap outside (:func:`resolved_gap`, the largest
+    amplitude): a slack the records cannot resolve is that class's fit (on shared MR series A,
+    a damper without slack, LM shrank the gap to 0.0075 mm, a ninth of one sample's travel,
+    where no substeps kept RK4 stable)."""
+    return (asymmetric.runaway(_element(params), exp)
+            or not resolved_gap(exp) < params.gap < float(np.max(exp.amplitude)))
+
+
+def resolved_gap(exp) -> float:
+    """The smallest gap the records resolve: the travel in one sample interval at the peak
+    velocity of the smallest test, 2 pi A_min / L; a narrower one is taken up between two samples.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> round(resolved_gap(SimpleNamespace(amplitude=np.array([2.0, 4.0]), L=256)), 6)
+    0.049087
+    """
+    return 2 * np.pi * float(np.min(exp.amplitude)) / exp.L
 
 
 def stiff_substeps(exp, params) -> int:
@@ -166,6 +186,14 @@ def stiff_substeps(exp, params) -> int:
         return sub
     play = 2 * np.pi * np.max(exp.amplitude) * SHARPNESS / (params.gap * exp.L * 1.4)
     return max(sub, int(np.ceil(play)))
+
+
+def priors(exp, lm, formula: int = 1) -> dict:
+    """Default priors of the class's own coordinates under ``formula`` (1 or normalised; c and
+    F0 are the posterior's): the element's (bwuq.models.strengths.law_priors) and the gap
+    U(0, the largest test amplitude), where runaway ends it."""
+    from ..inference.posterior import Prior
+    return {**law_priors(exp, lm, FORM, formula), "gap": Prior("uniform", 0.0, float(np.max(exp.amplitude)))}
 
 
 _SHAPE = "force_power_per_displacement"
@@ -193,6 +221,10 @@ MODEL = Model(
     stiff=stiff_substeps,
     controls=("displacement", "force"),
     derive=strengths,
+    priors=priors,
+    forms=FORM,
+    coordinates=StrengthCoordinates,
+    dimensions=(("sigma", "dimensionless"),),
     trace="gap",
     example=(("b", 0.05), ("alpha", 1.0), ("beta1", 0.45), ("gamma", 0.35), ("n", 1.5), ("beta5", 0.15),
              ("gap", 0.3), ("c", 0.0), ("F0", 0.0)),

@@ -20,13 +20,14 @@ import numpy as np
 
 from ...errors import ModelError
 from ..base import check_fixed
-from .params import ALL_NAMES, CONSTRAINTS, FORMULAS, N_RANGE, NAMES, BoucWen, formula2_scale
+from .params import ALL_NAMES, CONSTRAINTS, FORMULA_NAMES, FORMULAS, N_RANGE, NAMES, BoucWen, formula2_scale
 
 __all__ = ["Parameterization", "slot_names", "slot_values", "slots_to_p", "slot_errors", "to_slots"]
 
 BOUNDS = {"n": N_RANGE}  # the fixed values --fix accepts (alpha > 0: it is stepped in log)
 SLOTS = {1: ("beta", "gamma"), 2: ("beta1", "gamma1"), 3: ("z_m", "sigma")}  # each formula's (beta, gamma) slots
 OWN = tuple(k for s in SLOTS.values() for k in s if k not in NAMES)  # coordinates that are not parameters
+FIT = FORMULA_NAMES["normalised"]  # the coordinates compare's LM steps in: its basin on friction-like records
 
 
 @dataclasses.dataclass(frozen=True)
