@@ -328,3 +328,21 @@ def test_quasi_static_force_control_of_a_generated_class_is_refused():
         assert str(e.value) == QUASI_STATIC
     with pytest.raises(ModelError, match="model dahl supports displacement control, not force control"):
         dataclasses.replace(spec, controls=("displacement",)).require(control="force", mass=MASS)
+
+
+def test_draws_along_a_record_share_the_substeps_the_first_settled_on():
+    """predict's rows of one posterior (prediction.simulate_record): the first row's substeps
+    are doubled until its output settles, the others run at those once. Spencer's stiff law
+    (c1 = 20 c0) from rest along a record of growing amplitude: each of three rows 2 % apart
+    within 1e-4 of its force range of an independent Radau integration."""
+    from bwuq.response.prediction import simulate_record
+    spec, params = example("spencer")
+    rows = np.array([params.to_array() * (1 + 0.02 * k) for k in range(3)])
+    t = np.linspace(0.0, 3.0, 601)
+    x = lambda tt: 2.0 * tt * np.sin(2 * np.pi * tt)  # noqa: E731
+    xd = lambda tt: 2.0 * (np.sin(2 * np.pi * tt) + 2 * np.pi * tt * np.cos(2 * np.pi * tt))  # noqa: E731
+    out = simulate_record(rows, "displacement", t, x(t), substeps=2, model="spencer")
+    for p, F in zip(rows, out):
+        ref = radau(spec, p, x, xd, t, np.zeros(len(spec.states)))
+        F_ref = np.array([law(spec, p, x(tt), xd(tt), y)[3] for tt, y in zip(t, ref)])
+        assert np.abs(F - F_ref).max() <= 1e-4 * np.ptp(F_ref)

@@ -589,9 +589,13 @@ def _finish(exp, kind, res, par, good, results, settings) -> Fit:
     errors both ways, the per-test offsets (and fitted z(0)) into ``settings``, the lack of fit."""
     if not good:
         tried = "; ".join(f"{s.start.get('index')} ({s.start.get('stage')}): {s.status}" for s in results)
+        model = settings.get("model", DEFAULT)
+        advice = (f"every start left the range of model {model}'s parameters (its runaway rule, bwuq.models): "
+                  "the records do not support this class" if model != DEFAULT and results
+                  and all(s.status == "runaway" for s in results) else
+                  "check the records' columns, units and control mode with bwuq inspect")
         raise IdentificationError(f"no start converged ({len(results)} tried, residual {settings['residual']}: "
-                                  f"{tried}); check the records' columns, units and control mode with bwuq inspect",
-                                  results)
+                                  f"{tried}); {advice}", results)
     best = min(good, key=lambda s: s.cost)
     se, corr = uncertainty(res, par, best.theta)
     noise_se, _, error_model = noise_uncertainty(res, par, best.theta)

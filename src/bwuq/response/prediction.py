@@ -134,24 +134,46 @@ RECORD_TOL = 1e-4  # a class's transient: substeps doubled until the output move
 RECORD_SUBSTEPS_MAX = 1024
 
 
-def _class_record(params, control, t, u, mass, substeps) -> np.ndarray:
-    """The output of a generated-kernel class along a record from rest (RK4 at fixed substeps
-    a sample): the substeps doubled from ``substeps`` until doubling them moves the output by
-    less than RECORD_TOL of its range (a stiff fit, as an MR damper's, needs hundreds; a fixed
-    count diverges), up to RECORD_SUBSTEPS_MAX. NaN where it never settles."""
-    from .simulation import transient
-    s, last = max(int(substeps), 1), None
-    while s <= RECORD_SUBSTEPS_MAX:
+class _ClassRecord:
+    """The outputs of a generated-kernel class along one record from rest (RK4 at fixed
+    substeps a sample), for parameter rows one after another: the first row's substeps are
+    doubled from ``substeps`` until doubling them moves the output by less than RECORD_TOL of
+    its range (a stiff fit, as an MR damper's, needs hundreds; a fixed count diverges), up to
+    RECORD_SUBSTEPS_MAX; the rows after it (draws of one posterior, alike in stiffness) run at
+    those substeps once, and go through the doubling again only where that fails. The
+    record's drive at each substep count is made once (bwuq.response.simulation.drive)."""
+
+    def __init__(self, control, t, u, mass, substeps):
+        self.control, self.t, self.u, self.mass = control, t, u, mass
+        self.start, self.settled, self._drives = max(int(substeps), 1), None, {}
+
+    def _run(self, params, s):
+        from .simulation import class_transient, drive
+        if s not in self._drives:
+            self._drives = {k: v for k, v in self._drives.items() if k == self.settled}  # the settled one, kept
+            self._drives[s] = drive(self.t, self.u, s)
         try:
-            y = transient(params, control, t, u, mass, s)[1 if control == "displacement" else 0]
+            y = class_transient(params, self.control, self._drives[s], self.mass)[1 if self.control == "displacement"
+                                                                                 else 0]
         except ModelError:
-            y = None
-        if y is not None and np.all(np.isfinite(y)):
-            if last is not None and np.max(np.abs(y - last)) <= RECORD_TOL * max(float(np.ptp(y)), 1e-300):
+            return None
+        return y if np.all(np.isfinite(y)) else None
+
+    def __call__(self, params) -> np.ndarray:
+        if self.settled is not None:
+            y = self._run(params, self.settled)
+            if y is not None:
                 return y
-            last = y
-        s *= 2
-    return np.full(np.asarray(t).size, np.nan)
+        s, last = self.start, None
+        while s <= RECORD_SUBSTEPS_MAX:
+            y = self._run(params, s)
+            if y is not None:
+                if last is not None and np.max(np.abs(y - last)) <= RECORD_TOL * max(float(np.ptp(y)), 1e-300):
+                    self.settled = s
+                    return y
+                last = y
+            s *= 2
+        return np.full(np.asarray(self.t).size, np.nan)
 
 
 def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8, model: str = DEFAULT):
@@ -164,9 +186,9 @@ def simulate_record(p, control: str, t, u, mass: float = 0.0, substeps: int = 8,
     t, u = np.asarray(t, dtype=float), np.asarray(u, dtype=float)
     out = np.full((P.shape[0], t.size), np.nan)
     if model != DEFAULT:
-        spec = get(model)
+        spec, record = get(model), _ClassRecord(control, t, u, mass, substeps)
         for d, q in enumerate(P):
-            out[d] = _class_record(spec.params(q), control, t, u, mass, substeps)
+            out[d] = record(spec.params(q))
         return out
     if control == "displacement":
         nodes, at, xd, xdd = displacement_path(t, u)

@@ -215,7 +215,7 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     p = params.to_array()
     n = t.size
     if params.model != DEFAULT:
-        return _class_transient(params, control, t, u, mass, s, spl, tau, dt)
+        return class_transient(params, control, Drive(t, u, s, dt, spl(tau), spl(tau, 1), spl(t, 1), spl(t, 2)), mass)
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
         Z = np.empty((n, 1))
@@ -234,26 +234,74 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     return Y[:, 0], u, Y[:, 2]
 
 
-def _class_transient(params, control, t, u, mass, s, spl, tau, dt):
-    """:func:`transient` of a model class other than Bouc-Wen: its generated kernel
-    (bwuq.numerics.generic), RK4 at ``s`` steps of ``dt`` per sample on the spline's x and
-    xdot (displacement control) or F (force control with mass, from x = xdot = 0 and the
-    states 0). Returns (x, F, states (n,) or (n, S))."""
+@dataclasses.dataclass(frozen=True)
+class Drive:
+    """A record's input as :func:`transient` drives a model class with it: the uniform ``t``,
+    the input ``u``, ``substeps`` RK4 steps of ``dt`` a sample, the quintic spline's values
+    and first derivative at the half-steps, its first and second derivatives at ``t``. Made
+    once by :func:`drive`, it serves every parameter row simulated along the record.
+
+    Examples
+    --------
+    >>> d = drive(np.arange(8) * 0.1, np.sin(np.arange(8) * 0.1), 2)
+    >>> d.u_half.size, round(d.dt, 12)
+    (29, 0.05)
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    substeps: int
+    dt: float
+    u_half: np.ndarray
+    ud_half: np.ndarray
+    ud: np.ndarray
+    udd: np.ndarray
+
+
+def drive(t, u, substeps: int) -> Drive:
+    """The :class:`Drive` of a record (``t`` uniformly spaced up to its printed digits, as
+    :func:`transient` takes it) at ``substeps`` RK4 steps a sample."""
+    t0, step = uniform_grid(np.asarray(t, dtype=float))
+    t = t0 + step * np.arange(np.asarray(t).size)
+    u, s = np.ascontiguousarray(u, dtype=float), int(substeps)
+    dt = step / s
+    tau = t[0] + np.arange((t.size - 1) * 2 * s + 1) * (dt / 2)
+    spl = make_interp_spline(t, u, k=5)
+    c = np.ascontiguousarray
+    return Drive(t, u, s, dt, c(spl(tau)), c(spl(tau, 1)), c(spl(t, 1)), spl(t, 2))
+
+
+def class_transient(params, control: str, d: Drive, mass: float = 0.0):
+    """:func:`transient` of a model class other than Bouc-Wen along the record ``d``: its
+    generated kernel (bwuq.numerics.generic), RK4 at ``d.substeps`` steps of ``d.dt`` per
+    sample on the spline's x and xdot (displacement control) or F (force control with mass,
+    from x = xdot = 0 and the states 0). Returns (x, F, states (n,) or (n, S)); a ModelError
+    where a state becomes non-finite.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> q = models.get("spencer").params(**dict(models.get("spencer").example))
+    >>> t = np.arange(64) * 0.01
+    >>> x, F, _ = class_transient(q, "displacement", drive(t, np.sin(t), 4))
+    >>> bool(np.all(np.isfinite(F))), x is not None
+    (True, True)
+    """
     from ..models import get
     from ..numerics.generic import compiled
     spec = get(params.model)
-    c = np.ascontiguousarray
+    n = d.t.size
     if control == "force":  # with mass > 0 (_check_control)
         NU = len(spec.states) + 2
-        U = np.empty((t.size, NU))
-        if not compiled(spec).transient_mass(params.to_array(), mass, c(spl(tau)), dt, s, np.zeros(NU), U):
+        U = np.empty((n, NU))
+        if not compiled(spec).transient_mass(params.to_array(), mass, d.u_half, d.dt, d.substeps, np.zeros(NU), U):
             raise ModelError(f"model {spec.name}: the state became non-finite along the record")
-        return U[:, 0], u, U[:, 2] if NU == 3 else U[:, 2:]
-    Y, F = np.empty((t.size, len(spec.states))), np.empty(t.size)
-    if not compiled(spec).transient(params.to_array(), c(spl(tau)), c(spl(tau, 1)), dt, s, c(u), c(spl(t, 1)),
+        return U[:, 0], d.u, U[:, 2] if NU == 3 else U[:, 2:]
+    Y, F = np.empty((n, len(spec.states))), np.empty(n)
+    if not compiled(spec).transient(params.to_array(), d.u_half, d.ud_half, d.dt, d.substeps, d.u, d.ud,
                                     np.zeros(len(spec.states)), Y, F):
         raise ModelError(f"model {spec.name}: the state became non-finite along the record")
-    return u, mass * spl(t, 2) + F, Y[:, 0] if Y.shape[1] == 1 else Y
+    return d.u, mass * d.udd + F, Y[:, 0] if Y.shape[1] == 1 else Y
 
 
 def add_noise(y, eps: float, model: str, rng: np.random.Generator, amplitude: float | None = None):
