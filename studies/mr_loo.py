@@ -61,12 +61,13 @@ def replicate(job) -> dict:
     full = experiment(rule)
     k, out = job["fold"], left_out(job["fold"], job.get("leave", 1), 10)
     exp = full.subset([j for j in range(full.M) if j not in out])
+    formula = job["formula"] if job.get("model") in (None, "boucwen") else 1  # the formula is Bouc-Wen's
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fit = identify(exp, viscous=True, offset=None if rule == "new" else "global", formula=job["formula"],
+        fit = identify(exp, viscous=True, offset=None if rule == "new" else "global", formula=formula,
                        model=job.get("model"))
     offset = "F0" in fit.names
-    logpost = LogPosterior(exp, fit.params, kind="output", formula=job["formula"], viscous=True, offset=offset,
+    logpost = LogPosterior(exp, fit.params, kind="output", formula=formula, viscous=True, offset=offset,
                            discrepancy=True, substeps=fit.settings["substeps"], offsets=fit.test_offsets)
     q, se = sampling.lm_start(fit, logpost.coords)
     walkers = max(job["walkers"], sampling.default_walkers(logpost.ndim))
