@@ -64,14 +64,14 @@ def test_fit_json_round_trip(fitted, tmp_path):
 
 def test_sample_in_memory_then_save_load_predict_report(fitted, tmp_path):
     exp, fit = fitted
-    post = bwuq.sample(exp, fit, steps=300, seed=1, progress=False)
+    post = bwuq.sample(exp, fit, steps=120, seed=1, progress=False)  # the API, not the statistics
     assert not any(tmp_path.iterdir())  # in memory: nothing written
     df = post.summary()
     assert {"mean", "sd", "hdi90_lb", "hdi90_ub", "r_hat"} <= set(df.columns)
     assert list(df.index[:5]) == ["b", "alpha", "beta", "gamma", "n"]
     d = post.draws(7, seed=2)
     assert set(d) >= {"b", "n"} and d["n"].shape == (7,)
-    assert "90% HDI" in str(post) and repr(post).startswith("<Posterior 300 steps")
+    assert "90% HDI" in str(post) and repr(post).startswith("<Posterior 120 steps")
     assert "<table>" in post._repr_html_()
     post.save(tmp_path / "p")
     back = bwuq.Posterior.load(tmp_path / "p")
@@ -89,9 +89,9 @@ def test_sample_on_disk_matches_the_cli(folder, fitted, tmp_path):
     """The same seed and settings: the library's chain is the command line's."""
     from bwuq import cli
     exp, fit = fitted
-    post = bwuq.sample(exp, fit, steps=200, seed=4, progress=False, out=tmp_path / "lib")
+    post = bwuq.sample(exp, fit, steps=60, seed=4, progress=False, out=tmp_path / "lib")
     assert (tmp_path / "lib" / "chain.h5").is_file()
-    assert cli.main(["sample", str(folder), "--out", str(tmp_path / "cli"), "--harmonics", "5", "--steps", "200",
+    assert cli.main(["sample", str(folder), "--out", str(tmp_path / "cli"), "--harmonics", "5", "--steps", "60",
                      "--seed", "4", "--quiet"]) == 0
     a = post.datatree["posterior"].to_dataset()
     b = bwuq.Posterior.load(tmp_path / "cli").datatree["posterior"].to_dataset()
@@ -154,7 +154,7 @@ def test_fixed_parameters_in_lm_and_posterior(folder, fitted, capfd, tmp_path):
     assert fit.stderr["alpha"] < free.stderr["alpha"]  # n's share of alpha's error is gone
     assert abs(fit.params.alpha - 1.0) < 4 * fit.stderr["alpha"]
     assert "fixed" in str(fit).split("parameter", 1)[1].splitlines()[5]
-    post = bwuq.sample(exp, fit, steps=200, progress=False)
+    post = bwuq.sample(exp, fit, steps=60, progress=False)
     assert "n" not in post.names
     n = np.asarray(post.datatree["posterior"].to_dataset()["n"])
     assert np.all(n == 1.5)

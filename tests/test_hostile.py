@@ -69,8 +69,8 @@ def test_resume_and_report_refuse_other_data_or_settings(iso, done, tmp_path, ca
     assert run(["report", "--out", out, "--draws", "20"], capfd)[0] == 0
     assert (out / "report.html").is_file()
     # the matching data resume fine
-    assert run(sample_args(iso, out, 250, "--resume"), capfd)[0] == 0
-    assert chain_steps(out / "chain.h5") == 250
+    assert run(sample_args(iso, out, 170, "--resume"), capfd)[0] == 0
+    assert chain_steps(out / "chain.h5") == 170
 
 
 @pytest.mark.parametrize("bad", [("--steps", "0"), ("--steps", "-5"), ("--max-steps", "0"), ("--workers", "0"),

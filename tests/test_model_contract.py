@@ -94,7 +94,8 @@ def test_an_edited_law_is_another_generated_module(tmp_path, monkeypatch):
 
 
 def radau(spec, p, x, xd, t, y0):
-    """The states along x(t) by scipy's Radau at rtol 1e-10 (the oracle)."""
+    """The states along x(t) by scipy's Radau at rtol 1e-9 (the oracle: a thousandth of the
+    tolerances it is held to; at 1e-10 these tests took 40 s instead of 24)."""
     S, P = len(spec.states), len(spec.parameters)
     f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, P)), np.empty((S, 2))
 
@@ -102,7 +103,7 @@ def radau(spec, p, x, xd, t, y0):
         spec.rate(p, x(tt), xd(tt), y, f, fy, fp, fu)
         return f.copy()
 
-    sol = solve_ivp(rhs, (t[0], t[-1]), y0, method="Radau", rtol=1e-10, atol=1e-12, t_eval=t, max_step=(t[1] - t[0]))
+    sol = solve_ivp(rhs, (t[0], t[-1]), y0, method="Radau", rtol=1e-9, atol=1e-11, t_eval=t, max_step=(t[1] - t[0]))
     assert sol.success
     return sol.y.T
 
@@ -134,7 +135,7 @@ def test_the_kernels_match_radau_periodic_and_transient(name):
 
 
 def radau_mass(spec, p, m, F, t, u0):
-    """(x, xdot, states) under the force F(t) with mass m (eq. 7) by scipy's Radau at rtol 1e-10."""
+    """(x, xdot, states) under the force F(t) with mass m (eq. 7) by scipy's Radau at rtol 1e-9."""
     S, P = len(spec.states), len(spec.parameters)
     f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, P)), np.empty((S, 2))
     gy, gp, gu = np.empty(S), np.empty(P), np.empty(2)
@@ -144,7 +145,7 @@ def radau_mass(spec, p, m, F, t, u0):
         spec.rate(p, u[0], u[1], y, f, fy, fp, fu)
         return np.r_[u[1], (F(tt) - spec.force(p, u[0], u[1], y, gy, gp, gu)) / m, f]
 
-    sol = solve_ivp(rhs, (t[0], t[-1]), u0, method="Radau", rtol=1e-10, atol=1e-12, t_eval=t, max_step=(t[1] - t[0]))
+    sol = solve_ivp(rhs, (t[0], t[-1]), u0, method="Radau", rtol=1e-9, atol=1e-11, t_eval=t, max_step=(t[1] - t[0]))
     assert sol.success
     return sol.y.T
 

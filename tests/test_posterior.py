@@ -119,10 +119,10 @@ def sample_args(iso, out, steps=300, extra=()):
 def test_same_seed_identical_posterior_and_outputs(noisy, tmp_path):
     import arviz as az
     iso, _ = noisy
-    for k in ("a", "b"):
-        assert cli.main(sample_args(iso, tmp_path / k)) == 0
+    for k in ("a", "b"):  # 120 steps: the same chain is what is tested, not its length
+        assert cli.main(sample_args(iso, tmp_path / k, steps=120)) == 0
     for k in ("c",):
-        assert cli.main(sample_args(iso, tmp_path / k, extra=("--workers", "2"))) == 0
+        assert cli.main(sample_args(iso, tmp_path / k, steps=120, extra=("--workers", "2"))) == 0
     pa, pb, pc = (az.from_netcdf(tmp_path / k / "posterior.nc") for k in "abc")
     for name in ("b", "alpha", "beta", "gamma", "n"):
         a = np.asarray(pa["posterior"][name])
@@ -141,7 +141,7 @@ def test_same_seed_identical_posterior_and_outputs(noisy, tmp_path):
     assert s["correlation"]["names"] == ["b", "alpha", "beta", "gamma", "n"]
     assert np.allclose(np.diag(s["correlation"]["matrix"]), 1.0)
     assert "z_m" in s["derived"]
-    # 300 steps is far too short: the user is told
+    # 120 steps is far too short: the user is told
     assert any("autocorrelation" in w for w in s["diagnostics"]["warnings"])
 
 

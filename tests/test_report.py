@@ -216,12 +216,12 @@ def test_resume_refreshes_the_report(sampled, tmp_path):
     shutil.copytree(out, copy)
     assert main(["report", str(iso), "--out", str(copy), "--draws", "20", "--seed", "2"]) == 0
     before = json.loads((copy / "report.json").read_text())
-    assert main(["sample", str(iso), "--out", str(copy), "--harmonics", "5", "--steps", "350", "--resume",
+    assert main(["sample", str(iso), "--out", str(copy), "--harmonics", "5", "--steps", "320", "--resume",
                  "--quiet"]) == 0
     after = json.loads((copy / "report.json").read_text())
-    assert (before["steps"], after["steps"]) == (300, 350)
+    assert (before["steps"], after["steps"]) == (300, 320)
     assert after["draws"] == 20 and after["seed"] == 2  # refreshed as it was made
-    assert "350 steps" in (copy / "report.html").read_text(encoding="utf-8")
+    assert "320 steps" in (copy / "report.html").read_text(encoding="utf-8")
 
 
 def test_unrefreshable_report_is_marked_stale(sampled, tmp_path):

@@ -66,7 +66,7 @@ def harmonic() -> int:
         transient(SET1, "force", t, np.sin(t), mass=0.05, substeps=2)
 
     return _tries(displacement, steady, time_domain, transient_with_mass, lambda: generic("boucwen"),
-                  lambda: generic("pinched"), lambda: generic("spencer"), lambda: generic("dahl"))
+                  lambda: generic("pinched"), lambda: generic("spencer"), template)
 
 
 def force() -> int:
@@ -89,12 +89,15 @@ def force() -> int:
     return _tries(lambda: residual(SET1, 0.0), lambda: residual(light, 0.05),
                   lambda: steady_state(SET1, "force", np.array([0.0, 1.0, 0.0]), L=64, substeps=4),
                   lambda: steady_state(light, "force", np.array([0.0, 1.0, 0.0]), mass=0.05, L=64, substeps=4),
-                  lambda: generic("asymmetric"), lambda: generic("slack"), template)
+                  lambda: generic("asymmetric"), lambda: generic("slack"), lambda: generic("dahl"))
 
 
 def template() -> None:
-    """The generic kernels' source as it stands (its examples run in test_doctests.py); in
-    this part, the shorter without it (a fresh clone, the parts side by side: 77 s and, with it, 71 s)."""
+    """The generic kernels' source as it stands (its examples run in test_doctests.py). The
+    parts are balanced by their cold compile times (a fresh source tree, 2026-12-24: the
+    harmonic part's Bouc-Wen kernels 31 s and its three classes 50 s, the template 5.5 s; the
+    force part's Bouc-Wen kernels 36 s, its three classes 52 s, Dahl's 17 s among them: 87
+    and 88 s where the split before was 98 and 76)."""
     import doctest
 
     from bwuq.numerics import template as module
