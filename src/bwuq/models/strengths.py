@@ -198,7 +198,7 @@ class StrengthCoordinates(Coordinates):
             return super().to_p(theta)
         th = np.asarray(theta, dtype=float)
         own, k = self._own, th.size
-        logged = np.array([name in LOGGED or self._positive(name) for name in own])
+        logged = np.array([self._in_log(name) for name in own])
         with np.errstate(over="ignore"):
             vals = np.where(logged, np.exp(th[: len(own)]), th[: len(own)])
         v = dict(zip(own, vals))
@@ -218,10 +218,10 @@ class StrengthCoordinates(Coordinates):
 
     def _law_rows(self, v, at, k) -> dict:
         """{beta1, gamma, beta5: (value, d value / d theta)} of the normalised coordinates ``v``."""
-        def e(name, scale=1.0):
+        def e(name):  # d name / d theta: the unit row of its coordinate (0 where it is none)
             row = np.zeros(k)
             if name in at:
-                row[at[name]] = scale
+                row[at[name]] = 1.0
             return row
 
         n, alpha = v["n"], v["alpha"]
@@ -229,7 +229,7 @@ class StrengthCoordinates(Coordinates):
         for z in ("z_m_plus", "z_m_minus"):
             s = _saturation(alpha, v[z], n)
             S.append(s)
-            dS.append(s * (e("alpha") - n * e(z) - math.log(v[z]) * e("n")))  # d log z = d theta, d log alpha too
+            dS.append(s * (e("alpha") - n * e(z) - math.log(v[z]) * e("n")))  # theta holds log alpha and log z
         Sbar, D = 0.5 * (S[0] + S[1]), 0.5 * (S[0] - S[1])
         dSbar, dD = 0.5 * (dS[0] + dS[1]), 0.5 * (dS[0] - dS[1])
         sg, beta1 = v["sigma"], v["sigma"] * Sbar
@@ -240,10 +240,11 @@ class StrengthCoordinates(Coordinates):
             out["beta5"] = (D - v.get("beta4", 0.0) - v.get("beta6", 0.0), dD - e("beta4") - e("beta6"))
         return out
 
-    def _positive(self, name) -> bool:
-        """A class parameter bounded below by 0 (the generic map's logarithms: slack's gap)."""
+    def _in_log(self, name) -> bool:
+        """Stepped in its logarithm: alpha, z_m+-, sigma and a class parameter bounded below by 0
+        only (the generic map's rule: slack's gap)."""
         bounds = {p.name: p.bounds for p in self.spec.parameters}
-        return name in bounds and bounds[name][0] == 0.0 and bounds[name][1] is None
+        return name in LOGGED or (name in bounds and bounds[name][0] == 0.0 and bounds[name][1] is None)
 
     def from_params(self, params, nuisance=None) -> np.ndarray:
         """theta of the given parameters (a ModelError where the normalised form cannot hold
@@ -252,10 +253,10 @@ class StrengthCoordinates(Coordinates):
             return super().from_params(params, nuisance)
         slots = dict(zip(self.form.slot_names(self.formula), self.form.slot_values(params, self.formula)))
         vals = [slots[k] if k in slots else getattr(params, k) for k in self._own]
-        bad = [k for k, x in zip(self._own, vals) if (k in LOGGED or self._positive(k)) and not x > 0]
+        bad = [k for k, x in zip(self._own, vals) if self._in_log(k) and not x > 0]
         if bad:
             raise ModelError(f"a start needs {', '.join(bad)} > 0")
-        th = [math.log(x) if (k in LOGGED or self._positive(k)) else x for k, x in zip(self._own, vals)]
+        th = [math.log(x) if self._in_log(k) else x for k, x in zip(self._own, vals)]
         tail = np.zeros(self.tail) if nuisance is None else np.asarray(nuisance, dtype=float).reshape(self.tail)
         return np.concatenate([np.array(th, dtype=float), tail])
 
