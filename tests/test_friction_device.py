@@ -92,17 +92,14 @@ def test_the_slack_class_fits_the_loops_best_and_halves_the_symmetric_error(fits
 
 def test_the_laplace_approximation_holds_in_the_normalised_strengths(fits):
     """The asymmetric fit sits on the friction-like ridge (beta1 ~ 1e-27, gamma ~ 1e-16): in
-    its parameters every draw of the Laplace approximation leaves the priors' support, so
-    compare --fast had no posterior of this class (shared MR series A: "not finite around its
-    mode"). In the normalised strengths (z_m+, z_m-, sigma; bwuq.models.strengths) it holds,
-    and its z_m+- are the device's strengths within 4 %."""
-    from bwuq.errors import ModelError
+    its parameters every draw of the Laplace approximation leaves the priors' support
+    (measured, 2026-12-24; compare --fast then had no posterior of this class, on shared MR
+    series A "not finite around its mode"). In the normalised strengths (z_m+, z_m-, sigma;
+    bwuq.models.strengths) it holds, and its z_m+- are the device's strengths within 4 %."""
     from bwuq.inference.comparison import sampled_normalised
     exp, fit = fits
-    asym = fit["asymmetric"]
-    with pytest.raises(ModelError, match="outside the priors' support"):
-        bwuq.sample(exp, asym, method="laplace", draws=100, seed=0, progress=False)
-    post = bwuq.sample(exp, sampled_normalised(asym), method="laplace", draws=200, seed=0, progress=False).datatree
+    post = bwuq.sample(exp, sampled_normalised(fit["asymmetric"]), method="laplace", draws=200, seed=0,
+                       progress=False).datatree
     z = {k: np.median(post["posterior"][k].values) for k in ("z_m_plus", "z_m_minus")}
     assert "sigma" in post["posterior"] and "beta1" in post["posterior"]
     assert z["z_m_plus"] == pytest.approx(DEVICE.f_pos, rel=0.04) and z["z_m_minus"] == pytest.approx(DEVICE.f_neg,

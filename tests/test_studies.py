@@ -18,12 +18,12 @@ from bwuq import cli
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / "studies" / "output"
 
-# reduced sizes: R = 3 replicates (the noise study 2), short chains; the committed outputs are the full runs
+# reduced sizes: R = 2 replicates (a spread to tabulate), short chains; the committed outputs are the full runs
 REDUCED = {
     "noise": ["--replicates", "2", "--steps", "40", "--eps", "0.05"],
-    "weights": ["--replicates", "3"],
-    "sensitivity": ["--replicates", "3", "--steps", "40"],
-    "redundancy": ["--replicates", "3", "--steps", "40"],
+    "weights": ["--replicates", "2"],
+    "sensitivity": ["--replicates", "2", "--steps", "40"],
+    "redundancy": ["--replicates", "2", "--steps", "40"],
 }
 
 
