@@ -316,3 +316,36 @@ def test_the_normalised_strengths_nest_boucwens_normalised_form():
     assert q["sigma"] == pytest.approx(sigma)
     with pytest.raises(ModelError, match="psi- = -0.1"):
         form.slot_values(ASYM.params(b=0.1, alpha=1.0, beta1=0.3, gamma=0.2, n=1.0, beta5=0.6), 3)
+
+
+def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
+    """The asymmetric fit of shared MR series A (beta1 + gamma at 1e-6 of either, n = 6.5):
+    just after each reversal its rate is thousands of times stiffer than a sample, and RK4 at
+    up to 1,024 fixed substeps did not settle (no held-out prediction of 4 of the 10 records).
+    The transient's steps follow the stiffness (template.transient: split steps, linearly
+    implicit past 64 parts): on 2 periods of 8 mm, fixed RK4 at 8 substeps a sample blows up
+    where these stay finite, and at 64 they are within 1e-4 of the z range of an independent
+    Radau integration (rtol 1e-8, the law's own Jacobian)."""
+    from bwuq.numerics.generic import compiled
+    from bwuq.response.simulation import drive
+    from scipy.interpolate import make_interp_spline
+    q = ASYM.params(b=-0.446, alpha=832.33, beta1=2.4083e-08, gamma=-2.40829378e-08, n=6.466, c=10.73)
+    t = np.arange(513) / 256.0
+    x = 8.0 * np.sin(2 * np.pi * t) * np.minimum(t / 0.5, 1.0)
+    spl = make_interp_spline(t, x, k=5)  # the record's input between its samples, as transient reads it
+    dspl = spl.derivative()
+    f, fy, fp, fu = np.empty(1), np.empty((1, 1)), np.empty((1, 12)), np.empty((1, 2))
+    p = q.to_array()
+
+    def law(tt, y):
+        ASYM.rate(p, float(spl(tt)), float(dspl(tt)), y, f, fy, fp, fu)
+        return f.copy(), fy.copy()
+
+    ref = solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau", jac=lambda tt, y: law(tt, y)[1],
+                    rtol=1e-8, atol=1e-8, t_eval=t, max_step=1 / 256).y[0]
+    d, Y = drive(t, x, 8), np.empty((t.size, 1))
+    fixed = compiled(ASYM).rk4(p, d.u_half, d.ud_half, d.dt, 8, np.zeros(14), np.int64(0), Y,
+                               np.empty((0, 1, 1)), np.empty((0, 1, 12)))
+    assert not fixed and np.all(np.isfinite(transient(q, "displacement", t, x, substeps=8)[2]))
+    z = transient(q, "displacement", t, x, substeps=64)[2]
+    assert np.abs(z - ref).max() <= 1e-4 * np.ptp(ref)

@@ -276,16 +276,98 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, h, s, Fh, P, sqrtw, y0, tol, maxit, r
                     J[j * K + kk, k] = -sqrtw[j] * PG[kk, k]
     return ok
 
+STIFF = 2.0  # h |dy'/dy| (row sums) above this: RK4's step is split (it is stable to 2.78 on the real axis)
+SPLIT = 64  # RK4 parts a step splits into at most; past that, linearly implicit Euler parts
+
+
+@njit(**JIT)
+def _drive_at(X, q, u):
+    """The input at the fraction ``u`` of step q: the quadratic through its three half-step values."""
+    return (X[2 * q] * 2.0 * (u - 0.5) * (u - 1.0) - X[2 * q + 1] * 4.0 * u * (u - 1.0)
+            + X[2 * q + 2] * 2.0 * u * (u - 0.5))
+
+
+@njit(**JIT)
+def _split_step(p, X, XD, q, h, m, implicit, y, f, fy, fp, fu, k, tmp):
+    """Step q of ``h`` in ``m`` equal parts: RK4 parts, or (``implicit``) linearly implicit
+    Euler parts, y += (I - h J)^-1 h f (L-stable: a rate far stiffer than the step is followed
+    to its balance), the inputs inside by :func:`_drive_at`; ``f``, ``fy`` hold the rate at
+    the step's start on entry."""
+    hh = h / m
+    A = np.empty((S, S))
+    G = np.empty((S, 1))
+    for r in range(m):
+        u0, u1 = r / m, (r + 1.0) / m
+        if implicit:
+            if r > 0:
+                rate(p, _drive_at(X, q, u0), _drive_at(XD, q, u0), y, f, fy, fp, fu)
+            for a in range(S):
+                G[a, 0] = hh * f[a]
+                for b in range(S):
+                    A[a, b] = (1.0 if a == b else 0.0) - hh * fy[a, b]
+            d = solve(A, G)
+            for a in range(S):
+                y[a] += d[a, 0]
+            continue
+        um = 0.5 * (u0 + u1)
+        for stage in range(4):
+            u = u0 if stage == 0 else (um if stage < 3 else u1)
+            c = 0.0 if stage == 0 else (0.5 if stage < 3 else 1.0)
+            for a in range(S):
+                tmp[a] = y[a] + c * hh * k[stage - 1, a] if stage > 0 else y[a]
+            if r > 0 or stage > 0:  # the first stage of the first part: the rate given
+                rate(p, _drive_at(X, q, u), _drive_at(XD, q, u), tmp, f, fy, fp, fu)
+            for a in range(S):
+                k[stage, a] = f[a]
+        for a in range(S):
+            y[a] += hh * (k[0, a] + 2.0 * (k[1, a] + k[2, a]) + k[3, a]) / 6.0
+
+
+@njit(**JIT)
+def _row_norm(J) -> float:
+    """The largest row sum of |J|."""
+    rho = 0.0
+    for a in range(J.shape[0]):
+        row = 0.0
+        for b in range(J.shape[1]):
+            row += abs(J[a, b])
+        rho = max(rho, row)
+    return rho
+
+
 @njit(**JIT)
 def transient(p, X, XD, h, s, x, xd, y0, Y, F):
     """From state ``y0`` along a record: RK4 steps of ``h`` over the half-step inputs X,
     XD, recording the state Y (n, S) every ``s`` steps and the restoring force F (n,) at
-    the samples' x, xd. Returns False where the state became non-finite."""
-    w = np.zeros(NW)
-    w[:S] = y0
-    ok = rk4(p, X, XD, h, s, w, np.int64(0), Y, Y[:0].reshape((0, S, S)), Y[:0].reshape((0, S, NPm)))
+    the samples' x, xd. The steps follow the law's stiffness: where h times the row-sum
+    norm of dy'/dy at the step's start or end input exceeds STIFF (a friction-like law just after a
+    reversal), the step is split into as many RK4 parts as bring it under STIFF, and past
+    SPLIT parts into SPLIT linearly implicit Euler parts. Returns False where the state
+    became non-finite."""
+    n = F.shape[0]
+    y = y0.copy()
+    f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
+    k, tmp = np.empty((4, S)), np.empty(S)
+    for a in range(S):
+        Y[0, a] = y[a]
+    for q in range((X.shape[0] - 1) // 2):
+        rate(p, X[2 * q + 2], XD[2 * q + 2], y, f, fy, fp, fu)  # the step's end input: a reversal inside it
+        rho = _row_norm(fy)
+        rate(p, X[2 * q], XD[2 * q], y, f, fy, fp, fu)
+        rho = max(rho, _row_norm(fy))
+        m, implicit = 1, False
+        if h * rho > STIFF:  # NaN: not split, and found below
+            parts = np.ceil(h * rho / STIFF)
+            m, implicit = (int(parts), False) if parts <= SPLIT else (SPLIT, True)
+        _split_step(p, X, XD, q, h, m, implicit, y, f, fy, fp, fu, k, tmp)
+        if (q + 1) % s == 0 and (q + 1) // s < n:
+            for a in range(S):
+                Y[(q + 1) // s, a] = y[a]
     forces(p, x, xd, Y, F)
-    return ok
+    for a in range(S):
+        if not np.isfinite(y[a]):
+            return False
+    return True
 
 
 @njit(**JIT)
