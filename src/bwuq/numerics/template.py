@@ -276,6 +276,7 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, h, s, Fh, P, sqrtw, y0, tol, maxit, r
                     J[j * K + kk, k] = -sqrtw[j] * PG[kk, k]
     return ok
 
+
 STIFF = 2.0  # h |dy'/dy| (row sums) above this: RK4's step is split (it is stable to 2.78 on the real axis)
 SPLIT = 64  # RK4 parts a step splits into at most; past that, linearly implicit Euler parts
 
