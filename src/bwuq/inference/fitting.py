@@ -697,7 +697,8 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
         results += [best1] if best1 is not best0 else []
         good = [best1]
     settings = {"model": model, "residual": residual, "weights": weights, "formula": formula, "viscous": viscous,
-                "offset": offset, "fit_z0": False, "harmonics": exp.N, "samples_per_period": exp.L, "substeps": res.substeps,
+                "offset": offset, "fit_z0": False, "harmonics": exp.N, "samples_per_period": exp.L,
+                "substeps": res.substeps,
                 "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
                 "control": exp.control, "mass": exp.mass, "tests": exp.M, "fixed": fixed}
     return _finish(exp, kind, res, par, good, results, settings)
