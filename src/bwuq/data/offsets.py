@@ -33,8 +33,8 @@ from ..errors import ModelError
 __all__ = ["MODES", "OffsetPlan", "plan_offsets", "offset_mode"]
 
 from ..choices import OFFSETS as MODES  # one source
-ASYMMETRIC_HINT = ("an asymmetric model class (direction-dependent strength) is the one for it; bwuq's next "
-                   "release adds one")
+ASYMMETRIC_HINT = ("a class with a strength of its own each way is the one for it (--model asymmetric, or slack "
+                   "with play; bwuq compare ranks them)")
 
 
 def offset_mode(offset) -> str:
