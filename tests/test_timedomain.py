@@ -174,8 +174,9 @@ def test_time_residual_is_an_evaluator_that_counting_counts(smooth_records):
         R(p)  # cached: not computed again
         R.jacobian(p)
     assert counts["time"][:2] == [1, 1]
-    # the same residual computed afresh, to rounding: bitwise equality failed once in five fresh
-    # clones, depending on what the worker ran before (not diagnosed: the arrays' alignment is a suspect)
-    assert np.abs(R.uncached(p, jac=False)[0] - r).max() <= 1e-12 * np.abs(r).max()
+    # the same residual computed afresh, to rounding of the force (the residual is measured - model, both
+    # of the force's size): bitwise equality failed in two of eight fresh clones, by one ulp of the force,
+    # depending on what the worker ran before (not diagnosed: the arrays' alignment is a suspect)
+    assert np.abs(R.uncached(p, jac=False)[0] - r).max() <= 1e-12 * float(np.max(exp.force_amplitude))
     with pytest.raises(ModelError, match=r"must have 9 entries \(b, alpha, beta, gamma, n, c, F0 and z\(0\) of each"):
         R(SMOOTH.to_array())
