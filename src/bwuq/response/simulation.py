@@ -206,6 +206,8 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     u = np.asarray(u, dtype=float)
     if t.ndim != 1 or t.shape != u.shape or t.size < 6:
         raise ModelError("t and u must be 1-D arrays of equal length (>= 6 samples)")
+    if params.model != DEFAULT:  # the generated kernel, on the record's drive
+        return class_transient(params, control, drive(t, u, substeps), mass)
     t0, step = uniform_grid(t)  # ModelError naming the largest deviation from the grid
     t = t0 + step * np.arange(t.size)
     s = int(substeps)
@@ -214,8 +216,6 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
     spl = make_interp_spline(t, u, k=5)
     p = params.to_array()
     n = t.size
-    if params.model != DEFAULT:
-        return class_transient(params, control, Drive(t, u, s, dt, spl(tau), spl(tau, 1), spl(t, 1), spl(t, 2)), mass)
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
         Z = np.empty((n, 1))
