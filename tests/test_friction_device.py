@@ -2,6 +2,7 @@
 on the sliding direction, simulated outside bwuq): which class the sine tests support, and
 the prediction of a broadband record from rest by the symmetric, asymmetric and slack classes."""
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 import bwuq
 from bwuq import models
 from bwuq.data.records import write_isolator
+from bwuq.inference.fitting import in_form
 from bwuq.models import asymmetric, slack
 
 from friction_device import Device, broadband_record, sine_record
@@ -104,3 +106,19 @@ def test_the_laplace_approximation_holds_in_the_normalised_strengths(fits):
     assert "sigma" in post["posterior"] and "beta1" in post["posterior"]
     assert z["z_m_plus"] == pytest.approx(DEVICE.f_pos, rel=0.04) and z["z_m_minus"] == pytest.approx(DEVICE.f_neg,
                                                                                                       rel=0.04), z
+
+
+def test_identify_in_the_normalised_strengths_steps_in_the_parameters(fits):
+    """``--formula normalised`` for the asymmetric class: LM steps in its parameters (in the
+    strengths, from the same starts, it ended at cost 155 against 1.85, measured 2026-12-24)
+    and the fit is read, and sampled, in z_m+-, sigma; the optimum is the parameters' one."""
+    exp, fit = fits
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        norm = bwuq.identify(exp, model="asymmetric", viscous=True, starts=[fit["asymmetric"].params],
+                             formula="normalised")
+    assert (norm.settings["formula"], norm.settings["lm_formula"]) == (3, 1)
+    assert norm.cost == pytest.approx(fit["asymmetric"].cost, rel=1e-4)  # LM goes on a little from there
+    hardening = dataclasses.replace(fit["asymmetric"], params=norm.params.replace(gamma=-1e3))
+    with pytest.raises(bwuq.ModelError, match="softening loops only"):
+        in_form(hardening, 3)

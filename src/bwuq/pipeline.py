@@ -69,7 +69,8 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     Bouc-Wen), another than Bouc-Wen identified on its output residual from its own starts
     or ``starts`` given as a list of its Params (bwuq.inference.fitting.identify_class;
     ``constraint``, formula 2, "linear" starts and ``z0`` are Bouc-Wen's, the normalised
-    form is the generalised Bouc-Wen classes' too); ``free``: the
+    form is the generalised Bouc-Wen classes' too: their LM steps in their parameters, the
+    posterior in ``formula``); ``free``: the
     names of the class's held parameters (its ``held``: the generalised Bouc-Wen's beta2,
     beta3, beta4, beta6) to fit too; ``substeps``: the RK4 steps per sample interval to start
     from (refined as the fit needs; a held-out fold takes its full fit's)."""
@@ -85,10 +86,12 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     from .models import DEFAULT, get
     from .inference.fitting import held_fixed
     if model not in (None, DEFAULT):
-        from .inference.fitting import identify_class
+        from .inference.fitting import identify_class, in_form
         given = None if starts in (None, "paper") else list(starts)  # a list of the class's Params
+        lm = getattr(get(model).forms, "FIT", formula)  # LM in the class's own (a better basin), read in formula
         result = identify_class(exp, model, residual, weights, viscous, starts=given, offset=plan.global_F0,
-                                fixed=fixed, offsets=plan.tests, free=tuple(free), substeps=substeps, formula=formula)
+                                fixed=fixed, offsets=plan.tests, free=tuple(free), substeps=substeps, formula=lm)
+        result = in_form(result, formula)
     else:  # the class's held parameters as identify_class takes them (Bouc-Wen holds none: a --free is an error)
         result = fit(exp, residual=residual, weights=weights, formula=formula, constraint=constraint,
                      viscous=viscous, starts=_starts(exp, starts, viscous), offset=plan.global_F0,

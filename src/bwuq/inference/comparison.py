@@ -474,19 +474,12 @@ def sampled_normalised(fit):
     {'formula': 3, 'lm_formula': 1}
     """
     from ..errors import ModelError
-    from ..models import get
     from ..models.boucwen import FORMULA_NAMES
-    NORMALISED = FORMULA_NAMES["normalised"]
-    forms = get(fit.params.model).forms
-    formula = int(fit.settings.get("formula", 1))
-    settings = {**fit.settings, "lm_formula": formula}
-    if forms is not None and formula != NORMALISED:
-        try:
-            forms.slot_values(fit.params, NORMALISED)
-            settings["formula"] = NORMALISED
-        except ModelError:  # not a softening loop: sampled in the LM's coordinates
-            pass
-    return dataclasses.replace(fit, settings=settings)
+    from .fitting import in_form
+    try:
+        return in_form(fit, FORMULA_NAMES["normalised"])
+    except ModelError:  # no normalised form, or not a softening loop: sampled in the LM's coordinates
+        return dataclasses.replace(fit, settings={**fit.settings, "lm_formula": int(fit.settings.get("formula", 1))})
 
 
 def _parameters(fit) -> dict:

@@ -704,6 +704,34 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     return _finish(exp, kind, res, par, good, results, settings)
 
 
+def in_form(fit: Fit, formula: int) -> Fit:
+    """``fit`` with its posterior's coordinates ``formula`` of its class's forms (its
+    ``settings["formula"]``; the LM's kept as ``settings["lm_formula"]``): the same optimum,
+    read in other coordinates (the generalised Bouc-Wen's strengths z_m+-, sigma where its LM
+    stepped in the parameters). Raises ModelError where the class has no such form or the
+    optimum lies outside it (the normalised forms hold softening loops only).
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> q = models.get("asymmetric").params(b=0.1, alpha=1.0, beta1=0.5, gamma=0.5, n=1.0, beta5=0.25)
+    >>> in_form(Fit(q, {}, np.eye(0), (), 0.0, True, (), {"formula": 1}), 3).settings
+    {'formula': 3, 'lm_formula': 1}
+    >>> q = q.replace(gamma=-0.9)
+    >>> in_form(Fit(q, {}, np.eye(0), (), 0.0, True, (), {"formula": 1}), 3)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    bwuq.errors.ModelError: ...
+    """
+    forms = get_model(fit.params.model).forms
+    lm = int(fit.settings.get("formula", 1))
+    if formula != lm:
+        if forms is None:
+            raise ModelError(f"model {fit.params.model} has no formula {formula}: its coordinates are its parameters")
+        forms.slot_values(fit.params, formula)  # raises where the optimum is outside the form
+    return dataclasses.replace(fit, settings={**fit.settings, "formula": formula, "lm_formula": lm})
+
+
 STABLE_SUBSTEPS = 256  # the most RK4 substeps a start is given to find a finite residual
 
 
