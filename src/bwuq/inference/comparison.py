@@ -20,8 +20,8 @@ at its posterior's mode: bwuq.inference.laplace) on all the tests. Then:
   samples inside the 90 % band.
 
 The ranking is by elpd. Where the top two differ by less than :data:`SEPARATION` standard
-errors of their difference, the data cannot separate them and the simpler (fewer
-identified parameters) is named best.
+errors of their difference, the data cannot separate them, and the class named best is the
+simplest (fewest identified parameters) of those within that distance of the top.
 
 Examples
 --------
@@ -345,8 +345,25 @@ def _rank(results: list[ClassResult]):
     dse = [float(np.sqrt(top.size * np.var(top - np.array(r.elpd_i)))) for r in order]
     weights = [float(table.loc[r.name, "weight"]) for r in order]
     separated = d[1] >= SEPARATION * dse[1]
-    best = order[1] if not separated and order[1].n_parameters < order[0].n_parameters else order[0]
-    return order, d, dse, weights, best.name, separated
+    return order, d, dse, weights, _simplest(order, d, dse).name, separated
+
+
+def _simplest(order, d, dse):
+    """The class named best: the fewest identified parameters among those the data cannot
+    separate from the top (less than SEPARATION se of their difference below it; the higher
+    elpd among equals).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as C
+    >>> order = [C(name="pinched", n_parameters=9), C(name="asymmetric", n_parameters=7), C(name="boucwen", n_parameters=6)]
+    >>> _simplest(order, [0.0, 2.3, 3.5], [0.0, 4.0, 2.5]).name  # both within 2 se of the top
+    'boucwen'
+    >>> _simplest(order, [0.0, 2.3, 5.5], [0.0, 4.0, 2.5]).name  # boucwen 2.2 se below: separated
+    'asymmetric'
+    """
+    close = [r for r, di, si in zip(order, d, dse) if di == 0.0 or di < SEPARATION * si]
+    return min(close, key=lambda r: r.n_parameters)
 
 
 def _corrected(loo, elpd_i):
@@ -482,6 +499,12 @@ def sampled_normalised(fit):
         return dataclasses.replace(fit, settings={**fit.settings, "lm_formula": int(fit.settings.get("formula", 1))})
 
 
+def _identified(fit) -> int:
+    """The parameters the fit identified: its names but those held fixed (the asymmetric
+    class's beta2, beta3, beta4, beta6 by default, and any --fix)."""
+    return sum(k not in (fit.settings.get("fixed") or {}) for k in fit.names)
+
+
 def _parameters(fit) -> dict:
     return {k: {"value": float(getattr(fit.params, k)), "se": (float(fit.standard_errors[k])
                                                                if math.isfinite(fit.standard_errors[k]) else None)}
@@ -590,7 +613,7 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
     loo = _corrected(loo, elpd_i)
     return ClassResult(name, spec.title, loo.elpd, loo.se, tuple(elpd_i.tolist()), tuple(k.tolist()),
                        tuple(refitted), tuple(loto), fit.adequacy.get("chi2_per_dof"), _parameters(fit),
-                       len(fit.names), time.perf_counter() - t0, None if folder is None else str(folder), loo)
+                       _identified(fit), time.perf_counter() - t0, None if folder is None else str(folder), loo)
 
 
 @contextlib.contextmanager

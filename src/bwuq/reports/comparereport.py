@@ -44,7 +44,8 @@ def verdict(c) -> str:
     else:
         simpler = c.best if c.best != top.name else None
         text = (f"{head}: less than 2 se of their difference, so the data cannot separate them.")
-        best = (f" Best: {c.best}, the simpler of the two." if simpler else f" Best: {c.best}.")
+        best = (f" Best: {c.best}, the simplest of the classes within 2 se of the top." if simpler
+                else f" Best: {c.best}.")
     held = [f"{r.name} {_f(r.loto_nrmse)}" for r in c.classes if math.isfinite(r.loto_nrmse)]
     tail = f" Held-out NRMSE from rest: {', '.join(held)}." if held else ""
     approx = " Approximate (--fast: the Laplace approximation at each posterior's mode, not the chains)." \
