@@ -7,9 +7,7 @@ beside the harmonic residuals on the same records (N = 15, L = 256, at the subst
 discretisation check settles on), each against its plain-Python / NumPy oracle of
 tests/reference.py (the time-domain one's estimated from one record: it takes seconds);
 then the identification of series A in one process (target 15 s), by the default
-pipeline and with the time-domain residual; then the asymmetric class there, whose law is
-stiff just after each reversal (its residual at the check's substeps beside 64). Prints a
-Markdown table.
+pipeline and with the time-domain residual. Prints a Markdown table.
 """
 
 import os
@@ -81,32 +79,12 @@ def main():
                  "NumPy reference residual", best_of(lambda: reference.equation_residual(p, exp), repeat=3), None))
     rows.append(("identify series A, default pipeline (--viscous, offset auto), in this process", t_id,
                  "the same with the time-domain residual (--residual time)", t_time_id, 15.0))
-    rows += stiff_rows(exp, t_id)
 
     print_table(f"MR damper series A ({sizes})", rows)
     print(f"\npipeline: cost {fit.cost:.4g}, force-harmonic NRMSE 1-7 "
           f"{fit.adequacy['harmonic_nrmse']['pooled']:.4f}, substeps {s}; time-domain: cost {fit_t.cost:.4g}, "
           f"NRMSE 1-7 {fit_t.adequacy['harmonic_nrmse']['pooled']:.4f}")
     return 0
-
-
-def stiff_rows(exp, t_boucwen):
-    """The asymmetric class at its LM optimum on series A (a friction-like ridge: stiff just
-    after each reversal): its output residual + Jacobian at the substeps the discretisation
-    check settles on, the steps following the stiffness (numerics/template.rk4), beside the
-    same kernel at 64 substeps (what fixed RK4 steps needed there, and still 2 % off)."""
-    from bwuq.inference.fitting import identify_class
-    t0 = time.perf_counter()
-    fit = identify_class(exp, "asymmetric", viscous=True, offset=True)
-    t_fit = time.perf_counter() - t0
-    p, s = fit.params.to_array(), fit.settings["substeps"]
-    R, R64 = (Residual(exp, "output", substeps=k, model="asymmetric") for k in (s, 64))
-    off = np.linalg.norm(R(p) - R64(p)) / np.linalg.norm(R64(p))
-    return [(f"asymmetric class, output residual + Jacobian at its optimum, {s} substeps (the check's; "
-             f"{100 * off:.2f} % from 64's)", best_of(alternating(R.both, p), repeat=3),
-             "the same at 64 substeps", best_of(alternating(R64.both, p), repeat=3), None),
-            (f"identify series A with the asymmetric class (--viscous, one offset), cost {fit.cost:.4g}", t_fit,
-             "the default Bouc-Wen pipeline, above", t_boucwen, None)]
 
 
 if __name__ == "__main__":

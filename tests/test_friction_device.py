@@ -118,7 +118,6 @@ def test_identify_in_the_normalised_strengths_steps_in_the_parameters(fits):
         norm = bwuq.identify(exp, model="asymmetric", viscous=True, starts=[fit["asymmetric"].params],
                              formula="normalised")
     assert (norm.settings["formula"], norm.settings["lm_formula"]) == (3, 1)
-    assert norm.settings["substeps"] == fit["asymmetric"].settings["substeps"]
     assert norm.cost <= fit["asymmetric"].cost * (1 + 1e-4)  # LM crawls on along the ridge from there
     hardening = dataclasses.replace(fit["asymmetric"], params=norm.params.replace(gamma=-1e3))
     with pytest.raises(bwuq.ModelError, match="softening loops only"):

@@ -323,10 +323,9 @@ def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
     just after each reversal its rate is thousands of times stiffer than a sample, and RK4 at
     up to 1,024 fixed substeps did not settle (no held-out prediction of 4 of the 10 records).
     The transient's steps follow the stiffness (template.transient: split steps, linearly
-    implicit past 64 parts), and so do the shooting's (template.rk4): on 2 periods of 8 mm,
-    fixed RK4 at 8 substeps a sample blows up where these stay finite, the shooting's within
-    2e-4 of the z range of an independent Radau integration (rtol 1e-8, the law's own
-    Jacobian) there and the transient's within 1e-4 at 64."""
+    implicit past 64 parts): on 2 periods of 8 mm, fixed RK4 at 8 substeps a sample blows up
+    where these stay finite, and at 64 they are within 1e-4 of the z range of an independent
+    Radau integration (rtol 1e-8, the law's own Jacobian)."""
     from bwuq.numerics.generic import compiled
     from bwuq.response.simulation import drive
     from scipy.interpolate import make_interp_spline
@@ -344,17 +343,9 @@ def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
 
     ref = solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau", jac=lambda tt, y: law(tt, y)[1],
                     rtol=1e-8, atol=1e-8, t_eval=t, max_step=1 / 256).y[0]
-    h, y = 1 / (256 * 8), np.zeros(1)  # plain RK4 at 8 fixed substeps a sample
-    with np.errstate(all="ignore"):
-        for i in range(512 * 8):
-            k1 = law(i * h, y)[0]
-            k2 = law((i + 0.5) * h, y + 0.5 * h * k1)[0]
-            k3 = law((i + 0.5) * h, y + 0.5 * h * k2)[0]
-            y = y + h * (k1 + 2 * (k2 + k3) + law((i + 1) * h, y + h * k3)[0]) / 6
-    assert not np.isfinite(y[0]) and np.all(np.isfinite(transient(q, "displacement", t, x, substeps=8)[2]))
-    d, Y = drive(t, x, 8), np.empty((t.size, 1))  # the shooting's RK4 (periodic, transient_jac) follows it too
-    assert compiled(ASYM).rk4(p, d.u_half, d.ud_half, d.dt, 8, np.zeros(14), np.int64(0), Y,
-                              np.empty((0, 1, 1)), np.empty((0, 1, 12)))
-    assert np.abs(Y[:, 0] - ref).max() <= 2e-4 * np.ptp(ref)  # measured: 1.0e-4 at 8 substeps, 3.8e-7 at 64
+    d, Y = drive(t, x, 8), np.empty((t.size, 1))
+    fixed = compiled(ASYM).rk4(p, d.u_half, d.ud_half, d.dt, 8, np.zeros(14), np.int64(0), Y,
+                               np.empty((0, 1, 1)), np.empty((0, 1, 12)))
+    assert not fixed and np.all(np.isfinite(transient(q, "displacement", t, x, substeps=8)[2]))
     z = transient(q, "displacement", t, x, substeps=64)[2]
     assert np.abs(z - ref).max() <= 1e-4 * np.ptp(ref)

@@ -43,7 +43,7 @@ from .base import Model, Parameter, State
 from .boucwen.params import N_RANGE, z_max
 from .strengths import NORMALISED, StrengthCoordinates, StrengthForm, law_priors
 
-__all__ = ["MODEL", "OCTANTS", "SIGNS", "force", "rate", "strength_start", "strengths", "visits"]
+__all__ = ["MODEL", "OCTANTS", "SIGNS", "force", "rate", "stiff_substeps", "strength_start", "strengths", "visits"]
 
 TINY = 1e-300  # |z| is floored here before its logarithm
 # the sign products psi weighs, in parameter order beta1..beta6: (uses sgn xdot, sgn z, sgn x)
@@ -180,6 +180,23 @@ def _from_boucwen(s):
     return MODEL.params(b=s.b, alpha=s.alpha, beta1=s.beta, gamma=s.gamma, n=s.n, c=s.c, F0=s.F0)
 
 
+def stiff_substeps(exp, params) -> int:
+    """RK4 substeps a start needs: Bouc-Wen's rule (bwuq.models.boucwen.starts.rk4_substeps) at
+    the smaller of its strengths z_m+ and z_m- (the steeper saturation).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> q = MODEL.params(b=0.15, alpha=26.0, beta1=2.5e-12, gamma=2.5e-12, n=10.0, beta4=-1e-12)
+    >>> stiff_substeps(SimpleNamespace(amplitude=np.array([16.0]), L=256), q)
+    8
+    """
+    from .boucwen.starts import rk4_substeps
+    zm = strengths(params.to_array())
+    finite = [float(v[0]) for v in zm.values() if np.isfinite(v[0])]
+    return rk4_substeps(exp, params.n, params.alpha, min(finite)) if finite else 1
+
+
 def priors(exp, lm, formula: int = 1) -> dict:
     """Default priors of the class's own coordinates under ``formula`` (1 or normalised; c and
     F0 are the posterior's): bwuq.models.strengths.law_priors, with the asymmetric terms
@@ -264,6 +281,7 @@ MODEL = Model(
     force=force,
     starts=starts,
     runaway=runaway,
+    stiff=stiff_substeps,
     controls=("displacement", "force"),
     derive=strengths,
     report=REPORT,

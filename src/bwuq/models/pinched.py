@@ -140,6 +140,21 @@ def runaway(params, exp) -> bool:
             or not N_RANGE[0] <= params.n <= N_RANGE[1] or not 0.0 <= params.zeta1 < 1.0)
 
 
+def stiff_substeps(exp, params) -> int:
+    """RK4 substeps a start needs: Bouc-Wen's rule (bwuq.models.boucwen.starts.rk4_substeps) at
+    z_u (the pinch only slows zdot).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> q = MODEL.params(b=0.15, alpha=26.0, beta=2.5e-12, gamma=2.5e-12, n=10.0, zeta1=0.3, zeta2=2.0, q=0.2)
+    >>> stiff_substeps(SimpleNamespace(amplitude=np.array([16.0]), L=256), q)
+    8
+    """
+    from .boucwen.starts import rk4_substeps
+    return rk4_substeps(exp, params.n, params.alpha, z_max(params.alpha, params.beta, params.gamma, params.n))
+
+
 _SHAPE = "force_power_per_displacement"
 MODEL = Model(
     name="pinched",
@@ -165,6 +180,7 @@ MODEL = Model(
     force=force,
     starts=starts,
     runaway=runaway,
+    stiff=stiff_substeps,
     controls=("displacement", "force"),
     derive=lambda P: {"z_u": z_max(P[:, 1], P[:, 2], P[:, 3], P[:, 4])},
     trace="zeta1",

@@ -178,21 +178,14 @@ def resolved_gap(exp) -> float:
 
 
 def stiff_substeps(exp, params) -> int:
-    """RK4 substeps a start needs for the play: its rate's stiffness m xdot / gap within half
-    the stability limit of RK4 (2.8 / h) at the tests' peak velocity, for the play is stiff
-    wherever it is engaged, not only just after a reversal (the element's own stiffness there
-    the kernels' steps follow: bwuq.numerics.template.rk4).
-
-    Examples
-    --------
-    >>> from types import SimpleNamespace
-    >>> q = MODEL.params(b=0.1, alpha=1.0, beta1=0.5, gamma=0.5, n=1.0, gap=0.2)
-    >>> stiff_substeps(SimpleNamespace(amplitude=np.array([16.0]), L=256), q)
-    15
-    """
+    """RK4 substeps a start needs: the element's (asymmetric.stiff_substeps), and the play's:
+    its rate's stiffness m xdot / gap within half the stability limit of RK4 (2.8 / h) at the
+    tests' peak velocity."""
+    sub = asymmetric.stiff_substeps(exp, _element(params))
     if not params.gap > 0:
-        return 1
-    return int(np.ceil(2 * np.pi * np.max(exp.amplitude) * SHARPNESS / (params.gap * exp.L * 1.4)))
+        return sub
+    play = 2 * np.pi * np.max(exp.amplitude) * SHARPNESS / (params.gap * exp.L * 1.4)
+    return max(sub, int(np.ceil(play)))
 
 
 def priors(exp, lm, formula: int = 1) -> dict:

@@ -8,9 +8,7 @@ against the hand-tuned kernels of :mod:`bwuq.numerics.kernels`.
 Displacement control integrates ``w = (y, Psi, Sp)``: the S states, Psi = Phi - I with Phi =
 dy/dy(0) (S x S, row major; Psi' = J (I + Psi), so that the shooting's Phi(T) - I carries no
 cancellation: a direction the period map barely contracts keeps its digits) and Sp = dy/dp
-(S x P, row major); RK4 on it is the forward derivative of RK4 on y (in a step split past
-SPLIT parts, implicit Euler on the variational equations at the linearly implicit step's J:
-its derivative to first order, 4e-4 of the Jacobian on shared MR series A's asymmetric fit). Force control with a
+(S x P, row major); RK4 on it is the forward derivative of RK4 on y. Force control with a
 mass m > 0 (eq. 7) integrates the NU = 2 + S states ``u = (x, v, y)``, x' = v, m v' = F(t) -
 r(x, v, y), y' = rate(x, v, y), and their Phi (NU x NU, as Psi again) and Sp (NU x P) the
 same way (the ``*_mass`` kernels). Without a mass x is not given by an ODE for a general law:
@@ -100,11 +98,7 @@ def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
     """RK4 steps of size ``h`` over the half-step inputs X, XD from ``w`` (updated in
     place); every ``s``-th step (and the start) records y into Y, and Phi = I + Psi, Sp into
     Ph, Sp where ``level`` computes them. A ``w`` of NW + S entries sums the states' steps into
-    its last S (their change over the pass without the cancellation of y(T) - y(0)). The
-    steps follow the law's stiffness: where h times the row-sum norm of dy'/dy at the step's
-    start state, at its start input or (where xdot or x changes sign inside the step, or
-    xdot more than doubles: just past a reversal) its end input, exceeds STIFF (a friction-like law just after a reversal), or where its RK4
-    stages leave the law's range, the step is taken in parts (:func:`_split_w`). Returns
+    its last S (their change over the pass without the cancellation of y(T) - y(0)). Returns
     False where the state became non-finite."""
     n = S if level == 0 else (S + S * S if level == 1 else NW)
     acc = w.shape[0] >= NW + S
@@ -114,108 +108,26 @@ def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
     _record(w, S, level, 0, Y, Ph, Sp)
     for q in range(nsteps):
         deriv(p, X[2 * q], XD[2 * q], w, level, f, fy, fp, fu, k1)
-        rho = _row_norm(fy)
-        v0, v1 = XD[2 * q], XD[2 * q + 2]
-        if v0 * v1 <= 0.0 or abs(v1) > 2.0 * abs(v0) or X[2 * q] * X[2 * q + 2] <= 0.0:
-            # a reversal inside it, or just past one (xdot ~ 0 at its start), or x = 0: the law at its end input
-            rate(p, X[2 * q + 2], v1, w[:S], f, fy, fp, fu)
-            rho = max(rho, _row_norm(fy))
-        m, implicit = 1, False
-        if not h * rho <= STIFF:  # NaN too
-            parts = np.ceil(h * rho / STIFF)
-            m, implicit = (int(parts), False) if parts <= SPLIT else (SPLIT, True)
-        else:
-            for i in range(n):
-                tmp[i] = w[i] + 0.5 * h * k1[i]
-            deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, fu, k2)
-            for i in range(n):
-                tmp[i] = w[i] + 0.5 * h * k2[i]
-            deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, fu, k3)
-            for i in range(n):
-                tmp[i] = w[i] + h * k3[i]
-            deriv(p, X[2 * q + 2], XD[2 * q + 2], tmp, level, f, fy, fp, fu, k4)
-            for i in range(n):
-                tmp[i] = h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
-            for a in range(S):
-                if not np.isfinite(tmp[a]):  # the stages left the law's range: L-stable parts instead
-                    m, implicit = SPLIT, True
-        if m > 1:
-            _split_w(p, X, XD, q, h, m, implicit, w, level, n, acc, k1, f, fy, fp, fu, k2, k3, k4, tmp)
-        else:
-            for i in range(n):
-                w[i] += tmp[i]
-                if acc and i < S:
-                    w[NW + i] += tmp[i]
+        for i in range(n):
+            tmp[i] = w[i] + 0.5 * h * k1[i]
+        deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, fu, k2)
+        for i in range(n):
+            tmp[i] = w[i] + 0.5 * h * k2[i]
+        deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, fu, k3)
+        for i in range(n):
+            tmp[i] = w[i] + h * k3[i]
+        deriv(p, X[2 * q + 2], XD[2 * q + 2], tmp, level, f, fy, fp, fu, k4)
+        for i in range(n):
+            d = h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
+            w[i] += d
+            if acc and i < S:
+                w[NW + i] += d
         if (q + 1) % s == 0:
             _record(w, S, level, (q + 1) // s, Y, Ph, Sp)
     for a in range(S):
         if not np.isfinite(w[a]):
             return False
     return True
-
-
-@njit(**JIT)
-def _split_w(p, X, XD, q, h, m, implicit, w, level, n, acc, k1, f, fy, fp, fu, k2, k3, k4, tmp):
-    """Step q of :func:`rk4` on ``w`` (its first ``n`` entries; ``acc``: the states' change
-    summed into the last S) in ``m`` equal parts, the inputs inside by :func:`_drive_at`:
-    RK4 parts (the first from ``k1``, the rate at the step's start), or (``implicit``)
-    linearly implicit Euler parts, y += (I - h J)^-1 h f, with the sensitivities by implicit
-    Euler at that J, Phi <- (I - h J)^-1 Phi and Sp <- (I - h J)^-1 (Sp + h fp): L-stable, a
-    rate far stiffer than the step followed to its balance."""
-    hh = h / m
-    for r in range(m):
-        u0, u1 = r / m, (r + 1.0) / m
-        if implicit:
-            _implicit_part(p, _drive_at(X, q, u0), _drive_at(XD, q, u0), hh, w, level, acc, f, fy, fp, fu)
-            continue
-        um = 0.5 * (u0 + u1)
-        xm, xdm = _drive_at(X, q, um), _drive_at(XD, q, um)
-        if r > 0:
-            deriv(p, _drive_at(X, q, u0), _drive_at(XD, q, u0), w, level, f, fy, fp, fu, k1)
-        for i in range(n):
-            tmp[i] = w[i] + 0.5 * hh * k1[i]
-        deriv(p, xm, xdm, tmp, level, f, fy, fp, fu, k2)
-        for i in range(n):
-            tmp[i] = w[i] + 0.5 * hh * k2[i]
-        deriv(p, xm, xdm, tmp, level, f, fy, fp, fu, k3)
-        for i in range(n):
-            tmp[i] = w[i] + hh * k3[i]
-        deriv(p, _drive_at(X, q, u1), _drive_at(XD, q, u1), tmp, level, f, fy, fp, fu, k4)
-        for i in range(n):
-            d = hh * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
-            w[i] += d
-            if acc and i < S:
-                w[NW + i] += d
-
-
-@njit(**JIT)
-def _implicit_part(p, x, xd, hh, w, level, acc, f, fy, fp, fu):
-    """One linearly implicit Euler part of :func:`_split_w` at the input x, xd."""
-    rate(p, x, xd, w[:S], f, fy, fp, fu)
-    A = np.empty((S, S))
-    cols = 1 + (S if level >= 1 else 0) + (NPm if level >= 2 else 0)
-    B = np.empty((S, cols))
-    for a in range(S):
-        B[a, 0] = hh * f[a]
-        for b in range(S):
-            A[a, b] = (1.0 if a == b else 0.0) - hh * fy[a, b]
-            if level >= 1:
-                B[a, 1 + b] = w[S + a * S + b] + (1.0 if a == b else 0.0)
-        if level >= 2:
-            for k in range(NPm):
-                B[a, 1 + S + k] = w[S + S * S + a * NPm + k] + hh * fp[a, k]
-    D = solve(A, B)
-    for a in range(S):
-        w[a] += D[a, 0]
-        if acc:
-            w[NW + a] += D[a, 0]
-        if level >= 1:
-            for b in range(S):
-                w[S + a * S + b] = D[a, 1 + b] - (1.0 if a == b else 0.0)
-        if level >= 2:
-            for k in range(NPm):
-                w[S + S * S + a * NPm + k] = D[a, 1 + S + k]
-
 
 @njit(**JIT)
 def _record(w, n, level, i, Y, Ph, Sp):
