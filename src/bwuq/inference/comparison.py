@@ -345,7 +345,8 @@ def _rank(results: list[ClassResult]):
     dse = [float(np.sqrt(top.size * np.var(top - np.array(r.elpd_i)))) for r in order]
     weights = [float(table.loc[r.name, "weight"]) for r in order]
     separated = d[1] >= SEPARATION * dse[1]
-    return order, d, dse, weights, _simplest(order, d, dse).name, separated
+    best = order[0] if separated else _simplest(order, d, dse)  # the top two separated: the top
+    return order, d, dse, weights, best.name, separated
 
 
 def _simplest(order, d, dse):
