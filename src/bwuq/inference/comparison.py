@@ -497,7 +497,7 @@ def sampled_normalised(fit):
     try:
         return in_form(fit, FORMULA_NAMES["normalised"])
     except ModelError:  # no normalised form, or not a softening loop: sampled in the LM's coordinates
-        return dataclasses.replace(fit, settings={**fit.settings, "lm_formula": int(fit.settings.get("formula", 1))})
+        return in_form(fit, int(fit.settings.get("formula", 1)))
 
 
 def _identified(fit) -> int:
