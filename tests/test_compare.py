@@ -237,3 +237,23 @@ def test_a_fold_from_the_full_laplace_matches_the_folds_own_laplace(rig):
         mine = dataclasses.replace(src, params=params, delta=np.exp(thetas[:, k]))
         theirs = posterior_source(own.datatree, exp.control, exp.mass, 10 ** 9, 0, "fold")
         assert fold_elpd(exp, j, fit, mine) == pytest.approx(fold_elpd(exp, j, fit, theirs), abs=0.5)
+
+
+def test_importance_weights_turn_a_too_wide_approximation_into_the_folds_predictive_density():
+    """--fast scores a held-out test by draws of a Laplace approximation of its fold's
+    posterior, weighted by their importance ratios (comparison._laplace_folds). A fold
+    posterior N(0, 1), a held-out y = 3 ~ N(theta, 1): p(y | the others) = N(3; 0, 2). Draws of
+    an approximation three times too wide give it back within 0.05 when weighted; unweighted
+    they overstate it by 1.0 (N(3; 0, 10): the wide draws that happen to fit y)."""
+    from scipy import stats
+    from bwuq.inference.comparison import importance_log_weights
+    rng = np.random.default_rng(5)
+    t = 3.0 * rng.normal(size=4000)
+    ll = stats.norm.logpdf(3.0, loc=t)
+    exact = stats.norm.logpdf(3.0, scale=np.sqrt(2.0))
+    lw, k = importance_log_weights(stats.norm.logpdf(t), stats.norm.logpdf(t, scale=3.0))
+    assert k < 0.7
+    assert abs(logmeanexp(ll + lw) + np.log(t.size) - exact) < 0.05
+    assert logmeanexp(ll) - exact > 0.8  # unweighted: too optimistic
+    _, k_narrow = importance_log_weights(stats.norm.logpdf(t, scale=9.0), stats.norm.logpdf(t, scale=3.0))
+    assert k_narrow > 0.7  # an approximation too narrow is flagged

@@ -91,7 +91,9 @@ def noise_model(exp, kind: str, residual=None) -> NoiseModel:
     gives the record lengths): the per-sample noise of the output from period to period.
     Discrepancy scale: Y_j^2 / (N + 1/2) per component, Y_j^2 per sample (Y the output
     amplitude), so that delta is an r.m.s. relative to Y in both. A noise below NOISE_FLOOR
-    of Y is not known (noise-free simulated records: their scatter is rounding).
+    of Y is not known (noise-free simulated records: their scatter is rounding). The DC
+    entry of a test whose sensor zero was measured at rest and subtracted also carries that
+    zero's error (:func:`zero_variance`): its c is 2 + 4 se^2 / s^2 (harmonic residuals).
     """
     Y2 = output_amplitude(exp) ** 2
     periods = np.maximum(exp.n_periods - 1, 0)
@@ -114,8 +116,38 @@ def noise_model(exp, kind: str, residual=None) -> NoiseModel:
             s2, known = np.zeros(exp.M), np.zeros(exp.M, dtype=bool)
         d = Y2 / (exp.N + 0.5)
     known = known & (np.sqrt(np.where(known, s2, 0.0)) > NOISE_FLOOR * np.sqrt(Y2))
+    if kind != "time":  # the DC entry's c_j = 2 + (what the subtracted sensor zero adds) / s_j^2
+        K = 2 * exp.N + 1
+        c = c.reshape(exp.M, K).copy()
+        c[:, 0] += np.where(known, zero_variance(exp) / np.where(known, s2, 1.0), 0.0)
+        c = c.ravel()
     return NoiseModel(rows, c, np.where(known, s2, 1.0), known, d, np.where(known, nu, 0.0),
                       tuple("periods" if k else "" for k in known))
+
+
+def zero_variance(exp) -> np.ndarray:
+    """(M,) the variance the sensor zero measured at rest and subtracted (its standard error
+    se_j, bwuq.data.conditioning.mean_standard_error) adds to test j's DC output harmonic,
+    twice the mean: 4 se_j^2 under displacement control (the zero is the force's; 0 where none
+    was measured, and under force control, where the output is the displacement). The
+    period-to-period scatter cannot see it: it is one error shared by every period of the
+    record (with 0.5 s at rest before 4 periods it is 6-8 times the scatter's DC variance).
+
+    Examples
+    --------
+    >>> from bwuq.models.boucwen import SET1
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> exp = sine_experiment(SET1, "displacement", [(3.0, 1.0)], N=3, L=64)
+    >>> zero_variance(exp)  # no zero measured at rest
+    array([0.])
+    >>> import dataclasses
+    >>> float(zero_variance(dataclasses.replace(exp, zeros=np.array([[0.2, 0.01]])))[0])
+    0.0004
+    """
+    if exp.zeros is None or exp.control != "displacement":
+        return np.zeros(exp.M)
+    se = np.asarray(exp.zeros, dtype=float)[:, 1]
+    return np.where(np.isfinite(exp.zeros[:, 0]) & np.isfinite(se), 4.0 * se ** 2, 0.0)
 
 
 def misfit_discrepancy(r2, noise: NoiseModel) -> float:

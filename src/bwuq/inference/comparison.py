@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", "compare", "finite", "fold_elpd",
-           "fold_log_weights", "logmeanexp", "psis_loo", "loglik_per_test", "stored_laplace", "unzeroed"]
+           "fold_log_weights", "importance_log_weights", "logmeanexp", "psis_loo", "loglik_per_test", "stored_laplace", "unzeroed"]
 
 K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
@@ -155,8 +155,12 @@ def fold_log_weights(dt) -> np.ndarray:
     >>> lw = fold_log_weights(dt)
     >>> lw.shape, bool(np.allclose(np.exp(lw), 1 / 200))
     ((3, 200), True)
+    >>> ll[..., 0] = -0.5 * np.random.default_rng(0).normal(size=(2, 100)) ** 2
+    >>> lw = fold_log_weights(az.from_dict({"posterior": {"a": np.zeros((2, 100))}, "log_likelihood": {"F": ll}},
+    ...                                    dims={"F": ["test"]}))
+    >>> bool(np.corrcoef(lw[0], -ll[..., 0].ravel())[0, 1] > 0.99)  # 1 / p(y_0 | theta): the worse fits weigh more
+    True
     """
-    from arviz_stats.base import array_stats
     ll = loglik_per_test(dt)
     M = ll.shape[-1]
     log_r = -ll.reshape(-1, M).T
@@ -164,22 +168,17 @@ def fold_log_weights(dt) -> np.ndarray:
     if densities is not None:
         log_p, log_q = densities
         log_r = log_r + (log_p - log_q)[None, :]
-    lw = np.zeros_like(log_r)  # a test whose ratios are all alike (psislw refuses it): equal weights
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for j, r in enumerate(log_r):
-            if np.ptp(r) > 0:
-                lw[j] = array_stats.psislw(r - r.max(), 1.0, axis=-1)[0]
-    return lw - logmeanexp(lw, axis=1)[:, None] - math.log(lw.shape[1])
+    return np.array([importance_log_weights(r, np.zeros_like(r))[0] for r in log_r])
 
 
-def fold_elpd(exp, i: int, fit_full, src) -> float:
+def fold_elpd(exp, i: int, fit_full, src, log_weights=None) -> float:
     """The exact log predictive density of test ``i`` given the other tests: the mean over
     the draws of ``src`` (a prediction source of the posterior of the fold without test i:
     bwuq.response.prediction.posterior_source) of test i's likelihood, the same density as
     the full posterior's ``log_likelihood`` (its noise, the draw's discrepancy, its offset
     integrated out where it has one of its own; a sampled noise scale of test i at its LM
-    residual level)."""
+    residual level). ``log_weights`` (draws,), normalised: a weighted mean instead (draws of
+    an approximation, weighted by their importance ratios: :func:`importance_log_weights`)."""
     from ..models import get
     from ..pipeline import log_posterior
     offsets = {0: fit_full.test_offsets[i]} if i in fit_full.test_offsets else {}
@@ -188,8 +187,41 @@ def fold_elpd(exp, i: int, fit_full, src) -> float:
     rows = [single.coords.from_params(spec.params(p), None, offsets) for p in src.params]
     extra = np.column_stack([np.log(src.delta)] + [np.full(len(rows), v) for v in single.log_s_lm])
     ll = single.log_likelihood_pointwise(np.column_stack([np.array(rows), extra]))
-    ll = ll.reshape(ll.shape[0], -1).sum(axis=1)
-    return float(logmeanexp(np.where(np.isfinite(ll), ll, -np.inf)))  # a draw that cannot simulate it: density 0
+    ll = np.where(np.isfinite(ll := ll.reshape(ll.shape[0], -1).sum(axis=1)), ll, -np.inf)  # cannot simulate: 0
+    if log_weights is None:
+        return float(logmeanexp(ll))
+    return float(logmeanexp(ll + log_weights) + math.log(ll.size))
+
+
+def importance_log_weights(log_p, log_q) -> tuple[np.ndarray, float]:
+    """(normalised log weights, Pareto k) of draws of an approximation q of the density p:
+    the ratios p / q, Pareto-smoothed (arviz_stats' psislw). A k above K_MAX says that q is
+    too far from p for the weighted means to be trusted.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> t = rng.normal(size=2000)  # draws of q = N(0, 1) for p = N(0, 1.2^2): weights near 1
+    >>> lw, k = importance_log_weights(-0.5 * (t / 1.2) ** 2, -0.5 * t ** 2)
+    >>> bool(np.isclose(np.exp(lw).sum(), 1.0)), bool(k < 0.7)
+    (True, True)
+    >>> _, k = importance_log_weights(-0.5 * (t / 3.0) ** 2, -0.5 * t ** 2)  # q far too narrow
+    >>> bool(k > 0.7)
+    True
+    """
+    from arviz_stats.base import array_stats
+    log_r = np.where(np.isfinite(log_p), np.asarray(log_p, dtype=float) - np.asarray(log_q, dtype=float), -np.inf)
+    finite = np.isfinite(log_r)
+    if not finite.any():  # no draw inside p: nothing to weight, and no estimate to trust
+        return np.full(log_r.size, -math.log(log_r.size)), math.inf
+    lw, k = np.where(finite, log_r - log_r[finite].max(), -np.inf), 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:  # psislw takes minus the log ratios (as a log-likelihood: its weights are exp(-input))
+            lw, k = array_stats.psislw(-lw, 1.0, axis=-1)
+        except ValueError:  # a tail of equal ratios (psislw refuses it): bounded weights, kept as they are
+            pass
+    return lw - logmeanexp(lw) - math.log(lw.size), float(k)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -218,6 +250,13 @@ class ClassResult:
         """The held-out NRMSE averaged over the tests."""
         v = [r["nrmse"] for r in self.loto if r.get("nrmse") is not None]
         return float(np.mean(v)) if v else math.nan
+
+    @property
+    def laplace_k_max(self) -> float:
+        """The largest Pareto k of the importance weights of the folds found from the Laplace
+        approximation (--fast), NaN where there are none: above K_MAX their elpd is unreliable."""
+        v = [r["laplace_k"] for r in self.loto if r.get("laplace_k") is not None]
+        return float(max(v)) if v else math.nan
 
     @property
     def loto_coverage(self) -> float:
@@ -278,7 +317,7 @@ class Comparison:
         models = []
         for c, d, s, w in zip(self.classes, self.d_elpd, self.dse, self.weights):
             models.append({"name": c.name, "elpd_loo": num(c.elpd), "se": num(c.se), "d_elpd": num(d), "dse": num(s),
-                           "weight": num(w), "pareto_k_max": num(max(c.pareto_k)),
+                           "weight": num(w), "pareto_k_max": num(max(c.pareto_k)), "laplace_k_max": num(c.laplace_k_max),
                            "loto_nrmse": num(c.loto_nrmse), "loto_coverage": num(c.loto_coverage),
                            "chi2_per_dof": num(c.chi2_per_dof), "parameters": c.parameters,
                            "seconds": num(c.seconds), "title": c.title, "n_parameters": c.n_parameters,
@@ -540,9 +579,16 @@ def _fold(exp, j: int, name: str, run: Run, fit):
 
 
 def _laplace_folds(exp, fit, post, todo, run: Run, src) -> dict:
-    """--fast: {j: (exact held-out elpd, prediction source, None)} of the folds ``todo``
-    whose posterior without test j has a Laplace approximation found from the full one
-    (bwuq.inference.laplace.leave_out: no LM refit); the others are left out of it (refitted)."""
+    """--fast: {j: (held-out elpd, prediction source, None, k)} of the folds ``todo`` whose
+    posterior without test j has a Laplace approximation found from the full one
+    (bwuq.inference.laplace.leave_out: no LM refit); the others are left out of it (refitted).
+    The elpd is the mean of test j's likelihood over the approximation's draws weighted by
+    their importance ratios to the fold's posterior (:func:`importance_log_weights`), as the
+    full posterior's PSIS-LOO weights its Laplace draws; k is those weights' Pareto k (above
+    K_MAX: the approximation is poor, and so is the estimate). Unweighted, a Laplace
+    approximation far wider than its posterior (a class whose extra terms the records do not
+    identify) scores the held-out test by the draws that happen to fit it best: on records of
+    the symmetric class, pinched's folds gained 0.3-0.9 each over Bouc-Wen's that way."""
     from ..pipeline import log_posterior
     from .laplace import draw_inside, leave_out
     stored = stored_laplace(post.datatree)
@@ -559,12 +605,14 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src) -> dict:
         thetas, _ = draw_inside(fold, run.draws, np.random.default_rng([run.seed, 11, j]), logpost.log_priors)
         if thetas.shape[0] < run.draws // 4:
             continue
+        log_p = np.delete(logpost.test_terms(thetas), 1 + j, axis=1).sum(axis=1)
+        lw, pareto = importance_log_weights(log_p, fold.logpdf(thetas))
         params = np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, : logpost.n_model]
         delta = np.exp(thetas[:, k]) if logpost.discrepancy else None
         every = dataclasses.replace(src, params=params, delta=delta, path="fold")
         head = dataclasses.replace(every, params=params[:PREDICT_DRAWS],
                                    delta=None if delta is None else delta[:PREDICT_DRAWS])
-        out[j] = (fold_elpd(exp, j, fit, every), head, None)
+        out[j] = (fold_elpd(exp, j, fit, every, lw), head, None, pareto)
     return out
 
 
@@ -599,7 +647,7 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
     updated = _laplace_folds(exp, fit, post, todo, run, src) if run.fast and not run.refit else {}
     folds = {**updated, **_folds(exp, [j for j in todo if j not in updated], name, run, fit, pool)}
     for j in range(exp.M):
-        elpd_j, fold_src, error = folds.get(j, (None, None, None))
+        elpd_j, fold_src, error, *fold_k = folds.get(j, (None, None, None))
         if error is not None:  # its PSIS estimate kept, and said
             failed[j] = error
         elif fold_src is not None:
@@ -610,7 +658,8 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
                 w = np.exp(lw[j] - lw[j].max())
                 fold_src = _resampled(src, w / w.sum(), PREDICT_DRAWS, rng)
             how = "laplace" if j in updated else ("refit" if j in refitted else "psis")
-            loto.append({**_loto(exp, j, fold_src), "fold": how, **({"refit_error": failed[j]} if j in failed else {})})
+            loto.append({**_loto(exp, j, fold_src), "fold": how, **({"refit_error": failed[j]} if j in failed else {}),
+                         **({"laplace_k": fold_k[0]} if fold_k else {})})
     loo = _corrected(loo, elpd_i)
     return ClassResult(name, spec.title, loo.elpd, loo.se, tuple(elpd_i.tolist()), tuple(k.tolist()),
                        tuple(refitted), tuple(loto), fit.adequacy.get("chi2_per_dof"), _parameters(fit),

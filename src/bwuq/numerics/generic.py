@@ -38,8 +38,13 @@ def kernel_dir() -> Path:
 
     Examples
     --------
-    >>> kernel_dir().name
-    'kernels'
+    >>> saved = os.environ.pop("BWUQ_KERNEL_DIR", None)
+    >>> kernel_dir().parts[-2:]
+    ('bwuq', 'kernels')
+    >>> os.environ["BWUQ_KERNEL_DIR"] = "/tmp/k"
+    >>> kernel_dir()
+    PosixPath('/tmp/k')
+    >>> _ = os.environ.pop("BWUQ_KERNEL_DIR") if saved is None else os.environ.update(BWUQ_KERNEL_DIR=saved)
     """
     given = os.environ.get("BWUQ_KERNEL_DIR")
     if given:

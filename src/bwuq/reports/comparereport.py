@@ -50,6 +50,11 @@ def verdict(c) -> str:
     tail = f" Held-out NRMSE from rest: {', '.join(held)}." if held else ""
     approx = " Approximate (--fast: the Laplace approximation at each posterior's mode, not the chains)." \
         if c.fast else ""
+    from ..inference.comparison import K_MAX
+    poor = [f"{r.name} (k up to {r.laplace_k_max:.1f})" for r in c.classes if r.laplace_k_max > K_MAX]
+    if poor:
+        approx += (f" The Laplace approximation is poor for the folds of {', '.join(poor)}: their importance "
+                   f"weights' Pareto k exceeds {K_MAX}, so their elpd is unreliable; run without --fast.")
     failed = "".join(f" {m} could not be compared: {e}." for m, e in c.failed.items())
     return text + best + tail + approx + failed
 
