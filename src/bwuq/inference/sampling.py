@@ -431,18 +431,41 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Setting
     return emcee.backends.HDFBackend(str(path), read_only=True)
 
 
-def _expected_steps(backend, settings: Settings) -> int:
-    """The progress bar's length: a fixed --steps, else the steps expected to convergence
-    (TAU_MULTIPLE autocorrelation times, as far as the chain so far can tell; at least
-    min_steps, at most max_steps)."""
+def expected_steps(backend, settings: Settings) -> tuple[int, float]:
+    """(the progress bar's length, the largest autocorrelation time so far or NaN): a fixed
+    --steps, else the steps expected to convergence (TAU_MULTIPLE autocorrelation times, as
+    far as the chain so far can tell; at least min_steps, at most max_steps), and never
+    below the next convergence check once the chain has passed that estimate (R-hat not yet
+    met): a bar whose total is behind its count shows no total and no ETA.
+
+    Examples
+    --------
+    >>> import emcee
+    >>> backend = emcee.backends.Backend()
+    >>> sampler = emcee.EnsembleSampler(8, 1, lambda x: -0.5 * float(x[0]) ** 2, backend=backend)
+    >>> _ = sampler.run_mcmc(np.random.default_rng(0).normal(size=(8, 1)), 3000, progress=False)
+    >>> expected_steps(backend, Settings(min_steps=100, chunk=100))[0]  # past 50 tau: the next check
+    3100
+    >>> expected_steps(backend, Settings(steps=400))
+    (400, nan)
+    """
     if settings.steps is not None:
-        return settings.steps
-    expected = settings.min_steps
+        return settings.steps, math.nan
+    expected, tau_max = settings.min_steps, math.nan
     if backend.iteration >= settings.chunk:
         tau = autocorr_time(backend)
         if np.all(np.isfinite(tau)):
-            expected = max(expected, int(math.ceil(TAU_MULTIPLE * float(np.max(tau)))), backend.iteration)
-    return int(min(expected, settings.max_steps))
+            tau_max = float(np.max(tau))
+            expected = max(expected, int(math.ceil(TAU_MULTIPLE * tau_max)))
+    if backend.iteration >= expected:
+        expected = backend.iteration + settings.chunk - backend.iteration % settings.chunk
+    return int(min(expected, settings.max_steps)), tau_max
+
+
+def _describe(bar, tau_max: float) -> None:
+    """The bar's note: the autocorrelation time its total is TAU_MULTIPLE times."""
+    if math.isfinite(tau_max):
+        bar.set_postfix_str(f"tau {tau_max:.0f} steps, converged at ~{TAU_MULTIPLE:g} tau", refresh=False)
 
 
 def _sample(logpost, backend, initial, settings: Settings) -> None:
@@ -460,10 +483,11 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
                                             moves=moves())
             sampler.log_prob_fn = fn  # emcee's wrapper prints a 30-line dump on any exception
             total = settings.steps if settings.steps is not None else settings.max_steps
-            bar = tqdm(total=_expected_steps(backend, settings), initial=backend.iteration, desc="sampling",
-                       unit="step",
+            expected, tau_max = expected_steps(backend, settings)
+            bar = tqdm(total=expected, initial=backend.iteration, desc="sampling", unit="step",
                        disable=not settings.progress, file=sys.stderr,
                        mininterval=0.1 if sys.stderr.isatty() else 5.0)  # logs get a line every 5 s
+            _describe(bar, tau_max)
             while backend.iteration < total and not stop.hit:
                 if settings.steps is None and backend.iteration >= settings.min_steps and converged(backend):
                     break
@@ -473,7 +497,8 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
                     if stop.hit:
                         break
                 backend.flush()
-                bar.total = _expected_steps(backend, settings)
+                bar.total, tau_max = expected_steps(backend, settings)
+                _describe(bar, tau_max)
                 bar.refresh()
             bar.close()
         if stop.hit:
