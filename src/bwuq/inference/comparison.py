@@ -566,15 +566,19 @@ def _refit(exp, j: int, name: str, run: Run, fit):
 
 def _fold(exp, j: int, name: str, run: Run, fit):
     """Test ``j`` refitted out: (its exact held-out elpd, the fold's posterior source for the
-    prediction from rest, None), or (None, None, the reason it could not be)."""
+    prediction from rest, None), or (None, None, the reason it could not be). Draws of a
+    Laplace approximation (--fast --refit-folds) are weighted by their importance ratios, as
+    :func:`_laplace_folds` weights its own."""
     from ..errors import BwuqError
     from ..response.prediction import posterior_source
     try:
         fold = _refit(exp, j, name, run, fit)
     except BwuqError as e:
         return None, None, str(e)
-    every = posterior_source(fold.datatree, exp.control, exp.mass, ALL_DRAWS, 0, "fold")
-    return (fold_elpd(exp, j, fit, every),
+    every = posterior_source(fold.datatree, exp.control, exp.mass, ALL_DRAWS, 0, "fold")  # every draw, in order
+    densities = _laplace_densities(fold.datatree)  # --fast --refit-folds: the fold's own Laplace draws, weighted
+    lw = None if densities is None else importance_log_weights(*densities)[0]
+    return (fold_elpd(exp, j, fit, every, lw),
             posterior_source(fold.datatree, exp.control, exp.mass, PREDICT_DRAWS, run.seed, name), None)
 
 
