@@ -188,6 +188,22 @@ def test_fast_folds_refitted_in_two_processes_give_the_same_figures(rig):
         assert [t["nrmse"] for t in a.loto] == pytest.approx([t["nrmse"] for t in b.loto], abs=1e-12)
 
 
+def test_fast_folds_from_the_full_laplace_in_two_processes_give_the_same_figures(rig):
+    """--fast --workers 2 finds the held-out folds from the full Laplace approximation in two
+    spawned processes: each test's elpd, its importance weights' Pareto k and the held-out
+    predictions equal those found in this process."""
+    from bwuq.pipeline import compare
+    _, exp = rig
+    one, two = (compare(exp, ["boucwen"], fast=True, seed=5, workers=w, progress=False) for w in (1, 2))
+    a, b = one.classes[0], two.classes[0]
+    found = [j for j, t in enumerate(a.loto) if t["fold"] == "laplace"]
+    assert len(found) >= 2  # the pool is used from two folds on
+    assert [t.get("laplace_k") for t in a.loto] == pytest.approx([t.get("laplace_k") for t in b.loto], abs=1e-12)
+    assert all(np.isfinite(a.loto[j]["laplace_k"]) for j in found)
+    assert np.allclose(a.elpd_i, b.elpd_i, rtol=0, atol=1e-9)
+    assert [t["nrmse"] for t in a.loto] == pytest.approx([t["nrmse"] for t in b.loto], abs=1e-12)
+
+
 def test_a_held_out_record_without_a_measured_zero_is_scored_up_to_it(rig):
     """A test whose record did not start at rest has no sensor zero the others can tell: its
     held-out prediction is moved by the mean of measured - predicted (reported as its

@@ -52,7 +52,7 @@ def fits(tmp_path_factory):
 def test_the_asymmetric_class_finds_the_strength_in_each_direction(fits):
     """The symmetric fit splits the two strengths (20 and 14 kN) and misses the loops by far
     more than their noise; the generalised Bouc-Wen finds each strength within 4 % and fits
-    the loops far closer (chi2/dof 16 against 1,200, its held terms' directions not removed
+    the loops far closer (chi2/dof 15 against 201, its held terms' directions not removed
     from the test: the slack is what is left)."""
     _, fit = fits
     sym, asym = fit["boucwen"], fit["asymmetric"]
@@ -60,7 +60,9 @@ def test_the_asymmetric_class_finds_the_strength_in_each_direction(fits):
     assert z["z_m_plus"] == pytest.approx(DEVICE.f_pos, rel=0.04) and z["z_m_minus"] == pytest.approx(DEVICE.f_neg,
                                                                                                       rel=0.04), z
     assert (DEVICE.f_neg < sym.params.z_m < DEVICE.f_pos)
-    assert asym.adequacy["chi2_per_dof"] < 30 < 30 * 30 < sym.adequacy["chi2_per_dof"]
+    # measured: 15.2 against 200.8 (over 900 before the DC force harmonic's variance held the
+    # error of the zero measured at rest: the symmetric fit's misfit is mostly that harmonic)
+    assert asym.adequacy["chi2_per_dof"] < 30 and sym.adequacy["chi2_per_dof"] > max(100, 8 * asym.adequacy["chi2_per_dof"])
 
 
 @pytest.fixture(scope="module")

@@ -582,7 +582,7 @@ def _fold(exp, j: int, name: str, run: Run, fit):
             posterior_source(fold.datatree, exp.control, exp.mass, PREDICT_DRAWS, run.seed, name), None)
 
 
-def _laplace_folds(exp, fit, post, todo, run: Run, src) -> dict:
+def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     """--fast: {j: (held-out elpd, prediction source, None, k)} of the folds ``todo`` whose
     posterior without test j has a Laplace approximation found from the full one
     (bwuq.inference.laplace.leave_out: no LM refit); the others are left out of it (refitted).
@@ -594,30 +594,38 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src) -> dict:
     identify) scores the held-out test by the draws that happen to fit it best: on records of
     the symmetric class, pinched's folds gained 0.3-0.9 each over Bouc-Wen's that way."""
     from ..pipeline import log_posterior
-    from .laplace import draw_inside, leave_out
+    from .laplace import leave_out
     stored = stored_laplace(post.datatree)
     if stored is None or stored[0].scale is None or not todo:
         return {}
     logpost = log_posterior(exp, fit, "output", True, None)
+    approx = leave_out(logpost.test_terms, stored[0], [1 + j for j in todo])  # one stencil for every fold
+    jobs = {j: approx[1 + j] for j in todo if not isinstance(approx[1 + j], Exception)}
+    if pool is None or len(jobs) < 2:
+        done = {j: _laplace_fold(exp, fit, logpost, fold, j, run, src) for j, fold in jobs.items()}
+    else:  # each fold's draws are evaluated on every test: the folds side by side
+        futures = {j: pool.submit(_laplace_fold, exp, fit, logpost, fold, j, run, src) for j, fold in jobs.items()}
+        done = {j: f.result() for j, f in futures.items()}
+    return {j: r for j, r in done.items() if r is not None}
+
+
+def _laplace_fold(exp, fit, logpost, fold, j: int, run: Run, src):
+    """One fold of :func:`_laplace_folds` from its Laplace approximation ``fold``: (held-out
+    elpd, prediction source, None, Pareto k), or None where too few of its draws are inside
+    the priors."""
+    from .laplace import draw_inside
     k = len(logpost.names)
-    approx = leave_out(logpost.test_terms, stored[0], [1 + j for j in todo])
-    out = {}
-    for j in todo:
-        fold = approx[1 + j]
-        if isinstance(fold, Exception):
-            continue
-        thetas, _ = draw_inside(fold, run.draws, np.random.default_rng([run.seed, 11, j]), logpost.log_priors)
-        if thetas.shape[0] < run.draws // 4:
-            continue
-        log_p = np.delete(logpost.test_terms(thetas), 1 + j, axis=1).sum(axis=1)
-        lw, pareto = importance_log_weights(log_p, fold.logpdf(thetas))
-        params = np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, : logpost.n_model]
-        delta = np.exp(thetas[:, k]) if logpost.discrepancy else None
-        every = dataclasses.replace(src, params=params, delta=delta, path="fold")
-        head = dataclasses.replace(every, params=params[:PREDICT_DRAWS],
-                                   delta=None if delta is None else delta[:PREDICT_DRAWS])
-        out[j] = (fold_elpd(exp, j, fit, every, lw), head, None, pareto)
-    return out
+    thetas, _ = draw_inside(fold, run.draws, np.random.default_rng([run.seed, 11, j]), logpost.log_priors)
+    if thetas.shape[0] < run.draws // 4:
+        return None
+    log_p = np.delete(logpost.test_terms(thetas), 1 + j, axis=1).sum(axis=1)
+    lw, pareto = importance_log_weights(log_p, fold.logpdf(thetas))
+    params = np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, : logpost.n_model]
+    delta = np.exp(thetas[:, k]) if logpost.discrepancy else None
+    every = dataclasses.replace(src, params=params, delta=delta, path="fold")
+    head = dataclasses.replace(every, params=params[:PREDICT_DRAWS],
+                               delta=None if delta is None else delta[:PREDICT_DRAWS])
+    return fold_elpd(exp, j, fit, every, lw), head, None, pareto
 
 
 def _folds(exp, todo, name: str, run: Run, fit, pool=None) -> dict:
@@ -648,7 +656,7 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
     rng = np.random.default_rng([run.seed, 7])
     refitted, loto, failed = [], [], {}
     todo = [j for j in range(exp.M) if k[j] > K_MAX and exp.M > 1]
-    updated = _laplace_folds(exp, fit, post, todo, run, src) if run.fast and not run.refit else {}
+    updated = _laplace_folds(exp, fit, post, todo, run, src, pool) if run.fast and not run.refit else {}
     folds = {**updated, **_folds(exp, [j for j in todo if j not in updated], name, run, fit, pool)}
     for j in range(exp.M):
         elpd_j, fold_src, error, *fold_k = folds.get(j, (None, None, None))
@@ -672,10 +680,10 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
 
 @contextlib.contextmanager
 def _fold_pool(run: Run):
-    """``run.workers`` processes for the refitted folds under --fast --refit-folds (None
-    otherwise: the chains have their own workers, and the Laplace folds are found in this
-    process), each with one numba / BLAS thread."""
-    if not (run.fast and run.refit and run.workers > 1):
+    """``run.workers`` processes for the held-out folds under --fast, found from the full
+    Laplace approximation or refitted (None otherwise: the chains have their own workers),
+    each with one numba / BLAS thread."""
+    if not (run.fast and run.workers > 1):
         yield None
         return
     import multiprocessing
