@@ -602,18 +602,21 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     approx = leave_out(logpost.test_terms, stored[0], [1 + j for j in todo])  # one stencil for every fold
     jobs = {j: approx[1 + j] for j in todo if not isinstance(approx[1 + j], Exception)}
     if pool is None or len(jobs) < 2:
-        done = {j: _laplace_fold(exp, fit, logpost, fold, j, run, src) for j, fold in jobs.items()}
-    else:  # each fold's draws are evaluated on every test: the folds side by side
-        futures = {j: pool.submit(_laplace_fold, exp, fit, logpost, fold, j, run, src) for j, fold in jobs.items()}
+        done = {j: _laplace_fold(exp, fit, fold, j, run, src, logpost) for j, fold in jobs.items()}
+    else:  # each fold's draws are evaluated on every test: the folds side by side (a class's log-posterior
+        # need not pickle, the strengths' coordinates do not: each process makes its own)
+        futures = {j: pool.submit(_laplace_fold, exp, fit, fold, j, run, src) for j, fold in jobs.items()}
         done = {j: f.result() for j, f in futures.items()}
     return {j: r for j, r in done.items() if r is not None}
 
 
-def _laplace_fold(exp, fit, logpost, fold, j: int, run: Run, src):
+def _laplace_fold(exp, fit, fold, j: int, run: Run, src, logpost=None):
     """One fold of :func:`_laplace_folds` from its Laplace approximation ``fold``: (held-out
     elpd, prediction source, None, Pareto k), or None where too few of its draws are inside
-    the priors."""
+    the priors. ``logpost``: the full log-posterior (None: made here)."""
+    from ..pipeline import log_posterior
     from .laplace import draw_inside
+    logpost = log_posterior(exp, fit, "output", True, None) if logpost is None else logpost
     k = len(logpost.names)
     thetas, _ = draw_inside(fold, run.draws, np.random.default_rng([run.seed, 11, j]), logpost.log_priors)
     if thetas.shape[0] < run.draws // 4:
