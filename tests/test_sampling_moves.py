@@ -48,15 +48,16 @@ def test_moves_sample_a_gaussian(name, move):
 def test_the_progress_bars_total_is_fifty_tau_and_never_behind_its_count():
     """The sampler's bar (issue 21): its total is TAU_MULTIPLE times the largest integrated
     autocorrelation time so far (emcee's estimator on the chain less its first fifth, the
-    oracle here), and once the chain has passed that (R-hat not met) the next convergence
-    check, never the count itself (a bar behind its count shows no total and no ETA)."""
+    oracle here) rounded up to the end of a chunk (where the chain can stop), and once the
+    chain has passed that (R-hat not met) the next chunk's end, never the count itself (a
+    bar behind its count shows no total and no ETA: the demo's "1077step" at 50 tau = 1043)."""
     from bwuq.inference.sampling import TAU_MULTIPLE, Settings, expected_steps
     backend = emcee.backends.Backend()
     sampler = emcee.EnsembleSampler(8, 1, lambda x: -0.5 * float(x[0]) ** 2, backend=backend)
     state = sampler.run_mcmc(np.random.default_rng(0).normal(size=(8, 1)), 120, progress=False)
     tau = emcee.autocorr.integrated_time(backend.get_chain()[24:], tol=0, quiet=True).max()
     steps, tau_max = expected_steps(backend, Settings(min_steps=10, chunk=100))
-    assert tau_max == pytest.approx(tau) and steps == int(np.ceil(TAU_MULTIPLE * tau)) > 120
+    assert tau_max == pytest.approx(tau) and steps == 100 * int(np.ceil(np.ceil(TAU_MULTIPLE * tau) / 100)) > 120
     sampler.run_mcmc(state, 2880, progress=False)  # 3000 steps: past 50 tau
     assert expected_steps(backend, Settings(min_steps=10, chunk=100))[0] == 3100
     assert expected_steps(backend, Settings(min_steps=10, chunk=70))[0] == 3010  # 3000 = 42 x 70 + 60

@@ -434,9 +434,10 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Setting
 def expected_steps(backend, settings: Settings) -> tuple[int, float]:
     """(the progress bar's length, the largest autocorrelation time so far or NaN): a fixed
     --steps, else the steps expected to convergence (TAU_MULTIPLE autocorrelation times, as
-    far as the chain so far can tell; at least min_steps, at most max_steps), and never
-    below the next convergence check once the chain has passed that estimate (R-hat not yet
-    met): a bar whose total is behind its count shows no total and no ETA.
+    far as the chain so far can tell; at least min_steps, at most max_steps), rounded up to
+    the end of a chunk, where convergence is checked, and past the count (once the chain has
+    passed the estimate with R-hat not yet met: the next check). A bar whose total is behind
+    its count shows no total and no ETA.
 
     Examples
     --------
@@ -457,8 +458,9 @@ def expected_steps(backend, settings: Settings) -> tuple[int, float]:
         if np.all(np.isfinite(tau)):
             tau_max = float(np.max(tau))
             expected = max(expected, int(math.ceil(TAU_MULTIPLE * tau_max)))
-    if backend.iteration >= expected:
-        expected = backend.iteration + settings.chunk - backend.iteration % settings.chunk
+    # the chain stops only where a chunk ends (its convergence is checked there): the first such end
+    # at or past the estimate, and past the count
+    expected = -(-max(expected, backend.iteration + 1) // settings.chunk) * settings.chunk
     return int(min(expected, settings.max_steps)), tau_max
 
 
