@@ -600,13 +600,11 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
         return {}
     logpost = log_posterior(exp, fit, "output", True, None)
     approx = leave_out(logpost.test_terms, stored[0], [1 + j for j in todo])  # one stencil for every fold
-    jobs = {j: approx[1 + j] for j in todo if not isinstance(approx[1 + j], Exception)}
-    if pool is None or len(jobs) < 2:
-        done = {j: _laplace_fold(exp, fit, fold, j, run, src, logpost) for j, fold in jobs.items()}
-    else:  # each fold's draws are evaluated on every test: the folds side by side (a class's log-posterior
-        # need not pickle, the strengths' coordinates do not: each process makes its own)
-        futures = {j: pool.submit(_laplace_fold, exp, fit, fold, j, run, src) for j, fold in jobs.items()}
-        done = {j: f.result() for j, f in futures.items()}
+    # each fold's draws are evaluated on every test: the folds side by side; in a pool each process makes
+    # the log-posterior itself (a class's need not pickle: the strengths' coordinates do not)
+    mine = (logpost,) if pool is None else ()
+    done = _over(pool, _laplace_fold, {j: (exp, fit, approx[1 + j], j, run, src, *mine) for j in todo
+                                       if not isinstance(approx[1 + j], Exception)})
     return {j: r for j, r in done.items() if r is not None}
 
 
@@ -633,9 +631,15 @@ def _laplace_fold(exp, fit, fold, j: int, run: Run, src, logpost=None):
 
 def _folds(exp, todo, name: str, run: Run, fit, pool=None) -> dict:
     """{j: :func:`_fold`} of the tests ``todo``, over ``pool`` (a process pool) when given."""
-    if pool is None or len(todo) < 2:
-        return {j: _fold(exp, j, name, run, fit) for j in todo}
-    futures = {j: pool.submit(_fold, exp, j, name, run, fit) for j in todo}
+    return _over(pool, _fold, {j: (exp, j, name, run, fit) for j in todo})
+
+
+def _over(pool, fn, jobs: dict) -> dict:
+    """{j: fn(*args)} of ``jobs`` {j: args}, over ``pool`` (a process pool) where there is one
+    and two jobs or more, else in this process."""
+    if pool is None or len(jobs) < 2:
+        return {j: fn(*args) for j, args in jobs.items()}
+    futures = {j: pool.submit(fn, *args) for j, args in jobs.items()}
     return {j: f.result() for j, f in futures.items()}
 
 
