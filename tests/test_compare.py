@@ -117,6 +117,20 @@ def test_compare_fast_ranks_the_records_own_class_first(compared, capsys):
     html = (out / "compare.html").read_text()
     assert "data:image/png;base64," in html and "approximate" in html and "src=\"http" not in html
     assert "cannot separate" not in data["verdict"] and "boucwen predicts the held-out tests best" in data["verdict"]
+    assert first["rk4_unresolved"] is None and "RK4" not in data["verdict"]  # a smooth rig's loops are resolved
+
+
+def test_the_verdict_names_a_class_whose_loops_rk4_does_not_resolve():
+    """A class whose discretisation check stopped at the cap unresolved (fitting.unresolved)
+    is named in the verdict with the change doubling its substeps would still make."""
+    from bwuq.inference.comparison import ClassResult, Comparison
+    a = ClassResult("a", "A", -10.0, 1.0, (-5.0, -5.0), (0.1, 0.2), (), (), None, {}, 2, 1.0, None)
+    b = ClassResult("b", "B", -30.0, 1.0, (-15.0, -15.0), (0.1, 0.2), (), (), None, {}, 3, 1.0, None,
+                    unresolved={"substeps": 64, "change": 0.0296})
+    c = Comparison((a, b), (0.0, 20.0), (0.0, 1.0), (1.0, 0.0), "a", True, False, ("t1", "t2"), 0, 1.0)
+    assert "RK4 does not resolve the loops of b (3 % at 64 substeps)" in c.verdict()
+    assert "loops of a" not in c.verdict()
+    assert c.to_json()["models"][1]["rk4_unresolved"] == {"substeps": 64, "change": 0.0296}
 
 
 def test_each_class_folder_is_a_predict_source(compared, rig, tmp_path, capsys):

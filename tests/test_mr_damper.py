@@ -108,3 +108,41 @@ def test_the_held_out_study_runs_any_registered_class(tmp_path):
     (row,) = out["left_out"]
     assert row["file"] == "ensaio_A_1.csv" and row["failed"] < out["draws"]
     assert 0.0 < row["nrmse"] < 1.0 and 0.0 <= row["coverage"] <= 1.0  # a Dahl loop predicts the damper's force
+
+
+def test_an_unresolved_discretisation_is_said_in_numbers():
+    """compare's Bouc-Wen optimum on series A (LM in the normalised form) is a stiff loop
+    (beta + gamma ~ 1e-12, n ~ 5.7): RK4 is unstable below 32 substeps and still 3 % off at
+    the cap of 64. The check's last entry says what doubling the cap would move, and the
+    report and a warning say the likelihood carries it. Oracle: the same residual at 512
+    substeps, where doubling moves it by 5e-5."""
+    import warnings
+
+    import bwuq
+    from bwuq.errors import RecordWarning
+    from bwuq.models import get
+    from bwuq.inference.evaluators import make_residual
+    from bwuq.inference.fitting import DISCRETISATION_TOL, REFINE_SUBSTEPS_MAX, unresolved
+    from bwuq.reports.fitreport import discretisation_lines
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exp = bwuq.load(DATA / "isolator.toml")
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        fit = bwuq.identify(exp, viscous=True, formula=get("boucwen").forms.FIT)  # as compare's Run.fit
+    u = unresolved(fit.settings)
+    if u is None:  # the optimum is resolved: then 512 substeps agree with the fit's to the tolerance
+        assert fit.settings["discretisation_check"][-1]["change"] <= DISCRETISATION_TOL
+    offs = fit.test_offsets
+    p = np.concatenate([fit.params.to_array(), [offs[j] for j in sorted(offs)]])
+    r = {s: make_residual(exp, "output", "unit", s, offsets=tuple(sorted(offs)))(p)
+         for s in (fit.settings["substeps"], 512)}
+    err = np.linalg.norm(r[fit.settings["substeps"]] - r[512]) / np.linalg.norm(r[512])
+    if u is None:
+        assert err < 3 * DISCRETISATION_TOL
+        return
+    assert u["substeps"] == fit.settings["substeps"] == REFINE_SUBSTEPS_MAX
+    assert err > DISCRETISATION_TOL and 0.2 < u["change"] / err < 5  # the said error is the real one's size
+    line, = discretisation_lines(fit.settings)
+    assert f"{100 * u['change']:.2g} %" in line and line in str(fit)
+    assert any(isinstance(w.message, RecordWarning) and str(w.message) == line for w in said)

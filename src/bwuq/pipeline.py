@@ -99,6 +99,9 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
                      substeps=substeps)
     result.settings["offset_reason"] = plan.reason
     result.settings["offsets"] = {**plan.summary(exp), "fitted": result.settings["offsets"]["fitted"]}
+    from .reports.fitreport import discretisation_lines
+    for w in discretisation_lines(result.settings):
+        warnings.warn(RecordWarning(w), stacklevel=2)
     return result
 
 

@@ -244,6 +244,7 @@ class ClassResult:
     seconds: float
     folder: str | None
     loo: object = dataclasses.field(default=None, repr=False, compare=False)  # arviz_stats' ELPDData
+    unresolved: dict | None = None  # {"substeps", "change"}: RK4 not resolved at the cap (fitting.unresolved)
 
     @property
     def loto_nrmse(self) -> float:
@@ -321,7 +322,7 @@ class Comparison:
                            "loto_nrmse": num(c.loto_nrmse), "loto_coverage": num(c.loto_coverage),
                            "chi2_per_dof": num(c.chi2_per_dof), "parameters": c.parameters,
                            "seconds": num(c.seconds), "title": c.title, "n_parameters": c.n_parameters,
-                           "folder": c.folder,
+                           "folder": c.folder, "rk4_unresolved": c.unresolved,
                            "tests": [{"test": t, "elpd": num(e), "pareto_k": num(k), "refitted": j in c.refitted,
                                       **{key: (num(v) if isinstance(v, float) else v) for key, v in r.items()
                                          if key != "curve"}}
@@ -649,6 +650,7 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
     by the posterior given the others; the refits over ``pool`` (a process pool) when given."""
     from ..models import get
     from ..response.prediction import posterior_source
+    from .fitting import unresolved
     t0 = time.perf_counter()
     spec = get(name)
     fit = run.fit(exp, name)
@@ -682,7 +684,8 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
     loo = _corrected(loo, elpd_i)
     return ClassResult(name, spec.title, loo.elpd, loo.se, tuple(elpd_i.tolist()), tuple(k.tolist()),
                        tuple(refitted), tuple(loto), fit.adequacy.get("chi2_per_dof"), _parameters(fit),
-                       _identified(fit), time.perf_counter() - t0, None if folder is None else str(folder), loo)
+                       _identified(fit), time.perf_counter() - t0, None if folder is None else str(folder), loo,
+                       unresolved(fit.settings))
 
 
 @contextlib.contextmanager

@@ -444,24 +444,50 @@ def check_discretisation(res, par, result, max_nfev, rebuild):
     at most DISCRETISATION_TOL of its norm, or of DISCRETISATION_FLOOR x the output's for a
     near-perfect fit (stiff, friction-like loops need many more than the default 2),
     re-running LM from the optimum at each refinement. ``rebuild(s)``
-    makes the residual with s substeps. Returns (result, residual, [(substeps, change)])."""
+    makes the residual with s substeps. Returns (result, residual, [(substeps, change)]); where
+    the refinement stops at REFINE_SUBSTEPS_MAX unresolved, the last entry is the change that
+    doubling those would still make (:func:`unresolved`: the error the likelihood carries)."""
     history = []
     y = _output_norm(res)
-    while result.params is not None and res.substeps < REFINE_SUBSTEPS_MAX:
-        p = par.to_p(result.theta)[0]
+
+    def change_at(res, p):  # (the change doubling res's substeps makes at p, the finer residual)
         r = res(p)
         finer = rebuild(2 * res.substeps)
-        change = float(np.linalg.norm(finer(p) - r) / max(np.linalg.norm(r), DISCRETISATION_FLOOR * y, 1e-300))
+        return float(np.linalg.norm(finer(p) - r) / max(np.linalg.norm(r), DISCRETISATION_FLOOR * y, 1e-300)), finer
+
+    while result.params is not None and res.substeps < REFINE_SUBSTEPS_MAX:
+        change, finer = change_at(res, par.to_p(result.theta)[0])
         history.append((res.substeps, change))
         if np.isfinite(change) and change <= DISCRETISATION_TOL:
-            break
+            return result, res, history
         res = finer
         again = run_start(res, par, result.params, {**result.start, "substeps": res.substeps}, max_nfev,
                           staged=False, theta0=result.theta)
         if again.status not in ("converged", "not-converged"):
-            break
+            return result, res, history
         result = again
+    if history and result.params is not None:  # stopped at the cap: what doubling it would still move
+        history.append((res.substeps, change_at(res, par.to_p(result.theta)[0])[0]))
     return result, res, history
+
+
+def unresolved(settings: dict) -> dict | None:
+    """{"substeps", "change"} of a fit whose discretisation check stopped at the cap with
+    doubling the substeps still moving the residual by more than DISCRETISATION_TOL of it
+    (a stiff loop; the likelihood carries an error of that size), else None.
+
+    Examples
+    --------
+    >>> unresolved({"discretisation_check": [{"substeps": 32, "change": 0.04}, {"substeps": 64, "change": 0.03}]})
+    {'substeps': 64, 'change': 0.03}
+    >>> unresolved({"discretisation_check": [{"substeps": 2, "change": 0.0002}]}) is None
+    True
+    """
+    check = settings.get("discretisation_check") or []
+    last = check[-1] if check else None
+    if last is None or not (last["change"] > DISCRETISATION_TOL or not np.isfinite(last["change"])):
+        return None
+    return {"substeps": int(last["substeps"]), "change": float(last["change"])}
 
 
 def _first_stage(exp, kind, weights, par, pairs, substeps, max_nfev, N_equation, F0s):

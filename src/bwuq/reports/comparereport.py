@@ -55,6 +55,11 @@ def verdict(c) -> str:
     if poor:
         approx += (f" The Laplace approximation is poor for the folds of {', '.join(poor)}: their importance "
                    f"weights' Pareto k exceeds {K_MAX}, so their elpd is unreliable; run without --fast.")
+    stiff = [f"{r.name} ({100 * r.unresolved['change']:.2g} % at {r.unresolved['substeps']} substeps)"
+             for r in c.classes if r.unresolved]
+    if stiff:
+        approx += (f" RK4 does not resolve the loops of {', '.join(stiff)}: doubling the substeps still moves "
+                   "the residual by that part of it, an error their likelihood carries.")
     failed = "".join(f" {m} could not be compared: {e}." for m, e in c.failed.items())
     return text + best + tail + approx + failed
 

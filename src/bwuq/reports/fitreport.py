@@ -8,7 +8,8 @@ import html
 
 import numpy as np
 
-__all__ = ["fit_report", "fit_html", "fit_repr", "adequacy_lines", "error_lines", "offset_lines", "CORRELATION_MIN"]
+__all__ = ["fit_report", "fit_html", "fit_repr", "adequacy_lines", "discretisation_lines", "error_lines", "offset_lines",
+           "CORRELATION_MIN"]
 
 CORRELATION_MIN = 0.1  # correlations of smaller size are not listed
 
@@ -33,6 +34,25 @@ def adequacy_lines(a: dict) -> list[str]:
         out.append(f"force-harmonic NRMSE, harmonics {h['band'][0]}-{h['band'][1]}: {h['pooled']:.4f} pooled over "
                    f"the tests ({min(h['tests']):.3f} to {max(h['tests']):.3f} per test)")
     return out
+
+
+def discretisation_lines(settings: dict) -> list[str]:
+    """One line where the RK4 substeps did not resolve the loop (bwuq.inference.fitting.unresolved):
+    the change that doubling them would still make, the error the likelihood carries. Empty otherwise.
+
+    Examples
+    --------
+    >>> print(*discretisation_lines({"discretisation_check": [{"substeps": 64, "change": 0.03}]}))
+    RK4 NOT RESOLVED at 64 substeps per sample: doubling them moves the residual by 3 % of it (the check's
+    tolerance: 1 %), a stiff loop; the likelihood and its intervals carry an error of that size
+    """
+    from ..inference.fitting import DISCRETISATION_TOL, unresolved
+    u = unresolved(settings)
+    if u is None:
+        return []
+    return [f"RK4 NOT RESOLVED at {u['substeps']} substeps per sample: doubling them moves the residual by "
+            f"{100 * u['change']:.2g} % of it (the check's tolerance: {100 * DISCRETISATION_TOL:.2g} %), a stiff loop; "
+            "the likelihood and its intervals carry an error of that size"]
 
 
 WEIGHT_NAMES = {"unit": "unit (w_j = 1)", "sqrt-amplitude": "A_j^-1/2", "amplitude": "A_j^-1",
@@ -112,6 +132,7 @@ def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
     lines += offset_lines(fit)
     lines += error_lines(fit)
     lines += adequacy_lines(fit.adequacy)
+    lines += discretisation_lines(fit.settings)
     return (f"{name}\n" if name else "") + "\n".join(lines)
 
 
@@ -134,7 +155,8 @@ def fit_html(fit) -> str:
                    + (f"<td>{fit.noise_errors.get(k, nan):.3g}</td>" if noise else "") + "</tr>" for k in fit.names)
     starts = "".join(f"<tr><td>{s.start.get('index')}</td><td>{e(str(s.start.get('stage')))}</td>"
                      f"<td>{s.cost:.4g}</td><td>{e(s.status)}</td></tr>" for s in fit.starts)
-    extra = "".join(f"<p>{e(line)}</p>" for line in offset_lines(fit) + error_lines(fit) + adequacy_lines(fit.adequacy))
+    extra = "".join(f"<p>{e(line)}</p>" for line in offset_lines(fit) + error_lines(fit) + adequacy_lines(fit.adequacy)
+                    + discretisation_lines(fit.settings))
     return ("<table><tr><th>parameter</th><th>estimate</th><th>std. error</th><th>relative</th>"
             + ("<th>noise s.e.</th>" if noise else "") + f"</tr>{rows}</table>"
             f"<p>cost {fit.cost:.6g}; converged {fit.converged}{'; ' + e(_derived(fit)) if _derived(fit) else ''}"
