@@ -68,7 +68,8 @@ def replicate(job) -> dict:
                        model=job.get("model"))
     offset = "F0" in fit.names
     logpost = LogPosterior(exp, fit.params, kind="output", formula=formula, viscous=True, offset=offset,
-                           discrepancy=True, substeps=fit.settings["substeps"], offsets=fit.test_offsets)
+                           discrepancy=True, substeps=fit.settings["substeps"], offsets=fit.test_offsets,
+                           schedule=fit.settings.get("schedule"))
     q, se = sampling.lm_start(fit, logpost.coords)
     walkers = max(job["walkers"], sampling.default_walkers(logpost.ndim))
     st = sampling.Settings(nwalkers=walkers, steps=job["steps"], seed=job["seed"], progress=False)

@@ -168,6 +168,55 @@ def simulate_displacement(p, m, hx, omega, s, L):
     return m * xdd + F0 + b * x + c * xd + z
 
 
+def _rate_at(h, omega, t):
+    """d/dt of the harmonic series h (2N+1,) at the times t, summed term by term (no FFT)."""
+    N = (len(h) - 1) // 2
+    k = np.arange(1, N + 1)
+    w = np.outer(t, k * omega)
+    return (-(h[1 : N + 1] * np.sin(w)) + h[N + 1 :] * np.cos(w)) @ (k * omega)
+
+
+def simulate_displacement_scheduled(p, m, hx, omega, counts, L):
+    """F_sim as :func:`simulate_displacement` on a stiffness schedule: counts[k] equal RK4
+    steps in sample interval k, the rate xdot at each stage's exact time."""
+    b, alpha, beta, gamma, n, c, F0 = (float(a) for a in p)
+    T = 2 * np.pi / omega
+    counts = [int(v) for v in counts]
+    starts = np.concatenate([k * T / L + np.arange(s) * T / (L * s) for k, s in enumerate(counts)])
+    dts = np.concatenate([np.full(s, T / (L * s)) for s in counts])
+    ua, um, ub = (_rate_at(hx, omega, starts + f * dts).tolist() for f in (0.0, 0.5, 1.0))
+    ends = set(np.cumsum(counts) - 1)
+
+    def period(z0):
+        out, z = [z0], z0
+        for q, dt in enumerate(dts):
+            f = lambda z, u: u * _h(z, _sgn(u), alpha, beta, gamma, n)
+            k1 = f(z, ua[q])
+            k2 = f(z + 0.5 * dt * k1, um[q])
+            k3 = f(z + 0.5 * dt * k2, um[q])
+            k4 = f(z + dt * k3, ub[q])
+            z = z + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            if q in ends:
+                out.append(z)
+        return np.array(out)
+
+    z = 0.0
+    for _ in range(3):
+        z = period(z)[-1]
+    scale = max(abs(z), 1e-3)
+    z0 = brentq(lambda z0: period(z0)[-1] - z0, z - 0.1 * scale, z + 0.1 * scale, xtol=1e-15 * scale,
+                rtol=4 * np.finfo(float).eps, maxiter=200)
+    x, xd, xdd = (synthesize(hx, L, omega=omega, deriv=d) for d in range(3))
+    return m * xdd + F0 + b * x + c * xd + period(z0)[:L]
+
+
+def output_residual_scheduled(p, exp, schedule, scheme="unit"):
+    """:func:`output_residual` under displacement control on a stiffness ``schedule`` (L, M)."""
+    per = [exp.F[j] - project(simulate_displacement_scheduled(p, exp.mass, exp.x[j], exp.omega[j], schedule[:, j],
+                                                               exp.L), exp.N) for j in range(exp.M)]
+    return _stack(exp, per, scheme)
+
+
 def simulate_force_qs(p, hF, omega, s, L):
     """x_sim = (F - F0 - z)/b with z' = Fd h/(b + h), periodic RK4 solution."""
     b, alpha, beta, gamma, n, c, F0 = (float(a) for a in p)

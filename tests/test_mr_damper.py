@@ -111,11 +111,12 @@ def test_the_held_out_study_runs_any_registered_class(tmp_path):
 
 
 def test_an_unresolved_discretisation_is_said_in_numbers():
-    """compare's Bouc-Wen optimum on series A (LM in the normalised form) is a stiff loop
-    (beta + gamma ~ 1e-12, n ~ 5.7): RK4 is unstable below 32 substeps and still 3 % off at
-    the cap of 64. The check's last entry says what doubling the cap would move, and the
-    report and a warning say the likelihood carries it. Oracle: the same residual at 512
-    substeps, where doubling moves it by 5e-5."""
+    """compare's Bouc-Wen optimum on series A (LM in the normalised form) runs along a ridge
+    (beta + gamma ~ 1e-12 of either) into ever stiffer loops (n from 4.6 to 7) as the grid is
+    refined: doubling 16 substeps moves the residual by 1.7 %, and refining (uniform or a
+    stiffness schedule) moves the optimum to where the change grows. The check keeps the
+    grid before the stall; its last entry says what doubling it would move, and the report
+    and a warning say the likelihood carries it. Oracle: the same residual at 512 substeps."""
     import warnings
 
     import bwuq
@@ -141,8 +142,33 @@ def test_an_unresolved_discretisation_is_said_in_numbers():
     if u is None:
         assert err < 3 * DISCRETISATION_TOL
         return
-    assert u["substeps"] == fit.settings["substeps"] == REFINE_SUBSTEPS_MAX
+    assert u["substeps"] == fit.settings["substeps"] <= REFINE_SUBSTEPS_MAX and "schedule" not in fit.settings
     assert err > DISCRETISATION_TOL and 0.2 < u["change"] / err < 5  # the said error is the real one's size
     line, = discretisation_lines(fit.settings)
     assert f"{100 * u['change']:.2g} %" in line and line in str(fit)
     assert any(isinstance(w.message, RecordWarning) and str(w.message) == line for w in said)
+
+
+def test_a_stiffness_schedule_resolves_a_stiff_real_loop_in_fewer_steps():
+    """At a Bouc-Wen optimum on series A's ridge (beta = -gamma = 2e-6, n = 5.69: z falls at
+    each reversal at up to ~200 times the sample rate), a schedule sized by the loop's
+    stiffness at 64 uniform substeps (bwuq.numerics.schedule) takes fewer than half their
+    steps, and lands within 1e-3 of 512 uniform substeps, where the 64 are 3e-2 off."""
+    import warnings
+
+    import bwuq
+    from bwuq.inference.evaluators import make_residual
+    from bwuq.numerics.schedule import steps, stiffness_schedule
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exp = bwuq.load(DATA / "isolator.toml")
+    p = np.r_[1.2439657, 832.40320, 2.0388496e-06, -2.0388480e-06, 5.6933773, 10.947573, 0.0,
+              129.91183, 36.872204, -41.879369, 35.063934, -34.449239, 140.55116, 132.00382]
+    offs = (2, 3, 4, 5, 6, 7, 8)
+    uniform = make_residual(exp, "output", "unit", 64, offsets=offs)
+    fine = make_residual(exp, "output", "unit", 512, offsets=offs)(p)
+    S = stiffness_schedule(uniform.stiffness(p), 2, 512)
+    r = make_residual(exp, "output", "unit", 2, offsets=offs, schedule=S)(p)
+    err = lambda a: np.linalg.norm(a - fine) / np.linalg.norm(fine)
+    assert steps(S) < 64 * exp.L / 2
+    assert err(r) < 1e-3 < 1e-2 < err(uniform(p))

@@ -114,6 +114,7 @@ def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int
             "discrepancy": "on" if discrepancy else "off",
             "z0": "fit" if fit.settings.get("z0") is not None else "rest", "harmonics": exp.N,
             "samples_per_period": exp.L, "substeps": fit.settings["substeps"], "control": exp.control,
+            "schedule": fit.settings.get("schedule"),
             "mass": exp.mass, "walkers": walkers, "priors": {k: str(v) for k, v in priors.items()},
             "fixed": fit.settings.get("fixed") or {}}
 
@@ -166,7 +167,8 @@ def log_posterior(exp, fit, residual: str = "output", discrepancy: bool = True, 
                                default_priors(exp, fit.params, formula, viscous, offset, nz, tuple(offsets)))
     return LogPosterior(exp, fit.params, kind=residual, formula=formula, viscous=viscous, priors=pri,
                         offset=offset, discrepancy=discrepancy, z0=fit.settings.get("z0"),
-                        substeps=fit.settings["substeps"], fixed=fit.settings.get("fixed") or {}, offsets=offsets)
+                        substeps=fit.settings["substeps"], fixed=fit.settings.get("fixed") or {}, offsets=offsets,
+                        schedule=fit.settings.get("schedule"))
 
 
 def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, seed: int = 0, workers: int = 1,
@@ -250,7 +252,8 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
             f"approximate: {backend.iteration * walkers} draws of the Laplace approximation at the posterior's mode "
             f"(a normal distribution; {approx.free} direction(s) the records do not fix left at an sd of {FREE_SD:g} coordinate scales), not "
             "of the chains: run bwuq sample for the posterior itself"))
-    summary["engineering"] = engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]),
+    from .inference.fitting import uniform_substeps
+    summary["engineering"] = engineering_summary(exp, dt, seed, substeps=uniform_substeps(fit.settings),
                                                  model=fit.model) if engineering else None
     summary["units"] = exp.units.derived(fit.model) if exp.units is not None else None
     return Posterior(dt, summary, fit)

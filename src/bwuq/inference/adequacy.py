@@ -425,7 +425,7 @@ def _padded(h, H: int) -> np.ndarray:
     return out
 
 
-def tail_noise(exp, params, substeps: int = 2) -> tuple[np.ndarray, np.ndarray]:
+def tail_noise(exp, params, substeps: int = 2, schedule=None) -> tuple[np.ndarray, np.ndarray]:
     """(s2, nu) per test from the residual harmonics N+1..H (:func:`tail_order`) of the
     one-period tests: measured minus simulated steady state at ``params``, driven by the
     same input as the fit (truncated at N). Under the model they hold only the noise: white
@@ -433,7 +433,8 @@ def tail_noise(exp, params, substeps: int = 2) -> tuple[np.ndarray, np.ndarray]:
     them independent of those (orthogonal harmonics), so s2 (their mean square) is the
     noise of each component of the output residual with nu = 2 (H - N) degrees of freedom.
     The parameters' own error reaches them only through the model's harmonics above N (a
-    conservative excess). NaN and 0 where not measured (several periods, no raw record)."""
+    conservative excess). NaN and 0 where not measured (several periods, no raw record).
+    ``schedule``: the fit's stiffness schedule (L, M; bwuq.numerics.schedule), if any."""
     from .evaluators import make_residual
 
     s2, nu = np.full(exp.M, np.nan), np.zeros(exp.M)
@@ -446,16 +447,17 @@ def tail_noise(exp, params, substeps: int = 2) -> tuple[np.ndarray, np.ndarray]:
         inp = _padded((one.x if exp.control == "displacement" else one.F)[0], H)[None]
         x, F = (inp, h[None]) if exp.control == "displacement" else (h[None], inp)
         ex = dataclasses.replace(one, x=x, F=F, x_var=np.zeros_like(x), F_var=np.zeros_like(F))
-        r = make_residual(ex, "output", "unit", substeps, model=params.model)(params.to_array())
+        column = None if schedule is None else np.asarray(schedule)[:, [j]]
+        r = make_residual(ex, "output", "unit", substeps, model=params.model, schedule=column)(params.to_array())
         tail = np.r_[r[exp.N + 1 : H + 1], r[H + 1 + exp.N :]]
         s2[j], nu[j] = float(np.mean(tail ** 2)), 2.0 * (H - exp.N)
     return s2, nu
 
 
-def with_tail_noise(noise: NoiseModel, exp, params, substeps: int = 2) -> NoiseModel:
+def with_tail_noise(noise: NoiseModel, exp, params, substeps: int = 2, schedule=None) -> NoiseModel:
     """The output residual's noise model with the one-period tests' noise measured by
     :func:`tail_noise` (above NOISE_FLOOR of the output amplitude), for the lack of fit."""
-    s2, nu = tail_noise(exp, params, substeps)
+    s2, nu = tail_noise(exp, params, substeps, schedule)
     Y = output_amplitude(exp)
     new = ~noise.known & np.isfinite(s2) & (np.sqrt(np.nan_to_num(s2)) > NOISE_FLOOR * Y)
     if not new.any():
@@ -489,31 +491,36 @@ def fitted_columns(params, n_columns: int, held=()) -> np.ndarray:
     return np.array(base + list(range(len(spec.parameters), n_columns)), dtype=int)
 
 
-def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=None, F0j=None, held=()) -> dict:
+def fit_adequacy(exp, kind: str, params, n_params: int, substeps: int = 2, z0=None, F0j=None, held=(),
+                 schedule=None) -> dict:
     """Lack of fit (:func:`lack_of_fit`) of the LM estimate under the measured noise, on its
     own residual kind (the pipeline's output residual), unweighted; the output residual's
     one-period tests take their noise from the harmonics above N (:func:`with_tail_noise`).
     Plus the force-harmonic NRMSE over harmonics 1-7 on the output residual when the tests
     are periodic. ``z0``: the time-domain residual's fitted z(0) per test; ``F0j``: {test:
     its own force offset} (bwuq.data.offsets). ``n_params`` (the fitted parameters' count) is
-    recorded; the directions removed are :func:`fitted_columns` (but the class's ``held`` ones)."""
+    recorded; the directions removed are :func:`fitted_columns` (but the class's ``held`` ones);
+    ``schedule``: the fit's stiffness schedule (L, M) in place of ``substeps``, if any."""
     from .evaluators import make_residual
 
     kind = "output" if kind == "pipeline" else kind
     F0j = dict(F0j or {})
-    res = make_residual(exp, kind, "unit", substeps, fit_z0=z0 is not None, offsets=tuple(F0j), model=params.model)
+    res = make_residual(exp, kind, "unit", substeps, fit_z0=z0 is not None, offsets=tuple(F0j), model=params.model,
+                        schedule=schedule)
     p = np.r_[params.to_array(), list(F0j.values()), [] if z0 is None else z0]
     noise = noise_model(exp, kind, res)
     if kind == "output":
-        noise = with_tail_noise(noise, exp, params, substeps)
+        noise = with_tail_noise(noise, exp, params, substeps, schedule)
     r, J = res.both(p)
     out = {"residual": kind, "n_params": int(n_params),
            **lack_of_fit(r, noise, J[:, fitted_columns(params, J.shape[1], held)])}
     periodic = exp.periodic_tests()
     if periodic.size:
         ep = exp if periodic.size == exp.M else exp.subset(periodic)
+        columns = None if schedule is None else np.asarray(schedule)[:, periodic]
         for s in (substeps, 4 * substeps, 16 * substeps):  # a stiff loop may need more than the fit's
-            rr = make_residual(ep, "output", "unit", s, model=params.model)(params.to_array())
+            grid = None if columns is None else columns * (s // substeps)
+            rr = make_residual(ep, "output", "unit", s, model=params.model, schedule=grid)(params.to_array())
             if np.all(np.isfinite(rr)):
                 out["harmonic_nrmse"] = harmonic_nrmse(ep, rr)
                 break

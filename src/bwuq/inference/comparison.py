@@ -487,7 +487,7 @@ class Run:
         stage on the equation residual can leave the full fit's basin for a worse one)."""
         from ..models import get
         from ..pipeline import identify
-        from .fitting import IdentificationError
+        from .fitting import IdentificationError, uniform_substeps
         spec = get(name)
         viscous = self.viscous and "c" in spec.parameter_names
         # LM in the coordinates the class's forms name (FIT: Bouc-Wen's normalised one, the generalised
@@ -499,7 +499,7 @@ class Run:
                     warnings.simplefilter("ignore")
                     fit = identify(exp, residual="pipeline" if start is None else "output", viscous=viscous,
                                    model=name, formula=formula, starts="paper" if start is None else [start.params],
-                                   substeps=2 if start is None else int(start.settings["substeps"]))
+                                   substeps=2 if start is None else uniform_substeps(start.settings))
                 return sampled_normalised(fit)
             except IdentificationError:
                 if i == len(formulas) - 1:

@@ -25,6 +25,7 @@ from ..models import DEFAULT, get as get_model
 from ..models.base import Coordinates, Params
 from .evaluators import make_residual
 from .residuals import Residual
+from ..numerics.schedule import steps, stiffness_schedule
 
 PENALTY = 1e30  # residual entries where the model has no steady state
 UNIDENTIFIED = 1e-10  # a singular value of the column-scaled J below this share of the largest: a direction unfixed
@@ -440,35 +441,106 @@ def _needs_check(exp, kind) -> bool:
 
 
 def check_discretisation(res, par, result, max_nfev, rebuild):
-    """Refine the RK4 substeps until doubling them moves the residual at the optimum by
-    at most DISCRETISATION_TOL of its norm, or of DISCRETISATION_FLOOR x the output's for a
+    """Refine the RK4 grid until doubling its steps moves the residual at the optimum by at
+    most DISCRETISATION_TOL of its norm, or of DISCRETISATION_FLOOR x the output's for a
     near-perfect fit (stiff, friction-like loops need many more than the default 2),
-    re-running LM from the optimum at each refinement. ``rebuild(s)``
-    makes the residual with s substeps. Returns (result, residual, [(substeps, change)]); where
-    the refinement stops at REFINE_SUBSTEPS_MAX unresolved, the last entry is the change that
-    doubling those would still make (:func:`unresolved`: the error the likelihood carries)."""
+    re-running LM from the optimum at each refinement. ``rebuild(s, schedule=None)`` makes
+    the residual with s substeps (or a stiffness schedule). Where a uniform grid fails and
+    the residual can size a stiffness schedule at the optimum (:func:`_scheduled`: Bouc-Wen's
+    shooting) with fewer steps than doubling, the schedule is refined instead, up to
+    SCHEDULE_MAX steps in an interval; else the substeps double up to REFINE_SUBSTEPS_MAX.
+    Where a refinement, from a change below STALL, fails to halve it (the optimum moves along
+    a ridge the records do not fix, into a regime stiffer than the grid follows), the grid
+    before is kept. Returns (result, residual, [(substeps, change, steps a period)]); where
+    the refinement stops unresolved (at a cap, or stalled), the last entry is the kept
+    grid's: the change that doubling it would still make (:func:`unresolved`: the error the
+    likelihood carries)."""
     history = []
     y = _output_norm(res)
 
-    def change_at(res, p):  # (the change doubling res's substeps makes at p, the finer residual)
+    def change_at(res, p):  # (the change doubling res's steps makes at p, the finer residual)
         r = res(p)
-        finer = rebuild(2 * res.substeps)
+        finer = _finer(res, rebuild)
         return float(np.linalg.norm(finer(p) - r) / max(np.linalg.norm(r), DISCRETISATION_FLOOR * y, 1e-300)), finer
 
-    while result.params is not None and res.substeps < REFINE_SUBSTEPS_MAX:
-        change, finer = change_at(res, par.to_p(result.theta)[0])
-        history.append((res.substeps, change))
+    before = None  # (result, residual, history entry) of the grid before
+    while result.params is not None and not _at_cap(res):
+        p = par.to_p(result.theta)[0]
+        change, finer = change_at(res, p)
+        history.append((res.substeps, change, grid_steps(res)))
         if np.isfinite(change) and change <= DISCRETISATION_TOL:
             return result, res, history
-        res = finer
+        if before is not None and before[2][1] < STALL and not change < before[2][1] / 2:
+            return before[0], before[1], history + [before[2]]  # refining stalls: the grid before, said
+        before = (result, res, history[-1])
+        nxt = _scheduled(res, p, rebuild)
+        if nxt is None and getattr(res, "schedule", None) is not None:
+            return result, res, history  # a schedule at its cap: the last entry is what it would still move
+        res = nxt or finer
         again = run_start(res, par, result.params, {**result.start, "substeps": res.substeps}, max_nfev,
                           staged=False, theta0=result.theta)
         if again.status not in ("converged", "not-converged"):
             return result, res, history
         result = again
     if history and result.params is not None:  # stopped at the cap: what doubling it would still move
-        history.append((res.substeps, change_at(res, par.to_p(result.theta)[0])[0]))
+        history.append((res.substeps, change_at(res, par.to_p(result.theta)[0])[0], grid_steps(res)))
     return result, res, history
+
+
+SCHEDULE_MAX = 512  # a stiffness schedule's most RK4 steps in one sample interval
+STALL = 0.1  # a refinement from a change below this that does not halve it stalls
+
+
+def uniform_substeps(settings: dict) -> int:
+    """The uniform RK4 substeps that stand for a fit's grid where a uniform one is taken (the
+    engineering quantities' loops, a fold's LM from the full fit): its substeps, or on a
+    stiffness schedule the schedule's largest count, at most REFINE_SUBSTEPS_MAX.
+
+    Examples
+    --------
+    >>> uniform_substeps({"substeps": 2}), uniform_substeps({"substeps": 2, "schedule": [[2, 32], [4, 2]]})
+    (2, 32)
+    """
+    schedule = settings.get("schedule")
+    s = int(settings["substeps"])
+    return s if schedule is None else max(s, min(REFINE_SUBSTEPS_MAX, int(np.max(schedule))))
+
+
+def grid_steps(res) -> int:
+    """RK4 steps a period of the residual's longest test (substeps x samples on a uniform grid)."""
+    schedule = getattr(res, "schedule", None)
+    return steps(schedule) if schedule is not None else res.substeps * getattr(res, "L", 0)
+
+
+def _at_cap(res) -> bool:
+    schedule = getattr(res, "schedule", None)
+    return res.substeps >= REFINE_SUBSTEPS_MAX if schedule is None else bool(np.all(schedule >= SCHEDULE_MAX))
+
+
+def _finer(res, rebuild):
+    """The residual on the grid twice as fine: twice the substeps, or twice each interval's schedule."""
+    schedule = getattr(res, "schedule", None)
+    return rebuild(2 * res.substeps) if schedule is None else rebuild(res.substeps, 2 * schedule)
+
+
+def _scheduled(res, p, rebuild):
+    """The next grid where ``res`` can size a stiffness schedule (bwuq.numerics.schedule) at
+    ``p`` (its loop there found): from a uniform grid, the schedule sized at p with at least
+    its substeps everywhere, where that takes fewer steps than doubling them would (else
+    None: double them); from a schedule, twice its counts, at most SCHEDULE_MAX, and at least
+    the schedule sized at p (the optimum moves as the grid is refined, and its stiff
+    intervals with it), or None where that is no finer (every interval at the cap)."""
+    if not hasattr(res, "stiffness"):
+        return None
+    lam = res.stiffness(p)
+    if not np.all(np.isfinite(lam)):
+        return None
+    floor, old = res.substeps, getattr(res, "schedule", None)
+    schedule = stiffness_schedule(lam, floor, SCHEDULE_MAX)
+    if old is None:
+        return rebuild(floor, schedule) if steps(schedule) < 2 * grid_steps(res) else None
+    schedule = np.maximum(np.minimum(2 * old, SCHEDULE_MAX), schedule)
+    return None if np.array_equal(schedule, old) else rebuild(floor, schedule)
 
 
 def unresolved(settings: dict) -> dict | None:
@@ -556,7 +628,7 @@ def _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_
     return {"model": DEFAULT, "residual": residual, "weights": weights, "formula": formula, "constraint": constraint,
             "viscous": viscous, "offset": offset, "fit_z0": fit_z0, "harmonics": exp.N,
             "samples_per_period": exp.L, "substeps": substeps,
-            "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
+            "discretisation_check": [{"substeps": k, "change": c, "steps": q} for k, c, q in history],
             "harmonics_equation": N_equation or exp.N, "control": exp.control, "mass": exp.mass, "tests": exp.M}
 
 
@@ -602,7 +674,8 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
     if good and _needs_check(exp, kind):
         best0 = min(good, key=lambda s: s.cost)
         best1, res, history = check_discretisation(
-            res, par, best0, max_nfev, lambda s: make_residual(exp, kind, weights, s, fit_z0, offsets=par.offsets))
+            res, par, best0, max_nfev,
+            lambda s, schedule=None: make_residual(exp, kind, weights, s, fit_z0, offsets=par.offsets, schedule=schedule))
         results += [best1] if best1 is not best0 else []
         good = [best1]
     settings = _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, res.substeps,
@@ -636,8 +709,11 @@ def _finish(exp, kind, res, par, good, results, settings) -> Fit:
         noise_se.pop(f"F0[{j}]", None)
     # the time-domain fit's NRMSE on the periodic steady states: at substeps that resolve a stiff loop
     held = tuple(k for k, _ in get_model(best.params.model).held if k in dict(par.fixed))  # the class's, not --fix
+    schedule = getattr(res, "schedule", None)
+    if schedule is not None:  # the stiffness schedule the likelihood is made on (its substeps are its floor)
+        settings["schedule"] = schedule.tolist()
     adequacy = fit_adequacy(exp, kind, best.params, len(par.names) - len(par.fixed),
-                            res.substeps if kind != "time" else 16, z0, F0j, held)
+                            res.substeps if kind != "time" else 16, z0, F0j, held, schedule)
     return Fit(best.params, se, corr, par.reported, best.cost, best.status == "converged", tuple(results), settings,
                adequacy, noise_se, error_model)
 
@@ -725,7 +801,7 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
     settings = {"model": model, "residual": residual, "weights": weights, "formula": formula, "viscous": viscous,
                 "offset": offset, "fit_z0": False, "harmonics": exp.N, "samples_per_period": exp.L,
                 "substeps": res.substeps,
-                "discretisation_check": [{"substeps": k, "change": c} for k, c in history],
+                "discretisation_check": [{"substeps": k, "change": c, "steps": q} for k, c, q in history],
                 "control": exp.control, "mass": exp.mass, "tests": exp.M, "fixed": fixed}
     return _finish(exp, kind, res, par, good, results, settings)
 

@@ -314,7 +314,7 @@ class LogPosterior:
     def __init__(self, exp: Experiment, lm: Params, kind: str = "output", formula: int = 1,
                  viscous: bool = False, priors: dict[str, Prior] | None = None, substeps: int = 2,
                  offset: bool = False, discrepancy: bool = False, z0=None, fixed: dict | None = None,
-                 offsets: dict | None = None):
+                 offsets: dict | None = None, schedule=None):
         from .evaluators import make_residual
 
         self.exp, self.kind, self.discrepancy = exp, kind, bool(discrepancy)
@@ -332,7 +332,8 @@ class LogPosterior:
         self.formula, self.viscous, self.offset = formula, viscous, offset
         self.names = self.coords.names
         self.n_model = len(get_model(lm.model).parameters)  # p's model entries, before the offsets
-        self.residual = make_residual(exp, kind, "unit", substeps, fit_z0=nz > 0, offsets=tests, model=lm.model)
+        self.residual = make_residual(exp, kind, "unit", substeps, fit_z0=nz > 0, offsets=tests, model=lm.model,
+                                      schedule=schedule if kind == "output" else None)
         if kind != "time":
             self.residual.tol = 1e-10  # r to ~1e-10 relative: far below any noise, and fewer Newton passes
         self.lm_theta = self.coords.from_params(lm, z0, offsets)

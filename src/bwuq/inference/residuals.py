@@ -26,6 +26,7 @@ from ..errors import ModelError
 from ..data.experiment import Experiment
 from ..models.boucwen import ALL_NAMES
 from ..data.signals import half_steps, harmonics, projection_matrix, synthesize
+from ..numerics.schedule import scheduled, uniform
 
 RESIDUALS = ("equation", "output")
 # Above this many entries of the projection matrix (2N+1) x L (64 MB), harmonic vectors are
@@ -216,21 +217,56 @@ class ShootingResidual(Evaluator):
     kind = "output"
     always_jac = True
 
-    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None, offsets=()):
+    def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None, offsets=(),
+                 schedule=None):
         super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
-        dt = 2 * np.pi / exp.omega / (self.substeps * self.L)
+        self.schedule = None if schedule is None else np.asarray(schedule, dtype=np.int64)
+        if self.schedule is not None and self.schedule.shape != (self.L, exp.M):
+            raise ModelError(f"a stiffness schedule is (samples per period, tests) = ({self.L}, {exp.M}); "
+                             f"got {self.schedule.shape}")
         if exp.control == "displacement":
             self.x_t, self.xd_t, self.xdd_t = self._displacement_input()
-            self.in_half = np.ascontiguousarray(((self._half(exp.x, 1) + self._drift()) * dt[:, None]).T)  # time-major
         else:
             self.F_t = np.ascontiguousarray(self._synth(exp.F, 0))
-            self.in_half = np.ascontiguousarray((self._half(exp.F, 1) * dt[:, None]).T)
+        self.in_half, self.g, self.mark = self._grid()
         self.state = np.zeros(exp.M)
         self.status = np.zeros(exp.M, dtype=np.int64)
         self._dz0dp = np.zeros((exp.M, 5))  # d z(0) / d(b, alpha, beta, gamma, n) at self._last
         self._last = None
         self._anchor = None  # (p[:5], z(0), dz(0)/dp) when anchored
         self._tiles = (None,)
+
+    def _grid(self):
+        """(u, g, mark) of the kernels (bwuq.numerics.schedule): the input's rate on the
+        half-step grid, time-major, times dt (uniform substeps) or T / L (the schedule's nodes)."""
+        exp = self.exp
+        wave, rate = (exp.x, self._drift()) if exp.control == "displacement" else (exp.F, 0.0)
+        if self.schedule is None:
+            dt = 2 * np.pi / exp.omega / (self.substeps * self.L)
+            u = np.ascontiguousarray(((self._half(wave, 1) + rate) * dt[:, None]).T)
+            return (u, *uniform(self.substeps, self.L, exp.M))
+        g, mark, nodes = scheduled(self.schedule)
+        fine = half_steps(wave, self.L, int(self.schedule.max()), omega=exp.omega[:, None], deriv=1) + rate
+        fine *= (2 * np.pi / exp.omega / self.L)[:, None]
+        return np.ascontiguousarray(np.take_along_axis(fine.T, nodes, axis=0)), g, mark
+
+    def stiffness(self, p) -> np.ndarray:
+        """(L, M): the largest |d zdot / dz| times the sample interval met in each interval of
+        each test's periodic loop at ``p``, on this residual's grid (NaN columns where the
+        shooting fails): what sizes a stiffness schedule (bwuq.numerics.schedule)."""
+        exp, p = self.exp, np.asarray(p, dtype=float)
+        pp = np.ascontiguousarray(np.repeat(p[: kernels.NP, None], exp.M, axis=1))
+        Z, status = np.empty((self.L + 1, exp.M)), np.zeros(exp.M, dtype=np.int64)
+        mode = 0 if exp.control == "displacement" else 1
+        periodic = kernels.periodic_displacement if mode == 0 else kernels.periodic_force_qs
+        periodic(pp, self.in_half, self.g, self.mark, np.zeros(exp.M), self.tol, kernels.MAXIT, Z,
+                 np.empty((self.L + 1, exp.M)), np.empty((0, 6, exp.M)), status, np.empty((exp.M, 5)))
+        rate = self._synth(exp.x, 1) + self._drift() if mode == 0 else self._synth(exp.F, 1)
+        ud = np.ascontiguousarray(np.concatenate([rate, rate[:, :1]], axis=1).T * (2 * np.pi / exp.omega / self.L))
+        lam = np.empty((self.L, exp.M))
+        kernels.stiffness(mode, pp, Z, ud, lam)
+        lam[:, status < 0] = np.nan
+        return lam
 
     def _compute(self, p, jac):
         exp = self.exp
@@ -244,12 +280,12 @@ class ShootingResidual(Evaluator):
         yh, _ = exp.output()
         if exp.control == "displacement":
             ok = kernels.output_residual_disp(pp, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.in_half,
-                                              self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
+                                              self.g, self.mark, yh, self.P, self.sqrtw, self.state, self.tol,
                                               kernels.MAXIT, r, J, self.status, self._dz0dp)
         else:
             if p[5] != 0.0:
                 raise ModelError("force control with a viscous term needs mass > 0")
-            ok = kernels.output_residual_force_qs(pp, self.F_t, self.in_half, self.substeps, yh, self.P,
+            ok = kernels.output_residual_force_qs(pp, self.F_t, self.in_half, self.g, self.mark, yh, self.P,
                                                   self.sqrtw, self.state, self.tol, kernels.MAXIT, r, J, self.status,
                                                   self._dz0dp)
         self._last = p[:5].copy() if ok else None
@@ -279,12 +315,12 @@ class ShootingResidual(Evaluator):
         if self._tiles[0] != W:
             exp = self.exp
             tile = lambda a: np.ascontiguousarray(np.tile(a, (W, 1)))
-            half = np.ascontiguousarray(np.tile(self.in_half, (1, W)))
+            half, g, mark = (np.ascontiguousarray(np.tile(a, (1, W))) for a in (self.in_half, self.g, self.mark))
             if exp.control == "displacement":
-                self._tiles = (W, tile(self.x_t), tile(self.xd_t), tile(self.xdd_t), half, tile(exp.F),
+                self._tiles = (W, tile(self.x_t), tile(self.xd_t), tile(self.xdd_t), half, g, mark, tile(exp.F),
                                np.tile(self.sqrtw, W))
             else:
-                self._tiles = (W, tile(self.F_t), half, tile(exp.x), np.tile(self.sqrtw, W))
+                self._tiles = (W, tile(self.F_t), half, g, mark, tile(exp.x), np.tile(self.sqrtw, W))
         return self._tiles
 
     def batch(self, ps) -> np.ndarray:
@@ -307,10 +343,10 @@ class ShootingResidual(Evaluator):
         status = np.zeros(W * M, dtype=np.int64)
         dz0dp = np.zeros((W * M, 5))
         if exp.control == "displacement":
-            kernels.output_residual_disp(pp, exp.mass, t[1], t[2], t[3], t[4], self.substeps, t[5], self.P, t[6],
+            kernels.output_residual_disp(pp, exp.mass, t[1], t[2], t[3], t[4], t[5], t[6], t[7], self.P, t[8],
                                          z0, self.tol, kernels.MAXIT, r, J, status, dz0dp)
         else:
-            kernels.output_residual_force_qs(pp, t[1], t[2], self.substeps, t[3], self.P, t[4], z0, self.tol,
+            kernels.output_residual_force_qs(pp, t[1], t[2], t[3], t[4], t[5], self.P, t[6], z0, self.tol,
                                              kernels.MAXIT, r, J, status, dz0dp)
         r = r.reshape(W, self.size)
         r[np.any(status.reshape(W, M) < 0, axis=1)] = np.nan
@@ -457,7 +493,8 @@ class ModelResidual(Evaluator):
 
 
 def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit", substeps: int = 2,
-             v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None, offsets=(), model=None) -> Evaluator:
+             v_rel: float = 1e-4, tol: float = 1e-11, L: int | None = None, offsets=(), model=None,
+             schedule=None) -> Evaluator:
     """r(p) and J(p) of one experiment, residual kind and weighting (eqs. 11-18): the
     evaluator of that mode (:class:`EquationResidual`, :class:`ShootingResidual`,
     :class:`MassResidual`), all behind the :class:`Evaluator` interface.
@@ -467,11 +504,16 @@ def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit"
     time grid per period (default: the records' resampling); ``tol``: the shooting tolerance;
     ``offsets``: the tests with a force offset F0_j of their own (after p's seven entries).
     ``model``: a registered class's name (default Bouc-Wen, by its hand-tuned kernels); any
-    other runs through :class:`ModelResidual` on the residuals it supports.
+    other runs through :class:`ModelResidual` on the residuals it supports. ``schedule``: (L, M)
+    RK4 steps in each sample interval of each test in place of ``substeps`` everywhere
+    (bwuq.numerics.schedule; Bouc-Wen's output residual without mass only).
     """
     if kind not in RESIDUALS:
         raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
     from .. import models
+    if schedule is not None and (kind != "output" or (exp.control == "force" and exp.mass > 0.0)
+                                 or model not in (None, models.DEFAULT)):
+        raise ModelError("a stiffness schedule is Bouc-Wen's output residual's without mass (its shooting)")
     if model is not None and model != models.DEFAULT:
         spec = models.get(model)
         spec.require(kind)
@@ -482,7 +524,9 @@ def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit"
     if (2 * exp.N + 1) * (exp.L if L is None else int(L)) > FFT_ABOVE and not mass:
         raise ModelError(f"{2 * exp.N + 1} x {exp.L if L is None else L} harmonic projection: the output residual "
                          f"with this many harmonics is implemented for force control with mass only")
-    return (MassResidual if mass else ShootingResidual)(exp, weights_scheme, substeps, v_rel, tol, L, offsets)
+    if mass:
+        return MassResidual(exp, weights_scheme, substeps, v_rel, tol, L, offsets)
+    return ShootingResidual(exp, weights_scheme, substeps, v_rel, tol, L, offsets, schedule)
 
 
 @contextlib.contextmanager

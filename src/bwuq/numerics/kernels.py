@@ -234,16 +234,18 @@ def _scalar_f(mode, z, u, b, alpha, beta, gamma, n):
 
 
 @njit(inline="always", **_JIT)
-def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
+def scalar_pass(mode, pp, u, g, mark, z0, Z, S0, S, Send, active, bad):
     """RK4 over ``(u.shape[0] - 1) // 2`` steps for every test (column of ``u``) from ``z0``.
 
     ``mode`` 0: displacement control, u = xdot dt; 1: quasi-static force control, u =
-    Fdot dt. ``pp`` (6, M): the parameters of each column (the same for every test of one
-    evaluation; different columns are different walkers in a batch). Storage is
-    time-major. Every ``s``-th step (and the start) records ``Z[k, j]``, ``S0[k, j]`` =
-    dz/dz0 and, if ``S.shape[0]``, ``S[k, :, j]`` = dz/d(z0, b, alpha, beta, gamma, n),
-    the forward derivative of the RK4 map itself; ``Send[j, :]`` gets the latter at the
-    end. Tests advance together step by step in one loop over tests, which LLVM
+    Fdot dt; step q of column j takes u[2q..2q+2, j] times ``g[q, j]`` (1 on a uniform grid
+    whose u holds dt; on a stiffness schedule u holds xdot T/L and g = 1/s for the s steps
+    of the sample interval; 0: a padding step, the identity). ``pp`` (6, M): the parameters
+    of each column (the same for every test of one evaluation; different columns are
+    different walkers in a batch). Storage is time-major. The start, and every step q with
+    ``mark[q, j] = k > 0``, records ``Z[k, j]``, ``S0[k, j]`` = dz/dz0 and, if
+    ``S.shape[0]``, ``S[k, :, j]`` = dz/d(z0, b, alpha, beta, gamma, n), the forward
+    derivative of the RK4 map itself; ``Send[j, :]`` gets the latter at the end. Tests advance together step by step in one loop over tests, which LLVM
     vectorises (the cost is that of all M tests whatever ``active`` says; only the tests
     with ``active[j]`` are updated). ``bad[j]`` is set where b + h <= 0 was met (mode 1:
     no unique displacement) or z became non-finite.
@@ -255,6 +257,11 @@ def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
     pb, pal, pbe, pga, pn = pp[0].copy(), pp[1].copy(), pp[2].copy(), pp[3].copy(), pp[4].copy()
     act = active.copy()
     dmin = np.full(M, np.inf)  # smallest b + h met (mode 1)
+    marked = np.zeros(nsteps, dtype=np.bool_)  # a step after which some column records
+    for q in range(nsteps):
+        for j in range(M):
+            if mark[q, j] > 0:
+                marked[q] = True
     y = np.zeros((7, M))
     for j in range(M):
         if not active[j]:
@@ -273,9 +280,10 @@ def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
                 continue
             b = pb[j]; al = pal[j]; be = pbe[j]; ga = pga[j]; n = pn[j]
             z = y[0, j]; s0 = y[1, j]; sb = y[2, j]; sa = y[3, j]; sB = y[4, j]; sg = y[5, j]; sn = y[6, j]
-            ua = u[2 * q, j]
-            um = u[2 * q + 1, j]
-            ue = u[2 * q + 2, j]
+            gq = g[q, j]
+            ua = u[2 * q, j] * gq
+            um = u[2 * q + 1, j] * gq
+            ue = u[2 * q + 2, j] * gq
             f, fz, fb, fa, fB, fg, fn, d1 = _scalar_f(mode, z, ua, b, al, be, ga, n)
             k1 = f; k10 = fz * s0; k1b = fz * sb + fb; k1a = fz * sa + fa; k1B = fz * sB + fB
             k1g = fz * sg + fg; k1n = fz * sn + fn
@@ -291,7 +299,8 @@ def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
             k4 = f; k40 = fz * (s0 + k30); k4b = fz * (sb + k3b) + fb
             k4a = fz * (sa + k3a) + fa; k4B = fz * (sB + k3B) + fB
             k4g = fz * (sg + k3g) + fg; k4n = fz * (sn + k3n) + fn
-            dmin[j] = min(dmin[j], min(min(d1, d2), min(d3, d4)))  # branch-free: keeps the loop vectorised
+            dd = min(min(d1, d2), min(d3, d4)) + (0.0 if gq > 0.0 else np.inf)  # a padding step: none
+            dmin[j] = min(dmin[j], dd)  # branch-free: keeps the loop vectorised
             y[0, j] = z + (k1 + 2.0 * (k2 + k3) + k4) / 6.0
             y[1, j] = s0 + (k10 + 2.0 * (k20 + k30) + k40) / 6.0
             y[2, j] = sb + (k1b + 2.0 * (k2b + k3b) + k4b) / 6.0
@@ -299,16 +308,17 @@ def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
             y[4, j] = sB + (k1B + 2.0 * (k2B + k3B) + k4B) / 6.0
             y[5, j] = sg + (k1g + 2.0 * (k2g + k3g) + k4g) / 6.0
             y[6, j] = sn + (k1n + 2.0 * (k2n + k3n) + k4n) / 6.0
-        if (q + 1) % s == 0:
-            i = (q + 1) // s
+        if marked[q]:
             for j in range(M):
-                if active[j]:
+                i = mark[q, j]
+                if i > 0 and active[j]:
                     Z[i, j] = y[0, j]
                     S0[i, j] = y[1, j]
             if sens:
                 for a in range(6):
                     for j in range(M):
-                        if active[j]:
+                        i = mark[q, j]
+                        if i > 0 and active[j]:
                             S[i, a, j] = y[1 + a, j]
     for j in range(M):
         if active[j]:
@@ -319,18 +329,18 @@ def scalar_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
 
 
 @njit(inline="always", **_JIT)
-def _run_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad):
+def _run_pass(mode, pp, u, g, mark, z0, Z, S0, S, Send, active, bad):
     """:func:`scalar_pass` through its compiled specialisation for the (constant) mode: one
     copy of the long vectorised loop per mode, however many passes call it (inlined at
     every call, the compile time grew with each call site)."""
     if mode == 0:
-        pass_displacement(pp, u, s, z0, Z, S0, S, Send, active, bad)
+        pass_displacement(pp, u, g, mark, z0, Z, S0, S, Send, active, bad)
     else:
-        pass_force_qs(pp, u, s, z0, Z, S0, S, Send, active, bad)
+        pass_force_qs(pp, u, g, mark, z0, Z, S0, S, Send, active, bad)
 
 
 @njit(inline="always", **_JIT)
-def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
+def scalar_periodic(mode, pp, u, g, mark, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """Periodic steady state of every test by Newton shooting on z(0), see :func:`scalar_pass`.
 
     ``z0`` (M,) start guesses, updated in place (a zero is a cold start: one period from
@@ -353,7 +363,7 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
         active[j] = z0[j] == 0.0
         status[j] = -1
     if np.any(active):
-        _run_pass(mode, pp, u, s, z0, Z, S0, S[:0], Send, active, bad)
+        _run_pass(mode, pp, u, g, mark, z0, Z, S0, S[:0], Send, active, bad)
         for j in range(M):
             if active[j]:
                 z0[j] = Z[L, j]
@@ -375,8 +385,9 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
             S0b = np.empty((L + 1, nact))
             Sb = np.empty((L + 1 if sens else 0, 6, nact))
             Sendb = np.empty((nact, 6))
-            _run_pass(mode, np.ascontiguousarray(pp[:, idx]), np.ascontiguousarray(u[:, idx]), s, z0[idx],
-                        Zb, S0b, Sb, Sendb, np.ones(nact, dtype=np.bool_), badb)
+            _run_pass(mode, np.ascontiguousarray(pp[:, idx]), np.ascontiguousarray(u[:, idx]),
+                      np.ascontiguousarray(g[:, idx]), np.ascontiguousarray(mark[:, idx]), z0[idx],
+                      Zb, S0b, Sb, Sendb, np.ones(nact, dtype=np.bool_), badb)
             for jj in range(nact):
                 j = idx[jj]
                 Z[:, j] = Zb[:, jj]
@@ -386,7 +397,7 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
                 Send[j] = Sendb[jj]
                 bad[j] = badb[jj]
         else:
-            _run_pass(mode, pp, u, s, z0, Z, S0, S, Send, active, bad)
+            _run_pass(mode, pp, u, g, mark, z0, Z, S0, S, Send, active, bad)
         for j in range(M):
             if not active[j]:
                 continue
@@ -417,31 +428,49 @@ def scalar_periodic(mode, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
     return ok
 
 
+@njit(**_JIT)
+def stiffness(mode, pp, Z, ud, lam):
+    """``lam`` (L, M): the largest |d zdot / dz| times the sample interval in each interval of
+    each test, from the loop's z at the sample instants ``Z`` (L+1, M) and the input's rate
+    times the interval ``ud`` (L+1, M; xdot T/L, mode 1 Fdot T/L): the law's at either end's
+    z with either end's rate (a reversal inside the interval: the new direction at the old
+    z, where the balance is stiffest). Sizes a stiffness schedule (bwuq.numerics.schedule)."""
+    L, M = lam.shape
+    for j in range(M):
+        b, al, be, ga, n = pp[0, j], pp[1, j], pp[2, j], pp[3, j], pp[4, j]
+        for k in range(L):
+            best = 0.0
+            for a in range(k, k + 2):
+                for c in range(k, k + 2):
+                    best = max(best, abs(_scalar_f(mode, Z[a, j], ud[c, j], b, al, be, ga, n)[1]))
+            lam[k, j] = best
+
+
 # ``mode`` must be a compile-time constant for speed (the branch in _scalar_f folds away and
 # the tests' chains overlap): callers use these specialised entry points.
 
 @njit(**_JIT)
-def pass_displacement(pp, u, s, z0, Z, S0, S, Send, active, bad):
+def pass_displacement(pp, u, g, mark, z0, Z, S0, S, Send, active, bad):
     """:func:`scalar_pass` for displacement control."""
-    scalar_pass(0, pp, u, s, z0, Z, S0, S, Send, active, bad)
+    scalar_pass(0, pp, u, g, mark, z0, Z, S0, S, Send, active, bad)
 
 
 @njit(**_JIT)
-def pass_force_qs(pp, u, s, z0, Z, S0, S, Send, active, bad):
+def pass_force_qs(pp, u, g, mark, z0, Z, S0, S, Send, active, bad):
     """:func:`scalar_pass` for quasi-static force control."""
-    scalar_pass(1, pp, u, s, z0, Z, S0, S, Send, active, bad)
+    scalar_pass(1, pp, u, g, mark, z0, Z, S0, S, Send, active, bad)
 
 
 @njit(**_JIT)
-def periodic_displacement(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
+def periodic_displacement(pp, u, g, mark, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """:func:`scalar_periodic` for displacement control."""
-    return scalar_periodic(0, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
+    return scalar_periodic(0, pp, u, g, mark, z0, tol, maxit, Z, S0, S, status, dz0dp)
 
 
 @njit(**_JIT)
-def periodic_force_qs(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp):
+def periodic_force_qs(pp, u, g, mark, z0, tol, maxit, Z, S0, S, status, dz0dp):
     """:func:`scalar_periodic` for quasi-static force control."""
-    return scalar_periodic(1, pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
+    return scalar_periodic(1, pp, u, g, mark, z0, tol, maxit, Z, S0, S, status, dz0dp)
 
 
 @njit(**_JIT)
@@ -466,11 +495,12 @@ def _project_jac(P, G, w, J, row0):
 
 
 @njit(**_JIT)
-def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, maxit, r, J, status, dz0dp):
+def output_residual_disp(pp, m, x, xd, xdd, u, g, mark, Fh, P, sqrtw, z0, tol, maxit, r, J, status, dz0dp):
     """Measured force harmonics minus simulated ones, displacement control, M tests.
 
-    ``x, xd, xdd``: (M, L) input at the sample instants; ``u``: (2 s L + 1, M) xdot dt on
-    the half-step grid; ``Fh``: (M, K) measured force harmonics; ``z0``: (M,) start
+    ``x, xd, xdd``: (M, L) input at the sample instants; ``u``: (2 Q + 1, M) xdot on the
+    half-step grid of Q steps, each step's times ``g`` its dt (see :func:`scalar_pass`,
+    ``mark`` too); ``Fh``: (M, K) measured force harmonics; ``z0``: (M,) start
     guesses, updated in place; ``dz0dp`` see :func:`scalar_periodic`.
     F = m xddot + F0 + b x + c xdot + z; dF/db = x, dF/dc = xdot, dF/dF0 = 1. ``pp`` (7, M)
     parameters per row (see :func:`scalar_pass`). The Jacobian ``J`` is skipped when it has
@@ -481,7 +511,7 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, maxit, 
     Z = np.empty((L + 1, M))
     S0 = np.empty((L + 1, M))
     S = np.empty((L + 1 if jac else 0, 6, M))
-    ok = periodic_displacement(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
+    ok = periodic_displacement(pp, u, g, mark, z0, tol, maxit, Z, S0, S, status, dz0dp)
     Ft = np.empty((L, M))
     for i in range(L):
         for j in range(M):
@@ -504,18 +534,18 @@ def output_residual_disp(pp, m, x, xd, xdd, u, s, Fh, P, sqrtw, z0, tol, maxit, 
 
 
 @njit(**_JIT)
-def output_residual_force_qs(pp, F, u, s, xh, P, sqrtw, z0, tol, maxit, r, J, status, dz0dp):
+def output_residual_force_qs(pp, F, u, g, mark, xh, P, sqrtw, z0, tol, maxit, r, J, status, dz0dp):
     """Measured displacement harmonics minus simulated, quasi-static force control.
 
-    x = (F - F0 - z) / b; ``F``: (M, L) input force at the sample instants, ``u``: Fdot dt
-    on the half-step grid (2 s L + 1, M).
+    x = (F - F0 - z) / b; ``F``: (M, L) input force at the sample instants, ``u``: Fdot on
+    the half-step grid (2 Q + 1, M), times ``g`` the step (see :func:`scalar_pass`).
     """
     M, L = F.shape
     jac = J.shape[0] > 0
     Z = np.empty((L + 1, M))
     S0 = np.empty((L + 1, M))
     S = np.empty((L + 1 if jac else 0, 6, M))
-    ok = periodic_force_qs(pp, u, s, z0, tol, maxit, Z, S0, S, status, dz0dp)
+    ok = periodic_force_qs(pp, u, g, mark, z0, tol, maxit, Z, S0, S, status, dz0dp)
     xt = np.empty((L, M))
     for i in range(L):
         for j in range(M):

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from ..numerics import kernels
+from ..numerics.schedule import uniform
 from ..errors import ModelError
 from ..models.boucwen import BoucWen
 from ..models import DEFAULT
@@ -79,7 +80,7 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
         status = np.zeros(1, dtype=np.int64)
         u = np.ascontiguousarray((half(1) * dt)[:, None])
         periodic = kernels.periodic_displacement if mode == 0 else kernels.periodic_force_qs
-        ok = periodic(p[:, None].copy(), u, s, np.zeros(1), tol, MAXIT, Z, np.empty((L + 1, 1)),
+        ok = periodic(p[:, None].copy(), u, *uniform(s, L, 1), np.zeros(1), tol, MAXIT, Z, np.empty((L + 1, 1)),
                       np.empty((0, 6, 1)), status, np.empty((1, 5)))
         it = status[0] if ok else -1
         z = Z[:L, 0]
@@ -175,8 +176,8 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
     u = np.ascontiguousarray(np.tile(half_steps(h_in, L, s, omega=omega, deriv=1)[:, None] * dt, (1, D)))
     Z, status = np.empty((L + 1, D)), np.zeros(D, dtype=np.int64)
     periodic = kernels.periodic_displacement if control == "displacement" else kernels.periodic_force_qs
-    periodic(np.ascontiguousarray(P.T), u, s, np.zeros(D), tol, MAXIT, Z, np.empty((L + 1, D)), np.empty((0, 6, D)),
-             status, np.empty((D, 5)))
+    periodic(np.ascontiguousarray(P.T), u, *uniform(s, L, D), np.zeros(D), tol, MAXIT, Z, np.empty((L + 1, D)),
+             np.empty((0, 6, D)), status, np.empty((D, 5)))
     ok = status >= 0
     if control == "force":
         ok &= P[:, 5] == 0.0
@@ -221,8 +222,8 @@ def transient(params: BoucWen, control: str, t, u, mass: float = 0.0, substeps: 
         Z = np.empty((n, 1))
         integrate = kernels.pass_displacement if mode == 0 else kernels.pass_force_qs
         bad = np.zeros(1, dtype=bool)
-        integrate(p[:, None].copy(), np.ascontiguousarray((spl(tau, 1) * dt)[:, None]), s, np.zeros(1), Z,
-                  np.empty((n, 1)), np.empty((0, 6, 1)), np.empty((1, 6)), np.ones(1, dtype=bool), bad)
+        integrate(p[:, None].copy(), np.ascontiguousarray((spl(tau, 1) * dt)[:, None]), *uniform(s, n - 1, 1),
+                  np.zeros(1), Z, np.empty((n, 1)), np.empty((0, 6, 1)), np.empty((1, 6)), np.ones(1, dtype=bool), bad)
         Z = Z[:, 0]
         if bad[0]:
             raise ModelError("force control: b + h <= 0 met, the displacement is not unique")

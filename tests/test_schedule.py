@@ -1,0 +1,110 @@
+"""The stiffness schedules of Bouc-Wen's periodic shooting (bwuq.numerics.schedule): a grid
+of s[k, j] RK4 steps in sample interval k of test j. Oracles: the uniform grid (a uniform
+schedule must be it), the fine uniform grid (a mixed schedule converges to it), central
+differences of the scheduled residual (its Jacobian is the derivative of its own map), and
+the law's rate dz/dt = xdot h(z) differentiated by hand along the loop."""
+
+import numpy as np
+import pytest
+
+import reference as ref
+from test_residuals import central_fd, experiment, fd_cols, perturbed, rel_err
+
+from bwuq.data.signals import synthesize
+from bwuq.errors import ModelError
+from bwuq.models.boucwen import BoucWen
+from bwuq.inference.residuals import Residual
+from bwuq.numerics.schedule import scheduled, steps, stiffness_schedule
+from bwuq.response import simulation
+
+
+def mixed(exp, seed=0, counts=(1, 2, 4, 8)):
+    """A schedule of random counts per interval and test: columns of different lengths (padding)."""
+    return np.random.default_rng(seed).choice(counts, size=(exp.L, exp.M))
+
+
+@pytest.mark.parametrize("name", ["disp-set1", "disp-mass-c", "force-qs-set1"])
+def test_a_uniform_schedule_is_the_uniform_grid(name):
+    exp, p = experiment(name), perturbed(name, "up")
+    R, S = Residual(exp, "output", substeps=4), Residual(exp, "output", substeps=4, schedule=np.full((exp.L, exp.M), 4))
+    (r, J), (rs, Js) = R.both(p), S.both(p)
+    assert rel_err(rs, r) < 1e-13 and np.abs(Js - J).max() < 1e-12 * np.abs(J).max()
+    ps = np.array([p, p * 1.01])
+    assert np.allclose(S.batch(ps), R.batch(ps), rtol=0, atol=1e-12 * np.abs(r).max())
+
+
+@pytest.mark.parametrize("name", ["disp-set1", "disp-n<1", "disp-mass-c"])
+def test_a_mixed_schedule_matches_the_plain_python_integration(name):
+    """Counts of 1-8 per interval, different in every test (the shorter columns padded with
+    identity steps): the residual of reference.output_residual_scheduled (RK4 in Python, the
+    rate at each stage's exact time, Brent's method for the periodic start)."""
+    exp, p = experiment(name), perturbed(name, "down")
+    schedule = mixed(exp, seed=1)
+    r = Residual(exp, "output", substeps=1, schedule=schedule, tol=1e-14)(p)
+    assert rel_err(r, ref.output_residual_scheduled(p, exp, schedule)) < 1e-9
+
+
+@pytest.mark.parametrize("name", ["disp-set1", "disp-n<1", "force-qs-set2"])
+def test_a_mixed_schedule_has_its_own_jacobian(name):
+    """The sensitivities are the derivative of the scheduled map itself (central differences),
+    under quasi-static force control too; a batch row is the single evaluation."""
+    exp, p = experiment(name), perturbed(name, "down")
+    R = Residual(exp, "output", substeps=1, schedule=mixed(exp, seed=2), tol=1e-14)
+    r, J = R.both(p)
+    cols = fd_cols(name)
+    # n < 1: the differences' truncation in n (1.7e-4 of max|J| at step 1e-6, 1.6e-6 at 1e-7:
+    # as step^2), where a long step lands near the cusp of |z|^n at z = 0
+    rel, tol = (1e-7, 5e-6) if name == "disp-n<1" else (1e-6, 1e-6)
+    assert np.abs(J - central_fd(R, p, cols, rel=rel))[:, cols].max() <= tol * np.abs(J).max()
+    rows = R.batch(np.array([p, p * 1.02]))
+    assert np.allclose(rows[0], r, rtol=0, atol=1e-9 * np.abs(r).max())
+
+
+def test_the_stiffness_is_the_laws_rate_along_the_loop():
+    """lam[k, j]: the largest |d zdot/dz| T/L at the ends of interval k, either end's rate
+    with either end's z; here from h = alpha - (beta sx sgn z + gamma)|z|^n differentiated
+    by hand along each test's periodic loop (simulation.steady_state at the same grid)."""
+    name = "disp-set1"
+    exp, p = experiment(name), perturbed(name, "up")
+    lam = Residual(exp, "output", substeps=8).stiffness(p)
+    b, alpha, beta, gamma, n, c, F0 = p
+    for j in range(exp.M):
+        z = simulation.steady_state(BoucWen.from_array(p), "displacement", exp.x[j], exp.omega[j], L=exp.L,
+                                    substeps=8).z
+        z = np.r_[z, z[:1]]
+        xd = synthesize(exp.x[j], exp.L, omega=exp.omega[j], deriv=1)
+        xd = np.r_[xd, xd[:1]]
+        ud = xd * (2 * np.pi / exp.omega[j] / exp.L)
+        want = np.zeros(exp.L)
+        for k in range(exp.L):
+            for zz in z[k : k + 2]:
+                for u in ud[k : k + 2]:
+                    sx, sz = np.sign(u), (1.0 if zz > 0 else -1.0)
+                    want[k] = max(want[k], abs(u * n * abs(zz) ** (n - 1) * (beta * sx + gamma * sz)))
+        assert np.allclose(lam[:, j], want, rtol=1e-6, atol=1e-9 * want.max())
+
+
+def test_a_schedule_follows_the_stiffness_where_it_is():
+    """Counts where the stiffness is, at least the floor everywhere, widened by one interval,
+    powers of two up to the cap; a grid's nodes are those of the finest uniform grid."""
+    lam = np.zeros((16, 2))
+    lam[5, 0], lam[12, 1] = 40.0, 1e9
+    S = stiffness_schedule(lam, 2, 256)
+    assert S[4:7, 0].tolist() == [32, 32, 32] and S[11:14, 1].tolist() == [256] * 3
+    assert np.all(S[:4] == 2) and steps(S) == 2 * 13 + 3 * 256
+    g, mark, nodes = scheduled(S)
+    assert g.shape == mark.shape == (steps(S), 2) and nodes.shape == (2 * steps(S) + 1, 2)
+    for j in range(2):
+        assert mark[:, j][mark[:, j] > 0].tolist() == list(range(1, 17))  # each interval ends once, in order
+        assert np.isclose(g[:, j].sum(), 16.0)  # the steps of a column cover its period
+    assert nodes.max() == 2 * 256 * 16
+
+
+def test_a_schedule_of_the_wrong_shape_or_kind_is_refused():
+    exp = experiment("disp-set1")
+    with pytest.raises(ModelError, match="schedule is"):
+        Residual(exp, "output", schedule=np.ones((exp.L + 1, exp.M), dtype=int))
+    with pytest.raises(ModelError, match="output residual"):
+        Residual(exp, "equation", schedule=np.ones((exp.L, exp.M), dtype=int))
+    with pytest.raises(ValueError, match="powers of two"):
+        scheduled(np.array([[3], [2]]))
