@@ -44,6 +44,31 @@ def oracle_time(exp, p):
     return (time.perf_counter() - t0) * sum(r[0].size for r in exp.records) / t.size
 
 
+# a Bouc-Wen optimum on series A's ridge (compare's LM in the normalised form found it): z falls at each
+# reversal at up to ~200 times the sample rate; the per-test offsets F0_j of tests 2-8 follow
+RIDGE = np.r_[1.2439657, 832.40320, 2.0388496e-06, -2.0388480e-06, 5.6933773, 10.947573, 0.0,
+              129.91183, 36.872204, -41.879369, 35.063934, -34.449239, 140.55116, 132.00382]
+
+
+def schedule_rows(exp):
+    """The output residual + J at RIDGE on a stiffness schedule (sized there at 64 uniform
+    substeps, floor 2) beside 64 and 128 uniform substeps, each with its error against 512."""
+    from bwuq.numerics.schedule import steps, stiffness_schedule
+    offs = (2, 3, 4, 5, 6, 7, 8)
+    fine = Residual(exp, "output", substeps=512, offsets=offs)(RIDGE)
+    uni = {s: Residual(exp, "output", substeps=s, offsets=offs) for s in (64, 128)}
+    S = stiffness_schedule(uni[64].stiffness(RIDGE), 2, 512)
+    sched = Residual(exp, "output", substeps=2, offsets=offs, schedule=S)
+    err = lambda R: np.linalg.norm(R(RIDGE) - fine) / np.linalg.norm(fine)
+    t = best_of(alternating(sched.both, RIDGE), repeat=5)
+    rows = []
+    for s, R in uni.items():
+        rows.append((f"output residual + Jacobian at a stiff ridge optimum, stiffness schedule ({steps(S)} steps a "
+                     f"period, {err(sched):.1e} off 512 substeps)", t, f"{s} uniform substeps ({s * exp.L} steps, "
+                     f"{err(R):.1e} off)", best_of(alternating(R.both, RIDGE), repeat=5), None))
+    return rows
+
+
 def main():
     if not (DATA / "isolator.toml").exists():
         print(f"the MR damper records are not at {DATA} (../shared is absent)")
@@ -77,6 +102,7 @@ def main():
                  "NumPy reference residual", t_out_ref, None))
     rows.append(("equation residual + Jacobian, N = 15, L = 256", best_of(alt(eq.both)),
                  "NumPy reference residual", best_of(lambda: reference.equation_residual(p, exp), repeat=3), None))
+    rows += schedule_rows(exp)
     rows.append(("identify series A, default pipeline (--viscous, offset auto), in this process", t_id,
                  "the same with the time-domain residual (--residual time)", t_time_id, 15.0))
 

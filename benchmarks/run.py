@@ -59,9 +59,9 @@ def best_of(fn, repeat=7, min_time=0.2):
 
 
 def alternating(f, p):
-    """f at p and at p (1 + 1e-4 k), k = 1..7, in turn: two vectors 1e-4 apart (a late LM
+    """f at p and at p (1 + 1e-4 k), k = 1..len(p), in turn: two vectors 1e-4 apart (a late LM
     step), so that every call computes (a residual keeps its last evaluation)."""
-    ps = [p, p * (1 + 1e-4 * np.arange(1, 8))]
+    ps = [p, p * (1 + 1e-4 * np.arange(1, p.size + 1))]
     k = [0]
 
     def g():

@@ -344,8 +344,9 @@ def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
     ref = solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau", jac=lambda tt, y: law(tt, y)[1],
                     rtol=1e-8, atol=1e-8, t_eval=t, max_step=1 / 256).y[0]
     d, Y = drive(t, x, 8), np.empty((t.size, 1))
-    fixed = compiled(ASYM).rk4(p, d.u_half, d.ud_half, d.dt, 8, np.zeros(14), np.int64(0), Y,
-                               np.empty((0, 1, 1)), np.empty((0, 1, 12)))
+    kern = compiled(ASYM)
+    fixed = kern.rk4(p, d.u_half, d.ud_half, *kern.uniform_steps(d.dt, 8, (d.u_half.size - 1) // 2), np.zeros(14),
+                     np.int64(0), Y, np.empty((0, 1, 1)), np.empty((0, 1, 12)))
     assert not fixed and np.all(np.isfinite(transient(q, "displacement", t, x, substeps=8)[2]))
     z = transient(q, "displacement", t, x, substeps=64)[2]
     assert np.abs(z - ref).max() <= 1e-4 * np.ptp(ref)

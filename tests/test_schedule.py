@@ -108,3 +108,37 @@ def test_a_schedule_of_the_wrong_shape_or_kind_is_refused():
         Residual(exp, "equation", schedule=np.ones((exp.L, exp.M), dtype=int))
     with pytest.raises(ValueError, match="powers of two"):
         scheduled(np.array([[3], [2]]))
+
+
+def test_the_generic_kernel_takes_the_same_schedule():
+    """Any class's kernel (bwuq.numerics.template) on the generic Bouc-Wen: the hand-tuned
+    kernel's residual, Jacobian and stiffness on the same mixed schedule."""
+    from bwuq import models
+    from bwuq.inference.residuals import ModelResidual
+    exp, p = experiment("disp-set1"), perturbed("disp-set1", "down")
+    S = mixed(exp, seed=1)
+    hand = Residual(exp, "output", substeps=1, schedule=S, tol=1e-14)
+    generic = ModelResidual(exp, models.get(), substeps=1, schedule=S, tol=1e-14)
+    (r, J), (rg, Jg) = hand.both(p), generic.both(p)
+    assert rel_err(rg, r) < 1e-12 and np.abs(Jg - J).max() < 1e-12 * np.abs(J).max()
+    lam = hand.stiffness(p)
+    assert np.allclose(generic.stiffness(p), lam, rtol=1e-12, atol=1e-14 * lam.max())
+
+
+def test_a_two_state_class_on_a_schedule_has_its_own_jacobian():
+    """Spencer's MR model (states z, y) on a mixed schedule: central differences of the
+    scheduled residual, and a fine schedule near the fine uniform grid."""
+    from bwuq import models
+    from bwuq.inference.residuals import ModelResidual
+    from bwuq.response.simulation import sine_experiment
+    spec = models.get("spencer")
+    q = spec.params(**dict(spec.example))
+    exp = sine_experiment(q, "displacement", [(1.0, 1.0), (2.0, 1.5)], N=5, L=64)
+    p = q.to_array() * 1.05
+    R = ModelResidual(exp, spec, substeps=1, schedule=mixed(exp, seed=3), tol=1e-14)
+    r, J = R.both(p)
+    cols = [k for k in range(len(p)) if p[k] != 0.0]
+    assert np.abs(J - central_fd(R, p, cols))[:, cols].max() <= 1e-5 * np.abs(J).max()
+    fine = ModelResidual(exp, spec, substeps=64, tol=1e-14)(p)
+    assert rel_err(ModelResidual(exp, spec, substeps=1, schedule=np.full((exp.L, exp.M), 16), tol=1e-14)(p),
+                   fine) < rel_err(r, fine) + 1e-12

@@ -464,7 +464,7 @@ def check_discretisation(res, par, result, max_nfev, rebuild):
         return float(np.linalg.norm(finer(p) - r) / max(np.linalg.norm(r), DISCRETISATION_FLOOR * y, 1e-300)), finer
 
     before = None  # (result, residual, history entry) of the grid before
-    while result.params is not None and not _at_cap(res):
+    while result.params is not None:
         p = par.to_p(result.theta)[0]
         change, finer = change_at(res, p)
         history.append((res.substeps, change, grid_steps(res)))
@@ -472,18 +472,16 @@ def check_discretisation(res, par, result, max_nfev, rebuild):
             return result, res, history
         if before is not None and before[2][1] < STALL and not change < before[2][1] / 2:
             return before[0], before[1], history + [before[2]]  # refining stalls: the grid before, said
-        before = (result, res, history[-1])
         nxt = _scheduled(res, p, rebuild)
-        if nxt is None and getattr(res, "schedule", None) is not None:
-            return result, res, history  # a schedule at its cap: the last entry is what it would still move
+        if nxt is None and (getattr(res, "schedule", None) is not None or _at_cap(res)):
+            return result, res, history  # at a cap: the last entry is what doubling would still move
+        before = (result, res, history[-1])
         res = nxt or finer
         again = run_start(res, par, result.params, {**result.start, "substeps": res.substeps}, max_nfev,
                           staged=False, theta0=result.theta)
         if again.status not in ("converged", "not-converged"):
-            return result, res, history
+            return before[0], before[1], history + [before[2]]  # LM fails on the finer grid: the grid before
         result = again
-    if history and result.params is not None:  # stopped at the cap: what doubling it would still move
-        history.append((res.substeps, change_at(res, par.to_p(result.theta)[0])[0], grid_steps(res)))
     return result, res, history
 
 
@@ -513,8 +511,8 @@ def grid_steps(res) -> int:
 
 
 def _at_cap(res) -> bool:
-    schedule = getattr(res, "schedule", None)
-    return res.substeps >= REFINE_SUBSTEPS_MAX if schedule is None else bool(np.all(schedule >= SCHEDULE_MAX))
+    """A uniform grid at REFINE_SUBSTEPS_MAX substeps or more."""
+    return res.substeps >= REFINE_SUBSTEPS_MAX
 
 
 def _finer(res, rebuild):
@@ -780,16 +778,16 @@ def identify_class(exp: Experiment, model: str, residual: str = "pipeline", weig
                                                    [("given", s) for s in starts])]
     tail = (test_offsets(exp) if par.offsets else np.zeros(exp.M))[list(par.offsets)]
 
-    def rebuild(s):
-        return make_residual(exp, kind, weights, s, offsets=par.offsets, model=model)
+    def rebuild(s, schedule=None):
+        return make_residual(exp, kind, weights, s, offsets=par.offsets, model=model, schedule=schedule)
 
     built, results, on = {}, [], []
     for i, (o, s) in enumerate(pairs):  # each start at the substeps its stiffness needs (the class's stiff)
         sub = max(substeps, int(spec.stiff(exp, s))) if spec.stiff is not None else substeps
-        sub = _stable_substeps(built, rebuild, par, s, tail, sub)
-        label = _label(i, s, o, kind) | ({"substeps": sub} if spec.stiff is not None else {})
-        results.append(run_start(built[sub], par, s, label, max_nfev, staged=False, theta0=par.from_params(s, tail)))
-        on.append(built[sub])
+        grid = _stable_grid(built, rebuild, par, s, tail, sub)
+        label = _label(i, s, o, kind) | ({"substeps": grid.substeps} if spec.stiff is not None else {})
+        results.append(run_start(grid, par, s, label, max_nfev, staged=False, theta0=par.from_params(s, tail)))
+        on.append(grid)
     res = on[0] if on else rebuild(substeps)
     good, history = _usable(results), []
     if good:
@@ -837,11 +835,15 @@ def in_form(fit: Fit, formula: int) -> Fit:
 STABLE_SUBSTEPS = 256  # the most RK4 substeps a start is given to find a finite residual
 
 
-def _stable_substeps(built: dict, rebuild, par, start, tail, sub: int) -> int:
-    """The fewest substeps from ``sub`` on (doubling, at most STABLE_SUBSTEPS) at which the
-    residual is finite at ``start``: a class's stiffness rule is a guess, and RK4 past its
-    stability limit blows up (a friction-like Bouc-Wen fit of shared MR series A, n = 5.7,
-    needs 64 where the rule gives 4). ``built`` {substeps: residual} gains the ones made."""
+def _stable_grid(built: dict, rebuild, par, start, tail, sub: int):
+    """The residual on the first grid from ``sub`` substeps on at which it is finite at
+    ``start``: a class's stiffness rule is a guess, and RK4 past its stability limit blows up
+    (a friction-like Bouc-Wen fit of shared MR series A, n = 5.7, needs 64 where the rule
+    gives 4). Where ``sub`` is not, a stiffness schedule sized at the start on
+    STABLE_SUBSTEPS (its stiff intervals refined alone, at least ``sub`` steps elsewhere:
+    bwuq.numerics.schedule) where the residual can size one and it is finite, else the
+    substeps doubled, up to STABLE_SUBSTEPS. ``built`` {substeps: residual} gains the uniform
+    ones made."""
     try:
         p = par.to_p(par.hold(par.from_params(start, tail)))[0]
     except ModelError:  # a start the coordinates cannot hold: run_start reports it
@@ -850,7 +852,14 @@ def _stable_substeps(built: dict, rebuild, par, start, tail, sub: int) -> int:
         if sub not in built:
             built[sub] = rebuild(sub)
         if p is None or sub >= STABLE_SUBSTEPS or np.all(np.isfinite(built[sub](p))):
-            return sub
+            return built[sub]
+        if hasattr(built[sub], "stiffness"):
+            fine = built.setdefault(STABLE_SUBSTEPS, rebuild(STABLE_SUBSTEPS))
+            lam = fine.stiffness(p)
+            if np.all(np.isfinite(lam)):
+                grid = rebuild(sub, stiffness_schedule(lam, sub, SCHEDULE_MAX))
+                if steps(grid.schedule) < grid_steps(fine) and np.all(np.isfinite(grid(p))):
+                    return grid
         sub *= 2
 
 

@@ -205,6 +205,16 @@ class EquationResidual(Evaluator):
         return r, self.with_offset_columns(J) if jac else J
 
 
+def _checked_schedule(schedule, L: int, M: int):
+    """``schedule`` as an (L, M) integer array (None: none), or a ModelError naming its shape."""
+    if schedule is None:
+        return None
+    schedule = np.asarray(schedule, dtype=np.int64)
+    if schedule.shape != (L, M):
+        raise ModelError(f"a stiffness schedule is (samples per period, tests) = ({L}, {M}); got {schedule.shape}")
+    return schedule
+
+
 class ShootingResidual(Evaluator):
     """Output residual without inertia (displacement control, or quasi-static force control):
     the measured output harmonics minus those of the periodic steady state found by Newton
@@ -220,10 +230,7 @@ class ShootingResidual(Evaluator):
     def __init__(self, exp, weights_scheme="unit", substeps=2, v_rel=1e-4, tol=1e-11, L=None, offsets=(),
                  schedule=None):
         super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
-        self.schedule = None if schedule is None else np.asarray(schedule, dtype=np.int64)
-        if self.schedule is not None and self.schedule.shape != (self.L, exp.M):
-            raise ModelError(f"a stiffness schedule is (samples per period, tests) = ({self.L}, {exp.M}); "
-                             f"got {self.schedule.shape}")
+        self.schedule = _checked_schedule(schedule, self.L, exp.M)
         if exp.control == "displacement":
             self.x_t, self.xd_t, self.xdd_t = self._displacement_input()
         else:
@@ -436,23 +443,58 @@ class ModelResidual(Evaluator):
     kind = "output"
     always_jac = True
 
-    def __init__(self, exp, model, weights_scheme="unit", substeps=2, tol=1e-11, L=None, offsets=()):
+    def __init__(self, exp, model, weights_scheme="unit", substeps=2, tol=1e-11, L=None, offsets=(), schedule=None):
         from ..numerics.generic import compiled
         model.require("output", exp.control, mass=exp.mass)
         self.model, self.names, self.f0 = model, model.parameter_names, model.offset_index
         super().__init__(exp, weights_scheme, substeps, tol, L, offsets)
         self.kern = compiled(model)
         self.h = 2 * np.pi / exp.omega / (self.substeps * self.L)
+        self.schedule = _checked_schedule(schedule, self.L, exp.M)
         c = np.ascontiguousarray
         self.mass = exp.control == "force"  # with m > 0 (require): the state is (x, xdot, y)
         if self.mass:
             self.F_half = c(self._half(exp.F, 0))
         else:
             self.x_t, self.xd_t, self.xdd_t = self._displacement_input()
-            self.x_half, self.xd_half = c(self._half(exp.x, 0)), c(self._half(exp.x, 1) + self._drift())
+            self.x_half, self.xd_half, self.hq, self.mark = self._grid()
         self.state = np.zeros((exp.M, len(model.states) + (2 if self.mass else 0)))
         self.status = np.zeros(exp.M, dtype=np.int64)
         self._anchor = None
+
+    def _grid(self):
+        """(x, xdot on each test's half-step nodes (M, 2 Q + 1), its steps' sizes and marks (M, Q)):
+        the uniform grid of the substeps, or the stiffness schedule's (bwuq.numerics.schedule)."""
+        exp, c = self.exp, np.ascontiguousarray
+        if self.schedule is None:
+            hq, mark = uniform(self.substeps, self.L, exp.M)
+            return (c(self._half(exp.x, 0)), c(self._half(exp.x, 1) + self._drift()), c(hq.T * self.h[:, None]),
+                    c(mark.T))
+        g, mark, nodes = scheduled(self.schedule)
+        F = int(self.schedule.max())
+        x, xd = (half_steps(exp.x, self.L, F, omega=exp.omega[:, None], deriv=d) for d in (0, 1))
+        pick = lambda a: c(np.take_along_axis(a, nodes.T, axis=1))
+        return pick(x), pick(xd + self._drift()), c(g.T * (2 * np.pi / exp.omega / self.L)[:, None]), c(mark.T)
+
+    def stiffness(self, p) -> np.ndarray:
+        """(L, M): the largest row sum of |dy'/dy| times the sample interval in each interval of
+        each test's periodic loop at ``p``, on this residual's grid (NaN columns where the
+        shooting fails; all NaN with mass): what sizes a stiffness schedule (bwuq.numerics.schedule)."""
+        exp, p = self.exp, np.asarray(p, dtype=float)
+        S, P = len(self.model.states), len(self.model.parameters)
+        lam = np.full((self.L, exp.M), np.nan)
+        if self.mass:  # force control with mass: no schedule (its states are (x, xdot, y))
+            return lam
+        wrap = lambda a: np.ascontiguousarray(np.r_[a, a[:1]])
+        q = np.ascontiguousarray(p[: self.n_model])
+        for j in range(exp.M):
+            Y = np.empty((self.L + 1, S))
+            if self.kern.periodic(q, self.x_half[j], self.xd_half[j], self.hq[j], self.mark[j], np.zeros(S), self.tol,
+                                  kernels.MAXIT, False, Y, np.empty((self.L + 1, S, S)), np.empty((0, S, P))) < 0:
+                continue
+            self.kern.stiffness(q, wrap(self.x_t[j]), wrap(self.xd_t[j]), Y, 2 * np.pi / exp.omega[j] / self.L,
+                                lam[:, j])
+        return lam
 
     def _compute(self, p, jac):
         exp = self.exp
@@ -467,7 +509,7 @@ class ModelResidual(Evaluator):
                                        self.state, self.tol, kernels.MAXIT, r, J, self.status)
         else:
             ok = self.kern.output_disp(pm, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.x_half, self.xd_half,
-                                       self.h, self.substeps, yh, self.P, self.sqrtw, self.state, self.tol,
+                                       self.hq, self.mark, yh, self.P, self.sqrtw, self.state, self.tol,
                                        kernels.MAXIT, r, J, self.status)
         if not ok:
             self.state[...] = 0.0  # restart the shooting from rest next time
@@ -506,18 +548,17 @@ def Residual(exp: Experiment, kind: str = "output", weights_scheme: str = "unit"
     ``model``: a registered class's name (default Bouc-Wen, by its hand-tuned kernels); any
     other runs through :class:`ModelResidual` on the residuals it supports. ``schedule``: (L, M)
     RK4 steps in each sample interval of each test in place of ``substeps`` everywhere
-    (bwuq.numerics.schedule; Bouc-Wen's output residual without mass only).
+    (bwuq.numerics.schedule; the output residual without mass only).
     """
     if kind not in RESIDUALS:
         raise ModelError(f"unknown residual {kind!r}; choose from {', '.join(RESIDUALS)}")
     from .. import models
-    if schedule is not None and (kind != "output" or (exp.control == "force" and exp.mass > 0.0)
-                                 or model not in (None, models.DEFAULT)):
-        raise ModelError("a stiffness schedule is Bouc-Wen's output residual's without mass (its shooting)")
+    if schedule is not None and (kind != "output" or (exp.control == "force" and exp.mass > 0.0)):
+        raise ModelError("a stiffness schedule is the output residual's without mass (the shooting's)")
     if model is not None and model != models.DEFAULT:
         spec = models.get(model)
         spec.require(kind)
-        return ModelResidual(exp, spec, weights_scheme, substeps, tol, L, offsets)
+        return ModelResidual(exp, spec, weights_scheme, substeps, tol, L, offsets, schedule)
     if kind == "equation":
         return EquationResidual(exp, weights_scheme, substeps, v_rel, tol, L, offsets)
     mass = exp.control == "force" and exp.mass > 0.0

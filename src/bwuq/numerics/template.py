@@ -28,7 +28,7 @@ NU = 2 + S  # force control with mass: (x, v, y)
 NWM = NU + NU * NU + NU * NPm
 
 __all__ = ["deriv_mass", "forces", "output_disp", "output_mass", "periodic", "periodic_mass", "rk4", "rk4_mass",
-           "solve", "transient", "transient_jac", "transient_mass", "transient_mass_jac"]
+           "solve", "stiffness", "transient", "transient_jac", "transient_mass", "transient_mass_jac", "uniform_steps"]
 
 # no ZeroDivisionError checks, fused multiply-adds (as bwuq.numerics.kernels)
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
@@ -94,10 +94,11 @@ def deriv(p, x, xd, w, level, f, fy, fp, fu, out):
                 out[S + S * S + a * NPm + k] = acc
 
 @njit(**JIT)
-def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
-    """RK4 steps of size ``h`` over the half-step inputs X, XD from ``w`` (updated in
-    place); every ``s``-th step (and the start) records y into Y, and Phi = I + Psi, Sp into
-    Ph, Sp where ``level`` computes them. A ``w`` of NW + S entries sums the states' steps into
+def rk4(p, X, XD, hq, mark, w, level, Y, Ph, Sp):
+    """RK4 steps over the half-step inputs X, XD from ``w`` (updated in place), step q of
+    size ``hq[q]`` (0: a padding step, skipped; bwuq.numerics.schedule); the start, and each
+    step q with ``mark[q] = i > 0``, records y into Y[i], and Phi = I + Psi, Sp into Ph, Sp
+    where ``level`` computes them. A ``w`` of NW + S entries sums the states' steps into
     its last S (their change over the pass without the cancellation of y(T) - y(0)). Returns
     False where the state became non-finite."""
     n = S if level == 0 else (S + S * S if level == 1 else NW)
@@ -107,6 +108,9 @@ def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
     f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
     _record(w, S, level, 0, Y, Ph, Sp)
     for q in range(nsteps):
+        h = hq[q]
+        if h == 0.0:
+            continue
         deriv(p, X[2 * q], XD[2 * q], w, level, f, fy, fp, fu, k1)
         for i in range(n):
             tmp[i] = w[i] + 0.5 * h * k1[i]
@@ -122,12 +126,38 @@ def rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
             w[i] += d
             if acc and i < S:
                 w[NW + i] += d
-        if (q + 1) % s == 0:
-            _record(w, S, level, (q + 1) // s, Y, Ph, Sp)
+        if mark[q] > 0:
+            _record(w, S, level, mark[q], Y, Ph, Sp)
     for a in range(S):
         if not np.isfinite(w[a]):
             return False
     return True
+
+
+@njit(**JIT)
+def uniform_steps(h, s, nsteps):
+    """(hq, mark) of ``nsteps`` steps of ``h``, every ``s``-th ending a sample interval (:func:`rk4`)."""
+    hq = np.full(nsteps, h)
+    mark = np.zeros(nsteps, dtype=np.int64)
+    for q in range(s - 1, nsteps, s):
+        mark[q] = (q + 1) // s
+    return hq, mark
+
+
+@njit(**JIT)
+def stiffness(p, x, xd, Y, dt, lam):
+    """``lam`` (L,): the largest row sum of |dy'/dy| times the sample interval ``dt`` in each
+    interval, from the periodic states at the sample instants Y (L+1, S) and the input x,
+    xd there (L+1,): the rate's at either end's state with either end's input (sizes a
+    stiffness schedule, bwuq.numerics.schedule)."""
+    f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
+    for k in range(lam.shape[0]):
+        best = 0.0
+        for a in range(k, k + 2):
+            for c in range(k, k + 2):
+                rate(p, x[c], xd[c], Y[a], f, fy, fp, fu)
+                best = max(best, _row_norm(fy))
+        lam[k] = best * dt
 
 @njit(**JIT)
 def _record(w, n, level, i, Y, Ph, Sp):
@@ -172,12 +202,12 @@ def onto_fixed_point(A, dy, w, n, jac, Y, Ph, Sp):
 
 
 @njit(**JIT)
-def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
+def periodic(p, X, XD, hq, mark, y0, tol, maxit, jac, Y, Ph, Sp):
     """Periodic steady state by Newton shooting on y(0) (``y0`` (S,), updated in place;
     all zeros: a cold start, one period from rest first). On return Y (L+1, S) is the
     periodic state, Ph its dy/dy(0) and, with ``jac``, Sp (L+1, S, P) the steady state's
     parameter sensitivities (the shift of y(0) included). A Newton step |dy| <= sqrt(tol)
-    |y| is finished by the linear correction. The period's defect y(T) - y(0) is the sum of
+    |y| is finished by the linear correction. The steps: ``hq``, ``mark`` of :func:`rk4`. The period's defect y(T) - y(0) is the sum of
     the RK4 steps and Phi(T) - I is integrated as such (Psi): both keep their digits along a
     direction the period map barely contracts (Spencer's spring force as k0 -> 0, where both
     are proportional to k0 and the step their ratio). Returns the passes taken, -1 if none
@@ -189,7 +219,8 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     >>> tau = np.linspace(0.0, 2 * np.pi, 2 * s * L + 1)  # x = cos t on the half-step grid
     >>> Y, Ph, Sp = np.empty((L + 1, S)), np.empty((L + 1, S, S)), np.empty((L + 1, S, NPm))
     >>> p = np.array([1.0, 2.0, 0.5, 0.5, 1.0, 0.0, 0.0])  # b, alpha, beta, gamma, n, c, F0
-    >>> periodic(p, np.cos(tau), -np.sin(tau), 2 * np.pi / (s * L), s, np.zeros(S), 1e-12, 50, True, Y, Ph, Sp) > 0
+    >>> hq, mark = uniform_steps(2 * np.pi / (s * L), s, s * L)
+    >>> periodic(p, np.cos(tau), -np.sin(tau), hq, mark, np.zeros(S), 1e-12, 50, True, Y, Ph, Sp) > 0
     True
     >>> bool(abs(Y[L, 0] - Y[0, 0]) < 1e-9)  # periodic: back to its start
     True
@@ -201,7 +232,7 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
         cold = cold and y0[a] == 0.0
     if cold:
         w[:S] = y0
-        if not rk4(p, X, XD, h, s, w, np.int64(0), Y, Ph, Sp):
+        if not rk4(p, X, XD, hq, mark, w, np.int64(0), Y, Ph, Sp):
             return -1
         y0[:] = w[:S]
     stol = np.sqrt(tol)
@@ -210,7 +241,7 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     for it in range(maxit):
         w[:] = 0.0  # Psi(0) = 0, the change 0
         w[:S] = y0
-        if not rk4(p, X, XD, h, s, w, level, Y, Ph, Sp):
+        if not rk4(p, X, XD, hq, mark, w, level, Y, Ph, Sp):
             return -1
         big = 1e-30
         for a in range(S):
@@ -234,11 +265,11 @@ def periodic(p, X, XD, h, s, y0, tol, maxit, jac, Y, Ph, Sp):
     return -1
 
 @njit(**JIT)
-def output_disp(p, m, x, xd, xdd, Xh, XDh, h, s, Fh, P, sqrtw, y0, tol, maxit, r, J, status):
+def output_disp(p, m, x, xd, xdd, Xh, XDh, Hq, Mark, Fh, P, sqrtw, y0, tol, maxit, r, J, status):
     """Measured force harmonics minus those of the periodic steady state, displacement
     control, M tests: ``p`` (M, P) the parameters of each test's row; ``x, xd, xdd`` (M, L)
-    the input at the samples, ``Xh, XDh`` (M, 2 s L + 1) x and xdot on the half-step grid,
-    ``h`` (M,) the RK4 step; ``Fh`` (M, K); ``y0`` (M, S) shooting starts, updated. F = m
+    the input at the samples, ``Xh, XDh`` (M, 2 Q + 1) x and xdot on the half-step grid,
+    ``Hq``, ``Mark`` (M, Q) each test's steps (:func:`rk4`); ``Fh`` (M, K); ``y0`` (M, S) shooting starts, updated. F = m
     xddot + r. The Jacobian ``J`` (M K, P) is skipped when it has no rows. Returns True
     when every test converged (``status[j]``: the passes, -1 where not)."""
     M, L = x.shape
@@ -250,7 +281,7 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, h, s, Fh, P, sqrtw, y0, tol, maxit, r
     fy, fp, fu = np.empty(S), np.empty(NPm), np.empty(2)
     ok = True
     for j in range(M):
-        status[j] = periodic(p[j], Xh[j], XDh[j], h[j], s, y0[j], tol, maxit, jac, Y, Ph, Sp)
+        status[j] = periodic(p[j], Xh[j], XDh[j], Hq[j], Mark[j], y0[j], tol, maxit, jac, Y, Ph, Sp)
         if status[j] < 0:
             ok = False
             for kk in range(K):
@@ -380,7 +411,8 @@ def transient_jac(p, X, XD, h, s, x, xd, Y, F, G):
     w = np.zeros(NW)
     Ph = np.empty((n, S, S))
     Sp = np.empty((n, S, NPm))
-    ok = rk4(p, X, XD, h, s, w, np.int64(2), Y, Ph, Sp)
+    hq, mark = uniform_steps(h, s, (X.shape[0] - 1) // 2)
+    ok = rk4(p, X, XD, hq, mark, w, np.int64(2), Y, Ph, Sp)
     fy, fp, fu = np.empty(S), np.empty(NPm), np.empty(2)
     for i in range(n):
         F[i] = force(p, x[i], xd[i], Y[i], fy, fp, fu)

@@ -125,8 +125,10 @@ def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half) -> 
         return Periodic(np.arange(L) * (2 * np.pi / omega / L), Y[:L, 0], synthesize(h_in, L, omega),
                         Y[:L, 2] if S == 1 else Y[:L, 2:])
     Y = np.empty((L + 1, S))
-    it = compiled(spec).periodic(params.to_array(), half(0), half(1), 2 * np.pi / omega / (s * L), s, np.zeros(S),
-                                 tol, MAXIT, False, Y, np.empty((L + 1, S, S)), np.empty((0, S, P)))
+    kern = compiled(spec)
+    steps = kern.uniform_steps(2 * np.pi / omega / (s * L), s, s * L)
+    it = kern.periodic(params.to_array(), half(0), half(1), *steps, np.zeros(S), tol, MAXIT, False, Y,
+                       np.empty((L + 1, S, S)), np.empty((0, S, P)))
     if it < 0:
         raise ModelError("no periodic steady state found (the shooting did not converge)")
     x, xd, xdd = (np.ascontiguousarray(synthesize(h_in, L, omega, d)) for d in (0, 1, 2))
