@@ -126,11 +126,11 @@ def test_the_verdict_names_a_class_whose_loops_rk4_does_not_resolve():
     from bwuq.inference.comparison import ClassResult, Comparison
     a = ClassResult("a", "A", -10.0, 1.0, (-5.0, -5.0), (0.1, 0.2), (), (), None, {}, 2, 1.0, None)
     b = ClassResult("b", "B", -30.0, 1.0, (-15.0, -15.0), (0.1, 0.2), (), (), None, {}, 3, 1.0, None,
-                    unresolved={"substeps": 64, "change": 0.0296})
+                    unresolved={"substeps": 64, "change": 0.0296, "schedule": None})
     c = Comparison((a, b), (0.0, 20.0), (0.0, 1.0), (1.0, 0.0), "a", True, False, ("t1", "t2"), 0, 1.0)
     assert "RK4 does not resolve the loops of b (3 % at 64 substeps)" in c.verdict()
     assert "loops of a" not in c.verdict()
-    assert c.to_json()["models"][1]["rk4_unresolved"] == {"substeps": 64, "change": 0.0296}
+    assert c.to_json()["models"][1]["rk4_unresolved"] == {"substeps": 64, "change": 0.0296, "schedule": None}
 
 
 def test_each_class_folder_is_a_predict_source(compared, rig, tmp_path, capsys):

@@ -542,14 +542,15 @@ def _scheduled(res, p, rebuild):
 
 
 def unresolved(settings: dict) -> dict | None:
-    """{"substeps", "change"} of a fit whose discretisation check stopped at the cap with
-    doubling the substeps still moving the residual by more than DISCRETISATION_TOL of it
-    (a stiff loop; the likelihood carries an error of that size), else None.
+    """{"substeps", "change", "schedule"} of a fit whose discretisation check ended (stalled,
+    or at a cap) with doubling its grid still moving the residual by more than
+    DISCRETISATION_TOL of it (a stiff loop; the likelihood carries an error of that size),
+    else None; "schedule": the steps a period of its stiffness schedule (None: uniform).
 
     Examples
     --------
     >>> unresolved({"discretisation_check": [{"substeps": 32, "change": 0.04}, {"substeps": 64, "change": 0.03}]})
-    {'substeps': 64, 'change': 0.03}
+    {'substeps': 64, 'change': 0.03, 'schedule': None}
     >>> unresolved({"discretisation_check": [{"substeps": 2, "change": 0.0002}]}) is None
     True
     """
@@ -557,7 +558,9 @@ def unresolved(settings: dict) -> dict | None:
     last = check[-1] if check else None
     if last is None or not (last["change"] > DISCRETISATION_TOL or not np.isfinite(last["change"])):
         return None
-    return {"substeps": int(last["substeps"]), "change": float(last["change"])}
+    scheduled = settings.get("schedule") is not None and last.get("steps") is not None
+    return {"substeps": int(last["substeps"]), "change": float(last["change"]),
+            "schedule": int(last["steps"]) if scheduled else None}
 
 
 def _first_stage(exp, kind, weights, par, pairs, substeps, max_nfev, N_equation, F0s):
@@ -854,7 +857,9 @@ def _stable_grid(built: dict, rebuild, par, start, tail, sub: int):
         if p is None or sub >= STABLE_SUBSTEPS or np.all(np.isfinite(built[sub](p))):
             return built[sub]
         if hasattr(built[sub], "stiffness"):
-            fine = built.setdefault(STABLE_SUBSTEPS, rebuild(STABLE_SUBSTEPS))
+            if STABLE_SUBSTEPS not in built:
+                built[STABLE_SUBSTEPS] = rebuild(STABLE_SUBSTEPS)
+            fine = built[STABLE_SUBSTEPS]
             lam = fine.stiffness(p)
             if np.all(np.isfinite(lam)):
                 grid = rebuild(sub, stiffness_schedule(lam, sub, SCHEDULE_MAX))

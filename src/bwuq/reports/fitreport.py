@@ -45,12 +45,17 @@ def discretisation_lines(settings: dict) -> list[str]:
     >>> print(*discretisation_lines({"discretisation_check": [{"substeps": 64, "change": 0.03}]}))
     RK4 NOT RESOLVED at 64 substeps per sample: doubling them moves the residual by 3 % of it (the check's
     tolerance: 1 %), a stiff loop; the likelihood and its intervals carry an error of that size
+    >>> print(discretisation_lines({"schedule": [[2]], "discretisation_check": [
+    ...     {"substeps": 2, "change": 0.024, "steps": 6080}]})[0][:80])
+    RK4 NOT RESOLVED on its stiffness schedule (6,080 steps a period, 2 a sample at
     """
     from ..inference.fitting import DISCRETISATION_TOL, unresolved
     u = unresolved(settings)
     if u is None:
         return []
-    return [f"RK4 NOT RESOLVED at {u['substeps']} substeps per sample: doubling them moves the residual by "
+    grid = (f"on its stiffness schedule ({u['schedule']:,} steps a period, {u['substeps']} a sample at least)"
+            if u["schedule"] else f"at {u['substeps']} substeps per sample")
+    return [f"RK4 NOT RESOLVED {grid}: doubling them moves the residual by "
             f"{100 * u['change']:.2g} % of it (the check's tolerance: {100 * DISCRETISATION_TOL:.2g} %), a stiff loop; "
             "the likelihood and its intervals carry an error of that size"]
 
