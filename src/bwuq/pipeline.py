@@ -154,11 +154,12 @@ def fit_warnings(fit, discrepancy: bool) -> list[str]:
 
 
 def log_posterior(exp, fit, residual: str = "output", discrepancy: bool = True, priors: dict | None = None,
-                  offsets=None):
+                  offsets=None, tests=None):
     """The log-posterior (bwuq.inference.posterior.LogPosterior) ``sample`` draws from, for
     ``fit`` on ``exp``: its formula, viscous term, offsets, z(0) and substeps, the default
     priors with ``priors`` over them; ``offsets`` {test: F0_j} in place of the fit's own
-    (a held-out test's)."""
+    (a held-out test's); ``tests``: the indices of the fit's tests that ``exp`` holds (a
+    subset of its records: the columns of the fit's stiffness schedule it takes)."""
     from .inference.posterior import LogPosterior, default_priors, priors_from_manifest
     formula, viscous = int(fit.settings.get("formula", 1)), bool(fit.settings["viscous"])
     offset, nz = "F0" in fit.names, exp.M if fit.settings.get("z0") is not None else 0
@@ -168,7 +169,17 @@ def log_posterior(exp, fit, residual: str = "output", discrepancy: bool = True, 
     return LogPosterior(exp, fit.params, kind=residual, formula=formula, viscous=viscous, priors=pri,
                         offset=offset, discrepancy=discrepancy, z0=fit.settings.get("z0"),
                         substeps=fit.settings["substeps"], fixed=fit.settings.get("fixed") or {}, offsets=offsets,
-                        schedule=fit.settings.get("schedule"))
+                        schedule=_schedule_of(fit, tests))
+
+
+def _schedule_of(fit, tests=None):
+    """The fit's stiffness schedule (bwuq.numerics.schedule; None: a uniform grid), its columns
+    ``tests`` where given."""
+    import numpy as np
+    schedule = fit.settings.get("schedule")
+    if schedule is None or tests is None:
+        return schedule
+    return np.asarray(schedule)[:, list(tests)]
 
 
 def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, seed: int = 0, workers: int = 1,

@@ -182,7 +182,7 @@ def fold_elpd(exp, i: int, fit_full, src, log_weights=None) -> float:
     from ..models import get
     from ..pipeline import log_posterior
     offsets = {0: fit_full.test_offsets[i]} if i in fit_full.test_offsets else {}
-    single = log_posterior(exp.subset([i]), fit_full, "output", True, offsets=offsets)
+    single = log_posterior(exp.subset([i]), fit_full, "output", True, offsets=offsets, tests=[i])
     spec = get(src.model)
     rows = [single.coords.from_params(spec.params(p), None, offsets) for p in src.params]
     extra = np.column_stack([np.log(src.delta)] + [np.full(len(rows), v) for v in single.log_s_lm])
