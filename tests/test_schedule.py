@@ -142,3 +142,19 @@ def test_a_two_state_class_on_a_schedule_has_its_own_jacobian():
     fine = ModelResidual(exp, spec, substeps=64, tol=1e-14)(p)
     assert rel_err(ModelResidual(exp, spec, substeps=1, schedule=np.full((exp.L, exp.M), 16), tol=1e-14)(p),
                    fine) < rel_err(r, fine) + 1e-12
+
+
+def test_a_subset_of_the_records_takes_its_columns_of_the_fits_schedule():
+    """A held-out test's single-test log-posterior (compare's fold densities) on the fit's
+    stiffness schedule: its own column, and the likelihood the full posterior gives it."""
+    from bwuq.inference.fitting import identify
+    from bwuq.pipeline import log_posterior
+    exp = experiment("disp-set1")
+    fit = identify(exp)
+    fit.settings["schedule"] = mixed(exp, seed=4).tolist()
+    full, one = log_posterior(exp, fit), log_posterior(exp.subset([1]), fit, tests=[1])
+    assert np.array_equal(one.residual.schedule[:, 0], full.residual.schedule[:, 1])
+    p = fit.params.to_array()
+    assert np.allclose(one.residual(p), full.residual(p).reshape(exp.M, -1)[1], rtol=1e-9, atol=1e-12)
+    with pytest.raises(ModelError, match="schedule is"):
+        log_posterior(exp.subset([1]), fit)
