@@ -147,11 +147,13 @@ def test_a_two_state_class_on_a_schedule_has_its_own_jacobian():
 def test_a_subset_of_the_records_takes_its_columns_of_the_fits_schedule():
     """A held-out test's single-test log-posterior (compare's fold densities) on the fit's
     stiffness schedule: its own column, and the likelihood the full posterior gives it."""
-    from bwuq.inference.fitting import identify
+    from bwuq.inference.fitting import Fit
     from bwuq.pipeline import log_posterior
     exp = experiment("disp-set1")
-    fit = identify(exp)
-    fit.settings["schedule"] = mixed(exp, seed=4).tolist()
+    q = BoucWen.from_array(perturbed("disp-set1", "up"))
+    names = ("b", "alpha", "beta", "gamma", "n", "c", "F0")
+    fit = Fit(q, {k: 0.1 for k in names}, np.eye(7), names, 1.0, True, (),
+              {"formula": 1, "viscous": True, "substeps": 1, "schedule": mixed(exp, seed=4).tolist()})
     full, one = log_posterior(exp, fit), log_posterior(exp.subset([1]), fit, tests=[1])
     assert np.array_equal(one.residual.schedule[:, 0], full.residual.schedule[:, 1])
     p = fit.params.to_array()
