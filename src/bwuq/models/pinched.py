@@ -112,16 +112,24 @@ def force(p, x, xd, y, fy, fp, fu):
 
 
 def starts(exp) -> list:
-    """The symmetric Bouc-Wen fit (its equation residual; where it fails, Bouc-Wen's start from the
-    loops' geometry) with a shallow and a deep pinch (zeta1 0.1 and 0.5) of width 0.3 z_u
-    centred at q = 0.1."""
-    from ..inference.fitting import IdentificationError, identify
+    """The symmetric Bouc-Wen fit (its pipeline, LM in its normalised form, else formula 1;
+    where both fail, none) and Bouc-Wen's start from the loops' geometry, each with a
+    shallow and a deep pinch (zeta1 0.1 and 0.5) of width 0.3 z_u centred at q = 0.1.
+    The normalised form keeps the fit off the edge of the admissible region: on shared MR
+    series A, formula 1's optimum (beta + gamma = 1e-7 of beta) led pinched's LM to where
+    beta + gamma = 4.6e-5 of beta = 471, a point a step of 1e-4 in beta makes unbounded (no
+    Laplace approximation there)."""
+    from ..errors import ModelError
+    from .boucwen import FORMULA_NAMES
+    from ..inference.fitting import identify
     from .boucwen.starts import loop_start
     pairs = [("loop geometry", loop_start(exp))]
-    try:
-        pairs.insert(0, ("boucwen fit", identify(exp, viscous=True).params))
-    except IdentificationError:  # no symmetric fit to start from
-        pass
+    for formula in (FORMULA_NAMES["normalised"], 1):
+        try:
+            pairs.insert(0, ("boucwen fit", identify(exp, viscous=True, formula=formula).params))
+            break
+        except ModelError:  # IdentificationError too: no symmetric fit in this form
+            continue
     out = []
     for o, s in pairs:
         zu = z_max(s.alpha, s.beta, s.gamma, s.n)
