@@ -114,8 +114,8 @@ def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int
             "discrepancy": "on" if discrepancy else "off",
             "z0": "fit" if fit.settings.get("z0") is not None else "rest", "harmonics": exp.N,
             "samples_per_period": exp.L, "substeps": fit.settings["substeps"], "control": exp.control,
-            **({"schedule": fit.settings["schedule"]} if fit.settings.get("schedule") is not None else {}),  # a uniform
-            # grid's fingerprint stays as it was (chains made before schedules resume)
+            # a stiffness schedule where there is one: a uniform grid's fingerprint stays as it was
+            **({"schedule": fit.settings["schedule"]} if fit.settings.get("schedule") is not None else {}),
             "mass": exp.mass, "walkers": walkers, "priors": {k: str(v) for k, v in priors.items()},
             "fixed": fit.settings.get("fixed") or {}}
 
