@@ -676,7 +676,8 @@ def identify(exp: Experiment, residual: str = "pipeline", weights: str = "unit",
         best0 = min(good, key=lambda s: s.cost)
         best1, res, history = check_discretisation(
             res, par, best0, max_nfev,
-            lambda s, schedule=None: make_residual(exp, kind, weights, s, fit_z0, offsets=par.offsets, schedule=schedule))
+            lambda s, schedule=None: make_residual(exp, kind, weights, s, fit_z0, offsets=par.offsets,
+                                                   schedule=schedule))
         results += [best1] if best1 is not best0 else []
         good = [best1]
     settings = _settings(exp, residual, weights, formula, constraint, viscous, offset, fit_z0, res.substeps,

@@ -56,7 +56,8 @@ def verdict(c) -> str:
         approx += (f" The Laplace approximation is poor for the folds of {', '.join(poor)}: their importance "
                    f"weights' Pareto k exceeds {K_MAX}, so their elpd is unreliable; run without --fast.")
     stiff = [f"{r.name} ({100 * r.unresolved['change']:.2g} % at {r.unresolved['substeps']} substeps"
-             + (" on a stiffness schedule)" if r.unresolved.get("schedule") else ")") for r in c.classes if r.unresolved]
+             + (" on a stiffness schedule)" if r.unresolved.get("schedule") else ")")
+             for r in c.classes if r.unresolved]
     if stiff:
         approx += (f" RK4 does not resolve the loops of {', '.join(stiff)}: doubling the substeps still moves "
                    "the residual by that part of it, an error their likelihood carries.")

@@ -8,8 +8,8 @@ import html
 
 import numpy as np
 
-__all__ = ["fit_report", "fit_html", "fit_repr", "adequacy_lines", "discretisation_lines", "error_lines", "offset_lines",
-           "CORRELATION_MIN"]
+__all__ = ["fit_report", "fit_html", "fit_repr", "adequacy_lines", "discretisation_lines", "error_lines",
+           "offset_lines", "CORRELATION_MIN"]
 
 CORRELATION_MIN = 0.1  # correlations of smaller size are not listed
 
