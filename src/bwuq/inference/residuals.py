@@ -268,7 +268,7 @@ class ShootingResidual(Evaluator):
         periodic = kernels.periodic_displacement if mode == 0 else kernels.periodic_force_qs
         periodic(pp, self.in_half, self.g, self.mark, np.zeros(exp.M), self.tol, kernels.MAXIT, Z,
                  np.empty((self.L + 1, exp.M)), np.empty((0, 6, exp.M)), status, np.empty((exp.M, 5)))
-        rate = self._synth(exp.x, 1) + self._drift() if mode == 0 else self._synth(exp.F, 1)
+        rate = self.xd_t if mode == 0 else self._synth(exp.F, 1)  # xdot with the drift: _displacement_input's
         ud = np.ascontiguousarray(np.concatenate([rate, rate[:, :1]], axis=1).T * (2 * np.pi / exp.omega / self.L))
         lam = np.empty((self.L, exp.M))
         kernels.stiffness(mode, pp, Z, ud, lam)
