@@ -48,6 +48,8 @@ K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
 PREDICT_DRAWS = 40  # draws per held-out prediction from rest
 ALL_DRAWS = 10 ** 9  # posterior_source's draws for every stored draw, in their stored order
+FOLD_POOL = 2  # --fast: the folds' Laplace draws, pooled, number this many times Run.draws in all
+SHARE_PROBE = 2000  # draws of a fold's approximation that measure its share inside the priors (no simulation)
 
 
 def logmeanexp(a, axis=None):
@@ -587,13 +589,22 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     """--fast: {j: (held-out elpd, prediction source, None, k)} of the folds ``todo`` whose
     posterior without test j has a Laplace approximation found from the full one
     (bwuq.inference.laplace.leave_out: no LM refit); the others are left out of it (refitted).
-    The elpd is the mean of test j's likelihood over the approximation's draws weighted by
-    their importance ratios to the fold's posterior (:func:`importance_log_weights`), as the
-    full posterior's PSIS-LOO weights its Laplace draws; k is those weights' Pareto k (above
-    K_MAX: the approximation is poor, and so is the estimate). Unweighted, a Laplace
-    approximation far wider than its posterior (a class whose extra terms the records do not
-    identify) scores the held-out test by the draws that happen to fit it best: on records of
-    the symmetric class, pinched's folds gained 0.3-0.9 each over Bouc-Wen's that way."""
+
+    The folds share their draws (multiple importance sampling): each approximation gives
+    ``run.draws * min(FOLD_POOL, folds) / folds`` draws (PREDICT_DRAWS at least; a lone fold
+    ``run.draws``), each draw is simulated once on every test, and every fold weights all of
+    them by their importance ratios to its posterior, p_-j / q_mix, with q_mix the mixture of
+    the folds' approximations that the draws are of (:func:`pooled_log_density`; the balance
+    heuristic: never worse than a fold's own draws alone, and as good as the whole pool
+    where the folds' approximations overlap, as they do when one test moves the mode by a
+    fraction of the posterior's spread). The
+    elpd is the weighted mean of test j's likelihood (:func:`fold_elpd`, on the draws whose
+    weight is above e^-30 of the largest); k is the weights' Pareto k (above K_MAX: the
+    estimate is poor). Unweighted, a Laplace approximation far wider than its posterior (a
+    class whose extra terms the records do not identify) scores the held-out test by the
+    draws that happen to fit it best: on records of the symmetric class, pinched's folds
+    gained 0.3-0.9 each over Bouc-Wen's that way. The prediction from rest takes the fold's
+    own first PREDICT_DRAWS draws."""
     from ..pipeline import log_posterior
     from .laplace import leave_out
     stored = stored_laplace(post.datatree)
@@ -601,33 +612,75 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
         return {}
     logpost = log_posterior(exp, fit, "output", True, None)
     approx = leave_out(logpost.test_terms, stored[0], [1 + j for j in todo])  # one stencil for every fold
-    # each fold's draws are evaluated on every test: the folds side by side; in a pool each process makes
-    # the log-posterior itself (a class's need not pickle: the strengths' coordinates do not)
+    folds = {j: approx[1 + j] for j in todo if not isinstance(approx[1 + j], Exception)}
+    each = max(PREDICT_DRAWS, math.ceil(run.draws * min(FOLD_POOL, len(folds)) / max(len(folds), 1)))
+    # each fold's draws simulated on every test, the folds side by side; in a pool each process makes the
+    # log-posterior itself (a class's need not pickle: the strengths' coordinates do not)
     mine = (logpost,) if pool is None else ()
-    done = _over(pool, _laplace_fold, {j: (exp, fit, approx[1 + j], j, run, src, *mine) for j in todo
-                                       if not isinstance(approx[1 + j], Exception)})
-    return {j: r for j, r in done.items() if r is not None}
+    drawn = _over(pool, _fold_draws, {j: (exp, fit, q, j, each, run.seed, *mine) for j, q in folds.items()})
+    drawn = {j: d for j, d in drawn.items() if d[0].shape[0] >= each // 4}  # too few inside the priors: refitted
+    if not drawn:
+        return {}
+    thetas = np.vstack([d[0] for d in drawn.values()])
+    terms = np.vstack([d[1] for d in drawn.values()])
+    log_q = pooled_log_density(thetas, [(folds[j], d[0].shape[0], d[2]) for j, d in drawn.items()])
+    params, delta = _draw_parameters(logpost, thetas)
+    jobs, ks, heads, start = {}, {}, {}, 0
+    for j, d in drawn.items():
+        lw, ks[j] = importance_log_weights(np.delete(terms, 1 + j, axis=1).sum(axis=1), log_q)
+        used = lw > lw.max() - 30.0  # the others add less than e^-30 of the largest weight each
+        own = slice(start, start + PREDICT_DRAWS)
+        start += d[0].shape[0]
+        heads[j] = dataclasses.replace(src, params=params[own], delta=None if delta is None else delta[own],
+                                       path="fold")
+        every = dataclasses.replace(src, params=params[used], delta=None if delta is None else delta[used],
+                                    path="fold")
+        jobs[j] = (exp, j, fit, every, lw[used])
+    elpd = _over(pool, fold_elpd, jobs)
+    return {j: (elpd[j], heads[j], None, ks[j]) for j in drawn}
 
 
-def _laplace_fold(exp, fit, fold, j: int, run: Run, src, logpost=None):
-    """One fold of :func:`_laplace_folds` from its Laplace approximation ``fold``: (held-out
-    elpd, prediction source, None, Pareto k), or None where too few of its draws are inside
-    the priors. ``logpost``: the full log-posterior (None: made here)."""
+def pooled_log_density(thetas, parts) -> np.ndarray:
+    """log q_mix of each row of ``thetas``: the mixture of normal approximations ``parts``
+    [(Laplace, draws taken of it, the share of its draws inside the priors)], each weighted by
+    its draws, of its density truncated to the priors' support.
+
+    Examples
+    --------
+    >>> from bwuq.inference.laplace import Laplace
+    >>> a, b = Laplace(np.zeros(1), np.eye(1), 0.0, 0, 0), Laplace(np.ones(1), np.eye(1), 0.0, 0, 0)
+    >>> t = np.array([[0.0], [1.0]])
+    >>> mix = pooled_log_density(t, [(a, 10, 1.0), (b, 10, 1.0)])
+    >>> bool(np.allclose(np.exp(mix), 0.5 * (np.exp(a.logpdf(t)) + np.exp(b.logpdf(t)))))
+    True
+    """
+    n = sum(m for _, m, _ in parts)
+    logs = np.array([q.logpdf(thetas) + math.log(m / n) - math.log(inside) for q, m, inside in parts])
+    top = logs.max(axis=0)
+    return top + np.log(np.exp(logs - top).sum(axis=0))
+
+
+def _draw_parameters(logpost, thetas):
+    """(the class's parameters (W, P), the discrepancy's delta (W,) or None) of the rows of
+    ``thetas`` in ``logpost``'s coordinates."""
+    k = len(logpost.names)
+    params = np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, : logpost.n_model]
+    return params, (np.exp(thetas[:, k]) if logpost.discrepancy else None)
+
+
+def _fold_draws(exp, fit, fold, j: int, n: int, seed: int, logpost=None):
+    """Up to ``n`` draws of fold ``j``'s Laplace approximation ``fold`` inside the priors,
+    each row's :meth:`~bwuq.inference.posterior.LogPosterior.test_terms`, and the share of
+    the approximation inside the priors: (thetas, terms, share). ``logpost``: the full
+    log-posterior (None: made here)."""
     from ..pipeline import log_posterior
     from .laplace import draw_inside
     logpost = log_posterior(exp, fit, "output", True, None) if logpost is None else logpost
-    k = len(logpost.names)
-    thetas, _ = draw_inside(fold, run.draws, np.random.default_rng([run.seed, 11, j]), logpost.log_priors)
-    if thetas.shape[0] < run.draws // 4:
-        return None
-    log_p = np.delete(logpost.test_terms(thetas), 1 + j, axis=1).sum(axis=1)
-    lw, pareto = importance_log_weights(log_p, fold.logpdf(thetas))
-    params = np.array([logpost.coords.to_p(t[:k]) for t in thetas])[:, : logpost.n_model]
-    delta = np.exp(thetas[:, k]) if logpost.discrepancy else None
-    every = dataclasses.replace(src, params=params, delta=delta, path="fold")
-    head = dataclasses.replace(every, params=params[:PREDICT_DRAWS],
-                               delta=None if delta is None else delta[:PREDICT_DRAWS])
-    return fold_elpd(exp, j, fit, every, lw), head, None, pareto
+    rng = np.random.default_rng([seed, 11, j])
+    thetas, _ = draw_inside(fold, n, rng, logpost.log_priors)
+    probe = fold.draw(SHARE_PROBE, rng)
+    share = max(float(np.mean(np.isfinite(logpost.log_priors(probe)))), 1.0 / SHARE_PROBE)
+    return thetas, logpost.test_terms(thetas), share
 
 
 def _folds(exp, todo, name: str, run: Run, fit, pool=None) -> dict:
@@ -667,20 +720,24 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
     todo = [j for j in range(exp.M) if k[j] > K_MAX and exp.M > 1]
     updated = _laplace_folds(exp, fit, post, todo, run, src, pool) if run.fast and not run.refit else {}
     folds = {**updated, **_folds(exp, [j for j in todo if j not in updated], name, run, fit, pool)}
+    sources = {}
     for j in range(exp.M):
-        elpd_j, fold_src, error, *fold_k = folds.get(j, (None, None, None))
+        elpd_j, fold_src, error, *_ = folds.get(j, (None, None, None))
         if error is not None:  # its PSIS estimate kept, and said
             failed[j] = error
         elif fold_src is not None:
             elpd_i[j] = elpd_j
             refitted.append(j)
-        if exp.records:
-            if fold_src is None:
-                w = np.exp(lw[j] - lw[j].max())
-                fold_src = _resampled(src, w / w.sum(), PREDICT_DRAWS, rng)
-            how = "laplace" if j in updated else ("refit" if j in refitted else "psis")
-            loto.append({**_loto(exp, j, fold_src), "fold": how, **({"refit_error": failed[j]} if j in failed else {}),
-                         **({"laplace_k": fold_k[0]} if fold_k else {})})
+        if fold_src is None:
+            w = np.exp(lw[j] - lw[j].max())
+            fold_src = _resampled(src, w / w.sum(), PREDICT_DRAWS, rng)
+        sources[j] = fold_src
+    predicted = _over(pool, _loto, {j: (exp, j, sources[j]) for j in range(exp.M)}) if exp.records else {}
+    for j, pred in predicted.items():  # each test predicted from rest, the tests side by side in a pool
+        how = "laplace" if j in updated else ("refit" if j in refitted else "psis")
+        fold_k = folds.get(j, ())[3:]
+        loto.append({**pred, "fold": how, **({"refit_error": failed[j]} if j in failed else {}),
+                     **({"laplace_k": fold_k[0]} if fold_k else {})})
     loo = _corrected(loo, elpd_i)
     return ClassResult(name, spec.title, loo.elpd, loo.se, tuple(elpd_i.tolist()), tuple(k.tolist()),
                        tuple(refitted), tuple(loto), fit.adequacy.get("chi2_per_dof"), _parameters(fit),
