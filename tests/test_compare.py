@@ -287,3 +287,30 @@ def test_importance_weights_turn_a_too_wide_approximation_into_the_folds_predict
     assert logmeanexp(ll) - exact > 0.8  # unweighted: too optimistic
     _, k_narrow = importance_log_weights(stats.norm.logpdf(t, scale=9.0), stats.norm.logpdf(t, scale=3.0))
     assert k_narrow > 0.7  # an approximation too narrow is flagged
+
+
+def test_the_folds_pooled_draws_give_each_folds_predictive_density():
+    """--fast pools the folds' Laplace draws (comparison._laplace_folds): each fold weights
+    every draw by p_-j / q_mix, q_mix the mixture of the approximations they are drawn from
+    (comparison.pooled_log_density). Five folds, fold j's posterior N(m_j, 1), its held-out
+    y_j ~ N(theta, 1): p(y_j | the others) = N(y_j; m_j, 2) exactly. From 400 draws of each
+    approximation (1.3 times too wide, its mode 0.2 off), each fold's density comes back
+    within 0.06 where the folds overlap (m_j 0.3 apart) or half overlap (1 apart; a draw's
+    own approximation's density in place of the mixture's is 0.06-0.2 off there, 0.095 at
+    this seed), and within 0.1 where they are disjoint (8 apart: a fold's own 400 draws, whose
+    Monte Carlo error reached 0.08 over six seeds)."""
+    from scipy import stats
+    from bwuq.inference.comparison import importance_log_weights, pooled_log_density
+    from bwuq.inference.laplace import Laplace
+    rng = np.random.default_rng(3)
+    for gap in (0.3, 1.0, 8.0):
+        m = gap * np.arange(5)
+        approx = [Laplace(np.array([mj + 0.2]), np.array([[1.3 ** 2]]), 0.0, 0, 0) for mj in m]
+        t = np.vstack([q.draw(400, rng) for q in approx])
+        log_q = pooled_log_density(t, [(q, 400, 1.0) for q in approx])
+        for j in range(5):
+            lw, k = importance_log_weights(stats.norm.logpdf(t[:, 0], loc=m[j]), log_q)
+            ll = stats.norm.logpdf(m[j] + 1.0, loc=t[:, 0])
+            exact = stats.norm.logpdf(m[j] + 1.0, loc=m[j], scale=np.sqrt(2.0))
+            assert k < 0.7
+            assert abs(logmeanexp(ll + lw) + np.log(t.size) - exact) < (0.06 if gap <= 1 else 0.1), (gap, j)
