@@ -63,14 +63,24 @@ def rig(tmp_path_factory):
 
 def test_the_exact_fold_density_is_the_posteriors_own_log_likelihood(rig):
     """fold_elpd at the full posterior's own draws equals the mean of exp(test j's summed
-    log_likelihood) over them: the single-test likelihood is the one the posterior stores."""
+    log_likelihood) over them: the single-test likelihood is the one the posterior stores.
+    So does test j's column of the log-posterior's terms (which --fast's folds read instead
+    of simulating test j again, where its noise is not sampled)."""
+    from bwuq.inference.comparison import stored_laplace
+    from bwuq.pipeline import log_posterior
     _, exp = rig
     fit = Run().fit(exp, "boucwen")
     post = sample(exp, fit, method="laplace", draws=200, seed=2, progress=False)
     ll = loglik_per_test(post.datatree)
+    logpost = log_posterior(exp, fit, "output", True, None)
+    assert logpost.unknown.size == 0
+    names = stored_laplace(post.datatree)[1]
+    thetas = np.stack([np.asarray(post.datatree["posterior"][n]).reshape(-1) for n in names], axis=1)
+    terms = logpost.test_terms(thetas)
     for j in (0, 3):
         every = posterior_source(post.datatree, exp.control, exp.mass, 10 ** 9, 0, "fold")
         assert fold_elpd(exp, j, fit, every) == pytest.approx(logmeanexp(ll[..., j].ravel()), abs=1e-3)
+        assert terms[:, 1 + j] == pytest.approx(ll[..., j].ravel(), rel=1e-6)  # the group is stored in float32
 
 
 def test_laplace_starts_inside_the_priors_from_an_lm_optimum_outside_them(rig):

@@ -597,14 +597,15 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     the folds' approximations that the draws are of (:func:`pooled_log_density`; the balance
     heuristic: never worse than a fold's own draws alone, and as good as the whole pool
     where the folds' approximations overlap, as they do when one test moves the mode by a
-    fraction of the posterior's spread). The
-    elpd is the weighted mean of test j's likelihood (:func:`fold_elpd`, on the draws whose
-    weight is above e^-30 of the largest); k is the weights' Pareto k (above K_MAX: the
-    estimate is poor). Unweighted, a Laplace approximation far wider than its posterior (a
-    class whose extra terms the records do not identify) scores the held-out test by the
-    draws that happen to fit it best: on records of the symmetric class, pinched's folds
-    gained 0.3-0.9 each over Bouc-Wen's that way. The prediction from rest takes the fold's
-    own first PREDICT_DRAWS draws."""
+    fraction of the posterior's spread). The elpd is the weighted mean of test j's likelihood:
+    its column of the terms the draws were simulated for (the density :func:`fold_elpd`
+    takes), or where test j's noise scale is sampled, :func:`fold_elpd` itself (that scale
+    held at its LM level) on the draws whose weight is above e^-30 of the largest; k is the
+    weights' Pareto k (above K_MAX: the estimate is poor). Unweighted, a Laplace
+    approximation far wider than its posterior (a class whose extra terms the records do not
+    identify) scores the held-out test by the draws that happen to fit it best: on records
+    of the symmetric class, pinched's folds gained 0.3-0.9 each over Bouc-Wen's that way.
+    The prediction from rest takes the fold's own first PREDICT_DRAWS draws."""
     from ..pipeline import log_posterior
     from .laplace import leave_out
     stored = stored_laplace(post.datatree)
@@ -625,18 +626,23 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     terms = np.vstack([d[1] for d in drawn.values()])
     log_q = pooled_log_density(thetas, [(folds[j], d[0].shape[0], d[2]) for j, d in drawn.items()])
     params, delta = _draw_parameters(logpost, thetas)
-    jobs, ks, heads, start = {}, {}, {}, 0
+    sampled = set(logpost.unknown.tolist())  # tests whose noise scale is sampled: fold_elpd holds it at the LM's
+    jobs, elpd, ks, heads, start = {}, {}, {}, {}, 0
     for j, d in drawn.items():
         lw, ks[j] = importance_log_weights(np.delete(terms, 1 + j, axis=1).sum(axis=1), log_q)
-        used = lw > lw.max() - 30.0  # the others add less than e^-30 of the largest weight each
         own = slice(start, start + PREDICT_DRAWS)
         start += d[0].shape[0]
         heads[j] = dataclasses.replace(src, params=params[own], delta=None if delta is None else delta[own],
                                        path="fold")
+        if j not in sampled:  # test j's likelihood at each draw is its column of the terms: fold_elpd's density
+            ll = np.where(np.isfinite(terms[:, 1 + j]), terms[:, 1 + j], -np.inf)
+            elpd[j] = float(logmeanexp(ll + lw) + math.log(lw.size))
+            continue
+        used = lw > lw.max() - 30.0  # the others add less than e^-30 of the largest weight each
         every = dataclasses.replace(src, params=params[used], delta=None if delta is None else delta[used],
                                     path="fold")
         jobs[j] = (exp, j, fit, every, lw[used])
-    elpd = _over(pool, fold_elpd, jobs)
+    elpd.update(_over(pool, fold_elpd, jobs))
     return {j: (elpd[j], heads[j], None, ks[j]) for j in drawn}
 
 
