@@ -324,3 +324,23 @@ def test_the_folds_pooled_draws_give_each_folds_predictive_density():
             exact = stats.norm.logpdf(m[j] + 1.0, loc=m[j], scale=np.sqrt(2.0))
             assert k < 0.7
             assert abs(logmeanexp(ll + lw) + np.log(t.size) - exact) < (0.06 if gap <= 1 else 0.1), (gap, j)
+
+
+def test_fast_classes_in_two_processes_give_the_same_figures(rig, tmp_path):
+    """--fast --workers 2 with two classes or more compares the classes side by side, one a
+    process (a class registered at run time included), each writing its own folder: the same
+    ranking, elpd of each test and held-out predictions as in this process."""
+    from bwuq.pipeline import compare
+    _, exp = rig
+    models.register("dahl", "dahl_model:MODEL")
+    try:
+        one, two = (compare(exp, ["boucwen", "dahl"], tmp_path / f"w{w}", fast=True, seed=5, workers=w,
+                            progress=False) for w in (1, 2))
+    finally:
+        del models.REGISTRY["dahl"]
+    assert not one.failed and not two.failed
+    assert [c.name for c in one.classes] == [c.name for c in two.classes] and one.best == two.best
+    for a, b in zip(one.classes, two.classes):
+        assert np.allclose(a.elpd_i, b.elpd_i, rtol=0, atol=1e-9)
+        assert [t["nrmse"] for t in a.loto] == pytest.approx([t["nrmse"] for t in b.loto], abs=1e-12)
+        assert (tmp_path / "w2" / b.name / "summary.json").is_file()

@@ -751,11 +751,24 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
                        unresolved(fit.settings))
 
 
+def _compared(exp, name: str, run: Run, folder, context, pool=None):
+    """(:func:`compare_class`'s result, None), or (None, the reason) where the class could not
+    be compared."""
+    from ..errors import BwuqError
+    try:
+        return compare_class(exp, name, run, folder, context, pool), None
+    except BwuqError as e:
+        return None, str(e)
+
+
 @contextlib.contextmanager
 def _fold_pool(run: Run):
-    """``run.workers`` processes for the held-out folds under --fast, found from the full
-    Laplace approximation or refitted (None otherwise: the chains have their own workers),
-    each with one numba / BLAS thread."""
+    """``run.workers`` processes under --fast (None otherwise: the chains have their own
+    workers), each with one numba / BLAS thread: for the classes, one a process, or for one
+    class its held-out folds (found from the full Laplace approximation or refitted) and
+    predictions. Measured on series A (five classes, two workers, 2026-12-24): the folds
+    alone side by side kept 1.2 of the two cores busy, the fit and the Laplace
+    approximation of each class running on one."""
     if not (run.fast and run.workers > 1):
         yield None
         return
@@ -777,19 +790,22 @@ def _registered(registry: dict) -> None:
 def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Comparison:
     """Every class of ``models`` (names; None: every registered one) compared on ``exp``
     (module docstring); each one's sample folder ``out/<name>/`` when ``out`` is given."""
-    from ..models import names
-    from ..errors import BwuqError, ModelError
+    from ..models import get, names
+    from ..errors import ModelError
     t0 = time.perf_counter()
     models = list(names() if models is None else models)
     if exp.M < 2:
         raise ModelError(f"leave-one-test-out needs two tests at least; the records have {exp.M}")
-    results, failed = [], {}
+    jobs = {m: (exp, m, run, None if out is None else Path(out) / m, context) for m in models}
     with _fold_pool(run) as pool:
-        for m in models:
-            try:
-                results.append(compare_class(exp, m, run, None if out is None else Path(out) / m, context, pool))
-            except BwuqError as e:  # the others are still compared; the failure is said
-                failed[m] = str(e)
+        if pool is not None and len(jobs) > 1:  # the classes side by side, one a process, the most parameters first
+            first = sorted(jobs, key=lambda m: -len(get(m).parameter_names))
+            futures = {m: pool.submit(_compared, *jobs[m]) for m in first}
+            done = {m: futures[m].result() for m in models}
+        else:  # one class (its folds and predictions side by side in the pool), or one process
+            done = {m: _compared(*jobs[m], pool) for m in models}
+    results = [r for r, _ in done.values() if r is not None]
+    failed = {m: e for m, (_, e) in done.items() if e is not None}  # the others are still compared; the failure said
     results = finite(results, failed)
     if not results:
         raise ModelError("no class could be compared: " + "; ".join(f"{m}: {e}" for m, e in failed.items()))
