@@ -334,7 +334,7 @@ def test_fast_classes_in_two_processes_give_the_same_figures(rig, tmp_path):
     _, exp = rig
     models.register("dahl", "dahl_model:MODEL")
     try:
-        one, two = (compare(exp, ["boucwen", "dahl"], tmp_path / f"w{w}", fast=True, seed=5, workers=w,
+        one, two = (compare(exp, ["boucwen", "dahl"], tmp_path / f"w{w}", fast=True, seed=5, workers=w, draws=100,
                             progress=False) for w in (1, 2))
     finally:
         del models.REGISTRY["dahl"]
