@@ -326,21 +326,22 @@ def test_the_folds_pooled_draws_give_each_folds_predictive_density():
             assert abs(logmeanexp(ll + lw) + np.log(t.size) - exact) < (0.06 if gap <= 1 else 0.1), (gap, j)
 
 
-def test_fast_classes_in_two_processes_give_the_same_figures(rig, tmp_path):
+def test_fast_classes_in_two_processes_give_the_same_figures(compared, rig, tmp_path, capsys):
     """--fast --workers 2 with two classes or more compares the classes side by side, one a
     process (a class registered at run time included), each writing its own folder: the same
-    ranking, elpd of each test and held-out predictions as in this process."""
-    from bwuq.pipeline import compare
-    _, exp = rig
+    ranking, elpd of each test and held-out predictions as the `compared` run in this process."""
+    man, _ = rig
+    out = tmp_path / "out"
     models.register("dahl", "dahl_model:MODEL")
     try:
-        one, two = (compare(exp, ["boucwen", "dahl"], tmp_path / f"w{w}", fast=True, seed=5, workers=w, draws=100,
-                            progress=False) for w in (1, 2))
+        assert main(["compare", str(man), "--out", str(out), "--models", "boucwen,dahl", "--fast", "--harmonics", "5",
+                     "--samples-per-period", "64", "--quiet", "--seed", "4", "--workers", "2"]) == 0
     finally:
         del models.REGISTRY["dahl"]
-    assert not one.failed and not two.failed
-    assert [c.name for c in one.classes] == [c.name for c in two.classes] and one.best == two.best
-    for a, b in zip(one.classes, two.classes):
-        assert np.allclose(a.elpd_i, b.elpd_i, rtol=0, atol=1e-9)
-        assert [t["nrmse"] for t in a.loto] == pytest.approx([t["nrmse"] for t in b.loto], abs=1e-12)
-        assert (tmp_path / "w2" / b.name / "summary.json").is_file()
+    capsys.readouterr()
+    one, two = (json.loads((o / "compare.json").read_text()) for o in (compared[1], out))
+    assert one["best"] == two["best"] and [m["name"] for m in one["models"]] == [m["name"] for m in two["models"]]
+    for a, b in zip(one["models"], two["models"]):
+        assert [t["elpd"] for t in a["tests"]] == pytest.approx([t["elpd"] for t in b["tests"]], rel=0, abs=1e-9)
+        assert [t["nrmse"] for t in a["tests"]] == pytest.approx([t["nrmse"] for t in b["tests"]], abs=1e-12)
+        assert (out / b["name"] / "summary.json").is_file()

@@ -42,7 +42,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", "compare", "finite", "fold_elpd",
-           "fold_log_weights", "importance_log_weights", "logmeanexp", "psis_loo", "loglik_per_test", "stored_laplace", "unzeroed"]
+           "fold_log_weights", "importance_log_weights", "logmeanexp", "pooled_log_density", "psis_loo", "loglik_per_test",
+           "stored_laplace", "unzeroed"]
 
 K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated

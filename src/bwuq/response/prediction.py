@@ -131,8 +131,9 @@ def load_source(path, draws: int = 200, seed: int = 0) -> Source:
 
 
 # a class's transient: substeps doubled until the output moves by less than this part of its range (1e-4 before:
-# on series A's stiff fits that took 256-512 substeps where 1e-3 takes 32-256, an error 100 times below the held-out
-# NRMSE of 0.07-0.2 of any class: measured on its asymmetric fit against 2048 substeps)
+# on series A's stiff fits that took 256-512 substeps where 1e-3 takes 32-256; 1e-3 of the range is under 3e-3 of
+# the force's sd, 25 times below the held-out NRMSE of 0.07-0.21 of any class: measured on its asymmetric fit
+# against 2048 substeps)
 RECORD_TOL = 1e-3
 RECORD_SUBSTEPS_MAX = 1024
 
