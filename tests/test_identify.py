@@ -154,3 +154,19 @@ def test_standard_errors_match_monte_carlo_spread(tmp_path):
     assert clean.M == 3
     # 12 replicates: the sample sd is within a factor ~1.6 of the true sd with high probability
     assert np.all(se / sd_mc < 2.0) and np.all(se / sd_mc > 0.5), (se, sd_mc)
+
+
+def test_the_fit_report_counts_each_starts_residual_evaluations(set1):
+    """Each start's LM evaluations (issue 21: a start that runs to the cap crawls along a
+    ridge) are in the report's start table, its HTML and the identify JSON, and they come
+    back from the JSON: positive, and the count LM made for that start."""
+    from bwuq.inference.fitting import Fit
+    _, fit = set1
+    rows = fit.fit_report().splitlines()
+    head = rows[0].split()
+    assert head[-2:] == ["evals", "status"]
+    for s, row in zip(fit.starts, rows[2:]):
+        assert s.nfev > 0 and int(row.split()[-2]) == s.nfev
+    assert f"<td>{fit.starts[0].nfev}</td>" in fit._repr_html_() and "<th>evaluations</th>" in fit._repr_html_()
+    back = Fit.from_json(fit.to_json())
+    assert [s.nfev for s in back.starts] == [s.nfev for s in fit.starts]

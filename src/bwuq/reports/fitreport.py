@@ -108,15 +108,18 @@ def _correlations(fit) -> list[tuple[str, str, float]]:
 
 
 def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
-    """Every start's outcome, then the answer: value, standard error, relative error (and
+    """Every start's outcome (its residual evaluations too: a start that ran to LM's cap of
+    them crawls along a ridge), then the answer: value, standard error, relative error (and
     the truth when given), z_m, the correlations above CORRELATION_MIN, the lack of fit."""
     keys, w = fit.names, 11
-    head = f"{'start':>6} {'stage':<9}" + "".join(f"{k:>{w}}" for k in keys) + f"{'cost':>{w + 2}}  status"
+    head = (f"{'start':>6} {'stage':<9}" + "".join(f"{k:>{w}}" for k in keys) + f"{'cost':>{w + 2}}{'evals':>7}"
+            "  status")
     lines = [head, "-" * len(head)]
     for s in fit.starts:
         vals = ("".join(f"{getattr(s.params, k):>{w}.5g}" for k in keys) if s.params is not None
                 else "".join(f"{'-':>{w}}" for _ in keys))
-        lines.append(f"{str(s.start.get('index')):>6} {str(s.start.get('stage')):<9}{vals}{s.cost:>{w + 2}.4g}  {s.status}")
+        lines.append(f"{str(s.start.get('index')):>6} {str(s.start.get('stage')):<9}{vals}{s.cost:>{w + 2}.4g}"
+                     f"{s.nfev:>7}  {s.status}")
     noise = bool(fit.noise_errors)
     lines += ["", f"{'parameter':<10}{'estimate':>13}{'std. error':>13}{'relative':>11}"
               + (f"{'noise s.e.':>13}{'relative':>11}" if noise else "") + (f"{'truth':>13}" if truth else "")]
@@ -159,7 +162,7 @@ def fit_html(fit) -> str:
                    f"<td>{_relative(getattr(fit.params, k), fit.standard_errors[k])}</td>"
                    + (f"<td>{fit.noise_errors.get(k, nan):.3g}</td>" if noise else "") + "</tr>" for k in fit.names)
     starts = "".join(f"<tr><td>{s.start.get('index')}</td><td>{e(str(s.start.get('stage')))}</td>"
-                     f"<td>{s.cost:.4g}</td><td>{e(s.status)}</td></tr>" for s in fit.starts)
+                     f"<td>{s.cost:.4g}</td><td>{s.nfev}</td><td>{e(s.status)}</td></tr>" for s in fit.starts)
     extra = "".join(f"<p>{e(line)}</p>" for line in offset_lines(fit) + error_lines(fit) + adequacy_lines(fit.adequacy)
                     + discretisation_lines(fit.settings))
     return ("<table><tr><th>parameter</th><th>estimate</th><th>std. error</th><th>relative</th>"
@@ -167,4 +170,4 @@ def fit_html(fit) -> str:
             f"<p>cost {fit.cost:.6g}; converged {fit.converged}{'; ' + e(_derived(fit)) if _derived(fit) else ''}"
             f"</p>{extra}"
             f"<details><summary>{len(fit.starts)} starts</summary><table><tr><th>start</th><th>stage</th>"
-            f"<th>cost</th><th>status</th></tr>{starts}</table></details>")
+            f"<th>cost</th><th>evaluations</th><th>status</th></tr>{starts}</table></details>")
