@@ -170,3 +170,7 @@ def test_the_fit_report_counts_each_starts_residual_evaluations(set1):
     assert f"<td>{fit.starts[0].nfev}</td>" in fit._repr_html_() and "<th>evaluations</th>" in fit._repr_html_()
     back = Fit.from_json(fit.to_json())
     assert [s.nfev for s in back.starts] == [s.nfev for s in fit.starts]
+    old = fit.to_json()  # a JSON written before the evaluations were counted: none shown, not 0
+    for s in old["starts"]:
+        del s["evaluations"]
+    assert all(row.split()[-2] == "-" for row in Fit.from_json(old).fit_report().splitlines()[2:2 + len(fit.starts)])

@@ -38,7 +38,7 @@ class StartResult:
     cost: float
     status: str  # converged | runaway | not-converged | failed
     message: str
-    nfev: int
+    nfev: int | None  # the residual evaluations LM made (None: read from a JSON that has none)
     theta: np.ndarray | None = None
 
 
@@ -124,7 +124,7 @@ class Fit:
         starts = tuple(StartResult({**s.get("start", {}), "stage": s.get("stage"), "index": s.get("index")},
                                    None if s.get("parameters") is None else spec.params(**s["parameters"]),
                                    nan if s.get("cost") is None else float(s["cost"]), s["status"], "",
-                                   int(s.get("evaluations", 0)))
+                                   s.get("evaluations"))  # None: a JSON written before they were counted
                        for s in data.get("starts", []))
         se = {k: nan if data["standard_errors"].get(k) is None else float(data["standard_errors"][k]) for k in keys}
         noise = data.get("standard_errors_noise") or {}
@@ -158,7 +158,8 @@ class Fit:
             "starts": [{"start": {k: v for k, v in s.start.items() if k not in ("stage", "index")},
                         "stage": s.start.get("stage"), "index": s.start.get("index"),
                         "parameters": None if s.params is None else {k: getattr(s.params, k) for k in keys},
-                        "cost": _num(s.cost), "status": s.status, "evaluations": int(s.nfev)} for s in self.starts],
+                        "cost": _num(s.cost), "status": s.status,
+                        "evaluations": None if s.nfev is None else int(s.nfev)} for s in self.starts],
             "lack_of_fit": json_safe(self.adequacy),
             "settings": self.settings,
         }

@@ -119,7 +119,7 @@ def fit_report(fit, name: str = "", truth: dict | None = None) -> str:
         vals = ("".join(f"{getattr(s.params, k):>{w}.5g}" for k in keys) if s.params is not None
                 else "".join(f"{'-':>{w}}" for _ in keys))
         lines.append(f"{str(s.start.get('index')):>6} {str(s.start.get('stage')):<9}{vals}{s.cost:>{w + 2}.4g}"
-                     f"{s.nfev:>7}  {s.status}")
+                     f"{'-' if s.nfev is None else s.nfev:>7}  {s.status}")
     noise = bool(fit.noise_errors)
     lines += ["", f"{'parameter':<10}{'estimate':>13}{'std. error':>13}{'relative':>11}"
               + (f"{'noise s.e.':>13}{'relative':>11}" if noise else "") + (f"{'truth':>13}" if truth else "")]
@@ -162,7 +162,8 @@ def fit_html(fit) -> str:
                    f"<td>{_relative(getattr(fit.params, k), fit.standard_errors[k])}</td>"
                    + (f"<td>{fit.noise_errors.get(k, nan):.3g}</td>" if noise else "") + "</tr>" for k in fit.names)
     starts = "".join(f"<tr><td>{s.start.get('index')}</td><td>{e(str(s.start.get('stage')))}</td>"
-                     f"<td>{s.cost:.4g}</td><td>{s.nfev}</td><td>{e(s.status)}</td></tr>" for s in fit.starts)
+                     f"<td>{s.cost:.4g}</td><td>{'-' if s.nfev is None else s.nfev}</td><td>{e(s.status)}</td></tr>"
+                     for s in fit.starts)
     extra = "".join(f"<p>{e(line)}</p>" for line in offset_lines(fit) + error_lines(fit) + adequacy_lines(fit.adequacy)
                     + discretisation_lines(fit.settings))
     return ("<table><tr><th>parameter</th><th>estimate</th><th>std. error</th><th>relative</th>"
