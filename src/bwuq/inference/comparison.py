@@ -42,8 +42,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["K_MAX", "SEPARATION", "PREDICT_DRAWS", "ClassResult", "Comparison", "compare", "finite", "fold_elpd",
-           "fold_log_weights", "importance_log_weights", "logmeanexp", "pooled_log_density", "psis_loo", "loglik_per_test",
-           "stored_laplace", "unzeroed"]
+           "fold_log_weights", "held_out_density", "importance_log_weights", "logmeanexp", "pooled_log_density",
+           "psis_loo", "loglik_per_test", "stored_laplace", "unzeroed"]
 
 K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
@@ -190,7 +190,22 @@ def fold_elpd(exp, i: int, fit_full, src, log_weights=None) -> float:
     rows = [single.coords.from_params(spec.params(p), None, offsets) for p in src.params]
     extra = np.column_stack([np.log(src.delta)] + [np.full(len(rows), v) for v in single.log_s_lm])
     ll = single.log_likelihood_pointwise(np.column_stack([np.array(rows), extra]))
-    ll = np.where(np.isfinite(ll := ll.reshape(ll.shape[0], -1).sum(axis=1)), ll, -np.inf)  # cannot simulate: 0
+    return held_out_density(ll.reshape(ll.shape[0], -1).sum(axis=1), log_weights)
+
+
+def held_out_density(ll, log_weights=None) -> float:
+    """log of the mean over draws of a held-out test's likelihood, from its log ``ll``
+    (draws,; non-finite: a draw that cannot simulate it, likelihood 0), weighted by the
+    normalised ``log_weights`` (draws,) where given.
+
+    Examples
+    --------
+    >>> round(held_out_density(np.log([1.0, 3.0, np.nan])), 6)  # the third draw counts as 0: log(4 / 3)
+    0.287682
+    >>> bool(np.isclose(held_out_density(np.log([1.0, 3.0]), np.log([0.25, 0.75])), np.log(2.5)))
+    True
+    """
+    ll = np.where(np.isfinite(ll), ll, -np.inf)
     if log_weights is None:
         return float(logmeanexp(ll))
     return float(logmeanexp(ll + log_weights) + math.log(ll.size))
@@ -636,8 +651,7 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
         heads[j] = dataclasses.replace(src, params=params[own], delta=None if delta is None else delta[own],
                                        path="fold")
         if j not in sampled:  # test j's likelihood at each draw is its column of the terms: fold_elpd's density
-            ll = np.where(np.isfinite(terms[:, 1 + j]), terms[:, 1 + j], -np.inf)
-            elpd[j] = float(logmeanexp(ll + lw) + math.log(lw.size))
+            elpd[j] = held_out_density(terms[:, 1 + j], lw)
             continue
         used = lw > lw.max() - 30.0  # the others add less than e^-30 of the largest weight each
         every = dataclasses.replace(src, params=params[used], delta=None if delta is None else delta[used],
@@ -661,10 +675,9 @@ def pooled_log_density(thetas, parts) -> np.ndarray:
     >>> bool(np.allclose(np.exp(mix), 0.5 * (np.exp(a.logpdf(t)) + np.exp(b.logpdf(t)))))
     True
     """
+    from scipy.special import logsumexp
     n = sum(m for _, m, _ in parts)
-    logs = np.array([q.logpdf(thetas) + math.log(m / n) - math.log(inside) for q, m, inside in parts])
-    top = logs.max(axis=0)
-    return top + np.log(np.exp(logs - top).sum(axis=0))
+    return logsumexp([q.logpdf(thetas) + math.log(m / n) - math.log(inside) for q, m, inside in parts], axis=0)
 
 
 def _draw_parameters(logpost, thetas):
