@@ -246,9 +246,9 @@ def scalar_pass(mode, pp, u, g, mark, z0, Z, S0, S, Send, active, bad):
     ``mark[q, j] = k > 0``, records ``Z[k, j]``, ``S0[k, j]`` = dz/dz0 and, if
     ``S.shape[0]``, ``S[k, :, j]`` = dz/d(z0, b, alpha, beta, gamma, n), the forward
     derivative of the RK4 map itself; ``Send[j, :]`` gets the latter at the end. Tests
-    advance together step by step in one loop over tests, which LLVM
-    vectorises (the cost is that of all M tests whatever ``active`` says; only the tests
-    with ``active[j]`` are updated). ``bad[j]`` is set where b + h <= 0 was met (mode 1:
+    advance together step by step in one loop over tests, which LLVM vectorises (the cost
+    is that of all M tests whatever ``active`` says; only the tests with ``active[j]`` are
+    updated). ``bad[j]`` is set where b + h <= 0 was met (mode 1:
     no unique displacement) or z became non-finite.
     """
     nh, M = u.shape

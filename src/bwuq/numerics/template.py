@@ -208,9 +208,9 @@ def periodic(p, X, XD, hq, mark, y0, tol, maxit, jac, Y, Ph, Sp):
     periodic state, Ph its dy/dy(0) and, with ``jac``, Sp (L+1, S, P) the steady state's
     parameter sensitivities (the shift of y(0) included). A Newton step |dy| <= sqrt(tol)
     |y| is finished by the linear correction. The steps: ``hq``, ``mark`` of :func:`rk4`.
-    The period's defect y(T) - y(0) is the sum of
-    the RK4 steps and Phi(T) - I is integrated as such (Psi): both keep their digits along a
-    direction the period map barely contracts (Spencer's spring force as k0 -> 0, where both
+    The period's defect y(T) - y(0) is the sum of the RK4 steps and Phi(T) - I is
+    integrated as such (Psi): both keep their digits along a direction the period map
+    barely contracts (Spencer's spring force as k0 -> 0, where both
     are proportional to k0 and the step their ratio). Returns the passes taken, -1 if none
     converged.
 
@@ -271,8 +271,7 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, Hq, Mark, Fh, P, sqrtw, y0, tol, maxi
     control, M tests: ``p`` (M, P) the parameters of each test's row; ``x, xd, xdd`` (M, L)
     the input at the samples, ``Xh, XDh`` (M, 2 Q + 1) x and xdot on the half-step grid,
     ``Hq``, ``Mark`` (M, Q) each test's steps (:func:`rk4`); ``Fh`` (M, K); ``y0`` (M, S)
-    shooting starts, updated. F = m
-    xddot + r. The Jacobian ``J`` (M K, P) is skipped when it has no rows. Returns True
+    shooting starts, updated. F = m xddot + r. The Jacobian ``J`` (M K, P) is skipped when it has no rows. Returns True
     when every test converged (``status[j]``: the passes, -1 where not)."""
     M, L = x.shape
     K = P.shape[0]
