@@ -12,6 +12,10 @@ import sys
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# bwuq sample's default workers are the cores available: here one each (the two pytest workers have
+# the cores, and a helper's start, about a second, is most of a short test chain); tests of the
+# default itself unset it
+os.environ.setdefault("BWUQ_WORKERS", "1")
 if "numpy" in sys.modules:  # loaded before this file (a plugin): limit the pools already there
     from threadpoolctl import threadpool_limits
     threadpool_limits(limits=1)

@@ -68,7 +68,8 @@ def test_sample_in_memory_then_save_load_predict_report(fitted, tmp_path):
     assert not any(tmp_path.iterdir())  # in memory: nothing written
     df = post.summary()
     assert {"mean", "sd", "hdi90_lb", "hdi90_ub", "r_hat"} <= set(df.columns)
-    assert list(df.index[:5]) == ["b", "alpha", "beta", "gamma", "n"]
+    assert list(df.index[:5]) == ["b", "alpha", "z_m", "sigma", "n"]  # by default in the normalised form (set 1 softens)
+    assert {"beta", "gamma"} <= set(df.index)  # and the paper's parameters, derived from the draws
     d = post.draws(7, seed=2)
     assert set(d) >= {"b", "n"} and d["n"].shape == (7,)
     assert "90% HDI" in str(post) and repr(post).startswith("<Posterior 120 steps")
@@ -88,7 +89,8 @@ def test_sample_in_memory_then_save_load_predict_report(fitted, tmp_path):
 def test_sample_on_disk_matches_the_cli(folder, fitted, tmp_path):
     """The same seed and settings: the library's chain is the command line's."""
     from bwuq import cli
-    exp, fit = fitted
+    exp, _ = fitted
+    fit = bwuq.identify(exp, formula="auto")  # the command line's default: LM in z_m, sigma too
     post = bwuq.sample(exp, fit, steps=60, seed=4, progress=False, out=tmp_path / "lib")
     assert (tmp_path / "lib" / "chain.h5").is_file()
     assert cli.main(["sample", str(folder), "--out", str(tmp_path / "cli"), "--harmonics", "5", "--steps", "60",

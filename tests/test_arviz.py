@@ -136,14 +136,17 @@ def test_pointwise_log_likelihood_against_numpy_oracle(saved):
     s2 = np.mean(exp.F_var / c, axis=1)  # 8 periods: the records' noise
     d = exp.force_amplitude ** 2 / (exp.N + 0.5)
     priors = {k: parse_prior(v) for k, v in post.summary_dict["settings"]["priors"].items()}
-    names = ["b", "alpha", "beta", "gamma", "n"]
+    assert post.summary_dict["settings"]["formula"] == 3  # sampled by default in z_m, sigma: set 1 softens
+    names = ["b", "alpha", "z_m", "sigma", "n"]
     pd, ll, lp = dt["posterior"], np.asarray(dt["log_likelihood"]["F"]), np.asarray(dt["sample_stats"]["lp"])
     rng = np.random.default_rng(3)
     for _ in range(4):
         i, j = rng.integers(pd.sizes["chain"]), rng.integers(pd.sizes["draw"])
         q = np.array([float(pd[n][i, j]) for n in names])
+        b, alpha, z_m, sigma, n = q
+        S = alpha / z_m ** n  # eq. 6: z_m = (alpha / (beta + gamma))^(1/n), sigma = beta / (beta + gamma)
         delta = float(pd["delta"][i, j])
-        r = ref.output_residual(to_params_array(q, 1, False), exp).reshape(exp.M, K)
+        r = ref.output_residual(np.array([b, alpha, sigma * S, (1 - sigma) * S, n, 0.0, 0.0]), exp).reshape(exp.M, K)
         v = s2 + delta ** 2 * d
         var = c[None, :] * v[:, None]
         for t in fit.test_offsets:
@@ -153,8 +156,8 @@ def test_pointwise_log_likelihood_against_numpy_oracle(saved):
         log_prior = sum(stats.uniform(priors[n].a, priors[n].b - priors[n].a).logpdf(x) for n, x in zip(names, q))
         # log delta's log-uniform prior enters lp as 0 inside its bounds (unnormalised)
         const = -0.5 * exp.M * np.sum(np.log(2 * np.pi * c))
-        assert ll[i, j].astype(float).sum() == pytest.approx(lp[i, j] - log_prior + const, rel=1e-6)  # float32
-        assert expect.sum() == pytest.approx(lp[i, j] - log_prior + const, rel=1e-9, abs=1e-6)
+        assert ll[i, j].sum() == pytest.approx(lp[i, j] - log_prior + const, rel=1e-7)
+        assert expect.sum() == pytest.approx(lp[i, j] - log_prior + const, rel=1e-7)  # the shooting: 1e-11 of F
 
 
 def test_posterior_predictive_is_seeded_and_centred_on_the_data(saved):
@@ -212,7 +215,7 @@ def test_time_domain_residual_per_test_and_no_predictive(set1):
         v = s2[j] + delta ** 2 * exp.force_amplitude[j] ** 2
         cov = v * np.eye(r.size) + (exp.force_amplitude[j] ** 2 if j in fit.test_offsets else 0.0)
         want = stats.multivariate_normal(np.zeros(r.size), cov).logpdf(r)
-        assert float(ll[0, -1, j]) == pytest.approx(want, rel=1e-6)  # float32
+        assert float(ll[0, -1, j]) == pytest.approx(want, rel=1e-6)
 
 
 def test_test_labels_are_the_manifest_entries(tmp_path, monkeypatch):

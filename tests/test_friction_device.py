@@ -100,9 +100,9 @@ def test_the_laplace_approximation_holds_in_the_normalised_strengths(fits):
     (measured, 2026-12-24; compare --fast then had no posterior of this class, on shared MR
     series A "not finite around its mode"). In the normalised strengths (z_m+, z_m-, sigma;
     bwuq.models.strengths) it holds, and its z_m+- are the device's strengths within 4 %."""
-    from bwuq.inference.comparison import sampled_normalised
+    from bwuq.inference.fitting import sampled_form
     exp, fit = fits
-    post = bwuq.sample(exp, sampled_normalised(fit["asymmetric"]), method="laplace", draws=200, seed=0,
+    post = bwuq.sample(exp, sampled_form(fit["asymmetric"]), method="laplace", draws=200, seed=0,
                        progress=False).datatree
     z = {k: np.median(post["posterior"][k].values) for k in ("z_m_plus", "z_m_minus")}
     assert "sigma" in post["posterior"] and "beta1" in post["posterior"]

@@ -140,7 +140,7 @@ def test_sample_and_report_run_through_the_command_line(tmp_path, name, capsys):
     assert summary["model"] == name
     reported = [k for k in spec.parameter_names if (k not in spec.optional or getattr(params, k) != 0.0 or k == "F0")
                 and k not in dict(spec.held)]  # held (the asymmetric class's beta2, 3, 4, 6): not sampled
-    assert list(summary["parameters"])[: len(reported)] == reported
+    assert set(reported) <= set(summary["parameters"])  # the sampled coordinates (a normalised form's) and these
     assert set(summary["derived"]) == {d.name for d in spec.derived}
     assert main(["report", "--out", str(out), "--draws", "12"]) == 0
     csv = sorted((tmp_path / name).glob("t*.csv"))[-1]

@@ -138,7 +138,8 @@ def test_same_seed_identical_posterior_and_outputs(noisy, tmp_path):
         assert set(v) >= {"mean", "sd", "median", "hdi_90", "r_hat", "ess_bulk"}
         assert v["hdi_90"][0] <= v["median"] <= v["hdi_90"][1]
     assert s["settings"]["seed"] == 11
-    assert s["correlation"]["names"] == ["b", "alpha", "beta", "gamma", "n"]
+    assert s["correlation"]["names"] == ["b", "alpha", "z_m", "sigma", "n"]  # the sampled coordinates (normalised)
+    assert s["settings"]["formula"] == 3 and {"beta", "gamma"} <= set(s["parameters"])
     assert np.allclose(np.diag(s["correlation"]["matrix"]), 1.0)
     assert "z_m" in s["derived"]
     # 120 steps is far too short: the user is told
@@ -192,6 +193,38 @@ def test_manifest_priors_are_used(noisy, tmp_path):
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert s["settings"]["priors"]["n"] == "normal(1.5, 0.05)"
     assert s["settings"]["priors"]["b"].startswith("uniform(")
+
+
+@pytest.mark.parametrize("entry, formula", [('beta = "uniform(0, 10)"', 1), ('z_m = "uniform(0, 50)"', 3),
+                                            ('n = "uniform(1, 2)"', 3)])
+def test_the_default_coordinates_follow_the_manifest_priors(noisy, tmp_path, entry, formula):
+    """--formula auto (the default): set 1 softens, so z_m, sigma; a prior on formula 1's beta keeps
+    formula 1, where the normalised form has no beta to put it on."""
+    import shutil
+    iso = tmp_path / "iso"
+    shutil.copytree(noisy[0], iso)
+    man = iso / "isolator.toml"
+    man.write_text(man.read_text().split("[[tests]]")[0] + f"[priors]\n{entry}\n\n[[tests]]"
+                   + man.read_text().split("[[tests]]", 1)[1])
+    assert cli.main(sample_args(iso, tmp_path / "out", steps=30)) == 0
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["settings"]["formula"] == formula
+    assert s["settings"]["priors"][entry.split(" = ")[0]] == entry.split(" = ")[1].strip('"')
+
+
+def test_default_workers_are_the_cores_available_capped(monkeypatch):
+    """bwuq sample's default: the cores this process may use, at most BWUQ_WORKERS and one per 4 walkers."""
+    import os
+    from bwuq.errors import BwuqError
+    from bwuq.inference.sampling import default_workers
+    monkeypatch.delenv("BWUQ_WORKERS", raising=False)
+    cores = len(os.sched_getaffinity(0))
+    assert default_workers(32) == min(cores, 8) and default_workers(4) == 1
+    monkeypatch.setenv("BWUQ_WORKERS", "1")
+    assert default_workers(32) == 1
+    monkeypatch.setenv("BWUQ_WORKERS", "two")
+    with pytest.raises(BwuqError, match="BWUQ_WORKERS"):
+        default_workers(32)
 
 
 def test_calibration_twenty_replicates():

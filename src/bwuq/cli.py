@@ -87,6 +87,11 @@ def _formula(text):
     return FORMULA_NAMES[text]
 
 
+def _sample_formula(text):
+    from .pipeline import AUTO
+    return AUTO if text == AUTO else _formula(text)
+
+
 def _preset(name):
     from .models import boucwen as model
     return {"set1": model.SET1, "set2": model.SET2, "wire-cable": model.WIRE_CABLE}[name]
@@ -400,6 +405,19 @@ def _sample_fit(args, exp):
         raise RecordError(args.manifest, str(e)) from None
 
 
+def _prior_formula(formula, priors, model):
+    """sample's --formula with the manifest's [priors] in view: auto where they name no
+    coordinate of one form alone, else that form (formula 1's beta, gamma; the normalised
+    z_m, sigma)."""
+    from .inference.posterior import coordinate_names
+    from .pipeline import AUTO
+    if formula != AUTO or not priors:
+        return formula
+    one, normalised = set(coordinate_names(1, model=model)), set(coordinate_names(3, model=model))
+    named = set(priors)
+    return 1 if named & (one - normalised) else (3 if named & (normalised - one) else AUTO)
+
+
 SAMPLE_OUTPUTS = ("posterior.nc", "summary.json", "identify.json", "report.html", "report.md")
 
 
@@ -410,7 +428,7 @@ def check_sample_args(args) -> None:
         raise BwuqError(f"--steps must be at least 1 (got {args.steps})")
     if args.max_steps < 1:
         raise BwuqError(f"--max-steps must be at least 1 (got {args.max_steps})")
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise BwuqError(f"--workers must be at least 1 (got {args.workers})")
     if args.walkers is not None and (args.walkers < 2 or args.walkers % 2):
         raise BwuqError(f"--walkers must be an even number (got {args.walkers})")
@@ -453,7 +471,8 @@ def cmd_sample(args) -> int:
     from .pipeline import check_sampleable
     from .inference.posterior import coordinate_names, priors_from_manifest
     from .reports.reporting import refresh_report
-    from .inference.sampling import default_walkers, max_workers
+    from .inference.sampling import default_walkers, default_workers, max_workers
+    from .pipeline import AUTO
 
     out = Path(args.out)
     check_sample_args(args)
@@ -466,9 +485,10 @@ def cmd_sample(args) -> int:
     manifest, exp = load_experiment(args.manifest, args.harmonics, args.samples_per_period,
                                     keep_aperiodic=args.residual == "time")
     args.model = resolve_model(args, manifest, "sample")
+    args.formula = _prior_formula(args.formula, manifest.priors, args.model)
     plan = resolve_offset(args, exp)
     nz = exp.M if args.z0 == "fit" else 0
-    names = (coordinate_names(args.formula, args.viscous, plan.global_F0, args.model)
+    names = (coordinate_names(1 if args.formula == AUTO else args.formula, args.viscous, plan.global_F0, args.model)
              + tuple(f"z0[{j}]" for j in range(nz)))
     sampled = names + (plan.names if args.residual == "equation" else ())  # elsewhere F0_j are integrated out
     walkers = default_walkers(len(sampled)) if args.walkers is None else args.walkers
@@ -480,13 +500,16 @@ def cmd_sample(args) -> int:
         check_sampleable(exp, args.residual)
     except ModelError as e:
         raise RecordError(manifest.path, str(e)) from None
-    if args.workers > max_workers(walkers):
+    if args.workers is None:
+        args.workers = default_workers(walkers)
+    elif args.workers > max_workers(walkers):
         print(f"note: --workers {args.workers} capped at {max_workers(walkers)}: emcee proposes "
               f"{walkers // 2} walkers at a time, and a worker needs at least 2", file=sys.stderr)
     with FolderLock(out):
         fit = _sample_fit(args, exp)
         post = sample_into(out, manifest, exp, fit, args.start, walkers=walkers, steps=args.steps,
                            seed=args.seed, workers=args.workers, priors=manifest.priors, resume=args.resume,
+                           formula=args.formula,
                            residual=args.residual, discrepancy=args.discrepancy == "on", max_steps=args.max_steps,
                            progress=not args.quiet)
         refreshed = refresh_report(out) if args.resume else None
@@ -861,8 +884,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("manifest", help="isolator.toml (or its folder)")
     sp.add_argument("--out", required=True, help="output folder (posterior.nc, summary.json, chain.h5)")
     sp.add_argument("--residual", choices=SAMPLED_RESIDUALS, default="output")
-    sp.add_argument("--formula", type=_formula, default=1, metavar="{1,2,normalised}",
-                    help="sampled coordinates: 1 (eq. 3), 2 (eqs. 24-25), normalised (z_m, sigma)")
+    sp.add_argument("--formula", type=_sample_formula, default="auto", metavar="{auto,1,2,normalised}",
+                    help="sampled coordinates: auto (default: normalised where the LM optimum is a softening "
+                         "loop and the class has that form, else 1), 1 (eq. 3), 2 (eqs. 24-25), normalised "
+                         "(z_m, sigma)")
     sp.add_argument("--viscous", action="store_true")
     add_model_options(sp)
     sp.add_argument("--discrepancy", choices=("on", "off"), default="on",
@@ -875,7 +900,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--steps", type=int, default=None, help="fixed length (default: until 50 autocorrelation times)")
     sp.add_argument("--max-steps", type=int, default=20000)
     sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--workers", type=int, default=1, help="processes evaluating the walkers")
+    sp.add_argument("--workers", type=int, default=None,
+                    help="processes evaluating the walkers (default: the cores available, one per 4 walkers at most)")
     sp.add_argument("--resume", action="store_true", help="continue the chain stored in OUT/chain.h5")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.add_argument("--force", action="store_true", help="write over files in OUT that are not bwuq outputs")

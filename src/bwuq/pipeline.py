@@ -12,13 +12,15 @@ import numpy as np
 
 from .errors import ModelError
 
-__all__ = ["DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset", "offset_mode",
+__all__ = ["AUTO", "DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset", "offset_mode",
            "likelihood_settings",
-           "check_sampleable", "compare", "fit_warnings", "identify", "log_posterior", "sample", "predict", "report", "simulate"]
+           "check_sampleable", "compare", "fit_warnings", "identify", "log_posterior", "sample", "sampled_coordinates",
+           "predict", "report", "simulate"]
 
 DEFAULT_HARMONICS = 15  # N
 DEFAULT_SAMPLES = 256  # L, samples per period
 LAPLACE_CHAINS = 4  # method="laplace": its independent draws stored as this many chains
+AUTO = "auto"  # formula: the normalised coordinates where they hold the optimum (sample's default), else formula 1
 
 
 def load_manifest_experiment(manifest, harmonics: int = DEFAULT_HARMONICS, samples: int = DEFAULT_SAMPLES,
@@ -73,12 +75,28 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     posterior in ``formula``); ``free``: the
     names of the class's held parameters (its ``held``: the generalised Bouc-Wen's beta2,
     beta3, beta4, beta6) to fit too; ``substeps``: the RK4 steps per sample interval to start
-    from (refined as the fit needs; a held-out fold takes its full fit's)."""
+    from (refined as the fit needs; a held-out fold takes its full fit's). ``formula``
+    :data:`AUTO`: the coordinates ``sample`` draws in by default, normalised where the class has
+    them and they hold the optimum, else formula 1 (bwuq.inference.fitting.sampled_form).
+
+    Examples
+    --------
+    >>> from bwuq.models.boucwen import SET1
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> exp = sine_experiment(SET1, "displacement", [(2.0, 0.159), (4.0, 0.159)], N=7)
+    >>> fit = identify(exp, formula="auto")  # set 1 is a softening loop: z_m, sigma
+    >>> fit.settings["formula"], round(float(fit.params.n), 3)
+    (3, 1.5)
+    """
     import warnings
 
     from .errors import RecordWarning
     from .inference.fitting import identify as fit
     from .models.boucwen import FORMULA_NAMES
+    if formula == AUTO:
+        return _auto_identified(exp, dict(residual=residual, weights=weights, constraint=constraint, viscous=viscous,
+                                          offset=offset, fixed=fixed, starts=starts, z0=z0, model=model, free=free,
+                                          substeps=substeps))
     formula = FORMULA_NAMES.get(formula, formula) if isinstance(formula, str) else formula
     plan = resolve_offset(offset, exp)
     for w in plan.warnings(exp):
@@ -103,6 +121,24 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     for w in discretisation_lines(result.settings):
         warnings.warn(RecordWarning(w), stacklevel=2)
     return result
+
+
+def _auto_identified(exp, kw: dict):
+    """identify's formula AUTO: LM in the class's FIT coordinates (Bouc-Wen's normalised form:
+    its basin on friction-like records), in formula 1 where that fails (no start a softening
+    loop) or a constraint is asked for (formula 1's), then the posterior's coordinates by
+    bwuq.inference.fitting.sampled_form."""
+    from .inference.fitting import IdentificationError, sampled_form
+    from .models import DEFAULT, get
+    lm = getattr(get(kw.get("model") or DEFAULT).forms, "FIT", 1)
+    if kw.get("constraint", "none") != "none" or kw.get("starts") == "linear":
+        lm = 1
+    try:
+        return sampled_form(identify(exp, formula=lm, **kw))
+    except IdentificationError:
+        if lm == 1:
+            raise
+        return sampled_form(identify(exp, formula=1, **kw))
 
 
 def likelihood_settings(exp, fit, residual: str, discrepancy: bool, walkers: int, priors: dict) -> dict:
@@ -183,11 +219,40 @@ def _schedule_of(fit, tests=None):
     return np.asarray(schedule)[:, list(tests)]
 
 
+def sampled_coordinates(fit, formula=AUTO, priors: dict | None = None):
+    """``fit`` read in the coordinates ``sample`` draws in. ``formula`` :data:`AUTO`: a fit in
+    formula 1 in its class's normalised form where that holds its optimum
+    (bwuq.inference.fitting.sampled_form), unless ``priors`` name coordinates of formula 1
+    that form lacks (Bouc-Wen's beta, gamma); a fit in another formula (chosen at identify) as
+    it is. Else ``formula`` (1, 2, 3 or their names: bwuq.inference.fitting.in_form).
+
+    Examples
+    --------
+    >>> from bwuq.inference.fitting import Fit
+    >>> from bwuq.models.boucwen import SET1
+    >>> fit = Fit(SET1, {}, np.eye(0), (), 0.0, True, (), {"formula": 1, "viscous": False})
+    >>> sampled_coordinates(fit).settings["formula"], sampled_coordinates(fit, 1).settings["formula"]
+    (3, 1)
+    >>> sampled_coordinates(fit, priors={"beta": "uniform(0, 1)"}).settings["formula"]
+    1
+    """
+    from .inference.fitting import in_form, sampled_form
+    from .inference.posterior import coordinate_names
+    from .models.boucwen import FORMULA_NAMES
+    if formula != AUTO:
+        return in_form(fit, FORMULA_NAMES.get(formula, formula) if isinstance(formula, str) else int(formula))
+    if int(fit.settings.get("formula", 1)) != 1:
+        return fit
+    moved = sampled_form(fit)
+    own = set(coordinate_names(1, model=fit.model)) - set(coordinate_names(moved.settings["formula"], model=fit.model))
+    return fit if own & set(priors or {}) else moved
+
+
 def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, seed: int = 0, workers: int = 1,
            priors: dict | None = None, out=None, resume: bool = False, residual: str = "output",
            discrepancy: bool = True, max_steps: int = 20000, progress: bool = True, context: dict | None = None,
            on_replace=None, method: str = "emcee", draws: int = 400, engineering: bool = True,
-           pointwise: bool = True):
+           pointwise: bool = True, formula=AUTO):
     """The posterior (a :class:`bwuq.results.Posterior`) by emcee on the residual the LM
     used, started around ``fit`` (identified here when None); ``walkers`` None:
     sampling.default_walkers (32, or twice the sampled coordinates). In memory by default; with
@@ -201,7 +266,9 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     (bwuq.inference.laplace) instead of the chains, a first look (``bwuq compare --fast``):
     nothing is written to ``out`` then, and the settings and warnings say it. ``engineering``
     False leaves out the engineering quantities, ``pointwise`` False the log-likelihood and
-    posterior predictive groups (a held-out fold's posterior, read for its draws alone)."""
+    posterior predictive groups (a held-out fold's posterior, read for its draws alone).
+    ``formula``: the sampled coordinates (:func:`sampled_coordinates`; :data:`AUTO`, the
+    default, the normalised form where it holds the fit's optimum)."""
     import json
     import warnings
 
@@ -211,6 +278,7 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     from .results import Posterior
     if fit is None:
         fit = identify(exp, residual={"output": "pipeline"}.get(residual, residual))
+    fit = sampled_coordinates(fit, formula, priors)
     viscous, offset = bool(fit.settings["viscous"]), "F0" in fit.names
     logpost = log_posterior(exp, fit, residual, discrepancy, priors)
     pri = logpost.priors

@@ -502,26 +502,20 @@ class Run:
     def fit(self, exp, name: str, start=None):
         """The class's LM fit (from its own starts, or from ``start``: a fold's from the full
         fit, a Fit, at its substeps, on the output residual from there: Bouc-Wen's first
-        stage on the equation residual can leave the full fit's basin for a worse one)."""
+        stage on the equation residual can leave the full fit's basin for a worse one), in
+        the coordinates ``bwuq sample`` draws in by default (bwuq.pipeline.AUTO; a fold: LM
+        in the full fit's)."""
         from ..models import get
-        from ..pipeline import identify
-        from .fitting import IdentificationError, uniform_substeps
-        spec = get(name)
-        viscous = self.viscous and "c" in spec.parameter_names
-        # LM in the coordinates the class's forms name (FIT: Bouc-Wen's normalised one, the generalised
-        # Bouc-Wen's parameters), in formula 1 where no start is a softening loop
-        formulas = [getattr(spec.forms, "FIT", 1), 1] if start is None else [int(start.settings.get("lm_formula", 1))]
-        for i, formula in enumerate(formulas):
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    fit = identify(exp, residual="pipeline" if start is None else "output", viscous=viscous,
-                                   model=name, formula=formula, starts="paper" if start is None else [start.params],
-                                   substeps=2 if start is None else uniform_substeps(start.settings))
-                return sampled_normalised(fit)
-            except IdentificationError:
-                if i == len(formulas) - 1:
-                    raise
+        from ..pipeline import AUTO, identify
+        from .fitting import sampled_form, uniform_substeps
+        viscous = self.viscous and "c" in get(name).parameter_names
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if start is None:
+                return identify(exp, residual="pipeline", viscous=viscous, model=name, formula=AUTO, substeps=2)
+            return sampled_form(identify(exp, residual="output", viscous=viscous, model=name,
+                                         formula=int(start.settings.get("lm_formula", 1)), starts=[start.params],
+                                         substeps=uniform_substeps(start.settings)))
 
     def posterior(self, exp, fit, out=None, progress: bool = False, context=None, fold: bool = False):
         """The class's posterior (a fold's: without the engineering quantities)."""
@@ -531,31 +525,6 @@ class Run:
             return sample(exp, fit, steps=self.steps, seed=self.seed, workers=self.workers, out=out,
                           progress=progress, context=context, method="laplace" if self.fast else "emcee",
                           draws=self.draws, engineering=not fold, pointwise=not fold)
-
-
-def sampled_normalised(fit):
-    """``fit`` with its posterior in its class's normalised coordinates (formula 3: Bouc-Wen's
-    z_m, sigma; the generalised Bouc-Wen's z_m+-, sigma) where the class has them and they hold
-    its optimum (a softening loop): a posterior that keeps off the admissible region's edge
-    (psi > 0 along a friction-like ridge, where beta1 and gamma move by many times their sum),
-    near-Gaussian, which the Laplace approximation and LOO need. The LM's own coordinates are
-    ``settings["lm_formula"]``; the optimum is the same point.
-
-    Examples
-    --------
-    >>> from bwuq import models
-    >>> from bwuq.inference.fitting import Fit
-    >>> q = models.get("slack").params(b=0.1, alpha=1.0, beta1=0.5, gamma=0.5, n=1.0, beta5=0.25, gap=0.2)
-    >>> sampled_normalised(Fit(q, {}, np.eye(0), (), 0.0, True, (), {"formula": 1})).settings
-    {'formula': 3, 'lm_formula': 1}
-    """
-    from ..errors import ModelError
-    from ..models.boucwen import FORMULA_NAMES
-    from .fitting import in_form
-    try:
-        return in_form(fit, FORMULA_NAMES["normalised"])
-    except ModelError:  # no normalised form, or not a softening loop: sampled in the LM's coordinates
-        return in_form(fit, int(fit.settings.get("formula", 1)))
 
 
 def _identified(fit) -> int:
@@ -632,7 +601,7 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     folds = {j: approx[1 + j] for j in todo if not isinstance(approx[1 + j], Exception)}
     each = max(PREDICT_DRAWS, math.ceil(run.draws * min(FOLD_POOL, len(folds)) / max(len(folds), 1)))
     # each fold's draws simulated on every test, the folds side by side; in a pool each process makes the
-    # log-posterior itself (a class's need not pickle: the strengths' coordinates do not)
+    # log-posterior itself
     mine = (logpost,) if pool is None else ()
     drawn = _over(pool, _fold_draws, {j: (exp, fit, q, j, each, run.seed, *mine) for j, q in folds.items()})
     drawn = {j: d for j, d in drawn.items() if d[0].shape[0] >= each // 4}  # too few inside the priors: refitted

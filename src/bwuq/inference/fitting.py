@@ -838,6 +838,33 @@ def in_form(fit: Fit, formula: int) -> Fit:
     return dataclasses.replace(fit, settings={**fit.settings, "formula": formula, "lm_formula": lm})
 
 
+def sampled_form(fit: Fit) -> Fit:
+    """``fit`` with its posterior in its class's normalised coordinates (formula 3: Bouc-Wen's
+    z_m, sigma of eq. 6; the generalised Bouc-Wen's z_m+-, sigma) where the class has them and
+    they hold its optimum (a softening loop), else in the LM's own (:func:`in_form`): the
+    default of ``bwuq sample`` and ``bwuq compare``. There the posterior keeps off the
+    admissible region's edge (psi > 0 along a friction-like ridge, where beta and gamma move
+    by many times their sum) and is near-Gaussian. Measured on shared MR series A (Bouc-Wen,
+    --viscous, 2 workers, 2026-12-24): formula 1 mixed at acceptance 0.02, autocorrelation
+    times above 150 steps and R-hat 2.5 after 1,500 steps (3 min 16 s); the normalised form
+    converged (50 autocorrelation times of 34 steps, R-hat 1.004) in 3,500 steps, 4 min 13 s.
+
+    Examples
+    --------
+    >>> from bwuq import models
+    >>> q = models.get("slack").params(b=0.1, alpha=1.0, beta1=0.5, gamma=0.5, n=1.0, beta5=0.25, gap=0.2)
+    >>> sampled_form(Fit(q, {}, np.eye(0), (), 0.0, True, (), {"formula": 1})).settings
+    {'formula': 3, 'lm_formula': 1}
+    >>> sampled_form(Fit(q.replace(gamma=-0.9), {}, np.eye(0), (), 0.0, True, (), {"formula": 1})).settings
+    {'formula': 1, 'lm_formula': 1}
+    """
+    from ..models.boucwen import FORMULA_NAMES
+    try:
+        return in_form(fit, FORMULA_NAMES["normalised"])
+    except ModelError:  # no normalised form, or not a softening loop: sampled in the LM's coordinates
+        return in_form(fit, int(fit.settings.get("formula", 1)))
+
+
 STABLE_SUBSTEPS = 256  # the most RK4 substeps a start is given to find a finite residual
 
 

@@ -462,6 +462,14 @@ class ModelResidual(Evaluator):
         self.status = np.zeros(exp.M, dtype=np.int64)
         self._anchor = None
 
+    def __getstate__(self):  # the kernels' module stays behind: a worker loads it from the cache
+        return {k: v for k, v in self.__dict__.items() if k != "kern"}
+
+    def __setstate__(self, state):
+        from ..numerics.generic import compiled
+        self.__dict__.update(state)
+        self.kern = compiled(self.model)
+
     def _grid(self):
         """(x, xdot on each test's half-step nodes (M, 2 Q + 1), its steps' sizes and marks (M, Q)):
         the uniform grid of the substeps, or the stiffness schedule's (bwuq.numerics.schedule)."""

@@ -158,12 +158,18 @@ def check_chain(path, nwalkers: int, ndim: int, fingerprint: dict | None = None)
     return it
 
 
-def _worker(conn, logpost):
+def _worker(conn, blob: bytes, registry: dict):
     """A helper process: evaluates the batches of walkers it is sent until it gets None or
-    its parent goes away. Ctrl-C is the parent's to handle (it then stops the helpers)."""
+    its parent goes away. Ctrl-C is the parent's to handle (it then stops the helpers). The
+    log-posterior comes pickled, read once the parent's model classes are registered here
+    (a class registered at run time too)."""
+    import pickle
     import signal
+    from ..models import REGISTRY
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    REGISTRY.update(registry)
+    logpost = pickle.loads(blob)
     try:
         while (thetas := conn.recv()) is not None:
             try:
@@ -185,11 +191,14 @@ class _Vectorised:
         self.logpost, self.conns, self.procs = logpost, [], []
         if workers <= 1:
             return
+        import pickle
+        from ..models import REGISTRY
         ctx = multiprocessing.get_context("spawn")
+        blob = pickle.dumps(logpost)
         with single_threaded_children():
             for _ in range(workers - 1):
                 mine, theirs = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(theirs, logpost), daemon=True)
+                proc = ctx.Process(target=_worker, args=(theirs, blob, dict(REGISTRY)), daemon=True)
                 proc.start()
                 theirs.close()
                 self.conns.append(mine)
@@ -354,6 +363,33 @@ def max_workers(nwalkers: int) -> int:
     """Workers that can all be busy: emcee's moves propose half the ensemble at a time, and a
     worker is worth its pipe with at least 2 walkers."""
     return max(1, nwalkers // 4)
+
+
+WORKERS_ENV = "BWUQ_WORKERS"  # the environment variable that caps default_workers (a shared machine, a test suite)
+
+
+def default_workers(nwalkers: int) -> int:
+    """``bwuq sample``'s workers when none are asked for: the cores this process may run on
+    (at most the integer in the environment variable :data:`WORKERS_ENV` where it is set),
+    up to :func:`max_workers`. Measured on shared MR series A (32 walkers, 2 cores): 2 workers
+    kept 1.7 cores busy. A helper takes about a second to start (its interpreter and kernels).
+
+    Examples
+    --------
+    >>> 1 <= default_workers(32) <= max_workers(32)
+    True
+    >>> default_workers(4)
+    1
+    """
+    import os
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cap = os.environ.get(WORKERS_ENV, "").strip()
+    if cap:
+        if not cap.isdigit() or int(cap) < 1:
+            from ..errors import BwuqError
+            raise BwuqError(f"{WORKERS_ENV} must be a whole number of at least 1 (got {cap!r})")
+        cores = min(cores, int(cap))
+    return max(1, min(cores, max_workers(nwalkers)))
 
 
 class _Interrupt:
@@ -524,11 +560,17 @@ def converged(backend) -> bool:
     return all(float(az.rhat(chain[:, :, i])) <= RHAT_MAX for i in range(chain.shape[2]))
 
 
+TAU_MIN_DRAWS = 20  # autocorr_time: steps kept below which no estimate is made (emcee's then falls under one step)
+
+
 def autocorr_time(backend) -> np.ndarray:
-    """Integrated autocorrelation time per coordinate (emcee's estimator, no tolerance check)."""
+    """Integrated autocorrelation time per coordinate (emcee's estimator, no tolerance check);
+    NaN where fewer than TAU_MIN_DRAWS steps are kept."""
     import emcee
     chain = backend.get_chain()
     discard = chain.shape[0] // 5  # the start is not yet in the typical set
+    if chain.shape[0] - discard < TAU_MIN_DRAWS:
+        return np.full(chain.shape[2], np.nan)
     with np.errstate(invalid="ignore", divide="ignore"):  # too short a chain: NaN, handled by callers
         return emcee.autocorr.integrated_time(chain[discard:], tol=0, quiet=True)
 
@@ -737,7 +779,9 @@ def build_datatree(logpost: LogPosterior, backend, settings: Settings, extra: di
     }
     attrs = {}
     if pointwise:
-        data["log_likelihood"] = {out: ll.reshape(*shape, *ll.shape[1:]).astype(np.float32)}  # 7 digits: ample
+        # float64: a harmonic no draw moves (a symmetric loop's mean force) differs between draws in the last digits
+        # only, and ArviZ's Pareto fit (az.loo) refuses a tail of equal values, which float32 made of them
+        data["log_likelihood"] = {out: ll.reshape(*shape, *ll.shape[1:]).astype(np.float64)}
         attrs["log_likelihood"] = {"residual": logpost.kind, "observed": out,
                                    "entries": "harmonics of the output residual" if logpost.kind == "output" else
                                    ("harmonics of the determining function D(t)" if logpost.kind == "equation" else

@@ -233,6 +233,14 @@ class ClassTimeResidual(RecordResidual):
                                c(spl(tg, 2))))
         self.measured = np.ascontiguousarray(np.concatenate([F for _, _, F in exp.records]))
 
+    def __getstate__(self):  # the kernels' module stays behind: a worker loads it from the cache
+        return {k: v for k, v in self.__dict__.items() if k != "kern"}
+
+    def __setstate__(self, state):
+        from ..numerics.generic import compiled
+        self.__dict__.update(state)
+        self.kern = compiled(self.model)
+
     def _compute(self, p, jac):
         r = np.empty(self.size)
         J = np.zeros((self.size if jac else 0, self.n_params))

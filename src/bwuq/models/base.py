@@ -134,6 +134,17 @@ class Model:
     report: object = None  # the report's sections of this class alone (bwuq.models.boucwen.report)
     dimensions: tuple = ()  # ((name, dimension), ...) of its coordinates that are neither parameters nor derived
 
+    def __reduce__(self):
+        """Pickled as where it is registered ("module:attribute", imported again on the other
+        side: its functions, lambdas among them, live there), so that a residual over it goes
+        to a worker process; a class not registered as itself pickles field by field."""
+        import copyreg
+        from . import REGISTRY
+        target = REGISTRY.get(self.name)
+        if target is not None and registered(target) is self:
+            return registered, (target,)
+        return copyreg.__newobj__, (type(self),), dict(self.__dict__)
+
     @property
     def traced(self) -> str:
         """The parameter the report's trace plot follows.
@@ -295,6 +306,19 @@ class Model:
                 "residuals": list(self.residuals), "controls": list(self.controls),
                 "kernels": "hand-tuned" if self.name == DEFAULT else "generated",
                 "derived": [row(p) for p in self.derived]}
+
+
+def registered(target: str):
+    """The object a registry line names ("module:attribute").
+
+    Examples
+    --------
+    >>> registered("bwuq.models.pinched:MODEL").name
+    'pinched'
+    """
+    import importlib
+    module, attribute = target.split(":")
+    return getattr(importlib.import_module(module), attribute)
 
 
 @dataclasses.dataclass(frozen=True)
