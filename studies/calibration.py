@@ -4,7 +4,10 @@ Paper set 1 (b = 0.1, alpha = 1, beta = gamma = 0.5, n = 1.5), displacement cont
 A = 2, 4, 6 (quasi-static), additive noise eps = 0.05 on the force (eq. 20), 8 periods,
 N = 15 harmonics. Each replicate draws new noise (seed = [study seed, replicate]),
 identifies by LM, samples the posterior with the output residual and with the equation
-residual, and records the 90 % highest-density interval of every parameter.
+residual, and records the 90 % highest-density interval of every parameter. The posterior
+is sampled in the coordinates ``bwuq sample`` takes by default (``--formula auto``: set 1 is
+a softening loop, so the normalised z_m, sigma), the intervals of beta and gamma those of
+their draws mapped back; ``--formula 1`` samples beta and gamma themselves.
 
 Run: ``bwuq study calibration --replicates 100 --seed 0 --workers 2`` (or
 ``.venv/bin/python studies/calibration.py ...``)
@@ -24,6 +27,8 @@ import numpy as np
 
 from bwuq.inference import sampling, stats
 from bwuq.inference.fitting import identify
+from bwuq.inference.posterior import to_params_array
+from bwuq.pipeline import AUTO, sampled_coordinates
 from bwuq.models.boucwen import NAMES, SET1
 from bwuq.data.records import write_atomic, write_table
 from bwuq.runner import run_replicates, run_study, study_parser
@@ -50,32 +55,37 @@ def replicate(job) -> dict:
     for kind in kinds:
         t0 = time.perf_counter()
         # walkers start at the LM optimum of the same residual (pipeline for the output one)
-        fit = identify(exp, residual="pipeline" if kind == "output" else "equation")
+        fit = sampled_coordinates(identify(exp, residual="pipeline" if kind == "output" else "equation"),
+                                  job.get("formula", 1))
         lm = fit.params.to_array()[:5]
-        flat, tau = sampling.posterior_draws(exp, fit, kind, walkers, steps, seed=index, discrepancy=discrepancy)
+        formula = fit.settings["formula"]
+        flat, tau = sampling.posterior_draws(exp, fit, kind, walkers, steps, seed=index, formula=formula,
+                                             discrepancy=discrepancy)
+        flat = np.array([to_params_array(q[:5], formula, False)[:5] for q in flat])  # (b, alpha, beta, gamma, n)
         for i, name in enumerate(NAMES):
             lo, hi = stats.shortest_interval(flat[:, i], 0.9)
             truth = getattr(SET1, name)
             rows.append({"replicate": index, "seed": f"{seed}:{index}", "residual": kind, "parameter": name,
                          "truth": truth, "lm": float(lm[i]), "median": float(np.median(flat[:, i])),
                          "lo": lo, "hi": hi, "covered": int(lo <= truth <= hi),
-                         "tau_max": float(np.max(tau)), "steps": steps, "seconds": time.perf_counter() - t0})
+                         "tau_max": float(np.max(tau)), "steps": steps, "formula": formula,
+                         "seconds": time.perf_counter() - t0})
     return {"key": job["key"], "rows": rows}
 
 
 def jobs(replicates=100, seed=0, steps=1500, walkers=32, kinds=("output", "equation"),
-         discrepancy=False) -> list[dict]:
-    tag = "-delta" if discrepancy else ""
+         discrepancy=False, formula=AUTO) -> list[dict]:
+    tag = ("-delta" if discrepancy else "") + ("" if formula == 1 else f"-{formula}")  # formula 1: the older keys
     return [{"key": f"{seed}-{i:03d}-{steps}-{walkers}-{'+'.join(kinds)}{tag}", "seed": seed, "index": i,
-             "steps": steps, "walkers": walkers, "kinds": list(kinds), "discrepancy": discrepancy}
-            for i in range(replicates)]
+             "steps": steps, "walkers": walkers, "kinds": list(kinds), "discrepancy": discrepancy,
+             "formula": formula} for i in range(replicates)]
 
 
 def run(replicates=100, seed=0, steps=1500, walkers=32, workers=2, progress=True,
-        kinds=("output", "equation"), store=None, scheduler=None) -> list[dict]:
+        kinds=("output", "equation"), store=None, scheduler=None, formula=AUTO) -> list[dict]:
     """All replicates' rows; finished replicates are kept in ``store`` (default: a temporary
     folder) and not computed again when the study is rerun."""
-    js = jobs(replicates, seed, steps, walkers, kinds)
+    js = jobs(replicates, seed, steps, walkers, kinds, formula=formula)
     with (contextlib.nullcontext(store) if store else tempfile.TemporaryDirectory()) as where:
         results = run_replicates(replicate, js, where, workers=workers, scheduler=scheduler,
                                  progress=progress, desc="calibration")
@@ -103,7 +113,9 @@ def write(rows, out_dir: Path, fig_dir: Path, meta: dict) -> None:
              + (", model-discrepancy term on" if meta.get("discrepancy") else "") + ")", "",
              f"Set 1, displacement control A = 2, 4, 6, eps = {EPS} additive (eq. 20), {PERIODS} periods, "
              f"N = {N}, {meta['walkers']} walkers x {meta['steps']} steps, seed {meta['seed']}; "
-             f"wall time {meta['wall_seconds']:.0f} s on {meta['workers']} processes.", "",
+             f"wall time {meta['wall_seconds']:.0f} s on {meta['workers']} processes; sampled in "
+             + ("z_m, sigma (--formula auto, bwuq sample's default)" if meta.get("formula", 1) != 1
+                else "beta, gamma (--formula 1)") + ".", "",
              "Replicates (of %d) whose 90 %% highest-density interval covers the truth "
              "(target for the output residual: 82-97):" % R, "",
              "| residual | " + " | ".join(NAMES) + " |", "|---|" + "---:|" * len(NAMES)]
@@ -149,11 +161,14 @@ def main(argv=None):
     ap = study_parser("calibration", __doc__, ROOT, replicates=100, steps=1500, walkers=32)
     ap.add_argument("--discrepancy", action="store_true",
                     help="sample the model-discrepancy term too (output residual only; writes calibration-discrepancy.*)")
+    ap.add_argument("--formula", choices=(AUTO, "1"), default=AUTO,
+                    help="sampled coordinates: auto (bwuq sample's default: z_m, sigma here) or 1 (beta, gamma)")
     a = ap.parse_args(argv)
+    formula = AUTO if a.formula == AUTO else 1
     kinds = ("output",) if a.discrepancy else ("output", "equation")
     results, meta = run_study("calibration", replicate,
-                              jobs(a.replicates, a.seed, a.steps, a.walkers, kinds, a.discrepancy), a)
-    meta["discrepancy"] = a.discrepancy
+                              jobs(a.replicates, a.seed, a.steps, a.walkers, kinds, a.discrepancy, formula), a)
+    meta["discrepancy"], meta["formula"] = a.discrepancy, formula
     rows = [row for r in results for row in r["rows"]]
     write(rows, Path(a.out), Path(a.figures), meta)
     name = "calibration-discrepancy" if a.discrepancy else "calibration"

@@ -500,10 +500,37 @@ def expected_steps(backend, settings: Settings) -> tuple[int, float]:
     return int(min(expected, settings.max_steps)), tau_max
 
 
-def _describe(bar, tau_max: float) -> None:
-    """The bar's note: the autocorrelation time its total is TAU_MULTIPLE times."""
-    if math.isfinite(tau_max):
-        bar.set_postfix_str(f"tau {tau_max:.0f} steps, converged at ~{TAU_MULTIPLE:g} tau", refresh=False)
+def bar_note(tau_max: float, backend=None) -> str:
+    """The progress bar's note: the autocorrelation time its total is TAU_MULTIPLE times, and
+    once ``backend``'s chain is that long, the R-hat it still waits for (the other half of
+    :func:`converged`); "" while no autocorrelation time is known.
+
+    Examples
+    --------
+    >>> import emcee
+    >>> backend = emcee.backends.Backend()  # two groups of walkers on two modes 20 sd apart: R-hat stays high
+    >>> logp = lambda x: float(np.logaddexp(-0.5 * (x[0] - 10) ** 2, -0.5 * (x[0] + 10) ** 2))
+    >>> sampler = emcee.EnsembleSampler(8, 1, logp, backend=backend)
+    >>> _ = sampler.run_mcmc(np.r_[np.full(4, -10.0), np.full(4, 10.0)][:, None], 1000, progress=False)
+    >>> bar_note(2.0, backend).startswith("tau 2 steps, 50 tau reached; waiting for R-hat")
+    True
+    >>> bar_note(30.0)
+    'tau 30 steps, converged at ~50 tau'
+    """
+    if not math.isfinite(tau_max):
+        return ""
+    if backend is not None and backend.iteration >= TAU_MULTIPLE * tau_max:
+        r = rhat_max(backend)
+        if r > RHAT_MAX:
+            return f"tau {tau_max:.0f} steps, {TAU_MULTIPLE:g} tau reached; waiting for R-hat {r:.3f} <= {RHAT_MAX:g}"
+    return f"tau {tau_max:.0f} steps, converged at ~{TAU_MULTIPLE:g} tau"
+
+
+def _describe(bar, tau_max: float, backend=None) -> None:
+    """The bar's note (:func:`bar_note`), where there is one."""
+    note = bar_note(tau_max, backend)
+    if note:
+        bar.set_postfix_str(note, refresh=False)
 
 
 def _sample(logpost, backend, initial, settings: Settings) -> None:
@@ -537,7 +564,7 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
                         break
                 backend.flush()
                 bar.total, tau_max = expected_steps(backend, settings)
-                _describe(bar, tau_max)
+                _describe(bar, tau_max, backend if settings.steps is None else None)
                 bar.refresh()
             bar.close()
         if stop.hit:
@@ -552,12 +579,27 @@ def converged(backend) -> bool:
     """Long enough: >= TAU_MULTIPLE integrated autocorrelation times for every coordinate
     and R-hat over the walkers <= RHAT_MAX for every coordinate (on the draws kept, see
     :func:`draws`), the two figures the diagnostics warn about."""
-    import arviz as az
-
-    _, chain, _, tau = draws(backend)
+    tau = autocorr_time(backend)
     if not (np.all(np.isfinite(tau)) and backend.iteration >= TAU_MULTIPLE * tau.max()):
         return False
-    return all(float(az.rhat(chain[:, :, i])) <= RHAT_MAX for i in range(chain.shape[2]))
+    return rhat_max(backend) <= RHAT_MAX
+
+
+def rhat_max(backend) -> float:
+    """The largest R-hat over the walkers of any coordinate, on the draws kept (:func:`draws`).
+
+    Examples
+    --------
+    >>> import emcee
+    >>> backend = emcee.backends.Backend()
+    >>> sampler = emcee.EnsembleSampler(8, 1, lambda x: -0.5 * float(x[0]) ** 2, backend=backend)
+    >>> _ = sampler.run_mcmc(np.random.default_rng(0).normal(size=(8, 1)), 2000, progress=False)
+    >>> round(rhat_max(backend), 2)  # 8 walkers on N(0, 1): near 1
+    1.02
+    """
+    import arviz as az
+    _, chain, _, _ = draws(backend)
+    return max(float(az.rhat(chain[:, :, i])) for i in range(chain.shape[2]))
 
 
 TAU_MIN_DRAWS = 20  # autocorr_time: steps kept below which no estimate is made (emcee's then falls under one step)
