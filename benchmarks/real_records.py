@@ -7,7 +7,9 @@ beside the harmonic residuals on the same records (N = 15, L = 256, at the subst
 discretisation check settles on), each against its plain-Python / NumPy oracle of
 tests/reference.py (the time-domain one's estimated from one record: it takes seconds);
 then the identification of series A in one process (target 15 s), by the default
-pipeline and with the time-domain residual. Prints a Markdown table.
+pipeline and with the time-domain residual. ``--sample`` adds ``bwuq sample``'s default on
+series A to convergence (issue 21's target: 5 min) beside formula 1 for as many steps, the
+default before (about 9 min more). Prints a Markdown table.
 """
 
 import os
@@ -69,6 +71,28 @@ def schedule_rows(exp):
     return rows
 
 
+def sample_rows(exp):
+    """bwuq sample's default on series A to convergence (--viscous: LM and posterior in the
+    normalised z_m, sigma, 2 workers) beside formula 1 for as many steps, with each run's
+    steps, largest autocorrelation time, R-hat and evaluations per second."""
+    from bwuq.pipeline import AUTO, identify as pipeline_identify, sample
+    runs = {}
+    for formula in (AUTO, 1):
+        fit = pipeline_identify(exp, viscous=True, formula=formula)
+        steps = None if formula == AUTO else runs[AUTO][1]["steps"]
+        t0 = time.perf_counter()
+        post = sample(exp, fit, steps=steps, workers=2, progress=False, engineering=False, formula=formula)
+        runs[formula] = time.perf_counter() - t0, post.summary_dict["diagnostics"]
+
+    def said(t, d):
+        rate = d["steps"] * d["walkers"] / t
+        return (f"{d['steps']} steps, largest tau {max(d['autocorr_time'].values()):.0f} steps, R-hat "
+                f"{d['r_hat_max']:.3f}, {rate:.0f} evaluations/s")
+    (t_new, d_new), (t_old, d_old) = runs[AUTO], runs[1]
+    return [(f"sample series A to convergence, the default (normalised coordinates, 2 workers): {said(t_new, d_new)}",
+             t_new, f"formula 1 (the default before) for as many steps: {said(t_old, d_old)}", t_old, 300.0)]
+
+
 def main():
     if not (DATA / "isolator.toml").exists():
         print(f"the MR damper records are not at {DATA} (../shared is absent)")
@@ -105,6 +129,10 @@ def main():
     rows += schedule_rows(exp)
     rows.append(("identify series A, default pipeline (--viscous, offset auto), in this process", t_id,
                  "the same with the time-domain residual (--residual time)", t_time_id, 15.0))
+    if "--sample" in sys.argv[1:]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            rows += sample_rows(exp)
 
     print_table(f"MR damper series A ({sizes})", rows)
     print(f"\npipeline: cost {fit.cost:.4g}, force-harmonic NRMSE 1-7 "

@@ -232,4 +232,11 @@ def test_fix_holds_a_class_parameter_in_identify_and_sample(tmp_path, capsys):
                  "12", "--out", str(post), "--quiet"]) == 0
     capsys.readouterr()
     assert "rho" not in json.loads((post / "summary.json").read_text())["parameters"]
-    assert set(np.unique(np.asarray(az.from_netcdf(str(post / "posterior.nc"))["posterior"]["rho"]))) == {1.2}
+    chain = az.from_netcdf(str(post / "posterior.nc"))["posterior"]
+    assert set(np.unique(np.asarray(chain["rho"]))) == {1.2}
+    # a second process evaluates half the walkers: the class (registered at run time here), its residual and
+    # kernels go to it, and the chain is the same
+    assert main(["sample", str(out / "isolator.toml"), "--fix", "rho=1.2", "--viscous", "--steps", "30", "--walkers",
+                 "12", "--out", str(tmp_path / "two"), "--quiet", "--workers", "2"]) == 0
+    two = az.from_netcdf(str(tmp_path / "two" / "posterior.nc"))["posterior"]
+    assert all(np.array_equal(np.asarray(chain[k]), np.asarray(two[k])) for k in chain.data_vars)
