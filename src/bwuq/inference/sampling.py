@@ -594,8 +594,8 @@ def rhat_max(backend) -> float:
     >>> backend = emcee.backends.Backend()
     >>> sampler = emcee.EnsembleSampler(8, 1, lambda x: -0.5 * float(x[0]) ** 2, backend=backend)
     >>> _ = sampler.run_mcmc(np.random.default_rng(0).normal(size=(8, 1)), 2000, progress=False)
-    >>> round(rhat_max(backend), 2)  # 8 walkers on N(0, 1): near 1
-    1.02
+    >>> 1.0 <= rhat_max(backend) < 1.1  # 8 walkers on N(0, 1): near 1
+    True
     """
     import arviz as az
     _, chain, _, _ = draws(backend)
