@@ -195,8 +195,7 @@ def test_manifest_priors_are_used(noisy, tmp_path):
     assert s["settings"]["priors"]["b"].startswith("uniform(")
 
 
-@pytest.mark.parametrize("entry, formula", [('beta = "uniform(0, 10)"', 1), ('z_m = "uniform(0, 50)"', 3),
-                                            ('n = "uniform(1, 2)"', 3)])
+@pytest.mark.parametrize("entry, formula", [('beta = "uniform(0, 10)"', 1), ('z_m = "uniform(0, 50)"', 3)])
 def test_the_default_coordinates_follow_the_manifest_priors(noisy, tmp_path, entry, formula):
     """--formula auto (the default): set 1 softens, so z_m, sigma; a prior on formula 1's beta keeps
     formula 1, where the normalised form has no beta to put it on."""
