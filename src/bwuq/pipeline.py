@@ -12,8 +12,8 @@ import numpy as np
 
 from .errors import ModelError
 
-__all__ = ["AUTO", "DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset", "offset_mode",
-           "likelihood_settings",
+__all__ = ["AUTO", "DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset",
+           "offset_mode", "likelihood_settings",
            "check_sampleable", "compare", "fit_warnings", "identify", "log_posterior", "sample", "sampled_coordinates",
            "predict", "report", "simulate"]
 
@@ -276,8 +276,8 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     from .errors import RecordWarning
     from .outputs import fingerprint, resolved
     from .results import Posterior
-    if fit is None:
-        fit = identify(exp, residual={"output": "pipeline"}.get(residual, residual))
+    if fit is None:  # the LM in the coordinates asked for (AUTO: as bwuq sample's)
+        fit = identify(exp, residual={"output": "pipeline"}.get(residual, residual), formula=formula)
     fit = sampled_coordinates(fit, formula, priors)
     viscous, offset = bool(fit.settings["viscous"]), "F0" in fit.names
     logpost = log_posterior(exp, fit, residual, discrepancy, priors)

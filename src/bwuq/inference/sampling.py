@@ -555,7 +555,8 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
             _describe(bar, tau_max)
             while backend.iteration < total and not stop.hit:
                 if settings.steps is None and backend.iteration >= settings.min_steps and converged(backend):
-                    bar.total = backend.iteration  # done: the bar ends full
+                    bar.total = backend.iteration  # done: the bar ends full, no longer waiting
+                    _describe(bar, tau_max)
                     break
                 n = min(settings.chunk - backend.iteration % settings.chunk, total - backend.iteration)
                 for initial in sampler.sample(initial, iterations=n, progress=False):

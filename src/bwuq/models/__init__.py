@@ -20,7 +20,7 @@ import importlib
 
 from ..errors import ModelError
 
-__all__ = ["DEFAULT", "REGISTRY", "UnknownModelError", "get", "named_in", "names", "register"]
+__all__ = ["DEFAULT", "REGISTRY", "UnknownModelError", "get", "named_in", "names", "register", "registered"]
 
 DEFAULT = "boucwen"
 REGISTRY: dict[str, str] = {
@@ -81,7 +81,18 @@ def get(name: str | None = None):
     key = DEFAULT if name is None else name
     if key not in REGISTRY:
         raise UnknownModelError(key)
-    module, attribute = REGISTRY[key].split(":")
+    return registered(REGISTRY[key])
+
+
+def registered(target: str):
+    """The object a registry line names ("module:attribute"), its module imported.
+
+    Examples
+    --------
+    >>> registered("bwuq.models.pinched:MODEL").name
+    'pinched'
+    """
+    module, attribute = target.split(":")
     return getattr(importlib.import_module(module), attribute)
 
 

@@ -139,7 +139,7 @@ class Model:
         side: its functions, lambdas among them, live there), so that a residual over it goes
         to a worker process; a class not registered as itself pickles field by field."""
         import copyreg
-        from . import REGISTRY
+        from . import REGISTRY, registered
         target = REGISTRY.get(self.name)
         if target is not None and registered(target) is self:
             return registered, (target,)
@@ -306,19 +306,6 @@ class Model:
                 "residuals": list(self.residuals), "controls": list(self.controls),
                 "kernels": "hand-tuned" if self.name == DEFAULT else "generated",
                 "derived": [row(p) for p in self.derived]}
-
-
-def registered(target: str):
-    """The object a registry line names ("module:attribute").
-
-    Examples
-    --------
-    >>> registered("bwuq.models.pinched:MODEL").name
-    'pinched'
-    """
-    import importlib
-    module, attribute = target.split(":")
-    return getattr(importlib.import_module(module), attribute)
 
 
 @dataclasses.dataclass(frozen=True)
