@@ -500,35 +500,29 @@ def expected_steps(backend, settings: Settings) -> tuple[int, float]:
     return int(min(expected, settings.max_steps)), tau_max
 
 
-def bar_note(tau_max: float, backend=None) -> str:
+def bar_note(tau_max: float, rhat: float | None = None) -> str:
     """The progress bar's note: the autocorrelation time its total is TAU_MULTIPLE times, and
-    once ``backend``'s chain is that long, the R-hat it still waits for (the other half of
-    :func:`converged`); "" while no autocorrelation time is known.
+    ``rhat``, where the chain is that long already (:func:`long_rhat`), while it is above
+    RHAT_MAX: what the sampler still waits for (the other half of convergence); "" while
+    no autocorrelation time is known.
 
     Examples
     --------
-    >>> import emcee
-    >>> backend = emcee.backends.Backend()  # two groups of walkers on two modes 20 sd apart: R-hat stays high
-    >>> logp = lambda x: float(np.logaddexp(-0.5 * (x[0] - 10) ** 2, -0.5 * (x[0] + 10) ** 2))
-    >>> sampler = emcee.EnsembleSampler(8, 1, logp, backend=backend)
-    >>> _ = sampler.run_mcmc(np.r_[np.full(4, -10.0), np.full(4, 10.0)][:, None], 1000, progress=False)
-    >>> bar_note(2.0, backend).startswith("tau 2 steps, 50 tau reached; waiting for R-hat")
-    True
-    >>> bar_note(30.0)
-    'tau 30 steps, converged at ~50 tau'
+    >>> bar_note(34.0, 1.026)
+    'tau 34 steps, 50 tau reached; waiting for R-hat 1.026 <= 1.01'
+    >>> bar_note(30.0), bar_note(30.0, 1.004)
+    ('tau 30 steps, converged at ~50 tau', 'tau 30 steps, converged at ~50 tau')
     """
     if not math.isfinite(tau_max):
         return ""
-    if backend is not None and backend.iteration >= TAU_MULTIPLE * tau_max:
-        r = rhat_max(backend)
-        if r > RHAT_MAX:
-            return f"tau {tau_max:.0f} steps, {TAU_MULTIPLE:g} tau reached; waiting for R-hat {r:.3f} <= {RHAT_MAX:g}"
+    if rhat is not None and rhat > RHAT_MAX:
+        return f"tau {tau_max:.0f} steps, {TAU_MULTIPLE:g} tau reached; waiting for R-hat {rhat:.3f} <= {RHAT_MAX:g}"
     return f"tau {tau_max:.0f} steps, converged at ~{TAU_MULTIPLE:g} tau"
 
 
-def _describe(bar, tau_max: float, backend=None) -> None:
+def _describe(bar, tau_max: float, rhat: float | None = None) -> None:
     """The bar's note (:func:`bar_note`), where there is one."""
-    note = bar_note(tau_max, backend)
+    note = bar_note(tau_max, rhat)
     if note:
         bar.set_postfix_str(note, refresh=False)
 
@@ -552,11 +546,16 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
             bar = tqdm(total=expected, initial=backend.iteration, desc="sampling", unit="step",
                        disable=not settings.progress, file=sys.stderr,
                        mininterval=0.1 if sys.stderr.isatty() else 5.0)  # logs get a line every 5 s
-            _describe(bar, tau_max)
-            while backend.iteration < total and not stop.hit:
-                if settings.steps is None and backend.iteration >= settings.min_steps and converged(backend):
+            while True:
+                rhat = long_rhat(backend) if settings.steps is None and backend.iteration >= settings.min_steps \
+                    else None  # the chain's convergence, checked once a chunk: what the bar says too
+                if rhat is not None and rhat <= RHAT_MAX:
                     bar.total = backend.iteration  # done: the bar ends full, no longer waiting
                     _describe(bar, tau_max)
+                    break
+                _describe(bar, tau_max, rhat)
+                bar.refresh()
+                if backend.iteration >= total or stop.hit:
                     break
                 n = min(settings.chunk - backend.iteration % settings.chunk, total - backend.iteration)
                 for initial in sampler.sample(initial, iterations=n, progress=False):
@@ -565,8 +564,6 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
                         break
                 backend.flush()
                 bar.total, tau_max = expected_steps(backend, settings)
-                _describe(bar, tau_max, backend if settings.steps is None else None)
-                bar.refresh()
             bar.close()
         if stop.hit:
             raise KeyboardInterrupt
@@ -576,14 +573,15 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
         limits.restore_original_limits()
 
 
-def converged(backend) -> bool:
-    """Long enough: >= TAU_MULTIPLE integrated autocorrelation times for every coordinate
-    and R-hat over the walkers <= RHAT_MAX for every coordinate (on the draws kept, see
-    :func:`draws`), the two figures the diagnostics warn about."""
+def long_rhat(backend) -> float | None:
+    """:func:`rhat_max` of a chain at least TAU_MULTIPLE integrated autocorrelation times long
+    on every coordinate; None for a shorter one (or one whose times cannot be estimated yet).
+    The chain has converged where it is at most RHAT_MAX: long enough, and the walkers agree
+    (on the draws kept, see :func:`draws`), the two figures the diagnostics warn about."""
     tau = autocorr_time(backend)
     if not (np.all(np.isfinite(tau)) and backend.iteration >= TAU_MULTIPLE * tau.max()):
-        return False
-    return rhat_max(backend) <= RHAT_MAX
+        return None
+    return rhat_max(backend)
 
 
 def rhat_max(backend) -> float:
