@@ -406,16 +406,10 @@ def _sample_fit(args, exp):
 
 
 def _prior_formula(formula, priors, model):
-    """sample's --formula with the manifest's [priors] in view: auto where they name no
-    coordinate of one form alone, else that form (formula 1's beta, gamma; the normalised
-    z_m, sigma)."""
-    from .inference.posterior import coordinate_names
-    from .pipeline import AUTO
-    if formula != AUTO or not priors:
-        return formula
-    one, normalised = set(coordinate_names(1, model=model)), set(coordinate_names(3, model=model))
-    named = set(priors)
-    return 1 if named & (one - normalised) else (3 if named & (normalised - one) else AUTO)
+    """sample's --formula with the manifest's [priors] in view: auto gives way to the form
+    they ask for (bwuq.pipeline.prior_formula)."""
+    from .pipeline import AUTO, prior_formula
+    return prior_formula(priors, model) if formula == AUTO else formula
 
 
 SAMPLE_OUTPUTS = ("posterior.nc", "summary.json", "identify.json", "report.html", "report.md")

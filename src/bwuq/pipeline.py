@@ -15,7 +15,7 @@ from .errors import ModelError
 __all__ = ["AUTO", "DEFAULT_HARMONICS", "DEFAULT_SAMPLES", "load", "load_manifest_experiment", "resolve_offset",
            "offset_mode", "likelihood_settings",
            "check_sampleable", "compare", "fit_warnings", "identify", "log_posterior", "sample", "sampled_coordinates",
-           "predict", "report", "simulate"]
+           "predict", "prior_formula", "report", "simulate"]
 
 DEFAULT_HARMONICS = 15  # N
 DEFAULT_SAMPLES = 256  # L, samples per period
@@ -237,15 +237,31 @@ def sampled_coordinates(fit, formula=AUTO, priors: dict | None = None):
     1
     """
     from .inference.fitting import in_form, sampled_form
-    from .inference.posterior import coordinate_names
     from .models.boucwen import FORMULA_NAMES
     if formula != AUTO:
         return in_form(fit, FORMULA_NAMES.get(formula, formula) if isinstance(formula, str) else int(formula))
     if int(fit.settings.get("formula", 1)) != 1:
         return fit
     moved = sampled_form(fit)
-    own = set(coordinate_names(1, model=fit.model)) - set(coordinate_names(moved.settings["formula"], model=fit.model))
-    return fit if own & set(priors or {}) else moved
+    return fit if moved.settings["formula"] != 1 and prior_formula(priors, fit.model) == 1 else moved
+
+
+def prior_formula(priors, model: str):
+    """The coordinates ``priors`` ({name: prior}) ask for: 1 where they name a coordinate of
+    formula 1 that the class's normalised form lacks (Bouc-Wen's beta, gamma), 3 where they
+    name one of the normalised form alone (z_m, sigma), else :data:`AUTO`.
+
+    Examples
+    --------
+    >>> prior_formula({"beta": "uniform(0, 1)"}, "boucwen"), prior_formula({"n": "uniform(1, 2)"}, "boucwen")
+    (1, 'auto')
+    >>> prior_formula({"z_m": "uniform(0, 9)"}, "boucwen")
+    3
+    """
+    from .inference.posterior import coordinate_names
+    one, normalised = set(coordinate_names(1, model=model)), set(coordinate_names(3, model=model))
+    named = set(priors or {})
+    return 1 if named & (one - normalised) else (3 if named & (normalised - one) else AUTO)
 
 
 def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, seed: int = 0, workers: int = 1,

@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from ..numerics import kernels
+from ..numerics.generic import Compiled
 from ..errors import ModelError
 from ..data.experiment import Experiment
 from ..models.boucwen import ALL_NAMES
@@ -419,7 +420,7 @@ class MassResidual(Evaluator):
         self._cache = None
 
 
-class ModelResidual(Evaluator):
+class ModelResidual(Compiled, Evaluator):
     """The output residual of any registered model class (bwuq.models) by the kernels
     generated for it (bwuq.numerics.generic): under displacement control the measured force
     harmonics minus those of the periodic steady state, found by Newton shooting on the
@@ -461,14 +462,6 @@ class ModelResidual(Evaluator):
         self.state = np.zeros((exp.M, len(model.states) + (2 if self.mass else 0)))
         self.status = np.zeros(exp.M, dtype=np.int64)
         self._anchor = None
-
-    def __getstate__(self):  # the kernels' module stays behind: a worker loads it from the cache
-        return {k: v for k, v in self.__dict__.items() if k != "kern"}
-
-    def __setstate__(self, state):
-        from ..numerics.generic import compiled
-        self.__dict__.update(state)
-        self.kern = compiled(self.model)
 
     def _grid(self):
         """(x, xdot on each test's half-step nodes (M, 2 Q + 1), its steps' sizes and marks (M, Q)):

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.interpolate import PPoly, make_interp_spline
 
 from ..numerics import kernels
+from ..numerics.generic import Compiled
 from ..errors import ModelError
 from .residuals import Evaluator
 from ..data.signals import uniform_grid
@@ -192,7 +193,7 @@ class TimeResidual(RecordResidual):
                     J[a:e, self.zcol[j]] = -w * S[:, 2]
 
 
-class ClassTimeResidual(RecordResidual):
+class ClassTimeResidual(Compiled, RecordResidual):
     """The time-domain output residual of a model class other than Bouc-Wen (bwuq.models):
     under displacement control the measured force minus the response from rest (every state
     0 at the record's start) sample by sample, RK4 at ``substeps`` steps per sample on the
@@ -232,14 +233,6 @@ class ClassTimeResidual(RecordResidual):
             self.paths.append((c(spl(tau)), c(spl(tau, 1)), step / s, c(np.asarray(x, dtype=float)), c(spl(tg, 1)),
                                c(spl(tg, 2))))
         self.measured = np.ascontiguousarray(np.concatenate([F for _, _, F in exp.records]))
-
-    def __getstate__(self):  # the kernels' module stays behind: a worker loads it from the cache
-        return {k: v for k, v in self.__dict__.items() if k != "kern"}
-
-    def __setstate__(self, state):
-        from ..numerics.generic import compiled
-        self.__dict__.update(state)
-        self.kern = compiled(self.model)
 
     def _compute(self, p, jac):
         r = np.empty(self.size)

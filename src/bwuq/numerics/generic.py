@@ -22,7 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["CONTROLS", "RESIDUALS", "compiled", "kernel_dir"]
+__all__ = ["CONTROLS", "RESIDUALS", "Compiled", "compiled", "kernel_dir"]
 
 # what the generated kernels cover (Bouc-Wen's hand-tuned ones cover more: bwuq.numerics.kernels)
 RESIDUALS = ("output", "time")
@@ -107,6 +107,31 @@ def compiled(model):
     if digest not in _LOADED:
         _LOADED[digest] = _load(f"bwuq_kernels_{model.name.replace('-', '_')}_{digest}", text)
     return _LOADED[digest]
+
+
+class Compiled:
+    """Mixin of an evaluator holding its class's kernels as ``self.kern`` (:func:`compiled` of
+    ``self.model``): pickled without that module, which the other side (a worker process)
+    loads again from numba's cache.
+
+    Examples
+    --------
+    >>> import pickle
+    >>> from bwuq import models
+    >>> from bwuq.inference.residuals import ModelResidual
+    >>> from bwuq.models.boucwen import SET1
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> res = ModelResidual(sine_experiment(SET1, "displacement", [(2.0, 1.0)], N=3, L=64), models.get("pinched"))
+    >>> pickle.loads(pickle.dumps(res)).kern is res.kern  # loaded again: here, the module already imported
+    True
+    """
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k != "kern"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.kern = compiled(self.model)
 
 
 def _load(name: str, text: str):
