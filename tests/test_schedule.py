@@ -160,3 +160,35 @@ def test_a_subset_of_the_records_takes_its_columns_of_the_fits_schedule():
     assert np.allclose(one.residual(p), full.residual(p).reshape(exp.M, -1)[1], rtol=1e-9, atol=1e-12)
     with pytest.raises(ModelError, match="schedule is"):
         log_posterior(exp.subset([1]), fit)
+
+
+@pytest.mark.parametrize("model", ["boucwen", "pinched"])
+def test_the_engineering_loops_are_the_loops_the_likelihood_fits(model):
+    """The steady loops the engineering quantities are measured on (steady_loops) are those
+    the output residual fits: on a mixed stiffness schedule, with a drift velocity (the
+    trend the conditioning took out of x, which drives the law and the dashpot), their
+    force harmonics are the residual's model harmonics Fh - r / sqrt(w), by Bouc-Wen's
+    hand-tuned kernels and by a generated class's. Without the drift they are not."""
+    import dataclasses
+    from bwuq import models
+    from bwuq.data.signals import harmonics
+    from bwuq.response.engineering import steady_loops
+    from bwuq.response.simulation import sine_experiment
+    if model == "boucwen":
+        exp, p = experiment("disp-set1"), perturbed("disp-set1", "down")
+    else:
+        spec = models.get(model)
+        q = spec.params(**{**dict(spec.example), "c": 0.02, "F0": 0.01})
+        exp, p = sine_experiment(q, "displacement", [(1.0, 0.5), (2.0, 0.8)], N=10, L=128), q.to_array() * 1.03
+    drift = 0.05 * exp.amplitude * exp.omega  # 5 % of each test's velocity amplitude
+    exp = dataclasses.replace(exp, drift_velocity=drift)
+    S = mixed(exp, seed=5, counts=(2, 8))  # at least the loops' own rule asks here (2)
+    R = Residual(exp, "output", substeps=2, schedule=S, tol=1e-14, model=model)
+    r = R(p).reshape(exp.M, -1)
+    N = (exp.F.shape[1] - 1) // 2
+    for j in range(exp.M):
+        model_h = exp.F[j] - r[j] / R.sqrtw[j]
+        err = lambda F: np.abs(harmonics(F[1][0], N) - model_h).max() / np.abs(model_h).max()
+        assert err(steady_loops(p[None], exp, j, exp.L, 2, model, S)) < 1e-11
+        assert err(steady_loops(p[None], exp, j, exp.L, 2, model)) > 1e-8  # a uniform grid is another
+        assert err(steady_loops(p[None], dataclasses.replace(exp, drift_velocity=None), j, exp.L, 2, model, S)) > 1e-4

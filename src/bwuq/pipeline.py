@@ -356,19 +356,18 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
             f"approximate: {backend.iteration * walkers} draws of the Laplace approximation at the posterior's mode "
             f"(a normal distribution; {approx.free} direction(s) the records do not fix left at an sd of {FREE_SD:g} coordinate scales), not "
             "of the chains: run bwuq sample for the posterior itself"))
-    from .inference.fitting import uniform_substeps
-    summary["engineering"] = engineering_summary(exp, dt, seed, substeps=uniform_substeps(fit.settings),
-                                                 model=fit.model) if engineering else None
+    summary["engineering"] = engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]),
+                                                 model=fit.model, schedule=_schedule_of(fit)) if engineering else None
     summary["units"] = exp.units.derived(fit.model) if exp.units is not None else None
     return Posterior(dt, summary, fit)
 
 
 def engineering_summary(exp, dt, seed: int = 0, draws: int = 200, substeps: int | None = None,
-                        model: str | None = None) -> dict | None:
+                        model: str | None = None, schedule=None) -> dict | None:
     """K_eff, EDC, xi_eq, Qd and Kd of every test (bwuq.response.engineering.summarize) over ``draws``
     posterior draws chosen with ``seed``, their loops with the likelihood's RK4 ``substeps``
-    at least; None without the raw records (measured values). ``model``: the posterior's
-    class (bwuq.models; None: Bouc-Wen)."""
+    at least, on its stiffness ``schedule`` (L, M) where it has one; None without the raw
+    records (measured values). ``model``: the posterior's class (bwuq.models; None: Bouc-Wen)."""
     from .response.engineering import summarize
     from .models import get
     if not exp.records:
@@ -379,7 +378,7 @@ def engineering_summary(exp, dt, seed: int = 0, draws: int = 200, substeps: int 
     size = flat[spec.traced].size
     P = np.column_stack([flat[k] if k in flat else np.zeros(size) for k in spec.parameter_names])
     return summarize(exp, P, seed=seed, noise_scale=flat.get("delta"), draws=draws, substeps=substeps,
-                     model=spec.name)
+                     model=spec.name, schedule=schedule)
 
 
 def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0, zero="rest"):

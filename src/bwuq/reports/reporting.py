@@ -140,8 +140,8 @@ def _facts(manifest, exp, out_dir, summary, ident, dt, max_draws, seed) -> Simpl
     flat, P, idx = _draws(dt, max_draws, seed, spec)
     lm = {k: float(ident["parameters"].get(k, 0.0)) for k in spec.parameter_names}
     files = [Path(f).name for f in exp.files] if exp.files else [f"test {j + 1}" for j in range(exp.M)]
-    loops = [steady_loops(_test_rows(P, flat, idx, j, spec), exp, j, exp.L, int(st.get("substeps") or 2), spec.name)
-             for j in range(exp.M)]
+    loops = [steady_loops(_test_rows(P, flat, idx, j, spec), exp, j, exp.L, int(st.get("substeps") or 2), spec.name,
+                          st.get("schedule")) for j in range(exp.M)]
     panels = ([loop_panel(exp, j, *(loops[j] if exp.control == "displacement" else loops[j][::-1]))
                for j in range(exp.M)] if exp.records else [])
     rh = residual_harmonics(exp, _lm_residual(exp, spec, lm, ident))

@@ -284,17 +284,23 @@ def _drop_runaways(X, F, control: str, limit: float) -> None:
 
 
 def steady_loops(P, exp, test: int, L: int = 256, substeps: int | None = None,
-                 model: str = DEFAULT) -> tuple[np.ndarray, np.ndarray]:
+                 model: str = DEFAULT, schedule=None) -> tuple[np.ndarray, np.ndarray]:
     """(x, F), each (D, L): the steady-state loop of every parameter row of P (D, 7) at the
     test's measured input; NaN rows where there is none (ModelError) or where the RK4 steps
     ran away (an output beyond RUNAWAY times the measured one: a loop stiffer than its
-    steps). ``substeps`` RK4 steps per sample at least (the likelihood's: the posterior is
-    of that discretisation), more if the rows' stiffness needs them (from SUBSTEPS). Rows of
-    another model class (``model``) in its parameter order."""
+    steps), driven as the likelihood drives the model (x and its drift velocity, the trend
+    the conditioning took out). ``substeps`` RK4 steps per sample at least (the likelihood's:
+    the posterior is of that discretisation), more if the rows' stiffness needs them (from
+    SUBSTEPS). Rows of another model class (``model``) in its parameter order. ``schedule``: the fit's
+    stiffness schedule (L, M) (bwuq.numerics.schedule; its likelihood's grid, which a
+    friction-like loop needs: no uniform count up to 64 holds shared MR series A's test 7
+    under pinched's fit), its test's column raised to those substeps where it has fewer."""
     P = np.atleast_2d(np.asarray(P, dtype=float))
     s = max(int(substeps or 0), _substeps(P, float(exp.amplitude[test]), L, model))
+    column = None if schedule is None else np.maximum(np.asarray(schedule, dtype=np.int64)[:, test], s)
+    drift = 0.0 if exp.drift_velocity is None else float(exp.drift_velocity[test])  # the likelihood's, too
     X, F = steady_states(P, exp.control, _input(exp, test), float(exp.omega[test]), exp.mass, L=L, substeps=s,
-                         model=model)
+                         model=model, schedule=column, drift=drift)
     y_meas = float(exp.force_amplitude[test] if exp.control == "displacement" else exp.amplitude[test])
     _drop_runaways(X, F, exp.control, 2 * RUNAWAY * y_meas)
     return X, F
@@ -391,11 +397,13 @@ def _finite(v):
 
 
 def summarize(exp, P, seed: int = 0, noise_scale=None, draws: int = 200, L: int = 256,
-              substeps: int | None = None, model: str = DEFAULT) -> dict:
+              substeps: int | None = None, model: str = DEFAULT, schedule=None) -> dict:
     """JSON-able table of every test: for each quantity the posterior median and 90 % HDI
     (:func:`simulated`), the 90 % predictive band (:func:`predictive`) and the measured value
     with its standard error (:func:`measured`). At most ``draws`` rows of P (and of
-    ``noise_scale``) are used, chosen with ``seed``; rows of ``model``'s class."""
+    ``noise_scale``) are used, chosen with ``seed``; rows of ``model``'s class; the loops
+    on the fit's stiffness ``schedule`` (L, M) where it has one (:func:`steady_loops`; L
+    then its rows)."""
     rng = np.random.default_rng(seed)
     P = np.atleast_2d(np.asarray(P, dtype=float))
     scale = None if noise_scale is None else np.broadcast_to(np.asarray(noise_scale, dtype=float), (len(P),))
@@ -403,7 +411,8 @@ def summarize(exp, P, seed: int = 0, noise_scale=None, draws: int = 200, L: int 
         idx = np.sort(rng.choice(len(P), size=draws, replace=False))
         P, scale = P[idx], None if scale is None else scale[idx]
     tests = list(range(exp.M))
-    loops = [steady_loops(P, exp, j, L, substeps, model) for j in tests]
+    L = L if schedule is None else np.shape(schedule)[0]
+    loops = [steady_loops(P, exp, j, L, substeps, model, schedule) for j in tests]
     sim, pred, meas = _quantities(loops), _predict(loops, exp, tests, rng, scale), measured(exp)
     rows = []
     for c, j in enumerate(tests):

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from ..numerics import kernels
-from ..numerics.schedule import uniform
+from ..numerics.schedule import scheduled, uniform
 from ..errors import ModelError
 from ..models.boucwen import BoucWen
 from ..models import DEFAULT
@@ -56,41 +56,51 @@ def _check_control(control, mass, params):
 
 
 def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: float = 0.0,
-                 L: int = 256, substeps: int | None = None, tol: float = 1e-14) -> Periodic:
+                 L: int = 256, substeps: int | None = None, tol: float = 1e-14, schedule=None,
+                 drift: float = 0.0) -> Periodic:
     """Periodic steady state driven by a periodic input given as a harmonic vector (eqs. 8-9).
 
     ``h_in`` is the displacement (displacement control) or force (force control) in the
     layout ``[a0, a1..aN, a1*..aN*]``; any number of harmonics. RK4 with ``substeps``
     steps per sample (default: at least 32768 steps per period, which keeps the error
     below 1e-7 of the signal even for n < 1, where |z|^n is not smooth at z = 0), Newton
-    shooting on the initial state.
+    shooting on the initial state. ``schedule`` (L,): the steps in each sample interval in
+    place of ``substeps`` everywhere (a fit's stiffness schedule, the grid its likelihood
+    takes: bwuq.numerics.schedule); not under force control with mass. ``drift``: a
+    constant velocity added to xdot under displacement control, as the likelihood adds the
+    drift the conditioning took out of x (bwuq.data.conditioning; x itself stays periodic).
     """
     _check_control(control, mass, params)
-    h_in = np.asarray(h_in, dtype=float)
+    s = _substeps_or_default(substeps, L)
+    return _steady(params, control, np.asarray(h_in, dtype=float), omega, mass, L, s, tol,
+                   period_grid(h_in, L, omega, s, schedule, mass if control == "force" else 0.0,
+                               drift if control == "displacement" else 0.0))
+
+
+def _substeps_or_default(substeps, L: int) -> int:
+    """``substeps``, or at least 32768 steps a period."""
+    return int(substeps) if substeps is not None else max(1, -(-32768 // L))
+
+
+def _steady(params, control, h_in, omega, mass, L, s, tol, grid) -> Periodic:
+    """:func:`steady_state` on ``grid`` (:func:`period_grid`)."""
     p = params.to_array()
-    s = int(substeps) if substeps is not None else max(1, -(-32768 // L))
     T = 2 * np.pi / omega
-    dt = T / (s * L)
     t = np.arange(L) * (T / L)
-
-    def half(d):
-        return np.ascontiguousarray(half_steps(h_in, L, s, omega=omega, deriv=d))
-
     if params.model != DEFAULT:
-        return _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half)
+        return _class_steady_state(params, control, h_in, omega, mass, L, s, tol, grid)
     if control == "displacement" or mass == 0.0:
         mode = 0 if control == "displacement" else 1
         Z = np.empty((L + 1, 1))
         status = np.zeros(1, dtype=np.int64)
-        u = np.ascontiguousarray((half(1) * dt)[:, None])
         periodic = kernels.periodic_displacement if mode == 0 else kernels.periodic_force_qs
-        ok = periodic(p[:, None].copy(), u, *uniform(s, L, 1), np.zeros(1), tol, MAXIT, Z, np.empty((L + 1, 1)),
+        ok = periodic(p[:, None].copy(), *grid.boucwen(1), np.zeros(1), tol, MAXIT, Z, np.empty((L + 1, 1)),
                       np.empty((0, 6, 1)), status, np.empty((1, 5)))
         it = status[0] if ok else -1
         z = Z[:L, 0]
         if mode == 0:
             x = synthesize(h_in, L, omega)
-            xd = synthesize(h_in, L, omega, 1)
+            xd = synthesize(h_in, L, omega, 1) + grid.drift
             xdd = synthesize(h_in, L, omega, 2)
             F = mass * xdd + params.F0 + params.b * x + params.c * xd + z
         else:
@@ -100,8 +110,8 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
         Y = np.empty((L + 1, 3))
         S = np.empty((L + 1, kernels.MASS_NS))
         y0 = np.zeros(3)
-        Fh = half(0)
-        it = kernels.mass_periodic(p, mass, Fh, dt, s, y0, tol, MAXIT, Y, S)
+        Fh = np.ascontiguousarray(half_steps(h_in, L, s, omega=omega))
+        it = kernels.mass_periodic(p, mass, Fh, T / (s * L), s, y0, tol, MAXIT, Y, S)
         x, z = Y[:L, 0], Y[:L, 2]
         F = synthesize(h_in, L, omega)
     if it < 0:
@@ -109,7 +119,63 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
     return Periodic(t, x, F, z)
 
 
-def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half) -> Periodic:
+@dataclasses.dataclass(frozen=True)
+class PeriodGrid:
+    """One period's RK4 grid (bwuq.numerics.schedule): the input and its rate on the
+    half-step nodes (2 Q + 1,), step q of ``scale * g[q]`` ending sample interval
+    ``mark[q] - 1`` where that is positive; ``drift`` a constant velocity in ``xd`` (the
+    conditioning's, displacement control). Made by :func:`period_grid`.
+
+    Examples
+    --------
+    >>> grid = period_grid(np.array([0.0, 1.0, 0.0]), 2, 1.0, 1, np.array([1, 2]))
+    >>> grid.g.tolist(), grid.mark.tolist(), grid.steps()[0].round(3).tolist()
+    ([1.0, 0.5, 0.5], [1, 0, 2], [3.142, 1.571, 1.571])
+    """
+
+    x: np.ndarray
+    xd: np.ndarray
+    scale: float
+    g: np.ndarray
+    mark: np.ndarray
+    drift: float = 0.0
+
+    def steps(self) -> tuple[np.ndarray, np.ndarray]:
+        """(each step's size, the marks): the generated kernels' (bwuq.numerics.template.rk4)."""
+        return np.ascontiguousarray(self.g * self.scale), self.mark
+
+    def boucwen(self, D: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u, g, mark) of ``D`` columns alike: Bouc-Wen's kernels' (bwuq.numerics.kernels.scalar_pass)."""
+        column = lambda a: np.ascontiguousarray(np.repeat(a[:, None], D, axis=1))
+        return column(self.xd * self.scale), column(self.g), column(self.mark)
+
+
+def period_grid(h_in, L: int, omega: float, substeps: int, schedule=None, mass: float = 0.0,
+                drift: float = 0.0) -> PeriodGrid:
+    """The :class:`PeriodGrid` of ``substeps`` equal steps in each of the ``L`` sample
+    intervals, or of the stiffness ``schedule`` (L,) of steps in each (None: uniform; none
+    under force control with ``mass``, whose states the schedule's shooting does not hold),
+    its rate with ``drift`` added."""
+    h_in, T = np.asarray(h_in, dtype=float), 2 * np.pi / omega
+    if schedule is None:
+        g, mark = uniform(substeps, L, 1)
+        x, xd = (half_steps(h_in, L, substeps, omega=omega, deriv=d) for d in (0, 1))
+        return PeriodGrid(np.ascontiguousarray(x), np.ascontiguousarray(xd + drift), T / (substeps * L), g[:, 0],
+                          mark[:, 0], float(drift))
+    if mass > 0.0:
+        raise ModelError("a stiffness schedule is the shooting's without mass")
+    schedule = np.asarray(schedule, dtype=np.int64)
+    if schedule.shape != (L,):
+        raise ModelError(f"a stiffness schedule of one period has {L} entries (one a sample interval), "
+                         f"not shape {schedule.shape}")
+    g, mark, nodes = scheduled(schedule[:, None])
+    x, xd = (np.ascontiguousarray(half_steps(h_in, L, int(schedule.max()), omega=omega, deriv=d)[nodes[:, 0]])
+             for d in (0, 1))
+    return PeriodGrid(x, xd + drift, T / L, np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(mark[:, 0]),
+                      float(drift))
+
+
+def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, grid) -> Periodic:
     """:func:`steady_state` of a model class other than Bouc-Wen (displacement control, or
     force control with mass: the state (x, xdot, y)), by its generated shooting kernel
     (bwuq.numerics.generic); ``z`` its state (L,), or its states (L, S) where it has several
@@ -121,28 +187,29 @@ def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, half) -> 
     if control == "force":  # with mass > 0 (_check_control)
         NU = S + 2
         Y = np.empty((L + 1, NU))
-        it = compiled(spec).periodic_mass(params.to_array(), mass, half(0), 2 * np.pi / omega / (s * L), s,
-                                          np.zeros(NU), tol, MAXIT, False, Y, np.empty((L + 1, NU, NU)),
-                                          np.empty((0, NU, P)))
+        it = compiled(spec).periodic_mass(params.to_array(), mass, np.ascontiguousarray(half_steps(h_in, L, s, omega)),
+                                          2 * np.pi / omega / (s * L), s, np.zeros(NU), tol, MAXIT, False, Y,
+                                          np.empty((L + 1, NU, NU)), np.empty((0, NU, P)))
         if it < 0:
             raise ModelError("no periodic steady state found (the shooting did not converge)")
         return Periodic(np.arange(L) * (2 * np.pi / omega / L), Y[:L, 0], synthesize(h_in, L, omega),
                         Y[:L, 2] if S == 1 else Y[:L, 2:])
     Y = np.empty((L + 1, S))
     kern = compiled(spec)
-    steps = kern.uniform_steps(2 * np.pi / omega / (s * L), s, s * L)
-    it = kern.periodic(params.to_array(), half(0), half(1), *steps, np.zeros(S), tol, MAXIT, False, Y,
+    it = kern.periodic(params.to_array(), grid.x, grid.xd, *grid.steps(), np.zeros(S), tol, MAXIT, False, Y,
                        np.empty((L + 1, S, S)), np.empty((0, S, P)))
     if it < 0:
         raise ModelError("no periodic steady state found (the shooting did not converge)")
-    x, xd, xdd = (np.ascontiguousarray(synthesize(h_in, L, omega, d)) for d in (0, 1, 2))
+    x, xdd = (np.ascontiguousarray(synthesize(h_in, L, omega, d)) for d in (0, 2))
+    xd = np.ascontiguousarray(synthesize(h_in, L, omega, 1) + grid.drift)
     F = np.empty(L)
-    compiled(spec).forces(params.to_array(), x, xd, np.ascontiguousarray(Y[:L]), F)
+    kern.forces(params.to_array(), x, xd, np.ascontiguousarray(Y[:L]), F)
     return Periodic(np.arange(L) * (2 * np.pi / omega / L), x, mass * xdd + F, Y[:L, 0] if S == 1 else Y[:L])
 
 
 def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, L: int = 256,
-                  substeps: int | None = None, tol: float = 1e-14, model: str = DEFAULT) -> tuple[np.ndarray, np.ndarray]:
+                  substeps: int | None = None, tol: float = 1e-14, model: str = DEFAULT,
+                  schedule=None, drift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The periodic steady states of many parameter rows at one input, side by side.
 
     ``P`` is (D, 7) rows ``[b, alpha, beta, gamma, n, c, F0]``; returns (x, F), each
@@ -150,7 +217,8 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
     :class:`~bwuq.errors.ModelError` (no steady state; a viscous row under quasi-static force
     control). Without mass the rows are the columns of one kernel call (the shooting of
     eqs. 8-9 for all at once); force control with mass goes row by row, as do the rows of
-    another model class (``model``, rows in its parameter order).
+    another model class (``model``, rows in its parameter order). ``schedule``, ``drift``:
+    as :func:`steady_state` takes them.
 
     Examples
     --------
@@ -165,24 +233,26 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
     X, F = np.full((D, L), np.nan), np.full((D, L), np.nan)
     if D == 0:
         return X, F
+    h_in = np.asarray(h_in, dtype=float)
+    s = _substeps_or_default(substeps, L)
+    grid = period_grid(h_in, L, omega, s, schedule, mass if control == "force" else 0.0,
+                       drift if control == "displacement" else 0.0)
     if (control == "force" and mass > 0.0) or model != DEFAULT:
         from ..models import get
         spec = get(model)
         for d, p in enumerate(P):
             try:
-                ss = steady_state(spec.params(p), control, h_in, omega, mass, L=L, substeps=substeps, tol=tol)
+                params = spec.params(p)
+                _check_control(control, mass, params)
+                ss = _steady(params, control, h_in, omega, mass, L, s, tol, grid)
             except ModelError:
                 continue
             X[d], F[d] = ss.x, ss.F
         return X, F
     _check_control(control, mass, BoucWen.from_array(np.r_[P[0, :5], 0.0, 0.0]))
-    h_in = np.asarray(h_in, dtype=float)
-    s = int(substeps) if substeps is not None else max(1, -(-32768 // L))
-    dt = 2 * np.pi / omega / (s * L)
-    u = np.ascontiguousarray(np.tile(half_steps(h_in, L, s, omega=omega, deriv=1)[:, None] * dt, (1, D)))
     Z, status = np.empty((L + 1, D)), np.zeros(D, dtype=np.int64)
     periodic = kernels.periodic_displacement if control == "displacement" else kernels.periodic_force_qs
-    periodic(np.ascontiguousarray(P.T), u, *uniform(s, L, D), np.zeros(D), tol, MAXIT, Z, np.empty((L + 1, D)),
+    periodic(np.ascontiguousarray(P.T), *grid.boucwen(D), np.zeros(D), tol, MAXIT, Z, np.empty((L + 1, D)),
              np.empty((0, 6, D)), status, np.empty((D, 5)))
     ok = status >= 0
     if control == "force":
@@ -192,7 +262,8 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
     if control == "displacement":
         x = synthesize(h_in, L, omega)
         X[ok] = x
-        F[ok] = (mass * synthesize(h_in, L, omega, 2) + F0 + b * x + c * synthesize(h_in, L, omega, 1) + z)[ok]
+        xd = synthesize(h_in, L, omega, 1) + grid.drift
+        F[ok] = (mass * synthesize(h_in, L, omega, 2) + F0 + b * x + c * xd + z)[ok]
     else:
         Fin = synthesize(h_in, L, omega)
         F[ok] = Fin
