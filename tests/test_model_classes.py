@@ -358,3 +358,35 @@ def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
     assert not fixed and np.all(np.isfinite(transient(q, "displacement", t, x, substeps=8)[2]))
     z = transient(q, "displacement", t, x, substeps=64)[2]
     assert np.abs(z - ref).max() <= 1e-4 * np.ptp(ref)
+
+
+def test_a_friction_fit_follows_its_collapse_at_each_reversal_of_a_quantised_record():
+    """pinched's fit of shared MR series A (beta - gamma = 2.6e8: after each reversal z falls
+    to 0 within 1e-7 s, stiff on that side of z = 0 alone) along a noisy displacement
+    quantised to 0.005 mm as the rig's is, so that its spline reverses between samples too.
+    At 8 and 16 substeps a sample the transient is within 1e-5 of the force range of an
+    independent Radau integration (rtol 1e-10, the law's own Jacobian, steps no longer than
+    a tenth of a sample): 1.2e-6 and 1.6e-7. Before its stiff steps closed in on the
+    reversals (template._stiff_step) their linearly implicit parts never crossed z = 0
+    there: 3.7e-2 and 1.2e-3 off on this record, 5.5e-2 on series A's test 10 at 8."""
+    from scipy.interpolate import make_interp_spline
+    q = PINCH.params(b=1.3103, alpha=15397.89, beta=130534795.8232, gamma=-130534772.5366, n=1.0912, zeta1=0.9786,
+                     zeta2=274.503, q=0.1217, c=10.873)
+    t = np.arange(301) * 0.01
+    wave = 2.0 * np.sin(np.pi * t) * np.minimum(t / 0.5, 1.0) + 0.01 * np.random.default_rng(1).standard_normal(t.size)
+    x = np.round(wave / 0.005) * 0.005
+    spl = make_interp_spline(t, x, k=5)
+    dspl = spl.derivative()
+    f, fy, fp, fu = np.empty(1), np.empty((1, 1)), np.empty((1, 10)), np.empty((1, 2))
+    p = q.to_array()
+
+    def law(tt, y):
+        PINCH.rate(p, float(spl(tt)), float(dspl(tt)), y, f, fy, fp, fu)
+        return f.copy(), fy.copy()
+
+    z = solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau", jac=lambda tt, y: law(tt, y)[1],
+                  rtol=1e-10, atol=1e-8, t_eval=t, max_step=1e-3).y[0]
+    ref = q.b * x + q.c * dspl(t) + z
+    for s in (8, 16):
+        _, F, _ = transient(q, "displacement", t, x, substeps=s)
+        assert np.abs(F - ref).max() <= 1e-5 * np.ptp(ref), s

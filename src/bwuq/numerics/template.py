@@ -310,7 +310,8 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, Hq, Mark, Fh, P, sqrtw, y0, tol, maxi
 
 
 STIFF = 2.0  # h |dy'/dy| (row sums) above this: RK4's step is split (it is stable to 2.78 on the real axis)
-SPLIT = 64  # RK4 parts a step splits into at most; past that, linearly implicit Euler parts
+SPLIT = 64  # RK4 parts a stiff step takes at most; past that, linearly implicit Euler parts
+HALVINGS = 60  # a stiff step's part halved at most this often to end before a reversal
 
 
 @njit(**JIT)
@@ -321,39 +322,77 @@ def _drive_at(X, q, u):
 
 
 @njit(**JIT)
-def _split_step(p, X, XD, q, h, m, implicit, y, f, fy, fp, fu, k, tmp):
-    """Step q of ``h`` in ``m`` equal parts: RK4 parts, or (``implicit``) linearly implicit
-    Euler parts, y += (I - h J)^-1 h f (L-stable: a rate far stiffer than the step is followed
-    to its balance), the inputs inside by :func:`_drive_at`; ``f``, ``fy`` hold the rate at
-    the step's start on entry."""
-    hh = h / m
+def _rk4_part(p, X, XD, q, h, u0, u1, y, f, fy, fp, fu, k, tmp):
+    """One RK4 part of step q (of ``h``) from its fraction ``u0`` to ``u1``, the inputs
+    inside by :func:`_drive_at`; ``f`` holds the rate at its start on entry."""
+    hh = h * (u1 - u0)
+    um = 0.5 * (u0 + u1)
+    for a in range(S):
+        k[0, a] = f[a]
+    for stage in range(1, 4):
+        u = um if stage < 3 else u1
+        c = 0.5 if stage < 3 else 1.0
+        for a in range(S):
+            tmp[a] = y[a] + c * hh * k[stage - 1, a]
+        rate(p, _drive_at(X, q, u), _drive_at(XD, q, u), tmp, f, fy, fp, fu)
+        for a in range(S):
+            k[stage, a] = f[a]
+    for a in range(S):
+        y[a] += hh * (k[0, a] + 2.0 * (k[1, a] + k[2, a]) + k[3, a]) / 6.0
+
+
+@njit(**JIT)
+def _implicit_parts(p, X, XD, q, h, u0, m, y, f, fy, fp, fu):
+    """Step q (of ``h``) from its fraction ``u0`` to its end in ``m`` equal linearly implicit
+    Euler parts, y += (I - hh J)^-1 hh f (L-stable: a rate far stiffer than the step is
+    followed to its balance)."""
+    hh = h * (1.0 - u0) / m
     A = np.empty((S, S))
     G = np.empty((S, 1))
     for r in range(m):
-        u0, u1 = r / m, (r + 1.0) / m
-        if implicit:
-            if r > 0:
-                rate(p, _drive_at(X, q, u0), _drive_at(XD, q, u0), y, f, fy, fp, fu)
-            for a in range(S):
-                G[a, 0] = hh * f[a]
-                for b in range(S):
-                    A[a, b] = (1.0 if a == b else 0.0) - hh * fy[a, b]
-            d = solve(A, G)
-            for a in range(S):
-                y[a] += d[a, 0]
-            continue
-        um = 0.5 * (u0 + u1)
-        for stage in range(4):
-            u = u0 if stage == 0 else (um if stage < 3 else u1)
-            c = 0.0 if stage == 0 else (0.5 if stage < 3 else 1.0)
-            for a in range(S):
-                tmp[a] = y[a] + c * hh * k[stage - 1, a] if stage > 0 else y[a]
-            if r > 0 or stage > 0:  # the first stage of the first part: the rate given
-                rate(p, _drive_at(X, q, u), _drive_at(XD, q, u), tmp, f, fy, fp, fu)
-            for a in range(S):
-                k[stage, a] = f[a]
+        u = u0 + (1.0 - u0) * r / m
+        rate(p, _drive_at(X, q, u), _drive_at(XD, q, u), y, f, fy, fp, fu)
         for a in range(S):
-            y[a] += hh * (k[0, a] + 2.0 * (k[1, a] + k[2, a]) + k[3, a]) / 6.0
+            G[a, 0] = hh * f[a]
+            for b in range(S):
+                A[a, b] = (1.0 if a == b else 0.0) - hh * fy[a, b]
+        d = solve(A, G)
+        for a in range(S):
+            y[a] += d[a, 0]
+
+
+@njit(**JIT)
+def _stiff_step(p, X, XD, q, h, y, f, fy, fp, fu, k, tmp):
+    """Step q of ``h`` where the law is stiff: RK4 parts from its start, each as long as
+    keeps its h |dy'/dy| (at its start state, with the inputs at either end of it) under
+    STIFF, halved while the law is stiffer at its end (so that the parts close in on a
+    reversal inside the step rather than creep up to it at the stiff side's pace); a state
+    driven across a switching surface (a friction-like Bouc-Wen law's z = 0 just after a
+    reversal, stiff on one side of it alone) crosses it in a few parts and the rest of the
+    step goes in parts as long as the law there allows; after
+    SPLIT parts, the rest of the step in SPLIT linearly implicit Euler parts (a rate stiff
+    all along, as Spencer's y: its balance followed). Linearly implicit parts alone never
+    cross z = 0 there (each step lands at z (1 - 1/n) of the last), and left every record
+    of shared MR series A first-order in the step (8 substeps a sample: 5.5e-2 of the
+    force range off; 128 to settle)."""
+    u = 0.0
+    for r in range(SPLIT):
+        rate(p, _drive_at(X, q, u), _drive_at(XD, q, u), y, f, fy, fp, fu)
+        rho = _row_norm(fy)
+        du = 1.0 - u if h * (1.0 - u) * rho <= STIFF else STIFF / (h * rho)
+        for _ in range(HALVINGS):  # the law stiffer at the part's end input (a reversal in it): the part halved
+            rate(p, _drive_at(X, q, u + du), _drive_at(XD, q, u + du), y, f, fy, fp, fu)
+            if not h * du * _row_norm(fy) > STIFF:
+                break
+            du *= 0.5
+        last = u + du >= 1.0
+        u1 = 1.0 if last else u + du
+        rate(p, _drive_at(X, q, u), _drive_at(XD, q, u), y, f, fy, fp, fu)
+        _rk4_part(p, X, XD, q, h, u, u1, y, f, fy, fp, fu, k, tmp)
+        if last or not np.isfinite(y[0]):
+            return
+        u = u1
+    _implicit_parts(p, X, XD, q, h, u, SPLIT, y, f, fy, fp, fu)
 
 
 @njit(**JIT)
@@ -374,9 +413,9 @@ def transient(p, X, XD, h, s, x, xd, y0, Y, F):
     XD, recording the state Y (n, S) every ``s`` steps and the restoring force F (n,) at
     the samples' x, xd. The steps follow the law's stiffness: where h times the row-sum
     norm of dy'/dy at the step's start or end input exceeds STIFF (a friction-like law just after a
-    reversal), the step is split into as many RK4 parts as bring it under STIFF, and past
-    SPLIT parts into SPLIT linearly implicit Euler parts. Returns False where the state
-    became non-finite."""
+    reversal), the step goes in RK4 parts sized to bring each under STIFF, and past SPLIT
+    parts in linearly implicit Euler parts (:func:`_stiff_step`). Returns False where the
+    state became non-finite."""
     n = F.shape[0]
     y = y0.copy()
     f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
@@ -388,11 +427,10 @@ def transient(p, X, XD, h, s, x, xd, y0, Y, F):
         rho = _row_norm(fy)
         rate(p, X[2 * q], XD[2 * q], y, f, fy, fp, fu)
         rho = max(rho, _row_norm(fy))
-        m, implicit = 1, False
         if h * rho > STIFF:  # NaN: not split, and found below
-            parts = np.ceil(h * rho / STIFF)
-            m, implicit = (int(parts), False) if parts <= SPLIT else (SPLIT, True)
-        _split_step(p, X, XD, q, h, m, implicit, y, f, fy, fp, fu, k, tmp)
+            _stiff_step(p, X, XD, q, h, y, f, fy, fp, fu, k, tmp)
+        else:
+            _rk4_part(p, X, XD, q, h, 0.0, 1.0, y, f, fy, fp, fu, k, tmp)
         if (q + 1) % s == 0 and (q + 1) // s < n:
             for a in range(S):
                 Y[(q + 1) // s, a] = y[a]
