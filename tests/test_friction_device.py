@@ -121,8 +121,12 @@ def test_identify_in_the_normalised_strengths_steps_in_the_parameters(fits):
                              formula="normalised")
     assert (norm.settings["formula"], norm.settings["lm_formula"]) == (3, 1)
     # LM crawls on along the ridge from there; read back in z_m+-, sigma the optimum moves by up to 1e-4
-    # of its cost (1.000108 on another machine, 2026-12-24): the strengths' own optimum was 155
-    assert norm.cost <= fit["asymmetric"].cost * (1 + 1e-3)
+    # of its cost (1.000108 on another machine, 2026-12-24): the strengths' own optimum was 155. The two
+    # fits chose their grids (4 and 16 substeps: 1.8474 and 1.8504), so the start is costed on norm's
+    from bwuq.inference.residuals import Residual
+    on_norms_grid = Residual(exp, "output", substeps=norm.settings["substeps"], model="asymmetric")
+    r = on_norms_grid(fit["asymmetric"].params.to_array())
+    assert norm.cost <= 0.5 * (r @ r) * (1 + 1e-3)
     hardening = dataclasses.replace(fit["asymmetric"], params=norm.params.replace(gamma=-1e3))
     with pytest.raises(bwuq.ModelError, match="softening loops only"):
         in_form(hardening, 3)

@@ -330,10 +330,12 @@ def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
     """The asymmetric fit of shared MR series A (beta1 + gamma at 1e-6 of either, n = 6.5):
     just after each reversal its rate is thousands of times stiffer than a sample, and RK4 at
     up to 1,024 fixed substeps did not settle (no held-out prediction of 4 of the 10 records).
-    The transient's steps follow the stiffness (template.transient: split steps, linearly
-    implicit past 64 parts): on 2 periods of 8 mm, fixed RK4 at 8 substeps a sample blows up
-    where these stay finite, and at 64 they are within 1e-4 of the z range of an independent
-    Radau integration (rtol 1e-8, the law's own Jacobian)."""
+    Both steppers follow the stiffness now: the transient's (template.transient) and the
+    periodic shooting's RK4 (template.rk4, a stiff step retaken in parts split at the
+    input's reversals: at 8 substeps a sample it blew up before). On 2 periods of 8 mm,
+    both at 8 substeps a sample are within 1e-4 of the z range of an independent Radau
+    integration (rtol 1e-8, the law's own Jacobian), the shooting's with its
+    sensitivities integrated alongside too."""
     from bwuq.numerics.generic import compiled
     from bwuq.response.simulation import drive
     from scipy.interpolate import make_interp_spline
@@ -351,13 +353,15 @@ def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
 
     ref = solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau", jac=lambda tt, y: law(tt, y)[1],
                     rtol=1e-8, atol=1e-8, t_eval=t, max_step=1 / 256).y[0]
-    d, Y = drive(t, x, 8), np.empty((t.size, 1))
-    kern = compiled(ASYM)
-    fixed = kern.rk4(p, d.u_half, d.ud_half, *kern.uniform_steps(d.dt, 8, (d.u_half.size - 1) // 2), np.zeros(14),
-                     np.int64(0), Y, np.empty((0, 1, 1)), np.empty((0, 1, 12)))
-    assert not fixed and np.all(np.isfinite(transient(q, "displacement", t, x, substeps=8)[2]))
-    z = transient(q, "displacement", t, x, substeps=64)[2]
-    assert np.abs(z - ref).max() <= 1e-4 * np.ptp(ref)
+    d, kern = drive(t, x, 8), compiled(ASYM)
+    for level in (0, 2):
+        Y, Ph, Sp = np.empty((t.size, 1)), np.empty((t.size, 1, 1)), np.empty((t.size, 1, 12))
+        assert kern.rk4(p, d.u_half, d.ud_half, *kern.uniform_steps(d.dt, 8, (d.u_half.size - 1) // 2), np.zeros(14),
+                        np.int64(level), Y, Ph, Sp)
+        assert np.abs(Y[:, 0] - ref).max() <= 1e-4 * np.ptp(ref), level
+    for s in (8, 64):
+        z = transient(q, "displacement", t, x, substeps=s)[2]
+        assert np.abs(z - ref).max() <= 1e-4 * np.ptp(ref), s
 
 
 def test_a_friction_fit_follows_its_collapse_at_each_reversal_of_a_quantised_record():
@@ -390,3 +394,28 @@ def test_a_friction_fit_follows_its_collapse_at_each_reversal_of_a_quantised_rec
     for s in (8, 16):
         _, F, _ = transient(q, "displacement", t, x, substeps=s)
         assert np.abs(F - ref).max() <= 1e-5 * np.ptp(ref), s
+
+
+def test_a_friction_fits_shooting_is_resolved_at_few_substeps_and_has_its_own_jacobian():
+    """pinched's fit of shared MR series A on two sine tests: its rate after each reversal is
+    1e5 times and more stiffer than a step of 4 substeps a sample, which the shooting's RK4
+    retakes in parts (template._stiff_rk4). The residual at 4 substeps is that at 64 within
+    1e-4 of it (the stiffness schedule of 512 steps in the reversals' intervals was 2.3 %
+    off on series A, and uniform grids up to 256 diverged), and its Jacobian (the
+    variational equations along the parts) is central differences' within 1e-4."""
+    q = PINCH.params(b=1.3103, alpha=15397.89, beta=130534795.8232, gamma=-130534772.5366, n=1.0912, zeta1=0.9786,
+                     zeta2=274.503, q=0.1217, c=10.873)
+    exp = sine_experiment(q, "displacement", [(2.0, 1.0), (4.0, 0.5)], N=15, L=256)
+    p = q.to_array() * np.r_[1.001, 0.999, 1, 1, 1.002, 0.999, 1.01, 1.0, 1.001, 0.0] + np.r_[np.zeros(9), 0.5]
+    R = ModelResidual(exp, PINCH, substeps=4, tol=1e-14)
+    assert np.nanmax(R.stiffness(p)) / 4 > 1e5  # h |dz'/dz| at a sample next to a reversal
+    r, J = R.both(p)
+    fine = ModelResidual(exp, PINCH, substeps=64, tol=1e-14)(p)
+    assert np.linalg.norm(r - fine) <= 1e-4 * np.linalg.norm(fine)
+    for k in range(len(p)):
+        h = (1e-9 if PINCH.parameter_names[k] in ("beta", "gamma") else 1e-6) * max(abs(p[k]), 1e-3)
+        up, down = p.copy(), p.copy()
+        up[k] += h
+        down[k] -= h
+        fd = (R(up) - R(down)) / (2 * h)
+        assert np.abs(fd - J[:, k]).max() <= 1e-4 * np.abs(J[:, k]).max(), PINCH.parameter_names[k]

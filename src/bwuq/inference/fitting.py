@@ -615,8 +615,12 @@ def _scheduled(res, p, rebuild):
     its substeps everywhere, where that takes fewer steps than doubling them would (else
     None: double them); from a schedule, twice its counts, at most SCHEDULE_MAX, and at least
     the schedule sized at p (the optimum moves as the grid is refined, and its stiff
-    intervals with it), or None where that is no finer (every interval at the cap)."""
-    if not hasattr(res, "stiffness"):
+    intervals with it), or None where that is no finer (every interval at the cap). None
+    too where the residual's kernel follows the stiffness itself (a generated class's: its
+    stiff steps retaken in parts): a schedule's steps, sized for stability as those parts
+    are, do not make it more accurate (a friction-like asymmetric fit stalled at 2 substeps,
+    3.0 % off, where doubling them gives 1.2 %, then 0.15 %)."""
+    if not hasattr(res, "stiffness") or getattr(res, "follows_stiffness", False):
         return None
     lam = res.stiffness(p)
     if not np.all(np.isfinite(lam)):

@@ -443,6 +443,7 @@ class ModelResidual(Compiled, Evaluator):
 
     kind = "output"
     always_jac = True
+    follows_stiffness = True  # its RK4 retakes a stiff step in parts itself (bwuq.numerics.template.rk4)
 
     def __init__(self, exp, model, weights_scheme="unit", substeps=2, tol=1e-11, L=None, offsets=(), schedule=None):
         from ..numerics.generic import compiled

@@ -99,39 +99,138 @@ def rk4(p, X, XD, hq, mark, w, level, Y, Ph, Sp):
     size ``hq[q]`` (0: a padding step, skipped; bwuq.numerics.schedule); the start, and each
     step q with ``mark[q] = i > 0``, records y into Y[i], and Phi = I + Psi, Sp into Ph, Sp
     where ``level`` computes them. A ``w`` of NW + S entries sums the states' steps into
-    its last S (their change over the pass without the cancellation of y(T) - y(0)). Returns
-    False where the state became non-finite."""
+    its last S (their change over the pass without the cancellation of y(T) - y(0)). A step
+    whose h |dy'/dy| exceeds STABLE at one of its stages (a friction-like law just after a
+    reversal, where the schedule could not or did not follow it) is taken again in parts
+    (:func:`_stiff_rk4`). Returns False where the state became non-finite."""
     n = S if level == 0 else (S + S * S if level == 1 else NW)
     acc = w.shape[0] >= NW + S
     nsteps = (X.shape[0] - 1) // 2
     k1, k2, k3, k4, tmp = np.empty(NW), np.empty(NW), np.empty(NW), np.empty(NW), np.empty(NW)
+    w0 = np.empty(w.shape[0])
     f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
     _record(w, S, level, 0, Y, Ph, Sp)
     for q in range(nsteps):
         h = hq[q]
         if h == 0.0:
             continue
+        w0[:] = w
         deriv(p, X[2 * q], XD[2 * q], w, level, f, fy, fp, fu, k1)
+        rho = _row_norm(fy)
         for i in range(n):
             tmp[i] = w[i] + 0.5 * h * k1[i]
         deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, fu, k2)
+        rho = max(rho, _row_norm(fy))
         for i in range(n):
             tmp[i] = w[i] + 0.5 * h * k2[i]
         deriv(p, X[2 * q + 1], XD[2 * q + 1], tmp, level, f, fy, fp, fu, k3)
+        rho = max(rho, _row_norm(fy))
         for i in range(n):
             tmp[i] = w[i] + h * k3[i]
         deriv(p, X[2 * q + 2], XD[2 * q + 2], tmp, level, f, fy, fp, fu, k4)
-        for i in range(n):
-            d = h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
-            w[i] += d
-            if acc and i < S:
-                w[NW + i] += d
+        rho = max(rho, _row_norm(fy))
+        if h * rho > STABLE:  # near RK4's stability limit at one of its stages: the step again, in parts
+            w[:] = w0
+            _stiff_rk4(p, X, XD, q, h, w, level, n, acc, f, fy, fp, fu, k1, k2, k3, k4, tmp)
+        else:
+            for i in range(n):
+                d = h * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
+                w[i] += d
+                if acc and i < S:
+                    w[NW + i] += d
         if mark[q] > 0:
             _record(w, S, level, mark[q], Y, Ph, Sp)
     for a in range(S):
         if not np.isfinite(w[a]):
             return False
     return True
+
+
+@njit(**JIT)
+def _reversals(XD, q, out) -> int:
+    """The fractions of step q in (0, 1) where the input rate's quadratic through its three
+    half-step values changes sign, ascending into ``out`` (2,); returns how many."""
+    a = 2.0 * XD[2 * q] - 4.0 * XD[2 * q + 1] + 2.0 * XD[2 * q + 2]
+    b = -3.0 * XD[2 * q] + 4.0 * XD[2 * q + 1] - XD[2 * q + 2]
+    c = XD[2 * q]
+    m = 0
+    if abs(a) <= 1e-14 * (abs(b) + abs(c)):
+        if b != 0.0 and 0.0 < -c / b < 1.0:
+            out[0] = -c / b
+            m = 1
+        return m
+    disc = b * b - 4.0 * a * c
+    if disc <= 0.0:
+        return 0
+    r = -0.5 * (b + np.copysign(np.sqrt(disc), b))
+    for root in (r / a, c / r if r != 0.0 else -1.0):
+        if 0.0 < root < 1.0:
+            out[m] = root
+            m += 1
+    if m == 2 and out[1] < out[0]:
+        out[0], out[1] = out[1], out[0]
+    return m
+
+
+@njit(**JIT)
+def _stiff_rk4(p, X, XD, q, h, w, level, n, acc, f, fy, fp, fu, k1, k2, k3, k4, tmp):
+    """Step q of ``h`` where the law is stiff, of the periodic shooting (``w``: y and, by
+    ``level``, its sensitivities; ``acc``: the states' change summed after NW): split at the
+    input's reversals inside it (which the parameters do not move), then each piece in RK4
+    parts, each about as long as keeps h |dy'/dy| under PART at its start state with the
+    inputs at either end of it (the whole piece where that holds, else FITS steps of
+    du -> sqrt(du PART / (h rho(u + du))), which leave du where it is at the limit), so
+    that a state the law drives across z = 0 just after a reversal (stiff on one side alone,
+    and more so as the rate grows from the reversal) crosses in a few parts and the rest
+    goes in one; after PARTS parts, the rest of a piece in one. The part lengths follow the
+    state continuously, so that the residual stays continuous in the parameters (its
+    Jacobian is that of the parts at their lengths)."""
+    ends = np.empty(3)
+    m = _reversals(XD, q, ends)
+    ends[m] = 1.0
+    u, parts = 0.0, 0
+    for e in range(m + 1):
+        b = ends[e]
+        while u < b:
+            du = b - u
+            if parts < PARTS:
+                rate(p, _drive_at(X, q, u), _drive_at(XD, q, u), w[:S], f, fy, fp, fu)
+                start = _row_norm(fy)
+                for _ in range(FITS):  # du -> sqrt(du PART / (h rho(u + du))): at its limit h du rho = PART
+                    rate(p, _drive_at(X, q, u + du), _drive_at(XD, q, u + du), w[:S], f, fy, fp, fu)
+                    rho = max(start, _row_norm(fy))
+                    if not h * du * rho > PART:
+                        break
+                    du = np.sqrt(du * PART / (h * rho))
+            u1 = b if u + du >= b else u + du
+            _rk4_part_w(p, X, XD, q, h, u, u1, w, level, n, acc, f, fy, fp, fu, k1, k2, k3, k4, tmp)
+            parts += 1
+            if not np.isfinite(w[0]):
+                return
+            u = u1
+
+
+@njit(**JIT)
+def _rk4_part_w(p, X, XD, q, h, u0, u1, w, level, n, acc, f, fy, fp, fu, k1, k2, k3, k4, tmp):
+    """One RK4 part of step q (of ``h``) from its fraction ``u0`` to ``u1`` on ``w`` (y and its
+    sensitivities by ``level``), the inputs inside by :func:`_drive_at`."""
+    hh = h * (u1 - u0)
+    um = 0.5 * (u0 + u1)
+    deriv(p, _drive_at(X, q, u0), _drive_at(XD, q, u0), w, level, f, fy, fp, fu, k1)
+    for i in range(n):
+        tmp[i] = w[i] + 0.5 * hh * k1[i]
+    deriv(p, _drive_at(X, q, um), _drive_at(XD, q, um), tmp, level, f, fy, fp, fu, k2)
+    for i in range(n):
+        tmp[i] = w[i] + 0.5 * hh * k2[i]
+    deriv(p, _drive_at(X, q, um), _drive_at(XD, q, um), tmp, level, f, fy, fp, fu, k3)
+    for i in range(n):
+        tmp[i] = w[i] + hh * k3[i]
+    deriv(p, _drive_at(X, q, u1), _drive_at(XD, q, u1), tmp, level, f, fy, fp, fu, k4)
+    for i in range(n):
+        d = hh * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0
+        w[i] += d
+        if acc and i < S:
+            w[NW + i] += d
 
 
 @njit(**JIT)
@@ -311,6 +410,10 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, Hq, Mark, Fh, P, sqrtw, y0, tol, maxi
 
 STIFF = 2.0  # h |dy'/dy| (row sums) above this: RK4's step is split (it is stable to 2.78 on the real axis)
 SPLIT = 64  # RK4 parts a stiff step takes at most; past that, linearly implicit Euler parts
+STABLE = 2.5  # the periodic shooting's step is retaken in parts past this at one of its RK4 stages
+PART = 0.5  # ... in RK4 parts of h |dy'/dy| below this (RK4's decay factor within 4e-4 of the law's)
+PARTS = 256  # ... at most this many a step
+FITS = 8  # ... its parts' lengths fitted to the stiffness over them in this many steps
 HALVINGS = 60  # a stiff step's part halved at most this often to end before a reversal
 
 
