@@ -3,10 +3,12 @@ temporaries of dead processes, a lock holder that dies, and kill -9 at random mo
 then --resume (test_hostile.py has the rest). The runs killed many times are forked from
 a warm interpreter (forked_cli.py) so that they spend their time in bwuq, not in imports."""
 
+import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -76,6 +78,45 @@ def test_a_script_without_a_main_guard_samples_with_helpers(iso, tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     sums = dict(line.split() for line in done.stdout.splitlines())
     assert set(sums) == {"1", "2"} and sums["1"] == sums["2"], done.stdout
+
+
+def _workers(pid: int) -> dict:
+    """{pid: CPU seconds} of the pool workers (multiprocessing spawn children) of process ``pid``."""
+    out = {}
+    for d in Path("/proc").iterdir():
+        try:
+            stat = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            spawned = b"spawn_main" in (d / "cmdline").read_bytes()
+        except (OSError, ValueError):
+            continue
+        if int(stat[1]) == pid and spawned:
+            out[int(d.name)] = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_a_killed_compares_workers_end_with_it(iso, tmp_path):
+    """bwuq compare --fast --workers 2 killed outright (SIGKILL): its two workers, which write
+    the class folders, end within seconds (bwuq.runner.exit_with_parent) rather than compute
+    on for no one and write into the next run's folder (they did for 28 min, 2026-12-24)."""
+    proc = bwuq_process(["compare", iso, "--out", tmp_path / "c", "--fast", "--workers", "2",
+                         "--models", "asymmetric,pinched"])
+    try:
+        # both started, and past their imports and initializer (3 s of CPU each)
+        assert wait_for(lambda: len(w := _workers(proc.pid)) == 2 and min(w.values()) >= 3.0, timeout=150)
+        workers = list(_workers(proc.pid))
+        proc.kill()
+        proc.wait(timeout=10)
+        assert wait_for(lambda: not any(_alive(w) for w in workers), timeout=10), workers
+    finally:
+        proc.kill()
+        proc.communicate(timeout=30)
 
 
 def test_ctrl_c_with_workers_is_one_line_and_resumable(iso, tmp_path, capfd):

@@ -43,6 +43,28 @@ def single_threaded_children():
                 os.environ[k] = v
 
 
+def exit_with_parent(parent: int, every: float = 0.5) -> None:
+    """End this process (a pool's worker) once ``parent``, the process that started it, has
+    ended: the workers of a run killed outright (SIGKILL, or SIGTERM where it has no handler)
+    would otherwise compute on for no one, and a comparison's write its class folders into
+    the next run's (measured, 2026-12-24: a killed ``bwuq compare --workers 2`` left both
+    workers computing for 28 min). A daemon thread checks the parent every ``every`` s.
+
+    Examples
+    --------
+    >>> exit_with_parent(os.getppid())  # in a pool's initializer, with the parent's pid
+    """
+    import threading
+    import time
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(every)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
+
+
 def study_parser(name: str, doc: str, root, replicates: int, steps: int | None = None,
                  walkers: int | None = None):
     """The options every study takes: --replicates, --seed, --workers, --scheduler, --out
@@ -214,7 +236,8 @@ def run_replicates(fn, jobs: list[dict], store, workers: int | None = None, sche
         else:
             with single_threaded_children():
                 ctx = multiprocessing.get_context("spawn")
-                with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx) as pool:
+                with ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx, initializer=exit_with_parent,
+                                         initargs=(os.getpid(),)) as pool:
                     futures = {pool.submit(_call, fn, job): job["key"] for job in todo}
                     try:
                         for fut in as_completed(futures):

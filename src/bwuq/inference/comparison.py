@@ -35,6 +35,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import os
 import time
 import warnings
 from pathlib import Path
@@ -762,14 +763,18 @@ def _fold_pool(run: Run):
     from ..models import REGISTRY
     from ..runner import single_threaded_children
     with single_threaded_children(), ProcessPoolExecutor(run.workers, mp_context=multiprocessing.get_context("spawn"),
-                                                         initializer=_registered, initargs=(dict(REGISTRY),)) as pool:
+                                                         initializer=_registered,
+                                                         initargs=(dict(REGISTRY), os.getpid())) as pool:
         yield pool
 
 
-def _registered(registry: dict) -> None:
-    """A fold worker's classes: the parent's registry (classes registered at run time too)."""
+def _registered(registry: dict, parent: int) -> None:
+    """A fold worker's classes: the parent's registry (classes registered at run time too);
+    the worker ends with its parent (bwuq.runner.exit_with_parent: it writes class folders)."""
     from ..models import REGISTRY
+    from ..runner import exit_with_parent
     REGISTRY.update(registry)
+    exit_with_parent(parent)
 
 
 def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Comparison:

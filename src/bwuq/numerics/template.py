@@ -178,8 +178,9 @@ def _stiff_rk4(p, X, XD, q, h, w, level, n, acc, f, fy, fp, fu, k1, k2, k3, k4, 
     ``level``, its sensitivities; ``acc``: the states' change summed after NW): split at the
     input's reversals inside it (which the parameters do not move), then each piece in RK4
     parts, each about as long as keeps h |dy'/dy| under PART at its start state with the
-    inputs at either end of it (the whole piece where that holds, else FITS steps of
-    du -> sqrt(du PART / (h rho(u + du))), which leave du where it is at the limit), so
+    inputs at either end of it (the whole piece, or the length the stiffness at its start
+    allows, where that holds, else FITS steps of du -> sqrt(du PART / (h rho(u + du))),
+    which leave du where it is at the limit), so
     that a state the law drives across z = 0 just after a reversal (stiff on one side alone,
     and more so as the rate grows from the reversal) crosses in a few parts and the rest
     goes in one; after PARTS parts, the rest of a piece in one. The part lengths follow the
@@ -196,6 +197,8 @@ def _stiff_rk4(p, X, XD, q, h, w, level, n, acc, f, fy, fp, fu, k1, k2, k3, k4, 
             if parts < PARTS:
                 rate(p, _drive_at(X, q, u), _drive_at(XD, q, u), w[:S], f, fy, fp, fu)
                 start = _row_norm(fy)
+                if h * du * start > PART:  # the stiffness here, held over the part: a first length
+                    du = PART / (h * start)
                 for _ in range(FITS):  # du -> sqrt(du PART / (h rho(u + du))): at its limit h du rho = PART
                     rate(p, _drive_at(X, q, u + du), _drive_at(XD, q, u + du), w[:S], f, fy, fp, fu)
                     rho = max(start, _row_norm(fy))
@@ -411,8 +414,8 @@ def output_disp(p, m, x, xd, xdd, Xh, XDh, Hq, Mark, Fh, P, sqrtw, y0, tol, maxi
 STIFF = 2.0  # h |dy'/dy| (row sums) above this: RK4's step is split (it is stable to 2.78 on the real axis)
 SPLIT = 64  # RK4 parts a stiff step takes at most; past that, linearly implicit Euler parts
 STABLE = 2.5  # the periodic shooting's step is retaken in parts past this at one of its RK4 stages
-PART = 0.5  # ... in RK4 parts of h |dy'/dy| below this (RK4's decay factor within 4e-4 of the law's)
-PARTS = 256  # ... at most this many a step
+PART = 1.0  # ... in RK4 parts of h |dy'/dy| below this (RK4's decay factor within 2 % of the law's)
+PARTS = 32  # ... at most this many a step (series A under slack: 256 took 5 times as long, for 4e-4 of the cost)
 FITS = 8  # ... its parts' lengths fitted to the stiffness over them in this many steps
 HALVINGS = 60  # a stiff step's part halved at most this often to end before a reversal
 
