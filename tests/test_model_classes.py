@@ -369,8 +369,8 @@ def test_a_friction_fit_follows_its_collapse_at_each_reversal_of_a_quantised_rec
     to 0 within 1e-7 s, stiff on that side of z = 0 alone) along a noisy displacement
     quantised to 0.005 mm as the rig's is, so that its spline reverses between samples too.
     At 8 and 16 substeps a sample the transient is within 1e-5 of the force range of an
-    independent Radau integration (rtol 1e-10, the law's own Jacobian, steps no longer than
-    a tenth of a sample): 1.2e-6 and 1.6e-7. Before its stiff steps closed in on the
+    independent Radau integration (rtol 1e-9, the law's own Jacobian, steps no longer than
+    a quarter of a sample): 1.2e-6 and 1.6e-7. Before its stiff steps closed in on the
     reversals (template._stiff_step) their linearly implicit parts never crossed z = 0
     there: 3.7e-2 and 1.2e-3 off on this record, 5.5e-2 on series A's test 10 at 8."""
     from scipy.interpolate import make_interp_spline
@@ -389,7 +389,7 @@ def test_a_friction_fit_follows_its_collapse_at_each_reversal_of_a_quantised_rec
         return f.copy(), fy.copy()
 
     z = solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau", jac=lambda tt, y: law(tt, y)[1],
-                  rtol=1e-10, atol=1e-8, t_eval=t, max_step=1e-3).y[0]
+                  rtol=1e-9, atol=1e-8, t_eval=t, max_step=2.5e-3).y[0]
     ref = q.b * x + q.c * dspl(t) + z
     for s in (8, 16):
         _, F, _ = transient(q, "displacement", t, x, substeps=s)
