@@ -326,6 +326,23 @@ def test_the_normalised_strengths_nest_boucwens_normalised_form():
         form.slot_values(ASYM.params(b=0.1, alpha=1.0, beta1=0.3, gamma=0.2, n=1.0, beta5=0.6), 3)
 
 
+def radau_z(spec, p, t, x, rtol: float, max_step: float) -> np.ndarray:
+    """z at ``t`` of a one-state class's law from rest along the record's quintic spline (the
+    input as the transient reads it between samples), by scipy's Radau with the law's own
+    Jacobian (atol 1e-8)."""
+    from scipy.interpolate import make_interp_spline
+    spl = make_interp_spline(t, x, k=5)
+    dspl = spl.derivative()
+    f, fy, fp, fu = np.empty(1), np.empty((1, 1)), np.empty((1, len(p))), np.empty((1, 2))
+
+    def law(tt, y):
+        spec.rate(p, float(spl(tt)), float(dspl(tt)), y, f, fy, fp, fu)
+        return f.copy(), fy.copy()
+
+    return solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau",
+                     jac=lambda tt, y: law(tt, y)[1], rtol=rtol, atol=1e-8, t_eval=t, max_step=max_step).y[0]
+
+
 def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
     """The asymmetric fit of shared MR series A (beta1 + gamma at 1e-6 of either, n = 6.5):
     just after each reversal its rate is thousands of times stiffer than a sample, and RK4 at
@@ -338,21 +355,11 @@ def test_a_friction_ridge_is_followed_from_rest_where_fixed_rk4_blew_up():
     sensitivities integrated alongside too."""
     from bwuq.numerics.generic import compiled
     from bwuq.response.simulation import drive
-    from scipy.interpolate import make_interp_spline
     q = ASYM.params(b=-0.446, alpha=832.33, beta1=2.4083e-08, gamma=-2.40829378e-08, n=6.466, c=10.73)
     t = np.arange(513) / 256.0
     x = 8.0 * np.sin(2 * np.pi * t) * np.minimum(t / 0.5, 1.0)
-    spl = make_interp_spline(t, x, k=5)  # the record's input between its samples, as transient reads it
-    dspl = spl.derivative()
-    f, fy, fp, fu = np.empty(1), np.empty((1, 1)), np.empty((1, 12)), np.empty((1, 2))
     p = q.to_array()
-
-    def law(tt, y):
-        ASYM.rate(p, float(spl(tt)), float(dspl(tt)), y, f, fy, fp, fu)
-        return f.copy(), fy.copy()
-
-    ref = solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau", jac=lambda tt, y: law(tt, y)[1],
-                    rtol=1e-8, atol=1e-8, t_eval=t, max_step=1 / 256).y[0]
+    ref = radau_z(ASYM, p, t, x, rtol=1e-8, max_step=1 / 256)
     d, kern = drive(t, x, 8), compiled(ASYM)
     for level in (0, 2):
         Y, Ph, Sp = np.empty((t.size, 1)), np.empty((t.size, 1, 1)), np.empty((t.size, 1, 12))
@@ -379,18 +386,8 @@ def test_a_friction_fit_follows_its_collapse_at_each_reversal_of_a_quantised_rec
     t = np.arange(301) * 0.01
     wave = 2.0 * np.sin(np.pi * t) * np.minimum(t / 0.5, 1.0) + 0.01 * np.random.default_rng(1).standard_normal(t.size)
     x = np.round(wave / 0.005) * 0.005
-    spl = make_interp_spline(t, x, k=5)
-    dspl = spl.derivative()
-    f, fy, fp, fu = np.empty(1), np.empty((1, 1)), np.empty((1, 10)), np.empty((1, 2))
-    p = q.to_array()
-
-    def law(tt, y):
-        PINCH.rate(p, float(spl(tt)), float(dspl(tt)), y, f, fy, fp, fu)
-        return f.copy(), fy.copy()
-
-    z = solve_ivp(lambda tt, y: law(tt, y)[0], (0.0, t[-1]), [0.0], method="Radau", jac=lambda tt, y: law(tt, y)[1],
-                  rtol=1e-9, atol=1e-8, t_eval=t, max_step=2.5e-3).y[0]
-    ref = q.b * x + q.c * dspl(t) + z
+    z = radau_z(PINCH, q.to_array(), t, x, rtol=1e-9, max_step=2.5e-3)
+    ref = q.b * x + q.c * make_interp_spline(t, x, k=5).derivative()(t) + z
     for s in (8, 16):
         _, F, _ = transient(q, "displacement", t, x, substeps=s)
         assert np.abs(F - ref).max() <= 1e-5 * np.ptp(ref), s
