@@ -180,12 +180,13 @@ def _stiff_rk4(p, X, XD, q, h, w, level, n, acc, f, fy, fp, fu, k1, k2, k3, k4, 
     parts, each about as long as keeps h |dy'/dy| under PART at its start state with the
     inputs at either end of it (the whole piece, or the length the stiffness at its start
     allows, where that holds, else FITS steps of du -> sqrt(du PART / (h rho(u + du))),
-    which leave du where it is at the limit), so
-    that a state the law drives across z = 0 just after a reversal (stiff on one side alone,
-    and more so as the rate grows from the reversal) crosses in a few parts and the rest
-    goes in one; after PARTS parts, the rest of a piece in one. The part lengths follow the
-    state continuously, so that the residual stays continuous in the parameters (its
-    Jacobian is that of the parts at their lengths)."""
+    which leave du where it is at the limit), so that a state the law drives across z = 0
+    just after a reversal (stiff on one side alone, and more so as the rate grows from the
+    reversal) crosses in a few parts and the rest goes in one; after PARTS parts, the rest
+    of a piece in one. The part lengths follow the state continuously (the Jacobian is that
+    of the parts at their lengths); the residual jumps only where a step's stage crosses
+    STABLE, by the difference between one RK4 step there and its parts (measured smooth to
+    1e-4 of the cost's range around pinched's series A optimum)."""
     ends = np.empty(3)
     m = _reversals(XD, q, ends)
     ends[m] = 1.0

@@ -291,10 +291,12 @@ def steady_loops(P, exp, test: int, L: int = 256, substeps: int | None = None,
     steps), driven as the likelihood drives the model (x and its drift velocity, the trend
     the conditioning took out). ``substeps`` RK4 steps per sample at least (the likelihood's:
     the posterior is of that discretisation), more if the rows' stiffness needs them (from
-    SUBSTEPS). Rows of another model class (``model``) in its parameter order. ``schedule``: the fit's
-    stiffness schedule (L, M) (bwuq.numerics.schedule; its likelihood's grid, which a
-    friction-like loop needs: no uniform count up to 64 holds shared MR series A's test 7
-    under pinched's fit), its test's column raised to those substeps where it has fewer."""
+    SUBSTEPS). Rows of another model class (``model``) in its parameter order. ``schedule``:
+    the fit's stiffness schedule (L, M) (bwuq.numerics.schedule; its likelihood's grid,
+    which a friction-like loop needs where the kernel does not follow the stiffness itself,
+    as Bouc-Wen's hand-tuned shooting does not: before the generated kernels did, every draw
+    of shared MR series A's test 7 ran away under pinched's fit at 64 uniform substeps), its
+    test's column raised to those substeps where it has fewer."""
     P = np.atleast_2d(np.asarray(P, dtype=float))
     s = max(int(substeps or 0), _substeps(P, float(exp.amplitude[test]), L, model))
     column = None if schedule is None else np.maximum(np.asarray(schedule, dtype=np.int64)[:, test], s)
