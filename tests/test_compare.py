@@ -39,6 +39,38 @@ def test_laplace_recovers_a_correlated_gaussian_from_a_distant_start():
     assert np.allclose(approx.cov, C, rtol=1e-6) and approx.free == 0
 
 
+def test_a_laplace_approximation_spanning_many_orders_keeps_its_density_and_draws():
+    """Coordinates whose scales span 1e-9 to 1e9 about a ridge (as a fold of pinched's series A
+    fit: its covariance's eigenvalues 6e-8 to 5e17): the density stays finite where eigh of
+    the covariance itself finds negative eigenvalues (every density NaN, every draw's
+    importance weight the same, Pareto k inf, 2026-12-24), and the draws' covariance is the
+    approximation's, scale by scale. Where scipy can take the covariance, the density is its."""
+    from scipy.stats import multivariate_normal
+    from bwuq.inference.laplace import Laplace, _covariance
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(4, 4))
+    cases = [(A @ A.T + 0.1 * np.eye(4), np.array([1e-2, 1.0, 10.0, 1e2])),
+             (A[:, :2] @ A[:, :2].T + 1e-6 * np.eye(4), np.array([1e-9, 1.0, 1e3, 1e9]))]  # a ridge
+    for corr, scale in cases:
+        q = Laplace(np.ones(4), _covariance(np.linalg.inv(corr) / np.outer(scale, scale), scale), 0.0, 1, 0, scale)
+        x = q.draw(100000, rng)
+        assert np.allclose(np.cov(x.T) / np.outer(scale, scale), corr, rtol=0.05, atol=0.05 * np.abs(corr).max())
+        assert np.all(np.isfinite(q.logpdf(x[:20])))
+    corr, scale = cases[0]
+    q0 = Laplace(np.ones(4), corr * np.outer(scale, scale), 0.0, 1, 0, scale)
+    assert np.allclose(q0.logpdf(x[:20]), multivariate_normal(np.ones(4), q0.cov).logpdf(x[:20]), rtol=1e-9)
+    assert not np.all(np.isfinite(_plain_logpdf(q, x[:20])))  # the density from eigh of cov itself
+
+
+def _plain_logpdf(q, thetas):
+    """log N of ``q`` by eigh of its covariance in its own coordinates (how Laplace.logpdf was)."""
+    d = thetas - q.mode
+    with np.errstate(invalid="ignore"):
+        w, V = np.linalg.eigh(q.cov)
+        y = (d @ V) / np.sqrt(w)
+        return -0.5 * np.sum(y ** 2, axis=1) - 0.5 * np.sum(np.log(w))
+
+
 def test_laplace_floors_a_direction_the_data_do_not_fix_and_steps_off_a_bound():
     """A flat coordinate keeps FREE_SD scales of spread (not an infinite one); a start on a
     support bound is moved inside before the stencil is taken."""

@@ -57,22 +57,34 @@ class Laplace:
     free: int
     scale: np.ndarray | None = None  # the coordinates' scales its finite differences were taken in
 
+    def _scaled(self):
+        """(s, w, V): the coordinates' scales and the eigenvalues and vectors of cov in
+        coordinate / s, where they are well conditioned (in the coordinates themselves a fold
+        of pinched's series A fit spans 1e25, and eigh found negative eigenvalues of a
+        positive definite cov: every density NaN, 2026-12-24)."""
+        s = np.ones(self.mode.size) if self.scale is None else np.asarray(self.scale, dtype=float)
+        w, V = np.linalg.eigh(self.cov / np.outer(s, s))
+        return s, np.clip(w, np.finfo(float).tiny, None), V
+
     def logpdf(self, thetas) -> np.ndarray:
         """log N(theta; mode, cov) of each row of ``thetas``."""
-        d = np.atleast_2d(thetas) - self.mode
-        w, V = np.linalg.eigh(self.cov)
+        s, w, V = self._scaled()
+        d = (np.atleast_2d(thetas) - self.mode) / s
         y = (d @ V) / np.sqrt(w)
-        return -0.5 * np.sum(y ** 2, axis=1) - 0.5 * np.sum(np.log(w)) - 0.5 * d.shape[1] * math.log(2 * math.pi)
+        return (-0.5 * np.sum(y ** 2, axis=1) - 0.5 * np.sum(np.log(w)) - np.sum(np.log(s))
+                - 0.5 * d.shape[1] * math.log(2 * math.pi))
 
     def draw(self, n: int, rng) -> np.ndarray:
-        """``n`` draws (n, d).
+        """``n`` draws (n, d), made in the scaled coordinates of :meth:`_scaled`.
 
         Examples
         --------
         >>> Laplace(np.ones(2), np.eye(2), 0.0, 1, 0).draw(3, np.random.default_rng(0)).shape
         (3, 2)
         """
-        return rng.multivariate_normal(self.mode, self.cov, size=n, method="eigh")
+        s, w, V = self._scaled()
+        z = rng.standard_normal((n, self.mode.size))
+        return self.mode + ((z * np.sqrt(w)) @ V.T) * s
 
 
 def _stencil(x, h):
@@ -213,12 +225,27 @@ def laplace(logpost, start, scale, iterations: int = NEWTON) -> Laplace:
         if gain < 1e-3:  # the predicted rise of the log-posterior: the mode to ~0.001 of a unit
             break
     P, free = _precision(H, scale)
-    return Laplace(x, _covariance(P), float(f0), it, free, scale)
+    return Laplace(x, _covariance(P, scale), float(f0), it, free, scale)
 
 
-def _covariance(P):
-    cov = np.linalg.inv(P)
-    return 0.5 * (cov + cov.T)
+def _covariance(P, scale):
+    """P^-1, inverted in the scaled coordinates P was made positive definite in
+    (:func:`_precision`) and put back together as S V w^-1 V^T S, so that it is positive
+    definite too: ``np.linalg.inv`` of P itself, whose coordinates differ by many orders,
+    gave a fold of pinched's series A fit a covariance with negative eigenvalues (every draw's
+    density NaN, the fold's importance weights uniform, Pareto k inf, 2026-12-24).
+
+    Examples
+    --------
+    >>> P = np.array([[4.0, 1e3], [1e3, 1e6]]) * [[1.0], [1e3]] * [[1.0, 1e3]]
+    >>> cov = _covariance(P, np.array([1.0, 1e-3]))
+    >>> bool(np.allclose(cov @ P, np.eye(2), atol=1e-9)), bool(np.all(np.linalg.eigvalsh(cov) > 0))
+    (True, True)
+    """
+    S = np.diag(scale)
+    w, V = np.linalg.eigh(S @ P @ S)
+    A = S @ V / np.sqrt(np.clip(w, np.finfo(float).tiny, None))
+    return A @ A.T
 
 
 def backend(logpost, approx: Laplace, draws: int, nwalkers: int, seed: int):
@@ -327,7 +354,7 @@ def leave_out(terms, approx: Laplace, drop, iterations: int = NEWTON) -> dict:
         P, free = _precision(H[keep].sum(axis=0), approx.scale)
         x, lp, it = _held_newton(_Dropped(terms, c).batch, approx.mode, float(f0[keep].sum()), g[keep].sum(axis=0),
                                  P, h, iterations)
-        out[c] = Laplace(x, _covariance(P), lp, it, free, approx.scale)
+        out[c] = Laplace(x, _covariance(P, approx.scale), lp, it, free, approx.scale)
     return out
 
 
