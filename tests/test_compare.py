@@ -46,13 +46,14 @@ def test_a_laplace_approximation_spanning_many_orders_keeps_its_density_and_draw
     importance weight the same, Pareto k inf, 2026-12-24), and the draws' covariance is the
     approximation's, scale by scale. Where scipy can take the covariance, the density is its."""
     from scipy.stats import multivariate_normal
-    from bwuq.inference.laplace import Laplace, _covariance
+    from bwuq.inference.laplace import Laplace
     rng = np.random.default_rng(3)
     A = rng.normal(size=(4, 4))
     cases = [(A @ A.T + 0.1 * np.eye(4), np.array([1e-2, 1.0, 10.0, 1e2])),
              (A[:, :2] @ A[:, :2].T + 1e-6 * np.eye(4), np.array([1e-9, 1.0, 1e3, 1e9]))]  # a ridge
     for corr, scale in cases:
-        q = Laplace(np.ones(4), _covariance(np.linalg.inv(corr) / np.outer(scale, scale), scale), 0.0, 1, 0, scale)
+        # the inverse of its precision, as a fold's was taken: positive definite, eigh's eigenvalues of it not
+        q = Laplace(np.ones(4), np.linalg.inv(np.linalg.inv(corr) / np.outer(scale, scale)), 0.0, 1, 0, scale)
         x = q.draw(100000, rng)
         assert np.allclose(np.cov(x.T) / np.outer(scale, scale), corr, rtol=0.05, atol=0.05 * np.abs(corr).max())
         assert np.all(np.isfinite(q.logpdf(x[:20])))

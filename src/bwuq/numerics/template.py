@@ -107,14 +107,12 @@ def rk4(p, X, XD, hq, mark, w, level, Y, Ph, Sp):
     acc = w.shape[0] >= NW + S
     nsteps = (X.shape[0] - 1) // 2
     k1, k2, k3, k4, tmp = np.empty(NW), np.empty(NW), np.empty(NW), np.empty(NW), np.empty(NW)
-    w0 = np.empty(w.shape[0])
     f, fy, fp, fu = np.empty(S), np.empty((S, S)), np.empty((S, NPm)), np.empty((S, 2))
     _record(w, S, level, 0, Y, Ph, Sp)
     for q in range(nsteps):
         h = hq[q]
         if h == 0.0:
             continue
-        w0[:] = w
         deriv(p, X[2 * q], XD[2 * q], w, level, f, fy, fp, fu, k1)
         rho = _row_norm(fy)
         for i in range(n):
@@ -129,8 +127,7 @@ def rk4(p, X, XD, hq, mark, w, level, Y, Ph, Sp):
             tmp[i] = w[i] + h * k3[i]
         deriv(p, X[2 * q + 2], XD[2 * q + 2], tmp, level, f, fy, fp, fu, k4)
         rho = max(rho, _row_norm(fy))
-        if h * rho > STABLE:  # near RK4's stability limit at one of its stages: the step again, in parts
-            w[:] = w0
+        if h * rho > STABLE:  # near RK4's stability limit at a stage: the step again, in parts (w is its start still)
             _stiff_rk4(p, X, XD, q, h, w, level, n, acc, f, fy, fp, fu, k1, k2, k3, k4, tmp)
         else:
             for i in range(n):

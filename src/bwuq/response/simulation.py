@@ -73,8 +73,7 @@ def steady_state(params: BoucWen, control: str, h_in, omega: float = 1.0, mass: 
     _check_control(control, mass, params)
     s = _substeps_or_default(substeps, L)
     return _steady(params, control, np.asarray(h_in, dtype=float), omega, mass, L, s, tol,
-                   period_grid(h_in, L, omega, s, schedule, mass if control == "force" else 0.0,
-                               drift if control == "displacement" else 0.0))
+                   period_grid(h_in, L, omega, s, schedule, control, mass, drift))
 
 
 def _substeps_or_default(substeps, L: int) -> int:
@@ -110,8 +109,7 @@ def _steady(params, control, h_in, omega, mass, L, s, tol, grid) -> Periodic:
         Y = np.empty((L + 1, 3))
         S = np.empty((L + 1, kernels.MASS_NS))
         y0 = np.zeros(3)
-        Fh = np.ascontiguousarray(half_steps(h_in, L, s, omega=omega))
-        it = kernels.mass_periodic(p, mass, Fh, T / (s * L), s, y0, tol, MAXIT, Y, S)
+        it = kernels.mass_periodic(p, mass, grid.x, T / (s * L), s, y0, tol, MAXIT, Y, S)  # grid.x: F
         x, z = Y[:L, 0], Y[:L, 2]
         F = synthesize(h_in, L, omega)
     if it < 0:
@@ -150,13 +148,15 @@ class PeriodGrid:
         return column(self.xd * self.scale), column(self.g), column(self.mark)
 
 
-def period_grid(h_in, L: int, omega: float, substeps: int, schedule=None, mass: float = 0.0,
-                drift: float = 0.0) -> PeriodGrid:
-    """The :class:`PeriodGrid` of ``substeps`` equal steps in each of the ``L`` sample
-    intervals, or of the stiffness ``schedule`` (L,) of steps in each (None: uniform; none
-    under force control with ``mass``, whose states the schedule's shooting does not hold),
-    its rate with ``drift`` added."""
+def period_grid(h_in, L: int, omega: float, substeps: int, schedule=None, control: str = "displacement",
+                mass: float = 0.0, drift: float = 0.0) -> PeriodGrid:
+    """The :class:`PeriodGrid` of the input ``h_in`` (the displacement, or the force under
+    force control) with ``substeps`` equal steps in each of the ``L`` sample intervals, or
+    the stiffness ``schedule`` (L,) of steps in each (None: uniform; none under force
+    control with ``mass``, whose states the schedule's shooting does not hold); the rate
+    with ``drift`` added under displacement control."""
     h_in, T = np.asarray(h_in, dtype=float), 2 * np.pi / omega
+    drift, mass = (drift, 0.0) if control == "displacement" else (0.0, mass)
     if schedule is None:
         g, mark = uniform(substeps, L, 1)
         x, xd = (half_steps(h_in, L, substeps, omega=omega, deriv=d) for d in (0, 1))
@@ -187,9 +187,9 @@ def _class_steady_state(params, control, h_in, omega, mass, L, s, tol, grid) -> 
     if control == "force":  # with mass > 0 (_check_control)
         NU = S + 2
         Y = np.empty((L + 1, NU))
-        it = compiled(spec).periodic_mass(params.to_array(), mass, np.ascontiguousarray(half_steps(h_in, L, s, omega)),
-                                          2 * np.pi / omega / (s * L), s, np.zeros(NU), tol, MAXIT, False, Y,
-                                          np.empty((L + 1, NU, NU)), np.empty((0, NU, P)))
+        it = compiled(spec).periodic_mass(params.to_array(), mass, grid.x, 2 * np.pi / omega / (s * L), s,
+                                          np.zeros(NU), tol, MAXIT, False, Y, np.empty((L + 1, NU, NU)),
+                                          np.empty((0, NU, P)))  # grid.x: the force F on the half steps
         if it < 0:
             raise ModelError("no periodic steady state found (the shooting did not converge)")
         return Periodic(np.arange(L) * (2 * np.pi / omega / L), Y[:L, 0], synthesize(h_in, L, omega),
@@ -235,8 +235,7 @@ def steady_states(P, control: str, h_in, omega: float = 1.0, mass: float = 0.0, 
         return X, F
     h_in = np.asarray(h_in, dtype=float)
     s = _substeps_or_default(substeps, L)
-    grid = period_grid(h_in, L, omega, s, schedule, mass if control == "force" else 0.0,
-                       drift if control == "displacement" else 0.0)
+    grid = period_grid(h_in, L, omega, s, schedule, control, mass, drift)
     if (control == "force" and mass > 0.0) or model != DEFAULT:
         from ..models import get
         spec = get(model)
