@@ -116,6 +116,53 @@ def test_the_exact_fold_density_is_the_posteriors_own_log_likelihood(rig):
         assert terms[:, 1 + j] == pytest.approx(ll[..., j].ravel(), rel=1e-6)  # the group is stored in float32
 
 
+def test_the_gauss_newton_model_has_the_log_posteriors_value_and_gradient(rig):
+    """LogPosterior.linearised(theta), the residual replaced by r0 + J (p - p0), agrees with
+    the log-posterior at theta, and its central differences with the log-posterior's own
+    (steps of 1e-5 of each coordinate, to 1e-4 of the gradient's scale); a step of 0.05 scales away, the two differ by the residual's
+    curvature alone (less than 1 % of the change)."""
+    from bwuq.pipeline import log_posterior
+    _, exp = rig
+    fit = Run().fit(exp, "boucwen")
+    logpost = log_posterior(exp, fit, "output", True, None)
+    theta = np.r_[logpost.lm_theta, logpost.initial_extra()]
+    lin = logpost.linearised(theta)
+    scale = 1e-5 * np.maximum(np.abs(theta), 1e-2)
+    pts = np.vstack([theta, theta + np.diag(scale), theta - np.diag(scale)])
+    d = theta.size
+    grad = lambda v: (v[1:d + 1] - v[d + 1:]) / (2 * scale)
+    assert lin(theta) == pytest.approx(logpost(theta), rel=1e-12)
+    g, g_lin = grad(logpost.batch(pts)), grad(lin.batch(pts))
+    assert g_lin == pytest.approx(g, abs=1e-4 * np.max(np.abs(g)))
+    far = theta + 0.05 * np.sqrt(np.abs(theta)) * np.linspace(-1.0, 1.0, d)
+    change = logpost(far) - logpost(theta)
+    assert abs(lin(far) - logpost(far)) < 0.01 * abs(change)
+
+
+def test_laplace_from_the_gauss_newton_gradients_is_the_stencils(rig):
+    """The Laplace approximation's derivatives from the Gauss-Newton model's exact gradients
+    (d + 1 residual and Jacobian evaluations) give the same approximation as the
+    finite-difference stencil of the log-posterior itself (an object without ``linearised``):
+    modes within 0.05 sd, sds within 3 %, on the rig's Bouc-Wen posterior."""
+    from bwuq.inference import sampling
+    from bwuq.pipeline import log_posterior
+    _, exp = rig
+    fit = Run().fit(exp, "boucwen")
+    logpost = log_posterior(exp, fit, "output", True, None)
+    q, se = sampling.laplace_start(logpost, *sampling.lm_start(fit, logpost.coords))
+    scale = np.r_[se, np.full(len(logpost.extra_names), 0.1)]
+    start = np.r_[q, logpost.initial_extra()]
+
+    class Stencil:
+        def batch(self, t):
+            return logpost.batch(t)
+
+    a, b = laplace(logpost, start, scale), laplace(Stencil(), start, scale)
+    sd = np.sqrt(np.diag(b.cov))
+    assert np.all(np.abs(a.mode - b.mode) < 0.05 * sd)
+    assert np.sqrt(np.diag(a.cov)) == pytest.approx(sd, rel=0.03)
+
+
 def test_laplace_starts_inside_the_priors_from_an_lm_optimum_outside_them(rig):
     """An inviscid device fitted with --viscous can put the LM's c below 0, outside its
     prior c >= 0 (every stencil point around it is then outside too): the Laplace
@@ -295,7 +342,7 @@ def test_a_fold_from_the_full_laplace_matches_the_folds_own_laplace(rig):
     logpost = log_posterior(exp, fit)
     k = len(logpost.names)
     for j in (0, 2):
-        fold = leave_out(logpost.test_terms, stored_laplace(full.datatree)[0], [1 + j])[1 + j]
+        fold = leave_out(logpost, stored_laplace(full.datatree)[0], [1 + j])[1 + j]
         sub = exp.subset([i for i in range(exp.M) if i != j])
         fit_j = Run().fit(sub, "boucwen", start=fit)
         own = sample(sub, fit_j, method="laplace", draws=400, seed=2, progress=False)

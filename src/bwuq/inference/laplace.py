@@ -3,7 +3,8 @@ inverse of the negative Hessian of the log-posterior there as its covariance.
 
 ``bwuq compare --fast`` draws from it instead of running the chains: a first look in
 about a minute. The mode is found by Newton steps from the LM optimum (the gradient and
-Hessian by finite differences, each stencil in one batched call of the log-posterior);
+Hessian by finite differences of the log-posterior's Gauss-Newton model at each step, its
+residual linearised: bwuq.inference.posterior.LogPosterior.linearised);
 directions the records fix less than that keep a standard deviation of :data:`FREE_SD`
 coordinate scales (the LM standard errors) rather than a larger or infinite one, and a
 draw outside the priors' support is drawn again. The draws are stored
@@ -137,10 +138,64 @@ def _finite_stencil(f, x, h, retries: int = 4):
                      "approximation; run the chains (without --fast)")
 
 
-def _derivatives(f, x, h, retries: int = 4):
-    """(f(x), gradient, Hessian) of a scalar ``f`` by :func:`_finite_stencil`."""
-    f0, g, H = _stencil_derivatives(*_finite_stencil(f, x, h, retries))
-    return f0[0], g[0], H[0]
+def _gradients(f, x, h):
+    """(f(x), gradient) of each column of the batched ``f`` (C columns, or a scalar: one) by
+    central differences with steps ``h``, in one call: shapes (C,), (C, d)."""
+    d = x.size
+    v = np.asarray(f(np.vstack([x, x + np.diag(h), x - np.diag(h)])), dtype=float).reshape(2 * d + 1, -1)
+    return v[0], (v[1:d + 1] - v[d + 1:]).T / (2 * h)
+
+
+def _model_derivatives(model, x, h):
+    """(f(x), gradient, Hessian) of each column of f from its Gauss-Newton models: ``model(y)``
+    is a cheap batched function with f's value and gradient at y. The gradients at x and at
+    x + h_i e_i (one model each) by :func:`_gradients`; the Hessian their forward
+    differences, symmetrised: shapes (C,), (C, d), (C, d, d)."""
+    f0, g0 = _gradients(model(x), x, h)
+    H = np.empty((f0.size, x.size, x.size))
+    with np.errstate(invalid="ignore"):  # a point outside the priors (-inf - -inf): NaN, and the caller steps in
+        for i in range(x.size):
+            y = x.copy()
+            y[i] += h[i]
+            H[:, :, i] = (_gradients(model(y), y, h)[1] - g0) / h[i]
+    return f0, g0, 0.5 * (H + H.transpose(0, 2, 1))
+
+
+def _curvature(logpost, x, h, retries: int = 4, terms: bool = False):
+    """(f(x), gradient, Hessian, the steps taken) of the log-posterior (``terms``: of each
+    column of its ``test_terms``), the steps ``h`` quartered (up to ``retries`` times) while
+    a point falls outside the priors' support; ModelError when one still does.
+
+    Where ``logpost`` has a Gauss-Newton model (``linearised``: bwuq.inference.posterior)
+    the gradients are its, exact, and the Hessian their differences at x + h_i e_i
+    (:func:`_model_derivatives`): d + 1 residual and Jacobian evaluations in place of the
+    (d + 1)(d + 2) / 2 log-posteriors of a stencil, and the curvature the residual's own
+    too (the Gauss-Newton model's Hessian leaves it out, and on pinched's series A fit,
+    which the records cannot fit down to their noise, it put n's conditional sd at 0.23
+    scales where a slice of the log-posterior gives 5.8, 2026-12-24). Without one: the
+    finite-difference stencil of the log-posterior (:func:`_finite_stencil`)."""
+    from ..errors import ModelError
+    lin = getattr(logpost, "linearised", None)
+    if lin is None:
+        f = logpost.test_terms if terms else logpost.batch
+        v, h = _finite_stencil(f, x, h, retries)
+        return (*_stencil_derivatives(v, h), h)
+    model = (lambda y: lin(y).test_terms) if terms else (lambda y: lin(y).batch)
+    for _ in range(retries + 1):
+        try:
+            out = _model_derivatives(model, x, h)
+        except ModelError:  # no steady state at a point: nearer in
+            out = None
+        if out is not None and all(np.all(np.isfinite(a)) for a in out):
+            return (*out, h)
+        h = h / 4
+    raise ModelError("the log-posterior is not finite around its mode (a prior's bound there): no Laplace "
+                     "approximation; run the chains (without --fast)")
+
+
+def _scalar(out):
+    """(f, gradient, Hessian) of :func:`_curvature`'s one column."""
+    return out[0][0], out[1][0], out[2][0]
 
 
 def _precision(H, scale):
@@ -159,21 +214,26 @@ def _precision(H, scale):
 
 
 def _rising(f, x, step, f0, halvings: int = 7):
-    """(the steps, f at their ends) of those of ``step`` / 2^i (i < ``halvings``) whose end
-    raises ``f`` above ``f0``, the longest first; the ends in one batched call of ``f``."""
-    steps = step[None, :] / 2.0 ** np.arange(halvings)[:, None]
+    """The steps among ``step`` / 2^i (i < ``halvings``) whose end raises ``f`` above
+    ``f0``, the longest first, with f at their ends: (step, value) pairs, lazily. The full
+    step is tried alone first (near the mode Newton's step is taken whole), then the
+    halvings in one batched call of ``f``."""
+    first = float(np.asarray(f((x + step)[None, :]), dtype=float)[0])
+    if math.isfinite(first) and first >= f0:
+        yield step, first
+    steps = step[None, :] / 2.0 ** np.arange(1, halvings)[:, None]
     values = np.asarray(f(x + steps), dtype=float)
     up = np.isfinite(values) & (values >= f0)
-    return steps[up], values[up]
+    yield from zip(steps[up], values[up])
 
 
-def _line_search(f, x, step, h, f0):
-    """(the step, f's derivatives at its end) for the longest :func:`_rising` step whose
-    whole stencil is finite; None where none is."""
+def _line_search(logpost, x, step, h, f0):
+    """(the step, the log-posterior's derivatives at its end) for the longest
+    :func:`_rising` step whose whole stencil is finite; None where none is."""
     from ..errors import ModelError
-    for s, _ in zip(*_rising(f, x, step, f0)):
+    for s, _ in _rising(logpost.batch, x, step, f0):
         try:
-            return s, _derivatives(f, x + s, h, retries=0)
+            return s, _scalar(_curvature(logpost, x + s, h, retries=0))
         except ModelError:
             continue
     return None
@@ -198,18 +258,18 @@ def _inside(f, x, h, tries: int = 4):
 def laplace(logpost, start, scale, iterations: int = NEWTON) -> Laplace:
     """The Laplace approximation of ``logpost`` (an object with ``batch(thetas)``, the
     log-posterior of each row) from ``start`` (d,), ``scale`` (d,) the coordinates' typical
-    spread (the LM standard errors): Newton steps on finite differences (step STEP scales),
-    each halved up to 6 times until it raises the log-posterior with its whole stencil
-    inside the priors' support (a mode on a prior's bound stays a stencil's width inside).
-    The halvings are tried at their end points first, all in one batched call, and the
-    stencil is taken only at the longest one that raises the log-posterior."""
+    spread (the LM standard errors): Newton steps, with the gradient and Hessian by finite
+    differences (steps of STEP scales) at each step's end (:func:`_curvature`). Each step is
+    halved up to 6 times until it raises the log-posterior with the derivatives' points
+    inside the priors' support (a mode on a prior's bound stays a step's width inside): the
+    whole step is tried first, then the halvings at their end points in one batched call,
+    and the derivatives are taken only at the longest one that raises the log-posterior."""
     from ..errors import ModelError
     x = np.asarray(start, dtype=float).copy()
     scale = np.where(np.isfinite(scale) & (np.asarray(scale) > 0), scale, 1e-3 * (np.abs(x) + 1e-3))
     h = STEP * scale
-    f = logpost.batch
-    x = _inside(f, x, h)
-    f0, g, H = _derivatives(f, x, h)
+    x = _inside(getattr(logpost, "log_priors", logpost.batch), x, h)
+    f0, g, H = _scalar(_curvature(logpost, x, h))
     if not math.isfinite(f0):
         raise ModelError("the log-posterior is not finite at the LM optimum: no Laplace approximation there")
     it = 0
@@ -217,7 +277,7 @@ def laplace(logpost, start, scale, iterations: int = NEWTON) -> Laplace:
         P, _ = _precision(H, scale)
         step = np.linalg.solve(P, g)
         gain = float(g @ step)
-        moved = _line_search(f, x, step, h, f0)
+        moved = _line_search(logpost, x, step, h, f0)
         if moved is None:
             break
         step, (f0, g, H) = moved
@@ -317,62 +377,69 @@ class _Dropped:
         return np.delete(np.asarray(self.terms(np.atleast_2d(thetas)), dtype=float), self.c, axis=1).sum(axis=1)
 
 
-def leave_out(terms, approx: Laplace, drop, iterations: int = NEWTON) -> dict:
+def leave_out(logpost, approx: Laplace, drop, iterations: int = NEWTON) -> dict:
     """Each fold's Laplace approximation, found from the full one ``approx`` (of :func:`laplace`).
 
-    ``terms(thetas)`` gives (W, C) terms whose sum over a row is the full log-density (the
-    prior, then one column per test); fold ``c`` (each of ``drop``) is the density without
-    column c. One stencil of ``terms`` at the full mode gives every fold's gradient and
-    Hessian there. Each fold's mode is then found by Newton steps with that Hessian held
-    (a gradient by central differences at each step's end, the steps halved as in
-    :func:`laplace`: :func:`_rising`), and its covariance is that Hessian's (a fold moves its mode by a
+    ``logpost.test_terms(thetas)`` gives (W, C) terms whose sum over a row is the full
+    log-density (the prior, then one column per test); fold ``c`` (each of ``drop``) is the
+    density without column c. The terms' derivatives at the full mode (:func:`_curvature`)
+    give every fold's gradient and Hessian there. Each fold's mode
+    is then found by Newton steps with that Hessian held (a gradient at each step's end, of
+    the Gauss-Newton model there where there is one, the steps halved as in :func:`laplace`:
+    :func:`_rising`), and its covariance is that Hessian's (a fold moves its mode by a
     fraction of the full posterior's spread, where the curvature changes little). Returns
     {c: Laplace, or the ModelError where the fold has none}.
 
     Examples
     --------
-    >>> def terms(t):  # a prior N(0, 1) and two unit observations at 1 and 3 of a normal mean
-    ...     t = np.atleast_2d(t)[:, 0]
-    ...     return np.column_stack([-0.5 * t ** 2, -0.5 * (t - 1) ** 2, -0.5 * (t - 3) ** 2])
-    >>> class Full:
+    >>> class Normal:  # a prior N(0, 1) and two unit observations at 1 and 3 of a normal mean
+    ...     def test_terms(self, t):
+    ...         t = np.atleast_2d(t)[:, 0]
+    ...         return np.column_stack([-0.5 * t ** 2, -0.5 * (t - 1) ** 2, -0.5 * (t - 3) ** 2])
     ...     def batch(self, t):
-    ...         return terms(t).sum(axis=1)
-    >>> fold = leave_out(terms, laplace(Full(), np.zeros(1), np.ones(1)), [2])[2]
+    ...         return self.test_terms(t).sum(axis=1)
+    >>> fold = leave_out(Normal(), laplace(Normal(), np.zeros(1), np.ones(1)), [2])[2]
     >>> round(float(fold.mode[0]), 6), round(float(fold.cov[0, 0]), 6)  # N(0.5, 1/2): the prior and y = 1
     (0.5, 0.5)
     """
     from ..errors import ModelError
     drop = list(drop)
     try:
-        v, h = _finite_stencil(terms, approx.mode, STEP * approx.scale)
+        f0, g, H, h = _curvature(logpost, approx.mode, STEP * approx.scale, terms=True)
     except ModelError as e:
         return {c: e for c in drop}
-    f0, g, H = _stencil_derivatives(v, h)
     out = {}
     for c in drop:
-        keep = np.arange(v.shape[1]) != c
+        keep = np.arange(f0.size) != c
         P, free = _precision(H[keep].sum(axis=0), approx.scale)
-        x, lp, it = _held_newton(_Dropped(terms, c).batch, approx.mode, float(f0[keep].sum()), g[keep].sum(axis=0),
-                                 P, h, iterations)
+        x, lp, it = _held_newton(logpost, c, approx.mode, float(f0[keep].sum()), g[keep].sum(axis=0), P, h,
+                                 iterations)
         out[c] = Laplace(x, _covariance(P, approx.scale), lp, it, free, approx.scale)
     return out
 
 
-def _held_newton(f, x, f0, g, P, h, iterations: int):
-    """(mode, f there, iterations) by Newton steps on ``f`` with the precision ``P`` held,
-    from ``x`` (f0 and gradient g there), gradients by central differences with steps ``h``."""
-    d = x.size
+def _held_newton(logpost, c: int, x, f0, g, P, h, iterations: int):
+    """(mode, density there, iterations) of fold ``c`` of ``logpost``'s terms by Newton steps
+    with the precision ``P`` held, from ``x`` (f0 and gradient g there), each gradient by
+    central differences with steps ``h`` of the terms' Gauss-Newton model at the step's end
+    (of the terms themselves where they have none)."""
+    from ..errors import ModelError
     it = 0
     for it in range(1, iterations + 1):
         step = np.linalg.solve(P, g)
         if float(g @ step) < 1e-3:  # the predicted rise: the mode to ~0.001 of a unit
             break
-        steps, values = _rising(f, x, step, f0)
-        if not steps.size:
+        rising = next(_rising(_Dropped(logpost.test_terms, c).batch, x, step, f0), None)
+        if rising is None:
             break
-        end = x + steps[0]
-        around = np.asarray(f(end + np.vstack([np.diag(h), -np.diag(h)])), dtype=float)
-        if not np.all(np.isfinite(around)):
+        end = x + rising[0]
+        lin = getattr(logpost, "linearised", None)
+        try:
+            local = _Dropped(logpost.test_terms if lin is None else lin(end).test_terms, c).batch
+        except ModelError:
             break
-        x, f0, g = end, float(values[0]), (around[:d] - around[d:]) / (2 * h)
+        _, grad = _gradients(local, end, h)
+        if not np.all(np.isfinite(grad)):
+            break
+        x, f0, g = end, float(rising[1]), grad[0]
     return x, f0, it

@@ -297,6 +297,18 @@ DISCREPANCY_BOUNDS = (1e-6, 1.0)  # log-uniform prior of the relative model disc
 SCALE_DECADES = 3.0  # log-uniform prior of an unknown noise scale: 1e-3..1e3 x the LM residual level
 
 
+class _Linearised:
+    """A residual's first-order model r0 + J (p - p0) (:meth:`LogPosterior.linearised`),
+    with the weights and size of the residual it stands for."""
+
+    def __init__(self, r0, J, p0, residual):
+        self.r0, self.J, self.p0 = r0, J, p0
+        self.size, self.sqrtw = residual.size, residual.sqrtw
+
+    def batch(self, ps) -> np.ndarray:
+        return self.r0 + (np.atleast_2d(np.asarray(ps, dtype=float)) - self.p0) @ self.J.T
+
+
 class LogPosterior:
     """log p(theta | records) for emcee: picklable, and a function of theta alone.
 
@@ -358,6 +370,34 @@ class LogPosterior:
         self.scale_names = tuple(f"log_s[{j}]" for j in self.unknown)
         self.log_s_lm = centre
         self.delta_lm = self._delta_start(r2_lm)
+
+    def linearised(self, theta) -> "LogPosterior":
+        """This log-posterior with its residual replaced by its first-order model about
+        ``theta``, r(p) ~ r0 + J (p - p0) (one residual and Jacobian evaluation): the
+        Gauss-Newton model, equal to the log-posterior at ``theta`` with the same gradient,
+        whose finite differences cost no simulation (bwuq.inference.laplace's Newton steps).
+        The priors, the coordinates' map, the variances and the integrated-out offsets are
+        kept as they are; only the residual's own curvature is left out. ModelError where
+        the residual cannot be evaluated at ``theta``.
+
+        Examples
+        --------
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> lp = LogPosterior(sine_experiment(SET1, "displacement", [(3.0, 1.0)], N=3, L=64, eps=0.01), SET1)
+        >>> lin = lp.linearised(lp.lm_theta)
+        >>> bool(np.isclose(lin(lp.lm_theta), lp(lp.lm_theta), rtol=1e-12))
+        True
+        """
+        import copy
+        theta = np.asarray(theta, dtype=float)
+        p0 = self.full_p(self.coords.to_p(theta[: len(self.names)])[None, :])[0]
+        r0, J = self.residual.both(p0)
+        if not (np.all(np.isfinite(r0)) and np.all(np.isfinite(J))):
+            raise ModelError("the residual cannot be evaluated here (no steady state): no Gauss-Newton model")
+        out = copy.copy(self)
+        out.residual = _Linearised(r0, J, p0, self.residual)
+        return out
 
     def full_p(self, ps, offsets=None) -> np.ndarray:
         """Rows of p as the residual takes them (W, 7 + per-test offsets + z(0)): the
