@@ -407,9 +407,11 @@ def test_the_folds_pooled_draws_give_each_folds_predictive_density():
 
 
 def test_fast_classes_in_two_processes_give_the_same_figures(compared, rig, tmp_path, capsys):
-    """--fast --workers 2 with two classes or more compares the classes side by side, one a
-    process (a class registered at run time included), each writing its own folder: the same
-    ranking, elpd of each test and held-out predictions as the `compared` run in this process."""
+    """--fast --workers 2 with two classes or more compares the classes side by side, their
+    fits, posteriors, engineering quantities, folds and predictions jobs in one shared pool
+    (a class registered at run time included), each class writing its own folder: the same
+    ranking, elpd of each test, held-out predictions and engineering quantities as the
+    `compared` run in this process."""
     man, _ = rig
     out = tmp_path / "out"
     models.register("dahl", "dahl_model:MODEL")
@@ -424,4 +426,5 @@ def test_fast_classes_in_two_processes_give_the_same_figures(compared, rig, tmp_
     for a, b in zip(one["models"], two["models"]):
         assert [t["elpd"] for t in a["tests"]] == pytest.approx([t["elpd"] for t in b["tests"]], rel=0, abs=1e-9)
         assert [t["nrmse"] for t in a["tests"]] == pytest.approx([t["nrmse"] for t in b["tests"]], abs=1e-12)
-        assert (out / b["name"] / "summary.json").is_file()
+        mine, theirs = (json.loads((o / b["name"] / "summary.json").read_text()) for o in (compared[1], out))
+        assert theirs["engineering"] == mine["engineering"] and theirs["engineering"] is not None

@@ -356,10 +356,29 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
             f"approximate: {backend.iteration * walkers} draws of the Laplace approximation at the posterior's mode "
             f"(a normal distribution; {approx.free} direction(s) the records do not fix left at an sd of {FREE_SD:g} coordinate scales), not "
             "of the chains: run bwuq sample for the posterior itself"))
-    summary["engineering"] = engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]),
-                                                 model=fit.model, schedule=_schedule_of(fit)) if engineering else None
+    summary["engineering"] = fit_engineering(exp, dt, fit, seed) if engineering else None
     summary["units"] = exp.units.derived(fit.model) if exp.units is not None else None
     return Posterior(dt, summary, fit)
+
+
+def fit_engineering(exp, dt, fit, seed: int = 0) -> dict | None:
+    """:func:`engineering_summary` of the posterior ``dt`` sampled from the LM ``fit``: its
+    loops on the likelihood's grid (the fit's RK4 substeps and stiffness schedule), of the
+    fit's class; None without the raw records.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from bwuq.models.boucwen import SET1
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> harmonics_only = dataclasses.replace(sine_experiment(SET1, "displacement", [(3.0, 1.0)], N=3, L=64), records=())
+    >>> fit_engineering(harmonics_only, None, None) is None  # no records to measure the loops against
+    True
+    """
+    if not exp.records:
+        return None
+    return engineering_summary(exp, dt, seed, substeps=int(fit.settings["substeps"]), model=fit.model,
+                               schedule=_schedule_of(fit))
 
 
 def engineering_summary(exp, dt, seed: int = 0, draws: int = 200, substeps: int | None = None,

@@ -36,6 +36,7 @@ import contextlib
 import dataclasses
 import math
 import os
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -520,14 +521,17 @@ class Run:
                                          formula=int(start.settings.get("lm_formula", 1)), starts=[start.params],
                                          substeps=uniform_substeps(start.settings)))
 
-    def posterior(self, exp, fit, out=None, progress: bool = False, context=None, fold: bool = False):
-        """The class's posterior (a fold's: without the engineering quantities)."""
+    def posterior(self, exp, fit, out=None, progress: bool = False, context=None, fold: bool = False,
+                  engineering: bool | None = None):
+        """The class's posterior (a fold's: without the engineering quantities; ``engineering``
+        False: without them either, for a job of their own)."""
         from ..pipeline import sample
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return sample(exp, fit, steps=self.steps, seed=self.seed, workers=self.workers, out=out,
                           progress=progress, context=context, method="laplace" if self.fast else "emcee",
-                          draws=self.draws, engineering=not fold, pointwise=not fold)
+                          draws=self.draws, engineering=not fold if engineering is None else engineering,
+                          pointwise=not fold)
 
 
 def _identified(fit) -> int:
@@ -680,28 +684,74 @@ def _folds(exp, todo, name: str, run: Run, fit, pool=None) -> dict:
     return _over(pool, _fold, {j: (exp, j, name, run, fit) for j in todo})
 
 
-def _over(pool, fn, jobs: dict) -> dict:
+def _sampled(exp, name: str, run: Run, folder=None, context=None, later: bool = False):
+    """(the class's LM fit, its posterior on every test), the posterior saved into ``folder``
+    (a sample folder) where given; ``later``: without its engineering quantities and not
+    saved (:func:`_engineered` adds them, and the folder is written then)."""
+    fit = run.fit(exp, name)
+    post = run.posterior(exp, fit, out=folder if not run.fast else None, progress=run.progress, context=context,
+                         engineering=False if later else None)
+    if folder is not None and not later:
+        post.save(folder)
+    return fit, post
+
+
+def _engineered(pending, post, folder) -> None:
+    """The engineering quantities of ``pending`` (a pool's future of :func:`_timed`
+    bwuq.pipeline.fit_engineering) put into the posterior's summary, its time into this
+    thread's :data:`_CLOCK`, and the posterior saved into ``folder`` where given."""
+    t = time.perf_counter()
+    post.summary_dict["engineering"], seconds = pending.result()
+    _CLOCK.ran += seconds
+    _CLOCK.waited += time.perf_counter() - t
+    if folder is not None:
+        post.save(folder)
+
+
+_CLOCK = threading.local()  # this thread's class: the seconds its pool jobs ran ("ran") and it waited for them
+
+
+def _timed(fn, *args):
+    """(fn(*args), the seconds it took): a pool job, timed where it runs."""
+    t = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - t
+
+
+def _over(pool, fn, jobs: dict, always: bool = False) -> dict:
     """{j: fn(*args)} of ``jobs`` {j: args}, over ``pool`` (a process pool) where there is one
-    and two jobs or more, else in this process."""
-    if pool is None or len(jobs) < 2:
+    and two jobs or more (``always``: one too), else in this process. Over a pool, the
+    seconds the jobs ran and those spent waiting for them are added to this thread's
+    :data:`_CLOCK` (where :func:`compare_class` set it), so that a class's time is its own
+    work, not its jobs' turns in a pool the classes share."""
+    if pool is None or len(jobs) < (1 if always else 2):
         return {j: fn(*args) for j, args in jobs.items()}
-    futures = {j: pool.submit(fn, *args) for j, args in jobs.items()}
-    return {j: f.result() for j, f in futures.items()}
+    t = time.perf_counter()
+    futures = {j: pool.submit(_timed, fn, *args) for j, args in jobs.items()}
+    done = {j: f.result() for j, f in futures.items()}
+    if hasattr(_CLOCK, "ran"):
+        _CLOCK.ran += sum(seconds for _, seconds in done.values())
+        _CLOCK.waited += time.perf_counter() - t
+    return {j: out for j, (out, _) in done.items()}
 
 
 def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None) -> ClassResult:
     """One class: identified and sampled on every test (into ``folder``, a sample folder),
     PSIS-LOO over tests with the folds above K_MAX refitted, every test predicted from rest
-    by the posterior given the others; the refits over ``pool`` (a process pool) when given."""
+    by the posterior given the others; its fit and posterior, the folds and the predictions
+    over ``pool`` (a process pool) when given. Its ``seconds``: the time its own work took
+    (its pool jobs' running times, not their waits in a pool the classes share)."""
     from ..models import get
     from ..response.prediction import posterior_source
     from .fitting import unresolved
     t0 = time.perf_counter()
+    _CLOCK.ran = _CLOCK.waited = 0.0
     spec = get(name)
-    fit = run.fit(exp, name)
-    post = run.posterior(exp, fit, out=folder if not run.fast else None, progress=run.progress, context=context)
-    if folder is not None:
-        post.save(folder)
+    later = pool is not None and run.fast  # the engineering quantities a job of their own, beside the folds
+    fit, post = _over(pool, _sampled, {0: (exp, name, run, folder, context, later)}, always=True)[0]
+    if later:
+        from ..pipeline import fit_engineering
+        pending = pool.submit(_timed, fit_engineering, exp, post.datatree, fit, run.seed)
     loo = psis_loo(post.datatree)
     elpd_i = np.asarray(loo.elpd_i, dtype=float).copy()
     k = np.asarray(loo.pareto_k, dtype=float)
@@ -731,9 +781,12 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
         loto.append({**pred, "fold": how, **({"refit_error": failed[j]} if j in failed else {}),
                      **({"laplace_k": fold_k[0]} if fold_k else {})})
     loo = _corrected(loo, elpd_i)
+    if later:
+        _engineered(pending, post, folder)
     return ClassResult(name, spec.title, loo.elpd, loo.se, tuple(elpd_i.tolist()), tuple(k.tolist()),
                        tuple(refitted), tuple(loto), fit.adequacy.get("chi2_per_dof"), _parameters(fit),
-                       _identified(fit), time.perf_counter() - t0, None if folder is None else str(folder), loo,
+                       _identified(fit), time.perf_counter() - t0 - _CLOCK.waited + _CLOCK.ran,
+                       None if folder is None else str(folder), loo,
                        unresolved(fit.settings))
 
 
@@ -750,11 +803,11 @@ def _compared(exp, name: str, run: Run, folder, context, pool=None):
 @contextlib.contextmanager
 def _fold_pool(run: Run):
     """``run.workers`` processes under --fast (None otherwise: the chains have their own
-    workers), each with one numba / BLAS thread: for the classes, one a process, or for one
-    class its held-out folds (found from the full Laplace approximation or refitted) and
-    predictions. Measured on series A (five classes, two workers, 2026-12-24): the folds
-    alone side by side kept 1.2 of the two cores busy, the fit and the Laplace
-    approximation of each class running on one."""
+    workers), each with one numba / BLAS thread, that every class shares: its fit and
+    posterior (a job), then its held-out folds (found from the full Laplace approximation or
+    refitted) and predictions (a job each), whichever class's are ready. Measured on series
+    A (four classes, two workers, 2026-12-24): with a class to a process, the others were
+    done after 64 s and one core idle for the 2 min that pinched took yet."""
     if not (run.fast and run.workers > 1):
         yield None
         return
@@ -788,10 +841,12 @@ def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Compa
         raise ModelError(f"leave-one-test-out needs two tests at least; the records have {exp.M}")
     jobs = {m: (exp, m, run, None if out is None else Path(out) / m, context) for m in models}
     with _fold_pool(run) as pool:
-        if pool is not None and len(jobs) > 1:  # the classes side by side, one a process, the most parameters first
-            first = sorted(jobs, key=lambda m: -len(get(m).parameter_names))
-            futures = {m: pool.submit(_compared, *jobs[m]) for m in first}
-            done = {m: futures[m].result() for m in models}
+        if pool is not None and len(jobs) > 1:  # each class in a thread here, its work in the shared pool
+            from concurrent.futures import ThreadPoolExecutor
+            first = sorted(jobs, key=lambda m: -len(get(m).parameter_names))  # the most parameters first
+            with ThreadPoolExecutor(len(jobs)) as threads:
+                futures = {m: threads.submit(_compared, *jobs[m], pool) for m in first}
+                done = {m: futures[m].result() for m in models}
         else:  # one class (its folds and predictions side by side in the pool), or one process
             done = {m: _compared(*jobs[m], pool) for m in models}
     results = [r for r, _ in done.values() if r is not None]
