@@ -7,7 +7,8 @@ beside the harmonic residuals on the same records (N = 15, L = 256, at the subst
 discretisation check settles on), each against its plain-Python / NumPy oracle of
 tests/reference.py (the time-domain one's estimated from one record: it takes seconds);
 then the identification of series A in one process (target 15 s), by the default
-pipeline and with the time-domain residual. ``--sample`` adds ``bwuq sample``'s default on
+pipeline and with the time-domain residual; then ``bwuq identify`` as a whole process on 20
+synthetic sine tests beside a quick prototype (issue 21's target: 1 s). ``--sample`` adds ``bwuq sample``'s default on
 series A to convergence (issue 21's target: 5 min) beside formula 1 for as many steps, the
 default before (about 9 min more). Prints a Markdown table.
 """
@@ -93,6 +94,50 @@ def sample_rows(exp):
              t_new, f"formula 1 (the default before) for as many steps: {said(t_old, d_old)}", t_old, 300.0)]
 
 
+def identify20_rows(folder):
+    """``bwuq identify`` as a whole process (import, records, fit, JSON) on 20 sine tests of
+    3,277 samples each (16 periods of 204.8 samples: not an integer a period; set 1, 2 %
+    noise), beside the quick prototype of :mod:`benchmarks.prototype` (numba RK4 output
+    error from rest, least_squares with finite differences, the paper's 4 starts scaled to
+    the data) in this process, compiled beforehand; each fit's largest parameter error
+    against the truth."""
+    import subprocess
+    from benchmarks import prototype
+    from bwuq.models.boucwen import SET1
+    from bwuq.models.boucwen.starts import paper_starts
+    from bwuq.response.simulation import synthetic_isolator
+    man = synthetic_isolator(Path(folder) / "iso20", SET1, "displacement", (0.5, 1.0, 2.0, 4.0),
+                             (0.5, 1.0, 1.5, 2.0, 3.0), n_periods=16, samples_per_period=204.8, eps=0.02, seed=0)
+    bwuq = Path(sys.executable).parent / "bwuq"
+    out = Path(folder) / "fit.json"
+    run = lambda: subprocess.run([str(bwuq), "identify", str(man), "--json", str(out)], check=True,
+                                 capture_output=True)
+    run()  # the kernels' cache warm, as after installation
+    t_bwuq = min(_timed(run) for _ in range(3))
+    import json
+    fit = json.loads(out.read_text())
+    _, exp = load_experiment(man, 15, 256)
+    records = [(t, x, F) for t, x, F in exp.records]
+    starts = [np.array([s.b, s.alpha, s.beta, s.gamma, s.n]) for s in paper_starts(exp)]
+    prototype.force_from_rest(starts[0], *records[0][:2])  # compiled
+    t0 = time.perf_counter()
+    p_proto, _, nfev = prototype.identify(records, starts)
+    t_proto = time.perf_counter() - t0
+    truth = np.array([SET1.b, SET1.alpha, SET1.beta, SET1.gamma, SET1.n])
+    error = lambda p: f"parameters within {100 * np.max(np.abs(p / truth - 1)):.1f} % of the truth"
+    p_bwuq = np.array([fit["parameters"][k] for k in ("b", "alpha", "beta", "gamma", "n")])
+    samples = records[0][0].size
+    return [(f"identify 20 sine tests x {samples} samples, whole process (`bwuq identify MANIFEST --json`; "
+             f"{error(p_bwuq)})", t_bwuq, f"quick prototype in this process (numba RK4 from rest, least_squares with "
+             f"finite differences, 4 starts, {nfev} evaluations; {error(p_proto)})", t_proto, 1.0)]
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def main():
     if not (DATA / "isolator.toml").exists():
         print(f"the MR damper records are not at {DATA} (../shared is absent)")
@@ -129,6 +174,9 @@ def main():
     rows += schedule_rows(exp)
     rows.append(("identify series A, default pipeline (--viscous, offset auto), in this process", t_id,
                  "the same with the time-domain residual (--residual time)", t_time_id, 15.0))
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        rows += identify20_rows(tmp)
     if "--sample" in sys.argv[1:]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
