@@ -226,3 +226,28 @@ def test_period_in_samples_instead_of_a_frequency(tmp_path):
                                          ("period_samples = 80\nfrequency = 5.0", "not both")])
 def test_period_samples_problems(tmp_path, extra, match):
     raises(manifest(tmp_path, tests=f'[[tests]]\nfile = "t.csv"\n{extra}\n'), match)
+
+
+def test_a_plain_record_read_by_numpys_parser_is_the_line_readers_to_the_bit(tmp_path):
+    """A plain record (a BOM, # comments, blank lines, padded fields, full-precision and
+    exponent floats) goes through numpy's parser (quick_columns takes it) and gives, bit for
+    bit, what Python's float of each field gives; a row numpy would also take but the line
+    reader does not (an inline comment, a trailing comma) is still refused, naming its line."""
+    from bwuq.data.records import quick_columns
+    rng = np.random.default_rng(0)
+    rows = np.column_stack([np.cumsum(rng.uniform(0.001, 0.01, 300)), rng.normal(size=300) * 1e-3,
+                            rng.normal(size=300) * 1e4])
+    lines = ["# rig 3, run 7", "time, displacement ,force", ""]
+    lines += [f" {float(t)!r} ,{x:.17e}, {float(F)!r}" for t, x, F in rows[:150]] + ["", "# pause"]
+    lines += [f"{float(t)!r},{float(x)!r},{F:.6g}" for t, x, F in rows[150:]]
+    text = "\ufeff" + "\n".join(lines) + "\n"
+    path = tmp_path / "plain.csv"
+    path.write_text(text, encoding="utf-8")
+    assert quick_columns(text.lstrip("\ufeff")) is not None
+    oracle = [[float(f) for f in line.split(",")] for line in lines[3:] if line.strip() and not line.startswith("#")]
+    for got, want in zip(read_record(path), np.array(oracle).T):
+        assert np.array_equal(got, want)
+    for bad, where in (("0.5,1.0,2.0 # note", "line 5"), ("0.5,1.0,2.0,", "line 5")):
+        path.write_text("time,displacement,force\n0,1,2\n0.1,1,2\n0.2,1,2\n" + bad + "\n", encoding="utf-8")
+        with pytest.raises(RecordError, match=where):
+            read_record(path)

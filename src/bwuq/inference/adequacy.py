@@ -222,13 +222,24 @@ def between_tests(r, noise: NoiseModel, directions, within, within_dof) -> tuple
     return max(float(e_joint @ e_joint) - float(np.sum(within[known])), 0.0), float(np.sum(ranks) - U.shape[1])
 
 
+def f_survival(x, dfn, dfd):
+    """P(F(dfn, dfd) > x), scipy.stats.f.sf by scipy.special's fdtrc: scipy.stats alone took
+    0.4-0.7 s to import, a third of a whole ``bwuq identify`` on 20 tests (2026-12-25).
+
+    Examples
+    --------
+    >>> float(f_survival(1.0, 2.0, 2.0))  # F(2, 2)'s median is 1
+    0.5
+    """
+    from scipy.special import fdtrc
+    return fdtrc(dfn, dfd, x)
+
+
 def f_p_values(chi, dof, nu) -> np.ndarray:
     """P(F(d_j, nu_j) > chi2_j / d_j) per test; NaN where d_j or nu_j is not positive."""
-    from scipy.stats import f as f_dist
-
     ok = (dof > 0) & (nu > 0) & np.isfinite(chi)
     out = np.full(np.shape(chi), np.nan)
-    out[ok] = f_dist.sf(chi[ok] / dof[ok], dof[ok], nu[ok])
+    out[ok] = f_survival(chi[ok] / dof[ok], dof[ok], nu[ok])
     return out
 
 
@@ -236,14 +247,14 @@ def stouffer(p, weights) -> float:
     """Stouffer's combined p-value of independent p-values p_j, weighted: Z = sum w_j z_j /
     sqrt(sum w_j^2) with z_j the standard normal upper quantile of p_j; exact (Z is standard
     normal) when every p_j is uniform. NaN p-values are left out."""
-    from scipy.stats import norm
+    from scipy.special import ndtr, ndtri
 
     p, w = np.asarray(p, dtype=float), np.asarray(weights, dtype=float)
     ok = np.isfinite(p)
     if not ok.any():
         return math.nan
-    z = norm.isf(np.clip(p[ok], 1e-300, 1.0 - 1e-16))
-    return float(norm.sf(np.sum(w[ok] * z) / np.sqrt(np.sum(w[ok] ** 2))))
+    z = -ndtri(np.clip(p[ok], 1e-300, 1.0 - 1e-16))  # the standard normal's upper quantile (norm.isf)
+    return float(ndtr(-np.sum(w[ok] * z) / np.sqrt(np.sum(w[ok] ** 2))))  # norm.sf
 
 
 def mean_square_ratio(chi, dof, nu):
@@ -307,15 +318,13 @@ def between_verdict(r, noise, directions, chi, dof, within: float, within_dof: f
     estimates' scale cancels) against F(d_B, within_dof); its misfit above the noise (chi2_B
     is in units of the noise: :func:`mean_square_ratio` with the tests' mean ``nu``). None
     with fewer than two tested tests or nothing to test (d_B = 0)."""
-    from scipy.stats import f as f_dist
-
     if np.sum(np.isfinite(chi)) < 2 or not within_dof > 0:
         return None
     chi_b, d_b = between_tests(r, noise, directions, chi, dof)
     if not d_b > 0 or not within > 0:
         return None
     ratio = (chi_b / d_b) / (within / within_dof)
-    p = float(f_dist.sf(ratio, d_b, within_dof))
+    p = float(f_survival(ratio, d_b, within_dof))
     return {"chi2": chi_b, "dof": d_b, "chi2_per_dof": chi_b / d_b, "p_value": p, "rejected": bool(p < REJECT_P),
             "misfit_above_noise": above_noise(float(mean_square_ratio(chi_b, d_b, nu)))}
 

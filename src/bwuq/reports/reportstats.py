@@ -110,7 +110,7 @@ def residual_harmonics(exp, r) -> dict:
     the DC term alone, 1 dof). Each variance is estimated from the P periods (P - 1 dof per
     component), so the ratio is tested against F(dof_k, dof_k (P - 1)), not chi-square:
     "p" its p-value."""
-    from scipy.stats import f as f_dist
+    from ..inference.adequacy import f_survival
     N = exp.N
     R = np.asarray(r, dtype=float).reshape(exp.M, 2 * N + 1)
     _, var = exp.output()
@@ -122,7 +122,7 @@ def residual_harmonics(exp, r) -> dict:
     dof = np.r_[1.0, np.full(N, 2.0)]
     ratio[~known] = np.nan
     nu = dof[None, :] * np.maximum(exp.n_periods - 1, 1)[:, None]
-    p = f_dist.sf(ratio, dof[None, :], nu)
+    p = f_survival(ratio, dof[None, :], nu)
     return {"amplitude": amp, "ratio": ratio, "p": p, "known": known, "dof": dof, "nu": nu}
 
 
