@@ -415,11 +415,14 @@ def test_fast_classes_in_two_processes_give_the_same_figures(compared, rig, tmp_
     man, _ = rig
     out = tmp_path / "out"
     models.register("dahl", "dahl_model:MODEL")
+    import warnings
+    filters = list(warnings.filters)
     try:
         assert main(["compare", str(man), "--out", str(out), "--models", "boucwen,dahl", "--fast", "--harmonics", "5",
                      "--samples-per-period", "64", "--quiet", "--seed", "4", "--workers", "2"]) == 0
     finally:
         del models.REGISTRY["dahl"]
+    assert warnings.filters == filters  # the classes' threads leave the filters as they were
     capsys.readouterr()
     one, two = (json.loads((o / "compare.json").read_text()) for o in (compared[1], out))
     assert one["best"] == two["best"] and [m["name"] for m in one["models"]] == [m["name"] for m in two["models"]]

@@ -844,7 +844,9 @@ def compare(exp, models=None, out=None, run: Run = Run(), context=None) -> Compa
         if pool is not None and len(jobs) > 1:  # each class in a thread here, its work in the shared pool
             from concurrent.futures import ThreadPoolExecutor
             first = sorted(jobs, key=lambda m: -len(get(m).parameter_names))  # the most parameters first
-            with ThreadPoolExecutor(len(jobs)) as threads:
+            # the warning filters as they were once the threads are done: catch_warnings in threads side by side
+            # (the ArviZ calls' own) can restore each other's filters in any order
+            with warnings.catch_warnings(), ThreadPoolExecutor(len(jobs)) as threads:
                 futures = {m: threads.submit(_compared, *jobs[m], pool) for m in first}
                 done = {m: futures[m].result() for m in models}
         else:  # one class (its folds and predictions side by side in the pool), or one process
