@@ -119,8 +119,9 @@ def test_the_exact_fold_density_is_the_posteriors_own_log_likelihood(rig):
 def test_the_gauss_newton_model_has_the_log_posteriors_value_and_gradient(rig):
     """LogPosterior.linearised(theta), the residual replaced by r0 + J (p - p0), agrees with
     the log-posterior at theta, and its central differences with the log-posterior's own
-    (steps of 1e-5 of each coordinate, to 1e-4 of the gradient's scale); a step of 0.05 scales away, the two differ by the residual's
-    curvature alone (less than 1 % of the change)."""
+    (steps of 1e-5 of each coordinate, to 1e-4 of the gradient's scale); a step of 0.05
+    scales away, the two differ by the residual's curvature alone (less than 1 % of the
+    change)."""
     from bwuq.pipeline import log_posterior
     _, exp = rig
     fit = Run().fit(exp, "boucwen")
