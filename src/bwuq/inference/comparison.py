@@ -604,7 +604,7 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     if stored is None or stored[0].scale is None or not todo:
         return {}
     logpost = log_posterior(exp, fit, "output", True, None)
-    approx = leave_out(logpost, stored[0], [1 + j for j in todo])  # one stencil for every fold
+    approx = leave_out(logpost, stored[0], [1 + j for j in todo])  # one derivative evaluation for every fold
     folds = {j: approx[1 + j] for j in todo if not isinstance(approx[1 + j], Exception)}
     each = max(PREDICT_DRAWS, math.ceil(run.draws * min(FOLD_POOL, len(folds)) / max(len(folds), 1)))
     # each fold's draws simulated on every test, the folds side by side; in a pool each process makes the

@@ -3,8 +3,8 @@ inverse of the negative Hessian of the log-posterior there as its covariance.
 
 ``bwuq compare --fast`` draws from it instead of running the chains: a first look in
 about a minute. The mode is found by Newton steps from the LM optimum (the gradient and
-Hessian by finite differences of the log-posterior's Gauss-Newton model at each step, its
-residual linearised: bwuq.inference.posterior.LogPosterior.linearised);
+Hessian from the exact gradients of the log-posterior's Gauss-Newton models, its residual
+linearised, bwuq.inference.posterior.LogPosterior.linearised: the Hessian their differences);
 directions the records fix less than that keep a standard deviation of :data:`FREE_SD`
 coordinate scales (the LM standard errors) rather than a larger or infinite one, and a
 draw outside the priors' support is drawn again. The draws are stored
@@ -229,7 +229,7 @@ def _rising(f, x, step, f0, halvings: int = 7):
 
 def _line_search(logpost, x, step, h, f0):
     """(the step, the log-posterior's derivatives at its end) for the longest
-    :func:`_rising` step whose whole stencil is finite; None where none is."""
+    :func:`_rising` step whose derivatives' points are all finite; None where none is."""
     from ..errors import ModelError
     for s, _ in _rising(logpost.batch, x, step, f0):
         try:
