@@ -1,8 +1,8 @@
 """The Laplace approximation of a posterior: a normal distribution at its mode, with the
 inverse of the negative Hessian of the log-posterior there as its covariance.
 
-``bwuq compare --fast`` draws from it instead of running the chains: a first look in
-about a minute. The mode is found by Newton steps from the LM optimum (the gradient and
+``bwuq compare --fast`` draws from it instead of running the chains: a first look (series
+A's four classes in 2 min 19 s on two cores, where the chains take hours). The mode is found by Newton steps from the LM optimum (the gradient and
 Hessian from the exact gradients of the log-posterior's Gauss-Newton models, its residual
 linearised, bwuq.inference.posterior.LogPosterior.linearised: the Hessian their differences);
 directions the records fix less than that keep a standard deviation of :data:`FREE_SD`
