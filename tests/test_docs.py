@@ -123,6 +123,17 @@ def test_the_quickstart_notebook_ran_in_the_build(site):
     assert "Traceback" not in page
 
 
+def test_the_weighting_example_ran_in_the_build(site):
+    """The weighting example's page (the paper's Table 5 question): its table of the four
+    schemes' fits and its figure, executed; the unit weights fit the largest loops better
+    than the A^-1 weights (the rows it prints)."""
+    page = (site / "examples" / "weighting.html").read_text(encoding="utf-8")
+    assert "Traceback" not in page and re.search(r'<img[^>]+src="[^"]+\.png"', page)
+    rows = {m[0]: float(m[1]) for m in re.findall(r"<td[^>]*>(unit|amplitude)</td>(?:\s*<td[^>]*>[^<]*</td>){7}"
+                                                  r"\s*<td[^>]*>([0-9.]+)</td>", page)}
+    assert set(rows) == {"unit", "amplitude"} and rows["unit"] < rows["amplitude"]
+
+
 def test_site_internal_links_resolve(site):
     pages = {p.resolve(): _parsed(p) for p in site.rglob("*.html")
              if p.relative_to(site).parts[0] != "_static"}  # _static: the theme's own templates
