@@ -191,8 +191,8 @@ def read_header(path) -> list[str]:
 def read_record(path, columns=COLUMNS) -> tuple[np.ndarray, ...]:
     """Float arrays of one CSV record, the named ``columns`` (default: t, x, F; the first
     must be time); RecordError if malformed. A plain record is read by numpy's parser
-    (:func:`quick_columns`); anything it does not take as clean goes through the line by
-    line reader, whose errors name the line."""
+    (:func:`quick_columns`), anything else by the line by line reader, whose errors name the
+    line; either's values are checked alike (:func:`_checked`)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8-sig")  # a BOM (as spreadsheets write) is not data
@@ -200,24 +200,23 @@ def read_record(path, columns=COLUMNS) -> tuple[np.ndarray, ...]:
         raise RecordError(path, "test file missing") from None
     except (OSError, UnicodeDecodeError) as e:
         raise RecordError(path, f"unreadable: {e}") from None
-    arrays = quick_columns(text, columns)
-    if arrays is not None and _clean(arrays):
-        return arrays
-    return _read_lines(path, text, columns)
+    quick = quick_columns(text, columns)
+    return _checked(path, *(quick if quick is not None else _read_lines(path, text, columns)), columns)
 
 
 def quick_columns(text: str, columns=COLUMNS):
-    """The named ``columns`` of a plain CSV text (a header line, then rows of numbers alone,
-    no quotes; # comments and blank lines skipped) by numpy's parser, as floats equal to
-    Python's own; None where the text is not that plain (the line by line reader then says
-    what is wrong). numpy's parser read 20 records of 3,277 rows in a tenth of the time the
-    line by line reader took (0.5 s of a 2.7 s ``bwuq identify``, 2026-12-25).
+    """(the named ``columns``, the file line number of each row) of a plain CSV text (a
+    header line, then rows of numbers alone, no quotes; # comments and blank lines skipped)
+    by numpy's parser, as floats equal to Python's own; None where the text is not that
+    plain (the line by line reader then says what is wrong). numpy's parser read 20 records
+    of 3,277 rows in a tenth of the time the line by line reader took (0.5 s of a 2.7 s
+    ``bwuq identify``, 2026-12-25).
 
     Examples
     --------
-    >>> t, x, F = quick_columns("# a rig\\ntime,displacement,force\\n0.0,0.5,1.5\\n0.01,0.25,-2e-3\\n")
-    >>> t.tolist(), F.tolist()
-    ([0.0, 0.01], [1.5, -0.002])
+    >>> (t, x, F), rows = quick_columns("# a rig\\ntime,displacement,force\\n0.0,0.5,1.5\\n0.01,0.25,-2e-3\\n")
+    >>> t.tolist(), F.tolist(), rows
+    ([0.0, 0.01], [1.5, -0.002], [3, 4])
     >>> quick_columns('time,displacement,force\\n"0.0",1,2\\n') is None  # quoted: the line by line reader's
     True
     """
@@ -238,18 +237,12 @@ def quick_columns(text: str, columns=COLUMNS):
         return None
     if data.shape != (len(heads) - 1, len(names)):
         return None
-    return tuple(np.ascontiguousarray(data[:, names.index(c)]) for c in columns)
+    return tuple(np.ascontiguousarray(data[:, names.index(c)]) for c in columns), [i + 1 for i in heads[1:]]
 
 
-def _clean(arrays) -> bool:
-    """Every value finite and within MAX_VALUE, the time (first) strictly increasing."""
-    return (all(np.all(np.isfinite(a)) and np.all(np.abs(a) <= MAX_VALUE) for a in arrays)
-            and bool(np.all(np.diff(arrays[0]) > 0)))
-
-
-def _read_lines(path, text: str, columns) -> tuple[np.ndarray, ...]:
-    """:func:`read_record`'s line by line reader: the arrays, or the RecordError that names
-    the line."""
+def _read_lines(path, text: str, columns):
+    """:func:`read_record`'s line by line reader: (the arrays, the file line number of each
+    row), or the RecordError that names the line."""
     header = None
     cols: list[list[float]] = [[] for _ in columns]
     lines: list[int] = []  # file line number of each data row
@@ -285,7 +278,13 @@ def _read_lines(path, text: str, columns) -> tuple[np.ndarray, ...]:
         raise RecordError(path, "no header line")
     if not lines:
         raise RecordError(path, "no data rows")
-    arrays = tuple(np.array(c, dtype=float) for c in cols)
+    return tuple(np.array(c, dtype=float) for c in cols), lines
+
+
+def _checked(path, arrays, lines, columns) -> tuple[np.ndarray, ...]:
+    """``arrays``, once every value is finite and within MAX_VALUE and the time (the first)
+    strictly increasing; else the RecordError that names the file's line (``lines``: each
+    row's)."""
     for a, c in zip(arrays, columns):
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
