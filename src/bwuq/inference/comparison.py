@@ -698,12 +698,9 @@ def _sampled(exp, name: str, run: Run, folder=None, context=None, later: bool = 
 
 def _engineered(pending, post, folder) -> None:
     """The engineering quantities of ``pending`` (a pool's future of :func:`_timed`
-    bwuq.pipeline.fit_engineering) put into the posterior's summary, its time into this
-    thread's :data:`_CLOCK`, and the posterior saved into ``folder`` where given."""
-    t = time.perf_counter()
-    post.summary_dict["engineering"], seconds = pending.result()
-    _CLOCK.ran += seconds
-    _CLOCK.waited += time.perf_counter() - t
+    bwuq.pipeline.fit_engineering) put into the posterior's summary (:func:`_awaited`), and
+    the posterior saved into ``folder`` where given."""
+    post.summary_dict["engineering"] = _awaited({0: pending})[0]
     if folder is not None:
         post.save(folder)
 
@@ -726,8 +723,13 @@ def _over(pool, fn, jobs: dict, always: bool = False) -> dict:
     work, not its jobs' turns in a pool the classes share."""
     if pool is None or len(jobs) < (1 if always else 2):
         return {j: fn(*args) for j, args in jobs.items()}
+    return _awaited({j: pool.submit(_timed, fn, *args) for j, args in jobs.items()})
+
+
+def _awaited(futures: dict) -> dict:
+    """{j: the result} of pool ``futures`` {j: future of :func:`_timed`}, once all are done;
+    the seconds they ran and this thread waited for them added to its :data:`_CLOCK`."""
     t = time.perf_counter()
-    futures = {j: pool.submit(_timed, fn, *args) for j, args in jobs.items()}
     done = {j: f.result() for j, f in futures.items()}
     if hasattr(_CLOCK, "ran"):
         _CLOCK.ran += sum(seconds for _, seconds in done.values())
