@@ -175,12 +175,10 @@ def _curvature(logpost, x, h, retries: int = 4, terms: bool = False):
     scales where a slice of the log-posterior gives 5.8, 2026-12-24). Without one: the
     finite-difference stencil of the log-posterior (:func:`_finite_stencil`)."""
     from ..errors import ModelError
-    lin = getattr(logpost, "linearised", None)
-    if lin is None:
-        f = logpost.test_terms if terms else logpost.batch
-        v, h = _finite_stencil(f, x, h, retries)
+    model = _model(logpost, terms)
+    if model is None:
+        v, h = _finite_stencil(logpost.test_terms if terms else logpost.batch, x, h, retries)
         return (*_stencil_derivatives(v, h), h)
-    model = (lambda y: lin(y).test_terms) if terms else (lambda y: lin(y).batch)
     for _ in range(retries + 1):
         try:
             out = _model_derivatives(model, x, h)
@@ -191,6 +189,16 @@ def _curvature(logpost, x, h, retries: int = 4, terms: bool = False):
         h = h / 4
     raise ModelError("the log-posterior is not finite around its mode (a prior's bound there): no Laplace "
                      "approximation; run the chains (without --fast)")
+
+
+def _model(logpost, terms: bool = False):
+    """``y -> `` the batched log-posterior (``terms``: its ``test_terms``) of ``logpost``'s
+    Gauss-Newton model at y (``linearised``: bwuq.inference.posterior; one residual and
+    Jacobian evaluation), or None where it has none."""
+    lin = getattr(logpost, "linearised", None)
+    if lin is None:
+        return None
+    return (lambda y: lin(y).test_terms) if terms else (lambda y: lin(y).batch)
 
 
 def _scalar(out):
@@ -433,9 +441,9 @@ def _held_newton(logpost, c: int, x, f0, g, P, h, iterations: int):
         if rising is None:
             break
         end = x + rising[0]
-        lin = getattr(logpost, "linearised", None)
+        model = _model(logpost, terms=True)
         try:
-            local = _Dropped(logpost.test_terms if lin is None else lin(end).test_terms, c).batch
+            local = _Dropped(logpost.test_terms if model is None else model(end), c).batch
         except ModelError:
             break
         _, grad = _gradients(local, end, h)
