@@ -112,8 +112,7 @@ def identify20_rows(folder):
     out = Path(folder) / "fit.json"
     run = lambda: subprocess.run([str(bwuq), "identify", str(man), "--json", str(out)], check=True,
                                  capture_output=True)
-    run()  # the kernels' cache warm, as after installation
-    t_bwuq = min(_timed(run) for _ in range(3))
+    t_bwuq = best_of(run, repeat=3)  # its first call, untimed, warms the kernels' cache, as after installation
     import json
     fit = json.loads(out.read_text())
     _, exp = load_experiment(man, 15, 256)
@@ -130,12 +129,6 @@ def identify20_rows(folder):
     return [(f"identify 20 sine tests x {samples} samples, whole process (`bwuq identify MANIFEST --json`; "
              f"{error(p_bwuq)})", t_bwuq, f"quick prototype in this process (numba RK4 from rest, least_squares with "
              f"finite differences, 4 starts, {nfev} evaluations; {error(p_proto)})", t_proto, 1.0)]
-
-
-def _timed(fn) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
 
 
 def main():
