@@ -254,6 +254,32 @@ def test_spencer_steady_state_stays_continuous_as_k0_tends_to_zero():
         assert np.abs(F[k0] - F[1e-6]).max() <= 3e-7 * np.ptp(F[1e-6])
 
 
+def test_spencer_shooting_converges_where_its_period_map_jumps_at_the_fixed_point(tmp_path):
+    """Spencer's LM optimum on a rig-like Bouc-Wen record (the class study's symmetric truth,
+    seed 0: n = 0.32, c0 and k0 near 0) sits where a stiff step's switch to parts makes the
+    period map jump by 1e-7 along w, which it contracts by 1e-3 a period: plain Newton
+    cycled between the jump's sides there from rest, and the posterior failed at its anchor.
+    The damped shooting converges on every test, the residual and its Jacobian finite, and
+    the residual is continuous to the jump's size: a neighbour's, found from rest, within
+    1e-3 of its norm (1e-6 of the parameters apart)."""
+    from bwuq.response.simulation import Rig, synthetic_isolator
+    from classes import AMPLITUDES, FREQUENCIES  # studies/classes.py
+    truth = models.get("boucwen").params(**dict(models.get("boucwen").example))
+    man = synthetic_isolator(tmp_path / "iso", truth, "displacement", AMPLITUDES, FREQUENCIES, n_periods=4,
+                             samples_per_period=128.0, eps=0.02, seed=0,
+                             rig=Rig(rest=0.5, ramp_periods=1.0, drift=0.02))
+    exp = bwuq.load(man)
+    p = np.array([64.5788754868091, 1.333277358355804, 0.5216211177691887, 0.3173734377373572,
+                  2.651315135724926e-09, 0.0076551076855831636, 5.32254455161867, 6.655875043834487, 0.0])
+    res = Residual(exp, "output", substeps=8, model="spencer")
+    res.anchor(p)  # raised ModelError: "no periodic steady state at the anchor parameters"
+    assert np.all(res.status > 0)
+    r, J = res.both(p)
+    assert np.all(np.isfinite(r)) and np.all(np.isfinite(J))
+    near = Residual(exp, "output", substeps=8, model="spencer")
+    near.anchor(p * (1 + 1e-6))
+    assert np.linalg.norm(near(p * (1 + 1e-6)) - r) <= 1e-3 * np.linalg.norm(r)
+
 def test_the_asymmetric_class_holds_its_x_and_xdot_terms_unless_freed(tmp_path, capsys):
     """By default a fit holds beta2, beta3, beta4, beta6 at 0 (fixed in the fit, so in its
     posterior); --free NAME fits one too; freeing what a class does not hold exits 2 in one

@@ -310,9 +310,15 @@ def periodic(p, X, XD, hq, mark, y0, tol, maxit, jac, Y, Ph, Sp):
     |y| is finished by the linear correction. The steps: ``hq``, ``mark`` of :func:`rk4`.
     The period's defect y(T) - y(0) is the sum of the RK4 steps and Phi(T) - I is
     integrated as such (Psi): both keep their digits along a direction the period map
-    barely contracts (Spencer's spring force as k0 -> 0, where both
-    are proportional to k0 and the step their ratio). Returns the passes taken, -1 if none
-    converged.
+    barely contracts (Spencer's spring force as k0 -> 0, where both are proportional to k0
+    and the step their ratio). A pass whose Newton step is not below DECREASE of the last
+    one halves that one (damped Newton, judged by the steps, whose scale a barely contracting
+    direction does not hide): where a stage of a step crosses STABLE near the fixed point,
+    the period map jumps by the difference its parts make (1e-7 of the state on rig-like
+    records), and along a direction contracted by 1e-3 a period, Newton cycles between the
+    jump's sides (Spencer's fits to Bouc-Wen records, w at k0 -> 0). Once the halved step is
+    within sqrt(tol) |y| of its start, the pass is the steady state, its sensitivities with
+    the fixed point's shift. Returns the passes taken, -1 if none converged.
 
     Examples
     --------
@@ -339,6 +345,8 @@ def periodic(p, X, XD, hq, mark, y0, tol, maxit, jac, Y, Ph, Sp):
     stol = np.sqrt(tol)
     A = np.empty((S, S))
     G = np.empty(S)
+    start, back = y0.copy(), np.zeros(S)  # the last full Newton step's start and the step
+    prev, lam = np.inf, 1.0  # that step's size; the share of it taken
     for it in range(maxit):
         w[:] = 0.0  # Psi(0) = 0, the change 0
         w[:S] = y0
@@ -351,9 +359,10 @@ def periodic(p, X, XD, hq, mark, y0, tol, maxit, jac, Y, Ph, Sp):
             for b in range(S):
                 A[a, b] = w[S + a * S + b]  # Phi(T) - I
         dy = solve(A, -G.reshape((S, 1)))[:, 0]
-        step = 0.0
+        step, shift = 0.0, 0.0
         for a in range(S):
             step = max(step, abs(dy[a]))
+            shift = max(shift, lam * abs(back[a]))
         if not np.isfinite(step):
             return -1
         if step <= stol * big:
@@ -361,7 +370,17 @@ def periodic(p, X, XD, hq, mark, y0, tol, maxit, jac, Y, Ph, Sp):
             for a in range(S):
                 y0[a] += dy[a]
             return it + 1
+        if not step < DECREASE * prev:  # Newton's step did not shrink: the last one halved
+            if shift <= stol * big:  # within the tolerance of its start: the map's jump, the steady state here
+                onto_fixed_point(A, np.zeros(S), w, np.int64(S), jac, Y, Ph, Sp)
+                return it + 1
+            lam *= 0.5
+            for a in range(S):
+                y0[a] = start[a] + lam * back[a]
+            continue
+        prev, lam = step, 1.0
         for a in range(S):
+            start[a], back[a] = y0[a], dy[a]
             y0[a] += dy[a]
     return -1
 
@@ -416,6 +435,7 @@ PART = 1.0  # ... in RK4 parts of h |dy'/dy| below this (RK4's decay factor with
 PARTS = 32  # ... at most this many a step (series A under slack: 256 took 5 times as long, for 4e-4 of the cost)
 FITS = 8  # ... its parts' lengths fitted to the stiffness over them in this many steps
 HALVINGS = 60  # a stiff step's part halved at most this often to end before a reversal
+DECREASE = 0.9  # the shooting's Newton step halved where the step after it is not below this share of it
 
 
 @njit(**JIT)
