@@ -48,15 +48,12 @@ numpydoc_show_class_members = False  # members are listed by autodoc's :members:
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 numpydoc_attributes_as_param_list = False
-# numpydoc's docstring checks, on every object these pages document. The docstrings are
-# prose, not numpydoc sections: the full set ("all") finds 221 problems in 51 objects, all
-# of nine codes (measured for issue 22: SA01 51, EX01 48, ES01 35, PR01 30, RT01 26, SS06 15,
-# GL02 12, SS02 3, SS05 1). The summaries (SS02, SS05, SS06) and the closing quotes (GL02) are
-# mended; every other check passes and is kept, GL08 (an object without a docstring) among
-# them. Measure again: BWUQ_NUMPYDOC_CHECKS=all make docs.
-NUMPYDOC_FAILING_TODAY = ("ES01", "EX01", "PR01", "RT01", "SA01")
+# numpydoc's docstring checks, every one ("all"), on every object these pages document: each
+# has its summary, extended summary, Parameters, Returns, See Also and a running Examples
+# section (issue 22 measured 221 problems in 51 objects before they were mended). A subset to
+# try: BWUQ_NUMPYDOC_CHECKS=PR01,EX01 make docs.
 _checks = os.environ.get("BWUQ_NUMPYDOC_CHECKS")
-numpydoc_validation_checks = set(_checks.split(",")) if _checks else {"all", *NUMPYDOC_FAILING_TODAY}
+numpydoc_validation_checks = set(_checks.split(",")) if _checks else {"all"}
 
 html_theme = "pydata_sphinx_theme"
 html_title = f"bwuq {release}"

@@ -37,9 +37,48 @@ def load(manifest, harmonics: int = DEFAULT_HARMONICS, samples: int = DEFAULT_SA
     """Load an isolator's records, conditioned, in the harmonic layout.
 
     The Experiment of an isolator.toml (or its folder): every record conditioned
-    (bwuq.data.conditioning) and reduced to its harmonic vectors (eqs. 8-9). Where a record
-    starts at rest, its force sensor's zero is measured there and subtracted (``zero_at_rest``
-    False keeps the forces as recorded).
+    (bwuq.data.conditioning) and reduced to its harmonic vectors (eqs. 8-9), the tests
+    stacked with the manifest's units (bwuq.data.records.load_experiment). Where a record
+    starts at rest, its force sensor's zero is measured there and subtracted.
+
+    Parameters
+    ----------
+    manifest : str or path-like
+        The isolator.toml, or the folder that holds it.
+    harmonics : int, default 15
+        N, the harmonics each record is reduced to (eqs. 8-9).
+    samples : int, default 256
+        L, the samples per period each record's periods are resampled to.
+    keep_aperiodic : bool, default False
+        Keep a record not periodic enough for the harmonic residuals, flagged, for the
+        time-domain residual (which needs no periodicity); False leaves it out with a warning.
+    zero_at_rest : bool, default True
+        Subtract the force sensor's zero measured over a record's leading rest; False keeps
+        the forces as recorded.
+
+    Returns
+    -------
+    bwuq.Experiment
+        The conditioned records in the harmonic layout, a test per record kept.
+
+    See Also
+    --------
+    bwuq.simulate : Write a synthetic isolator folder to load.
+    bwuq.identify : Identify a model's parameters on the records.
+    bwuq.Experiment : The records in the harmonic layout.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import bwuq
+    >>> manifest = bwuq.simulate(Path(tempfile.mkdtemp()) / "iso", amplitudes=(2.0, 4.0), n_periods=3,
+    ...                          eps=0.02, seed=3)
+    >>> exp = bwuq.load(manifest, harmonics=5)
+    >>> exp.M, exp.N, exp.L, exp.control
+    (2, 5, 256, 'displacement')
+    >>> [Path(f).name for f in exp.files]
+    ['t01.csv', 't02.csv']
     """
     return load_manifest_experiment(manifest, harmonics, samples, keep_aperiodic, zero_at_rest)[1]
 
@@ -65,24 +104,68 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
              z0: str = "rest", model: str | None = None, free=(), substeps: int = 2):
     """Identify a model's parameters by Levenberg-Marquardt, with the command line's defaults.
 
-    The LM estimate (bwuq.inference.fitting.identify) with the CLI's defaults: ``offset`` None is
-    auto (bwuq.data.offsets: the sensor zero measured at rest, an offset of its own for a test
-    without a rest segment), "none", "global" (one F0) or "per-test"; ``starts`` "paper"
-    (the paper's four and the loops' geometry), "linear" or a list of BoucWen; ``fixed``
-    {name: value} held at those values (LM and, through the fit, the posterior); ``z0``
-    "rest" or "fit" (the time-domain residual's z(0)). The plan's warnings (a device whose
-    loops are not centred on its zero at rest) are issued as RecordWarning; what was done
-    and why is ``settings["offsets"]``. ``model``: a registered class (bwuq.models; None:
-    Bouc-Wen), another than Bouc-Wen identified on its output residual from its own starts
-    or ``starts`` given as a list of its Params (bwuq.inference.fitting.identify_class;
-    ``constraint``, formula 2, "linear" starts and ``z0`` are Bouc-Wen's, the normalised
-    form is the generalised Bouc-Wen classes' too: their LM steps in their parameters, the
-    posterior in ``formula``); ``free``: the
-    names of the class's held parameters (its ``held``: the generalised Bouc-Wen's beta2,
-    beta3, beta4, beta6) to fit too; ``substeps``: the RK4 steps per sample interval to start
-    from (refined as the fit needs; a held-out fold takes its full fit's). ``formula``
-    :data:`AUTO`: the coordinates ``sample`` draws in by default, normalised where the class has
-    them and they hold the optimum, else formula 1 (bwuq.inference.fitting.sampled_form).
+    The LM estimate (bwuq.inference.fitting.identify) with the CLI's defaults. The offset
+    plan's warnings (a device whose loops are not centred on its zero at rest) are issued as
+    RecordWarning, and so are those on the RK4 discretisation of the residual; what was done
+    with the offsets and why is ``settings["offsets"]``.
+
+    Parameters
+    ----------
+    exp : bwuq.Experiment
+        The records, in the harmonic layout (:func:`bwuq.load`).
+    residual : {"pipeline", "equation", "output", "time"}, default "pipeline"
+        The residual LM minimises (bwuq.inference.fitting.identify): "pipeline" the equation
+        residual from every start, then the output residual from the best of them; "time" the
+        time-domain residual over the whole records. For another class than Bouc-Wen,
+        "pipeline" is its output residual.
+    weights : {"unit", "sqrt-amplitude", "amplitude", "noise"}, default "unit"
+        The per-test weights w_j of eq. (18): 1, A_j^-1/2, A_j^-1 (A_j the displacement
+        amplitude), or the inverse of the mean measured variance of the output harmonics.
+    formula : {1, 2, 3, "1", "2", "normalised", "auto"}, default 1
+        The coordinates: formula 1 (eq. 3), formula 2 (eqs. 24-25) or the normalised form
+        (3, z_m and sigma). :data:`AUTO` ("auto"): the coordinates ``sample`` draws in by
+        default, normalised where the class has them and they hold the optimum, else
+        formula 1 (bwuq.inference.fitting.sampled_form).
+    constraint : {"none", "beta>gamma", "beta=gamma", "beta<gamma", "no-gamma"}, default "none"
+        A constraint on Bouc-Wen's beta and gamma (Bouc-Wen's alone, in formula 1).
+    viscous : bool, default False
+        Identify a viscous term c too.
+    offset : {None, "auto", "none", "global", "per-test"} or bool, default None
+        The force offsets (bwuq.data.offsets): None is auto (the sensor zero measured at rest,
+        an offset of its own for a test without a rest segment), "none", "global" (one F0) or
+        "per-test"; True and False are "global" and "none".
+    fixed : dict or None, default None
+        {name: value} held at those values (LM and, through the fit, the posterior).
+    starts : {"paper", "linear"} or list, default "paper"
+        Where LM starts: "paper" (the paper's four and the loops' geometry), "linear" (Bouc-Wen's
+        alone) or a list of BoucWen (for another class, a list of its Params).
+    z0 : {"rest", "fit"}, default "rest"
+        The time-domain residual's z(0): "rest" the response from rest (z(0) = 0), "fit" a
+        nuisance parameter of each test (``residual`` "time" alone; Bouc-Wen's).
+    model : str or None, default None
+        A registered class (bwuq.models; None: Bouc-Wen). Another than Bouc-Wen is identified
+        on its output residual from its own starts or ``starts`` given as a list of its Params
+        (bwuq.inference.fitting.identify_class). ``constraint``, formula 2, "linear" starts and
+        ``z0`` are Bouc-Wen's; the normalised form is the generalised Bouc-Wen classes' too:
+        their LM steps in their parameters, the posterior in ``formula``.
+    free : sequence of str, default ()
+        The names of the class's held parameters (its ``held``: the generalised Bouc-Wen's
+        beta2, beta3, beta4, beta6) to fit too.
+    substeps : int, default 2
+        The RK4 steps per sample interval to start from (refined as the fit needs; a held-out
+        fold takes its full fit's).
+
+    Returns
+    -------
+    bwuq.Fit
+        The LM estimate: the parameters, their standard errors and correlations, every
+        start's outcome, the lack of fit and the settings it was made with.
+
+    See Also
+    --------
+    bwuq.load : The records to identify on.
+    bwuq.sample : The posterior around the LM estimate.
+    bwuq.Fit : The LM estimate returned.
 
     Examples
     --------
@@ -92,6 +175,8 @@ def identify(exp, residual: str = "pipeline", weights: str = "unit", formula=1, 
     >>> fit = identify(exp, formula="auto")  # set 1 is a softening loop: z_m, sigma
     >>> fit.settings["formula"], round(float(fit.params.n), 3)
     (3, 1.5)
+    >>> fit.converged, fit.model
+    (True, 'boucwen')
     """
     import warnings
 
@@ -277,21 +362,87 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     """Sample the posterior of a model's parameters (emcee, or a Laplace approximation).
 
     The posterior (a :class:`bwuq.results.Posterior`) by emcee on the residual the LM
-    used, started around ``fit`` (identified here when None); ``walkers`` None:
-    sampling.default_walkers (32, or twice the sampled coordinates). In memory by default; with
-    ``out``, the chain is kept in ``out/chain.h5`` with the fingerprint of its records and
-    likelihood, and ``resume`` continues it only if they match (the folder is locked
-    meanwhile). ``priors``: {name: Prior or "uniform(a, b)"} over the defaults
-    (posterior.default_priors); ``context``: settings recorded beside the run's own (the
-    manifest, the isolator's name); ``on_replace()`` is called when a fresh chain replaces an
-    older one in ``out``. Start warnings are issued as RecordWarning. ``method`` "laplace":
-    ``draws`` draws of the Laplace approximation at the posterior's mode
-    (bwuq.inference.laplace) instead of the chains, a first look (``bwuq compare --fast``):
-    nothing is written to ``out`` then, and the settings and warnings say it. ``engineering``
-    False leaves out the engineering quantities, ``pointwise`` False the log-likelihood and
-    posterior predictive groups (a held-out fold's posterior, read for its draws alone).
-    ``formula``: the sampled coordinates (:func:`sampled_coordinates`; :data:`AUTO`, the
-    default, the normalised form where it holds the fit's optimum).
+    used, started around ``fit``. In memory by default; on disk with ``out``. Start warnings
+    are issued as RecordWarning, and a lack of fit that rejects the model is one of the
+    summary's warnings.
+
+    Parameters
+    ----------
+    exp : bwuq.Experiment
+        The records (:func:`bwuq.load`), with their files: the run's fingerprint hashes them.
+    fit : bwuq.Fit or None, default None
+        The LM fit the walkers start around; None: identified here (:func:`bwuq.identify`, in
+        the coordinates ``formula`` asks for).
+    walkers : int or None, default None
+        The emcee walkers; None: sampling.default_walkers (32, or 2 x the sampled coordinates
+        + 2 where that is more). ``method`` "laplace" stores its draws as 4 chains instead.
+    steps : int or None, default None
+        The steps of every walker; None: until 50 autocorrelation times, at most ``max_steps``.
+    seed : int, default 0
+        The seed of the walkers' start and moves (of the Laplace draws, and of the draws the
+        engineering quantities are measured on).
+    workers : int, default 1
+        The processes evaluating the walkers (this one and ``workers - 1`` helpers).
+    priors : dict or None, default None
+        {name: Prior or "uniform(a, b)"} over the defaults (posterior.default_priors).
+    out : str or path-like or None, default None
+        A folder where the chain is kept, in ``out/chain.h5``, with the fingerprint of its
+        records and likelihood (the folder is locked meanwhile); None: in memory.
+    resume : bool, default False
+        Continue the chain in ``out``, only if its fingerprint matches.
+    residual : {"output", "equation", "time"}, default "output"
+        The residual of the likelihood (the LM identified here on "pipeline" for "output").
+    discrepancy : bool, default True
+        Sample the discrepancy term (delta), which widens the intervals to cover a lack of fit.
+    max_steps : int, default 20000
+        The most steps of every walker when ``steps`` is None.
+    progress : bool, default True
+        Show a progress bar.
+    context : dict or None, default None
+        Settings recorded beside the run's own (the manifest, the isolator's name).
+    on_replace : callable or None, default None
+        ``on_replace()`` is called when a fresh chain replaces an older one in ``out``.
+    method : {"emcee", "laplace"}, default "emcee"
+        "laplace": ``draws`` draws of the Laplace approximation at the posterior's mode
+        (bwuq.inference.laplace) instead of the chains, a first look (``bwuq compare
+        --fast``): nothing is written to ``out`` then, and the settings and warnings say it.
+    draws : int, default 400
+        The draws of the Laplace approximation (``method`` "laplace").
+    engineering : bool, default True
+        False leaves out the engineering quantities (K_eff, EDC, xi_eq, Qd, Kd of every test).
+    pointwise : bool, default True
+        False leaves out the log-likelihood and posterior predictive groups (a held-out fold's
+        posterior, read for its draws alone).
+    formula : {1, 2, 3, "1", "2", "normalised", "auto"}, default "auto"
+        The sampled coordinates (:func:`sampled_coordinates`; :data:`AUTO`, the default, the
+        normalised form where it holds the fit's optimum).
+
+    Returns
+    -------
+    bwuq.Posterior
+        The draws (an ArviZ DataTree), their summary and diagnostics, and the LM fit they
+        started from, in the sampled coordinates.
+
+    See Also
+    --------
+    bwuq.identify : The LM fit the posterior starts from.
+    bwuq.report : Write the report of a posterior.
+    bwuq.Posterior : The posterior returned.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import bwuq
+    >>> manifest = bwuq.simulate(Path(tempfile.mkdtemp()) / "iso", amplitudes=(2.0, 4.0), n_periods=3,
+    ...                          eps=0.02, seed=3)
+    >>> exp = bwuq.load(manifest, harmonics=5)
+    >>> fit = bwuq.identify(exp)
+    >>> post = bwuq.sample(exp, fit, method="laplace", draws=50, progress=False)  # a first look, not emcee
+    >>> post.names[:5], post.summary_dict["settings"]["approximation"]
+    (['b', 'alpha', 'z_m', 'sigma', 'n'], 'laplace')
+    >>> post.draws(7, seed=1)["n"].shape
+    (7,)
     """
     import json
     import warnings
@@ -405,8 +556,60 @@ def predict(source, t, signal, measured=None, draws: int = 200, seed: int = 0, z
 
     The response from rest along a record (bwuq.response.prediction.predict) from a Fit, a
     Posterior, an identify JSON or a sample folder; the 90 % band from a posterior. The
-    record's force sensor ``zero``: "rest" (measured over its leading rest, if any), a
-    number, or None (bwuq.response.prediction.record_zero).
+    record's zeros are subtracted first; the fit's own per-test offsets are not carried (they
+    were the fitted records' zeros).
+
+    Parameters
+    ----------
+    source : bwuq.Fit, bwuq.Posterior, str or path-like
+        What predicts: a Fit (the LM estimate), a Posterior, an identify JSON or a ``bwuq
+        sample`` folder.
+    t : array_like
+        The record's times, uniformly spaced (up to the rounding of their printed digits).
+    signal : array_like
+        The prescribed signal at ``t``: the displacement under displacement control, the force
+        under force control.
+    measured : array_like or None, default None
+        The measured output at ``t`` (the force under displacement control, the displacement
+        under force control), kept beside the prediction (its NRMSE, the band's coverage) and
+        read for the record's zeros.
+    draws : int, default 200
+        The posterior draws the median and the band are made of (a Posterior or a sample
+        folder).
+    seed : int, default 0
+        The seed those draws are chosen with.
+    zero : "rest", float or None, default "rest"
+        The record's force sensor zero: "rest" (measured over its leading rest, if any), a
+        number, or None (bwuq.response.prediction.record_zero).
+
+    Returns
+    -------
+    bwuq.Prediction
+        The times, the prescribed signal, the prediction (the LM's, or the median over the
+        draws), the 90 % band (from a posterior; else None) and the measured output.
+
+    See Also
+    --------
+    bwuq.identify : A Fit to predict from.
+    bwuq.sample : A Posterior to predict from, with a band.
+    bwuq.Prediction : The prediction returned.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import bwuq
+    >>> from bwuq.data.records import read_record
+    >>> manifest = bwuq.simulate(Path(tempfile.mkdtemp()) / "iso", amplitudes=(2.0, 4.0), n_periods=3,
+    ...                          eps=0.02, seed=3)
+    >>> exp = bwuq.load(manifest, harmonics=5)
+    >>> fit = bwuq.identify(exp)
+    >>> t, x, F = read_record(exp.files[1])  # time, displacement, force of a record
+    >>> pred = bwuq.predict(fit, t, x, measured=F)
+    >>> pred.output_name, pred.predicted.shape == t.shape, pred.lower is None  # an LM fit: no band
+    ('force', True, True)
+    >>> bool(pred.nrmse() < 0.5)
+    True
     """
     from .inference.fitting import Fit
     from .response.prediction import fit_source, load_source, posterior_source, predict as run
@@ -427,7 +630,52 @@ def report(exp, fit, posterior, out, draws: int = 200, seed: int = 0):
     """Write the report of a posterior.
 
     Write the report of a posterior (report.html, report.md, figures) into ``out``,
-    saving the posterior there first. Returns (html, md) paths.
+    saving the posterior there first (bwuq.results.Posterior.save: posterior.nc,
+    summary.json and identify.json of the fit it holds), then reading it back from there
+    (bwuq.reports.reporting.report_folder).
+
+    Parameters
+    ----------
+    exp : bwuq.Experiment
+        The records the posterior was sampled on.
+    fit : bwuq.Fit
+        The LM fit. Not read: the report's fit is the one ``posterior`` holds (its ``fit``,
+        saved as identify.json).
+    posterior : bwuq.Posterior
+        The posterior to report on (:func:`bwuq.sample`).
+    out : str or path-like
+        The folder the posterior and the report are written into.
+    draws : int, default 200
+        The posterior draws (a random subset) that drive the predictive figures.
+    seed : int, default 0
+        The seed that subset is chosen with.
+
+    Returns
+    -------
+    html : pathlib.Path
+        The report.html written.
+    md : pathlib.Path
+        The report.md written.
+
+    See Also
+    --------
+    bwuq.sample : The posterior to report on.
+    bwuq.Posterior : The posterior and its summary.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import bwuq
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> exp = bwuq.load(bwuq.simulate(folder / "iso", amplitudes=(2.0, 4.0), n_periods=3, eps=0.02, seed=3),
+    ...                 harmonics=5)
+    >>> fit = bwuq.identify(exp)
+    >>> post = bwuq.sample(exp, fit, method="laplace", draws=50, progress=False)
+    >>> # not run here: the report's figures take about 5 s, beyond the doctests' time budget
+    >>> html, md = bwuq.report(exp, fit, post, folder / "out", draws=20)  # doctest: +SKIP
+    >>> html.name, md.name  # doctest: +SKIP
+    ('report.html', 'report.md')
     """
     from .reports.reporting import report_folder
     posterior.save(out)
@@ -438,8 +686,57 @@ def simulate(out, params=None, control: str = "displacement", amplitudes=(2.0, 4
              **kw):
     """Write a synthetic isolator folder.
 
-    Write a synthetic isolator folder (bwuq.response.simulation.synthetic_isolator); returns the
-    manifest path. ``params`` a BoucWen (default set 1 of the paper).
+    Write a synthetic isolator folder (bwuq.response.simulation.synthetic_isolator): the
+    manifest, one CSV per test and ``generator.json`` (the truth, the noise and the seed). One
+    single-sine test per (frequency, amplitude) pair, frequencies outer: a periodic steady
+    state (a raw record with an active ``rig``), its noise (eqs. 19-22) from its own stream
+    spawned from the seed.
+
+    Parameters
+    ----------
+    out : str or path-like
+        The folder to write.
+    params : bwuq.BoucWen or None, default None
+        The parameters the records are simulated with; None: set 1 of the paper.
+    control : {"displacement", "force"}, default "displacement"
+        The prescribed signal of every test.
+    amplitudes : sequence of float, default (2.0, 4.0, 6.0)
+        The amplitudes of the prescribed signal, a test each (at every frequency).
+    frequencies : sequence of float or None, default None
+        The frequencies of the tests; None: one, 1 / (2 pi) (an angular frequency of 1).
+    **kw
+        Passed to synthetic_isolator: ``mass`` (0), ``n_periods`` (8), ``samples_per_period``
+        (256), ``fs``, ``eps`` (the noise level, 0), ``noise`` ("none", "additive" or
+        "multiplicative"), ``seed`` (0), ``name``, ``write_frequency``, ``rig``, ``units``.
+
+    Returns
+    -------
+    pathlib.Path
+        The manifest path (isolator.toml in ``out``).
+
+    Raises
+    ------
+    bwuq.ModelError
+        An unknown control mode.
+
+    See Also
+    --------
+    bwuq.load : Load the folder written.
+    bwuq.BoucWen : The parameters to simulate with.
+
+    Examples
+    --------
+    >>> import json
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import bwuq
+    >>> manifest = bwuq.simulate(Path(tempfile.mkdtemp()) / "iso", amplitudes=(2.0, 4.0), n_periods=3,
+    ...                          eps=0.02, seed=3)
+    >>> manifest.name, sorted(p.name for p in manifest.parent.glob("*.csv"))
+    ('isolator.toml', ['t01.csv', 't02.csv'])
+    >>> truth = json.loads((manifest.parent / "generator.json").read_text())["truth"]
+    >>> truth["n"], truth["alpha"]  # set 1 of the paper
+    (1.5, 1.0)
     """
     from .models.boucwen import SET1
     from .response.simulation import synthetic_isolator
@@ -454,22 +751,62 @@ def compare(exp, models=None, out=None, steps: int | None = None, workers: int =
             refit: bool = False):
     """Rank model classes by how well they predict the tests left out.
 
-    The model classes ``models`` (names; None: every registered one) ranked by held-out
-    prediction on ``exp`` (bwuq.inference.comparison): each identified and sampled (``steps``
-    None: to convergence; ``fast``: ``draws`` draws of the Laplace approximation at its
-    posterior's mode instead), into ``out/<name>/`` (a sample folder) when ``out`` is given;
-    ``viscous``: the viscous term c in each class that has one; ``workers``: the processes
-    evaluating the walkers, or under ``fast`` with ``refit`` refitting the held-out folds; ``refit``: under
-    ``fast``, each fold's posterior from an LM fit to the other tests instead of from the
-    full posterior's Laplace approximation (bwuq.inference.laplace.leave_out). Returns a Comparison.
+    The model classes ranked by held-out prediction on ``exp`` (bwuq.inference.comparison):
+    each identified and sampled, PSIS-LOO over the tests (leave one test out), every test
+    predicted from rest by the posterior given the others.
+
+    Parameters
+    ----------
+    exp : bwuq.Experiment
+        The records, two tests at least (:func:`bwuq.load`).
+    models : list of str or None, default None
+        The classes' names (bwuq.models); None: every registered one.
+    out : str or path-like or None, default None
+        A folder for each class's sample folder, ``out/<name>/``; None: in memory.
+    steps : int or None, default None
+        The steps of each class's chains; None: to convergence.
+    workers : int, default 1
+        The processes evaluating the walkers, or under ``fast`` with ``refit`` refitting the
+        held-out folds.
+    fast : bool, default False
+        ``draws`` draws of the Laplace approximation at each posterior's mode instead of the
+        chains.
+    seed : int, default 0
+        The seed every class's posterior and folds are drawn with.
+    viscous : bool, default False
+        The viscous term c in each class that has one.
+    draws : int, default 400
+        The Laplace draws of each posterior under ``fast``.
+    progress : bool, default True
+        Show progress bars.
+    context : dict or None, default None
+        Settings recorded beside each run's own (as :func:`bwuq.sample`'s).
+    refit : bool, default False
+        Under ``fast``, each fold's posterior from an LM fit to the other tests instead of
+        from the full posterior's Laplace approximation (bwuq.inference.laplace.leave_out).
+
+    Returns
+    -------
+    bwuq.inference.comparison.Comparison
+        The classes ranked by elpd, each one's difference from the top and its se, the
+        stacking weights, the best class and whether the data separate the top two.
+
+    See Also
+    --------
+    bwuq.sample : The posterior of one class.
+    bwuq.inference.comparison.Comparison : The comparison returned.
 
     Examples
     --------
+    >>> import tempfile
+    >>> from pathlib import Path
     >>> import bwuq
-    >>> c = bwuq.compare(bwuq.load(bwuq.simulate(tmp / "iso", eps=0.02, seed=3, n_periods=3), harmonics=5),
-    ...                  models=["boucwen"], fast=True, draws=400, progress=False)  # doctest: +SKIP
-    >>> c.best  # doctest: +SKIP
-    'boucwen'
+    >>> manifest = bwuq.simulate(Path(tempfile.mkdtemp()) / "iso", amplitudes=(2.0, 4.0), n_periods=3,
+    ...                          eps=0.02, seed=3)
+    >>> exp = bwuq.load(manifest, harmonics=5)
+    >>> c = bwuq.compare(exp, models=["boucwen"], fast=True, draws=50, progress=False)
+    >>> c.best, c.fast, c.tests
+    ('boucwen', True, ('t01.csv', 't02.csv'))
     """
     from .inference.comparison import Run, compare as run
     return run(exp, models, out, Run(steps, workers, fast, seed, viscous, draws, progress, refit), context)

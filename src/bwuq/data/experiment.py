@@ -19,6 +19,69 @@ class Experiment:
 
     ``x``/``F``: (M, 2N+1) period-averaged harmonic vectors of displacement and force;
     ``x_var``/``F_var``: their variance (of the mean over periods), zeros if unknown.
+    :func:`bwuq.load` makes it from an isolator's records; an unknown control mode, ``x`` and
+    ``F`` not both 2-D of one shape, or an order N that L cannot carry raise
+    :class:`bwuq.ModelError`.
+
+    Parameters
+    ----------
+    control : {"displacement", "force"}
+        The control mode: the signal the tests prescribe.
+    mass : float
+        The moving mass (0: quasi-static).
+    omega : numpy.ndarray
+        (M,) angular frequency of each test, 2 pi times its frequency.
+    x : numpy.ndarray
+        (M, 2N+1) period-averaged harmonic vectors of the displacement (eqs. 8-9).
+    F : numpy.ndarray
+        (M, 2N+1) period-averaged harmonic vectors of the force.
+    x_var : numpy.ndarray
+        (M, 2N+1) variance of ``x`` (of the mean over periods), zeros if unknown.
+    F_var : numpy.ndarray
+        (M, 2N+1) variance of ``F`` (of the mean over periods), zeros if unknown.
+    amplitude : numpy.ndarray
+        (M,) displacement amplitude of each test (half peak-to-peak of its mean period).
+    force_amplitude : numpy.ndarray
+        (M,) force amplitude of each test.
+    n_periods : numpy.ndarray
+        (M,) int: the periods averaged in each test.
+    L : int, default 256
+        Samples per period of the harmonic layout.
+    files : tuple, default ()
+        Per test: its record file.
+    selection : tuple, default ()
+        Per test: the conditioning (conditioning.TestData.summary).
+    records : tuple, default ()
+        Per test: the raw (t, x, F) as read (the time-domain residual's data).
+    noise_sd : numpy.ndarray or None, default None
+        (M, 2): per-sample noise of (x, F) from period to period, NaN unknown.
+    periodic : numpy.ndarray or None, default None
+        (M,) bool: periodic enough for the harmonic residuals (None: all).
+    drift_velocity : numpy.ndarray or None, default None
+        (M,) slope of the displacement trend removed (None: zeros).
+    units : bwuq.data.units.Units or None, default None
+        The units of the manifest (None: not given).
+    zeros : numpy.ndarray or None, default None
+        (M, 2) sensor zero measured at rest and its se, subtracted (NaN: none).
+    centres : numpy.ndarray or None, default None
+        (M, 2) loop centre beside that zero and its se (conditioning.TestData).
+    off_centre : numpy.ndarray or None, default None
+        (M,) bool: loops centred off the force at rest (TestData.off_centre).
+
+    See Also
+    --------
+    bwuq.load : The Experiment of an isolator's records.
+    bwuq.identify : The LM estimate of a model from an Experiment.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import bwuq
+    >>> folder = Path(tempfile.mkdtemp()) / "iso"
+    >>> exp = bwuq.load(bwuq.simulate(folder, amplitudes=(1.0, 2.0), n_periods=3), harmonics=3)
+    >>> exp.control, exp.M, exp.N, exp.x.shape, exp.L
+    ('displacement', 2, 3, (2, 7), 256)
     """
 
     control: str
@@ -84,7 +147,35 @@ class Experiment:
         )
 
     def subset(self, tests) -> "Experiment":
-        """The experiment restricted to the tests with these indices (in this order)."""
+        """The experiment restricted to the tests with these indices (in this order).
+
+        Every per-test array and tuple is picked alike; the other fields stay as they are.
+
+        Parameters
+        ----------
+        tests : iterable of int
+            The indices of the tests to keep, in the order wanted.
+
+        Returns
+        -------
+        Experiment
+            The experiment of those tests.
+
+        See Also
+        --------
+        Experiment.truncated : The same tests at a lower harmonic order.
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import bwuq
+        >>> folder = Path(tempfile.mkdtemp()) / "iso"
+        >>> exp = bwuq.load(bwuq.simulate(folder, amplitudes=(1.0, 2.0), n_periods=3), harmonics=3)
+        >>> sub = exp.subset([1, 0])
+        >>> [Path(f).name for f in sub.files], bool(sub.amplitude[0] > sub.amplitude[1])
+        (['t02.csv', 't01.csv'], True)
+        """
         idx = np.asarray(list(tests), dtype=int)
         pick = lambda seq: tuple(seq[i] for i in idx) if seq else seq
         arr = lambda a: None if a is None else a[idx]
@@ -110,13 +201,67 @@ class Experiment:
         return self.noise_sd[:, 1 if self.control == "displacement" else 0]
 
     def output(self) -> tuple[np.ndarray, np.ndarray]:
-        """Measured output harmonics and their variances (force, or displacement)."""
+        """Measured output harmonics and their variances (force, or displacement).
+
+        The output is the force under displacement control and the displacement under force
+        control.
+
+        Returns
+        -------
+        values : numpy.ndarray
+            (M, 2N+1) harmonic vectors of the output (``F`` or ``x``).
+        variances : numpy.ndarray
+            (M, 2N+1) their variances (``F_var`` or ``x_var``).
+
+        See Also
+        --------
+        Experiment.output_noise_sd : Per-sample noise of the output signal.
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import bwuq
+        >>> folder = Path(tempfile.mkdtemp()) / "iso"
+        >>> exp = bwuq.load(bwuq.simulate(folder, amplitudes=(1.0, 2.0), n_periods=3), harmonics=3)
+        >>> y, var = exp.output()
+        >>> y is exp.F, var.shape
+        (True, (2, 7))
+        """
         if self.control == "displacement":
             return self.F, self.F_var
         return self.x, self.x_var
 
     def truncated(self, N: int) -> "Experiment":
-        """The same experiment with the harmonic vectors cut to order N <= self.N."""
+        """The same experiment with the harmonic vectors cut to order N <= self.N.
+
+        ``x``, ``F`` and their variances keep the constant term and harmonics 1..N of each
+        part; N > self.N raises :class:`bwuq.ModelError`.
+
+        Parameters
+        ----------
+        N : int
+            The harmonic order wanted, at most ``self.N``.
+
+        Returns
+        -------
+        Experiment
+            The experiment at order N.
+
+        See Also
+        --------
+        Experiment.subset : Some of the tests.
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import bwuq
+        >>> folder = Path(tempfile.mkdtemp()) / "iso"
+        >>> exp = bwuq.load(bwuq.simulate(folder, amplitudes=(1.0, 2.0), n_periods=3), harmonics=3)
+        >>> exp.truncated(2).N, exp.truncated(2).F_var.shape
+        (2, (2, 5))
+        """
         if N > self.N:
             raise ModelError(f"records carry {self.N} harmonics, {N} asked for")
         idx = np.r_[0 : N + 1, self.N + 1 : self.N + 1 + N]

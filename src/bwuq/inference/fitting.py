@@ -49,7 +49,57 @@ class StartResult:
 
 @dataclasses.dataclass(frozen=True)
 class Fit:
-    """Outcome of an identification: the best start, its uncertainty, every start."""
+    """Outcome of an identification: the best start, its uncertainty, every start.
+
+    What :func:`bwuq.identify` returns: the best start's parameters with their standard errors (the weighted
+    least-squares fit's and those under the measured noise) and correlations, every start's outcome, the settings
+    and the lack of fit. ``print(fit)`` is its report (:meth:`fit_report`); :meth:`to_json` and :meth:`from_json`
+    write it as an identify JSON and read it back.
+
+    Parameters
+    ----------
+    params : Params
+        The best start's parameters (Bouc-Wen's: a BoucWen).
+    standard_errors : dict
+        {name: standard error} of the weighted least-squares fit (see :attr:`stderr`).
+    correlation_matrix : numpy.ndarray
+        The correlation matrix in the order of ``names``; :attr:`correlation` is the labelled one.
+    names : tuple of str
+        The names of the identified parameters, in the order of the parameter vector.
+    cost : float
+        The best start's cost, half the residual's sum of squares.
+    converged : bool
+        Whether the best start converged.
+    starts : tuple of StartResult
+        Every start's outcome: its start, parameters, cost, status, message and evaluations.
+    settings : dict
+        How the fit was made: model, residual, weights, formula, substeps, force offsets and so on.
+    adequacy : dict, optional
+        The lack of fit and NRMSE (bwuq.inference.adequacy.fit_adequacy); empty by default.
+    noise_errors : dict, optional
+        {name: standard error} under the measured noise, the posterior's noise model (see
+        :attr:`noise_stderr`); empty by default.
+    error_model : str, default ""
+        How ``noise_errors`` were made: the residual, the noise model, delta and any fallbacks.
+
+    See Also
+    --------
+    bwuq.identify : Identify a model's parameters by Levenberg-Marquardt (returns a Fit).
+    bwuq.sample : Sample the posterior, started around a Fit.
+    Fit.fit_report : The fit's report as text.
+
+    Examples
+    --------
+    >>> import bwuq
+    >>> from bwuq.models.boucwen import SET1
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+    >>> fit = bwuq.identify(exp)
+    >>> fit.names, fit.converged, type(fit.params).__name__, round(float(fit.params.n), 1)
+    (('b', 'alpha', 'beta', 'gamma', 'n'), True, 'BoucWen', 1.5)
+    >>> repr(fit).startswith("<Fit b=")
+    True
+    """
 
     params: Params  # Bouc-Wen's: a BoucWen
     standard_errors: dict
@@ -77,23 +127,121 @@ class Fit:
         return fit_html(self)
 
     def fit_report(self, name: str = "", truth: dict | None = None) -> str:
-        """Every start, each parameter as value +/- standard error (relative), correlations, lack of fit."""
+        """Every start, each parameter as value +/- standard error (relative), correlations, lack of fit.
+
+        The text ``print(fit)`` shows (bwuq.reports.fitreport.fit_report): every start's outcome, then each
+        parameter's estimate, standard error and relative error (and under the measured noise, where kept), the
+        correlations above 0.1, the force offsets, the standard errors' models and the lack of fit.
+
+        Parameters
+        ----------
+        name : str, default ""
+            A title put on the report's first line; none when empty.
+        truth : dict or None, default None
+            {name: true value} shown beside each estimate (a synthetic record's truth); none when None.
+
+        Returns
+        -------
+        str
+            The report, as lines of text.
+
+        See Also
+        --------
+        bwuq.identify : Identify a model's parameters (the Fit reported).
+        bwuq.report : Write the report of a fit and its posterior to files.
+
+        Examples
+        --------
+        >>> import bwuq
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+        >>> fit = bwuq.identify(exp)
+        >>> lines = fit.fit_report("set 1", truth={k: getattr(SET1, k) for k in fit.names}).splitlines()
+        >>> lines[0], lines[1].split()[:3]
+        ('set 1', ['start', 'stage', 'b'])
+        >>> any(line.startswith("correlations above 0.1") for line in lines), str(fit) == fit.fit_report()
+        (True, True)
+        """
         from ..reports.fitreport import fit_report
         return fit_report(self, name, truth)
 
     @property
     def stderr(self) -> dict:
-        """{name: standard error} of the identified parameters (the weighted LS fit's)."""
+        """{name: standard error} of the identified parameters (the weighted LS fit's).
+
+        From the covariance s^2 (J^T J)^-1 of the weighted least-squares fit (s^2 = r.r / (m - k), the misfit
+        pooled over every entry), as floats in the order of :attr:`names`; :attr:`noise_stderr` holds those
+        under the measured noise.
+
+        See Also
+        --------
+        Fit.noise_stderr : Standard errors under the measured noise.
+        Fit.correlations : The correlation matrix, labelled.
+
+        Examples
+        --------
+        >>> import bwuq
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+        >>> fit = bwuq.identify(exp)
+        >>> se = fit.stderr
+        >>> list(se) == list(fit.names), all(0 < se[k] < 0.1 * abs(getattr(fit.params, k)) for k in se)
+        (True, True)
+        """
         return {k: float(self.standard_errors[k]) for k in self.names}
 
     @property
     def test_offsets(self) -> dict:
-        """{test index: F0_j} of the tests with a force offset of their own (bwuq.data.offsets); {} for none."""
+        """{test index: F0_j} of the tests with a force offset of their own (bwuq.data.offsets); {} for none.
+
+        A nuisance fitted beside the parameters (predictions do not carry it), read from
+        ``settings["offsets"]``; :attr:`test_offset_errors` holds their standard errors.
+
+        See Also
+        --------
+        Fit.test_offset_errors : The standard errors of these offsets.
+        bwuq.identify : Its ``offset`` chooses which tests have an offset of their own.
+
+        Examples
+        --------
+        >>> import bwuq
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+        >>> fit = bwuq.identify(exp)
+        >>> sorted(fit.test_offsets)  # no rest segment in either test: an offset of its own each
+        [0, 1]
+        >>> all(abs(v) < 0.01 for v in fit.test_offsets.values())
+        True
+        """
         return fitted_offsets(self.settings)
 
     @property
     def test_offset_errors(self) -> dict:
-        """{test index: standard error of F0_j} (the weighted fit's, as :attr:`stderr`)."""
+        """{test index: standard error of F0_j} (the weighted fit's, as :attr:`stderr`).
+
+        The standard errors of the offsets in :attr:`test_offsets`, keyed alike; NaN where none could be
+        estimated, {} for a fit without per-test offsets.
+
+        See Also
+        --------
+        Fit.test_offsets : The per-test force offsets themselves.
+        Fit.stderr : The parameters' standard errors.
+
+        Examples
+        --------
+        >>> import bwuq
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+        >>> fit = bwuq.identify(exp)
+        >>> sorted(fit.test_offset_errors) == sorted(fit.test_offsets)
+        True
+        >>> all(0 < v < 0.01 for v in fit.test_offset_errors.values())
+        True
+        """
         fitted = (self.settings.get("offsets") or {}).get("fitted") or {}
         return {int(v["test"]): float("nan") if v.get("se") is None else float(v["se"]) for v in fitted.values()}
 
@@ -102,19 +250,79 @@ class Fit:
         """Standard errors under the measured noise.
 
         {name: standard error under the measured noise} (empty for a Fit read from an
-        identify JSON written before they were kept).
+        identify JSON written before they were kept). How they were made is :attr:`error_model`.
+
+        See Also
+        --------
+        Fit.stderr : The weighted least-squares fit's standard errors.
+        bwuq.sample : The posterior, whose noise model these standard errors share.
+
+        Examples
+        --------
+        >>> import bwuq
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+        >>> fit = bwuq.identify(exp)
+        >>> list(fit.noise_stderr) == list(fit.names), fit.error_model.split()[:2]
+        (True, ['output', 'residual'])
         """
         return {k: float(self.noise_errors[k]) for k in self.names if k in self.noise_errors}
 
     @property
     def correlation(self):
-        """The correlation matrix, labelled (a pandas DataFrame: ``fit.correlation.loc["beta", "gamma"]``)."""
+        """The correlation matrix, labelled (a pandas DataFrame: ``fit.correlation.loc["beta", "gamma"]``).
+
+        :attr:`correlation_matrix` as floats, its rows and columns named by :attr:`names`;
+        :meth:`correlations` is the same as a dict of dicts.
+
+        See Also
+        --------
+        Fit.correlations : The same matrix as {name: {name: value}}.
+        Fit.stderr : The parameters' standard errors.
+
+        Examples
+        --------
+        >>> import bwuq
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+        >>> fit = bwuq.identify(exp)
+        >>> c = fit.correlation
+        >>> c.shape, list(c.columns) == list(fit.names), bool(c.loc["beta", "gamma"] < -0.5)
+        ((5, 5), True, True)
+        """
         import pandas as pd
         return pd.DataFrame(np.asarray(self.correlation_matrix, dtype=float), index=list(self.names),
                             columns=list(self.names))
 
     def correlations(self) -> dict:
-        """The correlation matrix, labelled: {name: {name: value}}."""
+        """The correlation matrix, labelled: {name: {name: value}}.
+
+        :attr:`correlation_matrix` as a dict of dicts of floats keyed by :attr:`names`, ready
+        for JSON; :attr:`correlation` is the same as a pandas DataFrame.
+
+        Returns
+        -------
+        dict
+            {name: {name: correlation}}, 1 on the diagonal.
+
+        See Also
+        --------
+        Fit.correlation : The same matrix as a pandas DataFrame.
+        Fit.stderr : The parameters' standard errors.
+
+        Examples
+        --------
+        >>> import bwuq
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+        >>> fit = bwuq.identify(exp)
+        >>> c = fit.correlations()
+        >>> list(c) == list(fit.names), round(c["n"]["n"], 6), bool(np.isclose(c["beta"]["gamma"], c["gamma"]["beta"]))
+        (True, 1.0, True)
+        """
         c = np.asarray(self.correlation_matrix, dtype=float)
         return {a: {b: float(c[i, j]) for j, b in enumerate(self.names)} for i, a in enumerate(self.names)}
 
@@ -124,6 +332,33 @@ class Fit:
 
         The Fit of :meth:`to_json` (a ``bwuq identify --json`` file, read); a JSON without
         ``"model"`` is Bouc-Wen's, one naming an unknown model a RecordError.
+
+        Parameters
+        ----------
+        data : dict
+            The identify JSON, read (as :meth:`to_json` returns it); a null value is read as NaN.
+
+        Returns
+        -------
+        Fit
+            The fit, its starts' messages empty.
+
+        See Also
+        --------
+        bwuq.identify : Identify a model's parameters (the Fit written).
+        bwuq.Posterior.fit_json : The identify JSON of a posterior's fit.
+
+        Examples
+        --------
+        >>> import json
+        >>> import bwuq
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.simulation import sine_experiment
+        >>> exp = sine_experiment(SET1, "displacement", [(2.0, 1.0), (4.0, 1.0)], N=3, L=128, eps=0.01)
+        >>> fit = bwuq.identify(exp)
+        >>> again = Fit.from_json(json.loads(json.dumps(fit.to_json())))
+        >>> again.params == fit.params, again.names == fit.names, again.model
+        (True, True, 'boucwen')
         """
         from ..models import get, named_in
         model = named_in(data, "the identify JSON")
@@ -147,7 +382,23 @@ class Fit:
 
     @property
     def model(self) -> str:
-        """The model class's name (bwuq.models) the fit was made with."""
+        """The model class's name (bwuq.models) the fit was made with.
+
+        Read from ``settings["model"]``; a fit whose settings name none is Bouc-Wen's (``"boucwen"``).
+
+        See Also
+        --------
+        bwuq.identify : Its ``model`` chooses the class.
+        bwuq.compare : Rank model classes by held-out prediction.
+
+        Examples
+        --------
+        >>> from bwuq.models.boucwen import SET1
+        >>> Fit(SET1, {}, np.eye(0), (), 0.0, True, (), {}).model
+        'boucwen'
+        >>> Fit(SET1, {}, np.eye(0), (), 0.0, True, (), {"model": "spencer"}).model
+        'spencer'
+        """
         from ..models import DEFAULT
         return str(self.settings.get("model", DEFAULT))
 
@@ -1003,7 +1254,33 @@ def _class_coordinates(spec, formula, viscous, offset, fixed, offsets):
 
 
 class IdentificationError(ModelError):
-    """Every start failed or ran away; ``starts`` holds their outcomes."""
+    """Every start failed or ran away; ``starts`` holds their outcomes.
+
+    Raised by :func:`bwuq.identify` where no start gave a usable fit; its message lists each start's
+    status and what to check. It is a ModelError, so a BwuqError too.
+
+    Parameters
+    ----------
+    message : str
+        What went wrong, in words (``str()`` of the error).
+    starts : sequence of StartResult
+        Every start's outcome; kept as ``self.starts``.
+
+    See Also
+    --------
+    bwuq.identify : Identify a model's parameters (raises this).
+    bwuq.ModelError : The base class: settings that define no valid model or identification.
+
+    Examples
+    --------
+    >>> import bwuq
+    >>> failed = StartResult({"index": 0, "stage": "output"}, None, np.inf, "failed", "no steady state", 0)
+    >>> try:
+    ...     raise IdentificationError("no start converged (1 tried)", (failed,))
+    ... except bwuq.ModelError as e:
+    ...     print(e, [s.status for s in e.starts])
+    no start converged (1 tried) ['failed']
+    """
 
     def __init__(self, message, starts):
         super().__init__(message)

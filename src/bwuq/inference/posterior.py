@@ -36,7 +36,36 @@ class PriorError(ModelError):
 
 @dataclasses.dataclass(frozen=True)
 class Prior:
-    """``uniform(lo, hi)``, ``normal(mu, sd)`` or ``lognormal(mu, sd)`` (of log x)."""
+    """``uniform(lo, hi)``, ``normal(mu, sd)`` or ``lognormal(mu, sd)`` (of log x).
+
+    A prior of one sampled parameter, as ``bwuq.sample`` takes them; ``str()`` writes it as
+    :func:`parse_prior` reads it. Unusable arguments raise ``PriorError`` (a
+    :class:`bwuq.ModelError`).
+
+    Parameters
+    ----------
+    kind : {"uniform", "normal", "lognormal"}
+        The distribution.
+    a : float
+        Its lower bound (uniform) or mean mu (normal; of log x, lognormal); finite.
+    b : float
+        Its upper bound, > a (uniform), or standard deviation sd, > 0 (normal; of log x, lognormal); finite.
+
+    See Also
+    --------
+    parse_prior : The Prior of a text such as ``"uniform(0, 10)"``.
+    bwuq.sample : The posterior, with these priors.
+
+    Examples
+    --------
+    >>> import math
+    >>> import bwuq
+    >>> pr = bwuq.Prior("uniform", 0.0, 10.0)
+    >>> str(pr), pr.logpdf(5.0) == -math.log(10.0), pr.logpdf(11.0)
+    ('uniform(0, 10)', True, -inf)
+    >>> bwuq.Prior("lognormal", 0.0, 1.0).logpdf(-1.0)  # no mass at x <= 0
+    -inf
+    """
 
     kind: str
     a: float
@@ -68,7 +97,31 @@ class Prior:
     def clip(self, x: float) -> float:
         """Move values inside the prior's support.
 
-        x moved inside the support (for starting walkers).
+        x moved inside the support (for starting walkers): a uniform prior's by 1e-6 of its
+        width inside the bounds, a lognormal's to at least 1e-12; a normal's is unchanged.
+
+        Parameters
+        ----------
+        x : float
+            The value.
+
+        Returns
+        -------
+        float
+            The value inside the support.
+
+        See Also
+        --------
+        Prior.logpdf : The log-density, -inf outside the support.
+
+        Examples
+        --------
+        >>> from bwuq.inference.posterior import Prior
+        >>> pr = Prior("uniform", 0.0, 1.0)
+        >>> pr.clip(-0.2), pr.clip(2.0), pr.clip(0.5)
+        (1e-06, 0.999999, 0.5)
+        >>> Prior("lognormal", 0.0, 1.0).clip(-1.0), Prior("normal", 0.0, 1.0).clip(-1.0)
+        (1e-12, -1.0)
         """
         if self.kind == "uniform":
             w = self.b - self.a

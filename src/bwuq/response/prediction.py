@@ -218,7 +218,47 @@ class Prediction:
 
     A predicted response along a record: ``t``, the prescribed signal, the prediction
     (LM, or the median over draws), the 90 % band (from a posterior), and the measured
-    output when the record has one.
+    output when the record has one. :func:`bwuq.predict` makes it.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (n,) times of the record's samples.
+    prescribed : numpy.ndarray
+        (n,) the prescribed signal (displacement, or force under force control), less its zero.
+    predicted : numpy.ndarray
+        (n,) the predicted output: the LM estimate's, or the median over the draws.
+    lower : numpy.ndarray or None
+        (n,) lower end of the 90 % predictive band (None: no posterior).
+    upper : numpy.ndarray or None
+        (n,) upper end of that band (None: no posterior).
+    measured : numpy.ndarray or None
+        (n,) the record's measured output, less its zero (None: not in the record).
+    control : {"displacement", "force"}
+        The control mode: displacement control predicts the force, force control the displacement.
+    draws : int
+        The parameter rows (draws) simulated.
+    failed : int
+        The draws whose simulation failed.
+    zero : RecordZero, default None
+        The zeros subtracted from the record's force and displacement (:func:`record_zero`).
+
+    See Also
+    --------
+    bwuq.predict : The Prediction from a Fit, a Posterior or their files.
+    predict : The Prediction from a prediction Source.
+
+    Examples
+    --------
+    >>> import math
+    >>> import numpy as np
+    >>> from bwuq.models.boucwen import SET1
+    >>> from bwuq.response.prediction import Source, predict
+    >>> src = Source("set 1", "identify", SET1.to_array()[None, :], None, math.nan, "displacement", 0.0, {})
+    >>> t = np.arange(200) * 0.05
+    >>> pred = predict(src, t, 2.0 * np.sin(t), zero=None)
+    >>> pred.predicted.shape, pred.draws, pred.lower is None, pred.output_name
+    ((200,), 1, True, 'force')
     """
 
     t: np.ndarray
@@ -234,7 +274,29 @@ class Prediction:
 
     @property
     def zero_note(self) -> str:
-        """How the record's zeros were set, in words (the CSV's first line)."""
+        """How the record's zeros were set, in words (the CSV's first line).
+
+        The note of the :class:`RecordZero` subtracted, or "no sensor zero applied" when none was.
+
+        See Also
+        --------
+        record_zero : The zeros of a new record.
+        Prediction.to_csv : Write the prediction's columns as CSV.
+
+        Examples
+        --------
+        >>> import math
+        >>> import numpy as np
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.prediction import Source, predict
+        >>> src = Source("set 1", "identify", SET1.to_array()[None, :], None, math.nan, "displacement", 0.0, {})
+        >>> t = np.arange(200) * 0.05
+        >>> x = 2.0 * np.sin(t)
+        >>> predict(src, t, x, measured=np.zeros(200), zero=0.25).zero_note
+        "sensor zero 0.25 given, subtracted from the record's force"
+        >>> predict(src, t, x, measured=np.zeros(200), zero=None).zero_note
+        'no sensor zero applied'
+        """
         return "no sensor zero applied" if self.zero is None else self.zero.note
 
     @property
@@ -248,14 +310,55 @@ class Prediction:
     def nrmse(self) -> float:
         """Normalised root-mean-square error of the prediction.
 
-        rms(predicted - measured) / std(measured).
+        rms(predicted - measured) / std(measured), NaN when the record has no measured output.
+
+        Returns
+        -------
+        float
+            The NRMSE.
+
+        See Also
+        --------
+        Prediction.coverage : The fraction of the measured samples inside the band.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from bwuq.response.prediction import Prediction
+        >>> t, measured = np.arange(4.0), np.array([1.0, -1.0, 1.0, -1.0])
+        >>> Prediction(t, t, measured + 0.5, None, None, measured, "displacement", 1, 0).nrmse()
+        0.5
+        >>> Prediction(t, t, measured, None, None, None, "displacement", 1, 0).nrmse()
+        nan
         """
         if self.measured is None:
             return math.nan
         return float(np.sqrt(np.mean((self.predicted - self.measured) ** 2)) / np.std(self.measured))
 
     def coverage(self) -> float:
-        """The fraction of the measured samples inside the band."""
+        """The fraction of the measured samples inside the band.
+
+        A sample is inside when lower <= measured <= upper; NaN without a band (no posterior) or
+        without a measured output.
+
+        Returns
+        -------
+        float
+            The fraction, in [0, 1].
+
+        See Also
+        --------
+        Prediction.nrmse : Normalised root-mean-square error of the prediction.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from bwuq.response.prediction import Prediction
+        >>> t, measured = np.arange(4.0), np.array([0.0, 0.5, 2.0, -0.5])
+        >>> pred = Prediction(t, t, np.zeros(4), -np.ones(4), np.ones(4), measured, "displacement", 20, 0)
+        >>> pred.coverage()  # 2.0 lies above the band
+        0.75
+        """
         if self.measured is None or self.lower is None:
             return math.nan
         return float(np.mean((self.measured >= self.lower) & (self.measured <= self.upper)))
@@ -273,7 +376,37 @@ class Prediction:
         """Write the prediction's columns as CSV.
 
         The columns as CSV, after a comment line on the force sensor's zero (bwuq's record
-        reader skips it).
+        reader skips it). The file is written whole or not at all; a failure raises
+        :class:`bwuq.RecordError`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The CSV file to write (its folder is made if missing).
+
+        Returns
+        -------
+        pathlib.Path
+            The file written.
+
+        See Also
+        --------
+        Prediction.plot : The prediction and its loop as a figure.
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import math
+        >>> import numpy as np
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.prediction import Source, predict
+        >>> src = Source("set 1", "identify", SET1.to_array()[None, :], None, math.nan, "displacement", 0.0, {})
+        >>> t = np.arange(200) * 0.05
+        >>> pred = predict(src, t, 2.0 * np.sin(t), zero=None)
+        >>> out = pred.to_csv(Path(tempfile.mkdtemp()) / "pred.csv")
+        >>> out.read_text().splitlines()[:2]
+        ['# no sensor zero applied (no force in the record)', 'time,displacement,force_predicted']
         """
         from ..data.records import write_atomic
         cols = self.columns()
@@ -283,7 +416,44 @@ class Prediction:
                                                        comments=""))
 
     def plot(self, title: str = "", units: dict | None = None):
-        """The prediction and band over time above, the loop (output against input) below."""
+        """The prediction and band over time above, the loop (output against input) below.
+
+        The measured output is drawn where the record has one, and the title is followed by the
+        NRMSE and the band's coverage where they are known.
+
+        Parameters
+        ----------
+        title : str, default ""
+            The title, before the scores.
+        units : dict or None, default None
+            Units by signal name ("time", "displacement", "force"); a name without one is
+            labelled "units not given".
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure, two axes.
+
+        See Also
+        --------
+        Prediction.to_csv : Write the prediction's columns as CSV.
+
+        Examples
+        --------
+        >>> import matplotlib
+        >>> matplotlib.use("Agg")
+        >>> import matplotlib.pyplot as plt
+        >>> import math
+        >>> import numpy as np
+        >>> from bwuq.models.boucwen import SET1
+        >>> from bwuq.response.prediction import Source, predict
+        >>> src = Source("set 1", "identify", SET1.to_array()[None, :], None, math.nan, "displacement", 0.0, {})
+        >>> t = np.arange(200) * 0.05
+        >>> fig = predict(src, t, 2.0 * np.sin(t), zero=None).plot("set 1", units={"time": "s"})
+        >>> type(fig).__name__, len(fig.axes)
+        ('Figure', 2)
+        >>> plt.close(fig)
+        """
         import matplotlib.pyplot as plt
         units = units or {}
         lab = lambda name: f"{name} ({units[name]})" if name in units else f"{name} (units not given)"
