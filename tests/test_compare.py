@@ -98,7 +98,8 @@ def test_the_exact_fold_density_is_the_posteriors_own_log_likelihood(rig):
     """fold_elpd at the full posterior's own draws equals the mean of exp(test j's summed
     log_likelihood) over them: the single-test likelihood is the one the posterior stores.
     So does test j's column of the log-posterior's terms (which --fast's folds read instead
-    of simulating test j again, where its noise is not sampled)."""
+    of simulating test j again, where its noise is not sampled, and which they read from the
+    stored group for the posterior's own draws, pooled with theirs)."""
     from bwuq.inference.comparison import stored_laplace
     from bwuq.pipeline import log_posterior
     _, exp = rig

@@ -51,7 +51,7 @@ K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
 PREDICT_DRAWS = 40  # draws per held-out prediction from rest
 ALL_DRAWS = 10 ** 9  # posterior_source's draws for every stored draw, in their stored order
-FOLD_POOL = 2  # --fast: the folds' Laplace draws, pooled, number this many times Run.draws in all
+FOLD_POOL = 1  # --fast: the folds' Laplace draws, pooled with the posterior's own, number this many times Run.draws
 SHARE_PROBE = 2000  # draws of a fold's approximation that measure its share inside the priors (no simulation)
 
 
@@ -102,9 +102,13 @@ def _laplace_densities(dt):
     if stored is None:
         return None
     approx, names = stored
+    return np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1), approx.logpdf(_stored_thetas(dt, names))
+
+
+def _stored_thetas(dt, names) -> np.ndarray:
+    """The posterior's draws (flattened as the log-likelihood is) in the coordinates ``names``."""
     post = dt["posterior"].to_dataset()
-    theta = np.stack([np.asarray(post[n]).reshape(-1) for n in names], axis=1)
-    return np.asarray(dt["sample_stats"].to_dataset()["lp"]).reshape(-1), approx.logpdf(theta)
+    return np.stack([np.asarray(post[n]).reshape(-1) for n in names], axis=1)
 
 
 def stored_laplace(dt):
@@ -293,6 +297,35 @@ class Comparison:
 
     The classes ranked by elpd, with each one's difference from the top (and its se), the
     stacking weights, the best class and whether the data separate the top two.
+
+    Parameters
+    ----------
+    classes : tuple of ClassResult
+        Each compared class's result, the best elpd first.
+    d_elpd, dse : tuple of float
+        Each class's elpd less the top one's (0 for the top), and the se of that difference.
+    weights : tuple of float
+        The stacking weights (``az.compare``'s).
+    best : str
+        The class the comparison names: the top elpd, or the simpler of the top two where
+        they are within SEPARATION dse.
+    separated : bool
+        Whether the top two are more than SEPARATION dse apart.
+    fast : bool
+        Whether the posteriors are Laplace approximations (``--fast``), not chains.
+    tests : tuple of str
+        The tests' names, in the order of each class's ``elpd_i``.
+    seed : int
+        The seed every class's posterior and folds were drawn with.
+    seconds : float
+        The comparison's wall time.
+    failed : dict, default {}
+        {class: why it could not be compared}, for the classes left out of the ranking.
+
+    See Also
+    --------
+    bwuq.compare : Makes it.
+    ClassResult : One class's figures.
 
     Examples
     --------
@@ -585,8 +618,9 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     The folds share their draws (multiple importance sampling): each approximation gives
     ``run.draws * min(FOLD_POOL, folds) / folds`` draws (PREDICT_DRAWS at least; a lone fold
     ``run.draws``), each draw is simulated once on every test, and every fold weights all of
-    them by their importance ratios to its posterior, p_-j / q_mix, with q_mix the mixture of
-    the folds' approximations that the draws are of (:func:`pooled_log_density`; the balance
+    them and the full posterior's own draws (simulated already: their stored log-likelihood)
+    by their importance ratios to its posterior, p_-j / q_mix, with q_mix the mixture of the
+    approximations that the draws are of (:func:`pooled_log_density`; the balance
     heuristic: never worse than a fold's own draws alone, and as good as the whole pool
     where the folds' approximations overlap, as they do when one test moves the mode by a
     fraction of the posterior's spread). The elpd is the weighted mean of test j's likelihood:
@@ -614,9 +648,11 @@ def _laplace_folds(exp, fit, post, todo, run: Run, src, pool=None) -> dict:
     drawn = {j: d for j, d in drawn.items() if d[0].shape[0] >= each // 4}  # too few inside the priors: refitted
     if not drawn:
         return {}
-    thetas = np.vstack([d[0] for d in drawn.values()])
-    terms = np.vstack([d[1] for d in drawn.values()])
-    log_q = pooled_log_density(thetas, [(folds[j], d[0].shape[0], d[2]) for j, d in drawn.items()])
+    full = _posterior_draws(post.datatree, logpost, stored, run.seed)  # after the folds' own: their slices stay
+    thetas = np.vstack([d[0] for d in drawn.values()] + [full[0]])
+    terms = np.vstack([d[1] for d in drawn.values()] + [full[1]])
+    log_q = pooled_log_density(thetas, [(folds[j], d[0].shape[0], d[2]) for j, d in drawn.items()]
+                               + [(stored[0], full[0].shape[0], full[2])])
     params, delta = _draw_parameters(logpost, thetas)
     sampled = set(logpost.unknown.tolist())  # tests whose noise scale is sampled: fold_elpd holds it at the LM's
     jobs, elpd, ks, heads, start = {}, {}, {}, {}, 0
@@ -674,9 +710,26 @@ def _fold_draws(exp, fit, fold, j: int, n: int, seed: int, logpost=None):
     logpost = log_posterior(exp, fit, "output", True, None) if logpost is None else logpost
     rng = np.random.default_rng([seed, 11, j])
     thetas, _ = draw_inside(fold, n, rng, logpost.log_priors)
-    probe = fold.draw(SHARE_PROBE, rng)
-    share = max(float(np.mean(np.isfinite(logpost.log_priors(probe)))), 1.0 / SHARE_PROBE)
-    return thetas, logpost.test_terms(thetas), share
+    return thetas, logpost.test_terms(thetas), _share(fold, logpost, rng)
+
+
+def _posterior_draws(dt, logpost, stored, seed: int):
+    """The posterior's own draws (of its Laplace approximation ``stored``: the approximation
+    and its coordinates' names) as :func:`_fold_draws` gives a fold's: (thetas, their
+    :meth:`~bwuq.inference.posterior.LogPosterior.test_terms` from the stored log-likelihood,
+    with no simulation, the approximation's share inside the priors)."""
+    approx, names = stored
+    thetas = _stored_thetas(dt, names)
+    ll = loglik_per_test(dt).reshape(thetas.shape[0], -1)
+    return thetas, np.column_stack([logpost.log_priors(thetas), ll]), _share(approx, logpost,
+                                                                               np.random.default_rng([seed, 13]))
+
+
+def _share(approx, logpost, rng) -> float:
+    """The share of the approximation ``approx``'s draws inside the priors' support (SHARE_PROBE
+    draws, no simulation; 1 / SHARE_PROBE at least)."""
+    probe = approx.draw(SHARE_PROBE, rng)
+    return max(float(np.mean(np.isfinite(logpost.log_priors(probe)))), 1.0 / SHARE_PROBE)
 
 
 def _folds(exp, todo, name: str, run: Run, fit, pool=None) -> dict:
