@@ -134,6 +134,25 @@ def test_the_weighting_example_ran_in_the_build(site):
     assert set(rows) == {"unit", "amplitude"} and rows["unit"] < rows["amplitude"]
 
 
+def test_the_noise_example_ran_in_the_build(site):
+    """The noise study in miniature (set 1 at eps = 0.5, 2 and 5 %, a few replicates each):
+    its table and its figure, executed; every parameter's mean standard error grows with the
+    noise level, and at every level nearly all the estimates lie within 3 SE of the truth."""
+    page = (site / "examples" / "noise.html").read_text(encoding="utf-8")
+    assert "Traceback" not in page and re.search(r'<img[^>]+src="[^"]+\.png"', page)
+    td, skip = r"<td[^>]*>([^<]*)</td>\s*", r"<td[^>]*>[^<]*</td>\s*"  # a cell read, a cell passed over
+    se = {}  # {parameter: [(eps, mean SE in % of the truth) at each level, in the table's order]}
+    for eps, name, mean_se in re.findall(r"<tr[^>]*>\s*" + td + td + 3 * skip + td, page):
+        if name in ("b", "alpha", "beta", "gamma", "n"):
+            se.setdefault(name, []).append((float(eps), float(mean_se)))
+    assert len(se) == 5 and all(len(v) == 3 for v in se.values()), se
+    for name, v in se.items():
+        assert [e for e, _ in v] == sorted(e for e, _ in v) and v[0][1] < v[1][1] < v[2][1], (name, v)
+    pooled = r"<td[^>]*>all</td>\s*" + 6 * skip + r"<td[^>]*>(\d+)/(\d+)</td>"  # a level's |z| <= 3: k of m
+    within3 = [(int(k), int(m)) for k, m in re.findall(pooled, page)]
+    assert len(within3) == 3 and all(k >= 0.9 * m for k, m in within3), within3
+
+
 def test_site_internal_links_resolve(site):
     pages = {p.resolve(): _parsed(p) for p in site.rglob("*.html")
              if p.relative_to(site).parts[0] != "_static"}  # _static: the theme's own templates
