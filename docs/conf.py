@@ -28,6 +28,10 @@ source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb", ".rst": "restructuredtex
 # the example notebooks run at build time; a notebook that has not changed is read from the
 # cache (jupyter-cache, in docs/_build/.jupyter_cache): a rebuild with no change does not run it
 nb_execution_mode = "cache"
+# the MR damper example reads ../shared/data/mr-damper (kept out of the repository): without
+# the records the page is built unexecuted, its code and prose alone
+MR_DAMPER = ROOT.parent / "shared" / "data" / "mr-damper"
+nb_execution_excludepatterns = [] if (MR_DAMPER / "isolator.toml").exists() else ["examples/mr-damper.ipynb"]
 nb_execution_cache_path = str(DOCS / "_build" / ".jupyter_cache")
 nb_execution_timeout = 600
 nb_execution_raise_on_error = True

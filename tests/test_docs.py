@@ -153,6 +153,25 @@ def test_the_noise_example_ran_in_the_build(site):
     assert len(within3) == 3 and all(k >= 0.9 * m for k, m in within3), within3
 
 
+MR_DAMPER = ROOT.parent / "shared" / "data" / "mr-damper"
+
+
+@pytest.mark.skipif(not (MR_DAMPER / "isolator.toml").exists(),
+                    reason=f"MR damper records not found at {MR_DAMPER} (../shared is absent): the page is built "
+                           "unexecuted")
+def test_the_mr_damper_example_ran_in_the_build(site):
+    """The real MR damper's raw records to a report and a held-out record (ensaio_A_10, which
+    neither fit saw) predicted from rest: its figure rendered, the report written, and the
+    measured verdict of issue 20 on it: Spencer's class predicts the record at under half the
+    symmetric Bouc-Wen model's NRMSE, its 90 % band holding 80-97 % of the measured samples."""
+    page = (site / "examples" / "mr-damper.html").read_text(encoding="utf-8")
+    assert "Traceback" not in page and re.search(r'<img[^>]+src="[^"]+\.png"', page)
+    assert "report.html report.md" in page
+    nrmse = {m: float(v) for m, v in re.findall(r"(boucwen|spencer): NRMSE ([0-9.]+) from rest", page)}
+    holds = re.search(r"spencer: NRMSE [0-9.]+ from rest, 90 % band holds (\d+) % of the samples", page)
+    assert set(nrmse) == {"boucwen", "spencer"} and nrmse["spencer"] < 0.5 * nrmse["boucwen"], nrmse
+    assert holds and 80 <= int(holds[1]) <= 97, holds
+
 def test_site_internal_links_resolve(site):
     pages = {p.resolve(): _parsed(p) for p in site.rglob("*.html")
              if p.relative_to(site).parts[0] != "_static"}  # _static: the theme's own templates
