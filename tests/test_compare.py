@@ -238,12 +238,15 @@ def test_each_class_folder_is_a_predict_source(compared, rig, tmp_path, capsys):
 
 def test_each_class_folder_is_a_report_source(compared, capsys):
     """bwuq report on a class folder of compare (its manifest read from the run's summary):
-    the report names the class and says its posterior is the Laplace approximation's."""
+    the report names the class and says its posterior is the Laplace approximation's (its
+    first lines too: no chain's steps and walkers)."""
     _, out = compared
     assert main(["report", "--out", str(out / "boucwen"), "--draws", "20"]) == 0
     html = (out / "boucwen" / "report.html").read_text()
     md = (out / "boucwen" / "report.md").read_text()
     assert "bouc-wen" in md.lower() and "approximate:" in md and "approximate:" in html
+    head = md.split("\n|")[0]  # the lines above the parameter table
+    assert "Posterior: draws of its Laplace approximation at the mode" in head and "walkers" not in head
 
 
 @pytest.mark.parametrize("models_arg, message", [

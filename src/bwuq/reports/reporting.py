@@ -500,9 +500,12 @@ def _head(f) -> list:
              else "units not given (add a [units] table to the manifest)")
     d = f.summary["diagnostics"]
     form = f"formula {st.get('formula', 1)}" if f.spec.name == DEFAULT else f"the {f.spec.title} model class"
+    how = ("Posterior: draws of its Laplace approximation at the mode (a first look, not the chains)"
+           if st.get("approximation") == "laplace" else
+           f"Posterior of {d.get('steps')} steps x {d.get('walkers')} walkers")
     B = [("h1", f"{f.spec.title} identification: {f.manifest.name}"),
-         ("p", f"{exp.M} tests, {exp.control} control, mass {exp.mass:g}; {units}. Posterior of {d.get('steps')} "
-               f"steps x {d.get('walkers')} walkers on the {st.get('residual')} residual (N = {exp.N} harmonics, "
+         ("p", f"{exp.M} tests, {exp.control} control, mass {exp.mass:g}; {units}. {how} "
+               f"on the {st.get('residual')} residual (N = {exp.N} harmonics, "
                f"{form}{', viscous' if st.get('viscous') else ''}), median and shortest "
                f"90 % interval (HDI)."
                + (" Synthetic data: the truth (generator.json) is shown." if f.truth else ""))]
