@@ -937,7 +937,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--models", default=None, help="comma-separated classes (default: every registered one)")
     cp.add_argument("--steps", type=int, default=None, help="chain length (default: until 50 autocorrelation times)")
     cp.add_argument("--workers", type=int, default=1,
-                    help="processes evaluating the walkers (--fast: shared by the classes' fits, folds and predictions)")
+                    help="processes evaluating the walkers "
+                         "(--fast: shared by the classes' fits, folds and predictions)")
     cp.add_argument("--fast", action="store_true",
                     help="the Laplace approximation at each posterior's mode instead of the chains (approximate)")
     cp.add_argument("--refit-folds", action="store_true",
