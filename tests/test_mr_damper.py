@@ -172,3 +172,27 @@ def test_a_stiffness_schedule_resolves_a_stiff_real_loop_in_fewer_steps():
     err = lambda a: np.linalg.norm(a - fine) / np.linalg.norm(fine)
     assert steps(S) < 64 * exp.L / 2
     assert err(r) < 1e-3 < 1e-2 < err(uniform(p))
+
+
+def test_a_shooting_from_the_anchor_that_runs_astray_is_taken_again_from_rest():
+    """The posterior's holes on series A (the note on issue 20, 2026-12-25): started from the
+    anchor's steady state (Spencer's LM optimum), Newton's shooting on record 4 does not converge
+    at a stiffer draw (beta 7e4, n 8.4, a point of a stuck walker's line to the best one), while
+    from rest, one period first, it does; the whole log-posterior was -inf there. The residual
+    now takes such a test again from rest. Oracle: the residual without an anchor (every test
+    from rest) at the draw."""
+    import warnings
+
+    import bwuq
+    from bwuq.inference.residuals import Residual
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exp = bwuq.load(DATA / "isolator.toml")
+    lm = [2072.98, 9948.63, 4712.46, 8.091, 5.8304, 1e-6, 62.364, 3.0043, 0.0]  # alpha .. k1, F0; warm: test 4 fails
+    draw = np.array([2003.12, 70620.6, 24116.1, 8.4123, 5.3205, 0.041707, 61.795, 3.00294, 0.0])
+    anchored = Residual(exp, "output", substeps=8, model="spencer")
+    anchored.anchor(lm)
+    cold = Residual(exp, "output", substeps=8, model="spencer").batch(draw[None, :])[0]
+    got = anchored.batch(draw[None, :])[0]
+    assert np.all(np.isfinite(cold)) and np.all(anchored.status > 0)
+    assert np.max(np.abs(got - cold)) < 1e-8 * np.max(np.abs(cold))

@@ -500,23 +500,41 @@ class ModelResidual(Compiled, Evaluator):
 
     def _compute(self, p, jac):
         exp = self.exp
-        r, J = np.empty(self.size), np.empty((self.size if jac else 0, self.n_model))
         if self._anchor is not None:
             self.state[...] = self._anchor
         pm = np.ascontiguousarray(np.repeat(p[None, : self.n_model], exp.M, axis=0))
         pm[:, self.f0] = self.test_force_offsets(p)[0]  # test j's offset F0 + F0_j
-        yh, _ = exp.output()
-        if self.mass:
-            ok = self.kern.output_mass(pm, exp.mass, self.F_half, self.h, self.substeps, yh, self.P, self.sqrtw,
-                                       self.state, self.tol, kernels.MAXIT, r, J, self.status)
-        else:
-            ok = self.kern.output_disp(pm, exp.mass, self.x_t, self.xd_t, self.xdd_t, self.x_half, self.xd_half,
-                                       self.hq, self.mark, yh, self.P, self.sqrtw, self.state, self.tol,
-                                       kernels.MAXIT, r, J, self.status)
+        warm = np.any(self.state != 0.0, axis=1)
+        r, J = self._shoot(np.arange(exp.M), pm, jac)
+        again = np.flatnonzero((self.status < 0) & warm)
+        if again.size:  # Newton from a warm start can run astray where it converges from rest (one period first)
+            self.state[again] = 0.0
+            K = 2 * exp.N + 1
+            rows = (again[:, None] * K + np.arange(K)).ravel()
+            r[rows], J[rows[: J.shape[0]]] = self._shoot(again, pm, jac)
+        ok = bool(np.all(self.status >= 0))
         if not ok:
             self.state[...] = 0.0  # restart the shooting from rest next time
             r[:], J[:] = np.nan, np.nan
         return r, self.with_offset_columns(J)
+
+    def _shoot(self, tests, pm, jac):
+        """(r, J) rows of the tests ``tests`` (an index array) at their rows of ``pm``, the
+        shooting started from their ``state`` rows (updated, as their ``status``)."""
+        exp, c = self.exp, np.ascontiguousarray
+        size = tests.size * (2 * exp.N + 1)
+        r, J = np.empty(size), np.empty((size if jac else 0, self.n_model))
+        y0, status = c(self.state[tests]), np.zeros(tests.size, dtype=np.int64)
+        yh, _ = exp.output()
+        if self.mass:
+            self.kern.output_mass(c(pm[tests]), exp.mass, c(self.F_half[tests]), c(self.h[tests]), self.substeps,
+                                  c(yh[tests]), self.P, c(self.sqrtw[tests]), y0, self.tol, kernels.MAXIT, r, J, status)
+        else:
+            self.kern.output_disp(c(pm[tests]), exp.mass, c(self.x_t[tests]), c(self.xd_t[tests]), c(self.xdd_t[tests]),
+                                  c(self.x_half[tests]), c(self.xd_half[tests]), c(self.hq[tests]), c(self.mark[tests]),
+                                  c(yh[tests]), self.P, c(self.sqrtw[tests]), y0, self.tol, kernels.MAXIT, r, J, status)
+        self.state[tests], self.status[tests] = y0, status
+        return r, J
 
     def batch(self, ps) -> np.ndarray:
         """Residuals of many parameter vectors ``ps`` (W, n_params): (W, M K), NaN rows where
