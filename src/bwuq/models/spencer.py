@@ -47,13 +47,18 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
 from numba import njit
 
 from .base import Model, Parameter, State
 from .boucwen.params import N_RANGE, z_max
+from .strengths import NORMALISED, StrengthForm
 
-__all__ = ["MODEL", "force", "from_boucwen", "rate", "roll_off_velocity", "starts", "stiff_substeps", "stiffness_bound"]
+__all__ = ["FORM", "MODEL", "TravelForm", "force", "from_boucwen", "priors", "rate", "roll_off_velocity", "starts",
+           "stiff_substeps", "stiffness_bound"]
 
 TINY = 1e-300  # |z| is floored here before its logarithm
 JIT = dict(error_model="numpy", fastmath={"contract"}, cache=True)
@@ -300,6 +305,85 @@ def starts(exp) -> list:
     return out
 
 
+@dataclasses.dataclass(frozen=True)
+class TravelForm(StrengthForm):
+    """Spencer's sampled coordinates: formula 1 its parameters, the normalised one (alpha, z_m,
+    sigma, n) with z_m = (1 / (beta + gamma))^(1/n), the element's travel to saturation, and
+    sigma = gamma / (beta + gamma), the share of the sign term (Bouc-Wen's sigma of eq. 6;
+    gamma weighs the sign term here): beta = (1 - sigma) / z_m^n, gamma = sigma / z_m^n. On
+    series A's MR damper beta and gamma run from 6e3 to 8e5 with n from 8 to 9 along a ridge
+    where z_m barely moves; a chain in them proposes beta + gamma <= 0 (no saturation, no
+    steady state) in most moves, and z_m > 0 cannot. It holds softening loops only (beta +
+    gamma > 0, gamma > 0).
+
+    Examples
+    --------
+    >>> FORM.slot_names(3)
+    ('alpha', 'z_m', 'sigma', 'n')
+    >>> q = FORM.slot_values({"alpha": 40.0, "beta": 24.0, "gamma": 40.0, "n": 2.0}, 3)
+    >>> [round(v, 6) for v in q], [round(v, 6) for v in FORM.slots_to_p(q, 3)]
+    ([40.0, 0.125, 0.625, 2.0], [40.0, 24.0, 40.0, 2.0])
+    """
+
+    @property
+    def NAMES(self) -> tuple[str, ...]:
+        return ("alpha", "beta", "gamma", "n")
+
+    def slot_names(self, formula: int = 1) -> tuple[str, ...]:
+        self._check(formula)
+        return self.NAMES if formula == 1 else ("alpha", "z_m", "sigma", "n")
+
+    def slot_values(self, params, formula: int = 1) -> list[float]:
+        """The values of :meth:`slot_names` at ``params`` (Params or a dict); a ModelError
+        where the normalised form cannot hold them (beta + gamma <= 0 or gamma <= 0)."""
+        from ..errors import ModelError
+        self._check(formula)
+        v = {k: float(params.get(k, 0.0) if isinstance(params, dict) else getattr(params, k)) for k in self.NAMES}
+        if formula == 1:
+            return [v[k] for k in self.NAMES]
+        S = v["beta"] + v["gamma"]
+        if not (S > 0 and v["gamma"] > 0):
+            raise ModelError("Spencer's normalised form holds saturating loops with gamma > 0 only: got beta + gamma "
+                             f"= {S:.4g}, gamma = {v['gamma']:.4g}")
+        return [v["alpha"], math.exp(-math.log(S) / v["n"]), v["gamma"] / S, v["n"]]
+
+    def slots_to_p(self, q, formula: int = 1) -> list[float]:
+        """alpha, beta, gamma, n from the slot values ``q`` (an overflow is inf or nan, unwarned)."""
+        self._check(formula)
+        q = [float(v) for v in q[: len(self.NAMES)]]
+        if formula == 1:
+            return q
+        alpha, zm, sigma, n = q
+        S = math.exp(min(-n * math.log(zm), 700.0)) if zm > 0 else math.nan
+        return [alpha, (1.0 - sigma) * S, sigma * S, n]
+
+
+FORM = TravelForm(())
+
+
+def priors(exp, lm, formula: int = 1) -> dict:
+    """Default priors of the class's own coordinates under ``formula``: the generic ones of a
+    class (bwuq.inference.posterior.class_priors), with beta and gamma replaced by z_m ~ U(0,
+    100 z_m_LM) and sigma ~ U(0, 100 max(1, sigma_LM)) in the normalised form.
+
+    Examples
+    --------
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> lm = MODEL.params(**dict(MODEL.example))
+    >>> exp = sine_experiment(lm, "displacement", [(4.0, 2.0)], N=5, L=64, n_periods=3)
+    >>> pri = priors(exp, lm, 3)
+    >>> list(pri), str(pri["z_m"])
+    (['alpha', 'z_m', 'sigma', 'n', 'c0', 'k0', 'c1', 'k1'], 'uniform(0, 12.5)')
+    """
+    from ..inference.posterior import Prior, class_priors
+    pri = class_priors(exp, lm)
+    if formula == NORMALISED:
+        _, zm, sigma, _ = FORM.slot_values(lm, formula)
+        pri.update(z_m=Prior("uniform", 0.0, 100.0 * zm), sigma=Prior("uniform", 0.0, 100.0 * max(1.0, sigma)))
+    names = FORM.slot_names(formula) + tuple(k for k in pri if k not in FORM.NAMES)
+    return {k: pri[k] for k in names}
+
+
 def runaway(params, exp) -> bool:
     """Bouc-Wen's rule on alpha and n (alpha beyond 1e3 K or below 1e-6 K, n outside N_RANGE),
     k0 and |k1| beyond 1e3 K, and c0, c1 outside (0, 1e4 C], C = K / w the data's damping scale
@@ -347,6 +431,9 @@ MODEL = Model(
     controls=("displacement", "force"),
     optional=("F0",),
     derive=derive,
+    forms=FORM,
+    priors=priors,
+    dimensions=(("sigma", "dimensionless"),),
     trace="c1",
     example=(("alpha", 40.0), ("beta", 24.0), ("gamma", 40.0), ("n", 2.0), ("c0", 0.05), ("k0", 0.01), ("c1", 1.0),
              ("k1", 0.3), ("F0", 0.0)),
