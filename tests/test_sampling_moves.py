@@ -62,3 +62,51 @@ def test_the_progress_bars_total_is_fifty_tau_and_never_behind_its_count():
     assert expected_steps(backend, Settings(min_steps=10, chunk=100))[0] == 3100
     assert expected_steps(backend, Settings(min_steps=10, chunk=70))[0] == 3010  # 3000 = 42 x 70 + 60
     assert expected_steps(backend, Settings(min_steps=10, chunk=100, max_steps=3050))[0] == 3050
+
+
+class _Positive:
+    """A log-posterior on (0, 100) x R with a known truth: x ~ Gamma(2, 1) (truncated at 100,
+    which leaves 1e-41 out) and y ~ N(x, 1) given x, the uniform priors of bwuq's sampler."""
+
+    names = all_names = ("x", "y")
+    extra_names = ()
+    ndim, discrepancy, unknown = 2, False, np.array([], dtype=int)
+
+    def __init__(self):
+        from bwuq.inference.posterior import Prior
+        self.priors = {"x": Prior("uniform", 0.0, 100.0), "y": Prior("uniform", -1e3, 1e3)}
+
+    def initial_extra(self):
+        return np.empty(0)
+
+    def log_priors(self, thetas):
+        t = np.atleast_2d(thetas)
+        return np.where((t[:, 0] > 0) & (t[:, 0] < 100) & (np.abs(t[:, 1]) < 1e3), 0.0, -np.inf)
+
+    def batch(self, thetas):
+        t = np.atleast_2d(thetas)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lp = np.log(t[:, 0]) - t[:, 0] - 0.5 * (t[:, 1] - t[:, 0]) ** 2
+        return np.where(np.isfinite(self.log_priors(t)), lp, -np.inf)
+
+
+@pytest.mark.parametrize("start", ["laplace", "lm"])
+def test_walkers_moving_in_logarithms_sample_the_posterior_itself(start):
+    """The ensemble moves in log x where x's prior lives on (0, b] (bwuq.inference.warp), the
+    Jacobian x taken into its density; the stored chain is in x. Oracle: the truth's moments
+    and P(x < 1) = 1 - 2/e (without the Jacobian the draws would follow Gamma(1, 1): mean 1,
+    P(x < 1) = 0.63). The start on x's bound with no spread (an LM optimum at a bound, its SE
+    0) gets one: laplace_ball's draws, or initial_ball's clipped ones lifted off the bound."""
+    from bwuq.inference.sampling import Settings, run
+    from bwuq.inference.warp import warp_of
+    lp = _Positive()
+    assert warp_of(lp).logged.tolist() == [True, False]
+    backend = run(lp, np.array([0.0, 0.0]), np.array([0.0, 1.0]), None,
+                  Settings(nwalkers=32, steps=3000, seed=3, progress=False, start=start))
+    X = backend.get_chain(discard=500, flat=True)
+    assert np.all(X[:, 0] > 0)
+    assert abs(X[:, 0].mean() - 2.0) < 0.1 and abs(X[:, 0].var() - 2.0) < 0.3
+    assert abs(np.mean(X[:, 0] < 1.0) - (1 - 2 / np.e)) < 0.03
+    assert abs(X[:, 1].mean() - 2.0) < 0.1 and abs(X[:, 1].var() - 3.0) < 0.4  # y = x + N(0, 1)
+    lps = backend.get_log_prob(discard=500, flat=True)  # stored: the posterior's own, no Jacobian
+    np.testing.assert_allclose(lps[:100], lp.batch(X[:100]), rtol=1e-12)

@@ -467,7 +467,7 @@ def sample(exp, fit=None, walkers: int | None = None, steps: int | None = None, 
     fp = fingerprint(exp.files, lik)
     settings = {**lik, **(context or {}), "offset_reason": fit.settings.get("offset_reason"),
                 "offsets": fit.settings.get("offsets"), "steps": steps,
-                "max_steps": max_steps, "seed": seed, "workers": workers,
+                "max_steps": max_steps, "seed": seed, "workers": workers, "start": st.start,
                 "noise": {"known_tests": int(logpost.known.sum()), "sampled_scales": list(logpost.scale_names)},
                 "lm": fit.params.as_dict(viscous=viscous, offset=offset), "files": resolved(exp.files),
                 "selection": list(exp.selection), "units": exp.units.as_dict() if exp.units is not None else None}

@@ -221,6 +221,7 @@ class Settings:
     seed: int = 0
     workers: int = 1
     progress: bool = True
+    start: str = "laplace"  # a fresh chain's walkers: laplace_ball, or "lm" (initial_ball about the LM optimum)
 
 
 DEFAULT_WALKERS = 32  # emcee walkers, when the sampled coordinates are at most half as many
@@ -305,22 +306,31 @@ def posterior_draws(exp, fit, kind: str = "output", nwalkers: int | None = None,
 BALL_TRIES = 8  # initial_ball: redraws of a walker whose log-posterior is not finite, each half as far out
 
 
+BALL_FLOOR = 1e-4  # initial_ball: each coordinate's spread at least this part of its prior's scale (100 times the margin clip keeps)
+
+
 def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
-    """Walkers around the LM optimum: coordinates + 0.5 SE N(0, 1), log_delta + 0.5 N(0, 1),
-    noise scales + 0.05 N(0, 1). A walker where the log-posterior is not finite (outside a
-    prior, no periodic steady state) is drawn again, half as far out each time (BALL_TRIES),
-    so that the ensemble starts where the posterior is."""
+    """Walkers around the LM optimum: coordinates + 0.5 SE N(0, 1) (SE at least BALL_FLOOR of
+    the prior's width or sd: an optimum on a bound has an SE near 0), reflected into a uniform
+    prior's bounds (where clipping would give walkers one value, which the moves never leave),
+    log_delta + 0.5 N(0, 1), noise scales + 0.05 N(0, 1). A walker where the log-posterior is
+    not finite (outside a prior, no periodic steady state) is drawn again, half as far out
+    each time (BALL_TRIES), so that the ensemble starts where the posterior is."""
     rng = np.random.default_rng([seed, 1])
     k = len(lm_coords)
-    se = np.maximum(np.abs(lm_se), 1e-4 * np.abs(lm_coords) + 1e-12)
+    pri = [logpost.priors[name] for name in logpost.names]
+    prior_scale = np.array([pr.b - pr.a if pr.kind == "uniform" else (pr.b if pr.kind == "normal" else 0.0)
+                            for pr in pri])
+    se = np.maximum.reduce([np.abs(lm_se), 1e-4 * np.abs(lm_coords) + 1e-12, BALL_FLOOR * prior_scale])
     extra = logpost.initial_extra()
     spread = np.r_[[0.5] if logpost.discrepancy else [], np.full(logpost.unknown.size, 0.05)]
 
     def draw(n, scale):
         p = np.empty((n, logpost.ndim))
         p[:, :k] = lm_coords + scale * 0.5 * se * rng.standard_normal((n, k))
-        for i, name in enumerate(logpost.names):
-            pr = logpost.priors[name]
+        for i, pr in enumerate(pri):
+            if pr.kind == "uniform":  # reflected at the bounds (once), then clipped
+                p[:, i] = pr.b - np.abs(pr.b - (pr.a + np.abs(p[:, i] - pr.a)))
             p[:, i] = [pr.clip(v) for v in p[:, i]]
         if extra.size:
             p[:, k:] = extra + scale * spread * rng.standard_normal((n, extra.size))
@@ -332,6 +342,38 @@ def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
         if not bad.size:
             break
         p0[bad] = draw(bad.size, 0.5 ** attempt)
+    return p0
+
+
+def laplace_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
+    """Walkers drawn from the Laplace approximation about the LM optimum (bwuq.inference.laplace,
+    from :func:`laplace_start`) where the log-posterior is finite, the rest (or all, where
+    there is no approximation) from :func:`initial_ball`: the posterior's spread and
+    correlations to second order, so that burn-in is short and every coordinate starts with a
+    spread. An optimum on a bound has an LM SE near 0: on series A Spencer's k0 ~ 1e-314 gave
+    its 32 walkers one k0, which the ensemble's moves (differences of walkers) never left.
+
+    Examples
+    --------
+    >>> from bwuq.inference.posterior import LogPosterior
+    >>> from bwuq.models.boucwen import SET1
+    >>> from bwuq.response.simulation import sine_experiment
+    >>> lp = LogPosterior(sine_experiment(SET1, "displacement", [(3.0, 1.0)], N=3, L=64, eps=0.01), SET1)
+    >>> p0 = laplace_ball(lp, lp.lm_theta, 0.01 * np.abs(lp.lm_theta), 12, seed=0)
+    >>> p0.shape, bool(np.all(np.isfinite(lp.batch(p0)))), bool(np.all(p0.std(axis=0) > 0))
+    ((12, 5), True, True)
+    """
+    from ..errors import ModelError
+    from .laplace import draw_inside, laplace
+    q, scale = laplace_start(logpost, lm_coords, lm_se)
+    try:
+        approx = laplace(logpost, np.r_[q, logpost.initial_extra()],
+                         np.r_[scale, np.full(len(logpost.extra_names), 0.1)])
+    except (ModelError, np.linalg.LinAlgError):
+        return initial_ball(logpost, lm_coords, lm_se, nwalkers, seed)
+    p0, _ = draw_inside(approx, nwalkers, np.random.default_rng([seed, 2]), logpost.batch)
+    if p0.shape[0] < nwalkers:
+        p0 = np.vstack([p0, initial_ball(logpost, lm_coords, lm_se, nwalkers - p0.shape[0], seed)])
     return p0
 
 
@@ -408,7 +450,8 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Setting
         raise ModelError(f"{settings.nwalkers} walkers: the ensemble needs an even number, at least twice "
                          f"the {logpost.ndim} sampled coordinates ({', '.join(logpost.all_names)})")
     def fresh():  # walkers around the LM optimum, emcee's random state from the seed
-        coords = initial_ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
+        ball = laplace_ball if settings.start == "laplace" else initial_ball
+        coords = ball(logpost, lm_coords, lm_se, settings.nwalkers, settings.seed)
         return emcee.State(coords, random_state=np.random.RandomState(settings.seed).get_state())
 
     if out_dir is None:  # in memory (the Python API's default)
@@ -508,15 +551,19 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
     from threadpoolctl import threadpool_limits
     from tqdm import tqdm
 
+    from .warp import warp_of, warped_backend, warped_log_prob
     fn = _Vectorised(logpost, min(settings.workers, max_workers(settings.nwalkers)))
     # one BLAS thread here too: the projections are small, and idle BLAS threads spinning
     # beside the helper processes took a core's worth of time (benchmarks/README.md)
     limits = threadpool_limits(limits=1)
+    warp = warp_of(logpost)  # the walkers move in the logarithms of the positive coordinates; stored as they are
+    log_prob = warped_log_prob(fn, warp)
+    initial = emcee.State(warp.to_sampler(initial.coords), random_state=initial.random_state)
     try:
         with _Interrupt() as stop:
-            sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, fn, backend=backend, vectorize=True,
-                                            moves=moves())
-            sampler.log_prob_fn = fn  # emcee's wrapper prints a 30-line dump on any exception
+            sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, log_prob, vectorize=True, moves=moves(),
+                                            backend=warped_backend(backend, warp))
+            sampler.log_prob_fn = log_prob  # emcee's wrapper prints a 30-line dump on any exception
             total = settings.steps if settings.steps is not None else settings.max_steps
             expected, tau_max = expected_steps(backend, settings)
             bar = tqdm(total=expected, initial=backend.iteration, desc="sampling", unit="step",
