@@ -7,7 +7,8 @@ at its posterior's mode: bwuq.inference.laplace) on all the tests. Then:
   posterior's ``log_likelihood`` group), so that a fold leaves out a whole test. A fold
   whose Pareto k is above :data:`K_MAX` is refitted exactly: the class identified and
   sampled on the other tests, and the left-out test's log predictive density averaged over
-  those draws (:func:`fold_elpd`), as ArviZ's reloo does. Laplace draws are corrected by
+  those draws (:func:`fold_elpd`), as ArviZ's reloo does; its chain runs a fixed
+  :func:`fold_steps`, FOLD_TAUS of the full chain's autocorrelation times. Laplace draws are corrected by
   their importance ratios (``arviz_stats.loo_approximate_posterior``). Under ``fast`` a
   fold's posterior is the Laplace approximation of the log-posterior without that test,
   found by Newton steps from the full one's mode (bwuq.inference.laplace.leave_out) rather
@@ -51,6 +52,8 @@ K_MAX = 0.7  # a fold's Pareto k above this: refitted exactly
 SEPARATION = 2.0  # the top two closer than this many se of their difference: not separated
 PREDICT_DRAWS = 40  # draws per held-out prediction from rest
 ALL_DRAWS = 10 ** 9  # posterior_source's draws for every stored draw, in their stored order
+FOLD_TAUS = 15  # chains: a refitted fold's chain runs this many of the full chain's autocorrelation times
+FOLD_STEPS_MIN = 300  # ... and at least this many steps
 FOLD_POOL = 1  # --fast: the folds' Laplace draws, pooled with the posterior's own, number this many times Run.draws
 SHARE_PROBE = 2000  # draws of a fold's approximation that measure its share inside the priors (no simulation)
 
@@ -732,6 +735,24 @@ def _share(approx, logpost, rng) -> float:
     return max(float(np.mean(np.isfinite(logpost.log_priors(probe)))), 1.0 / SHARE_PROBE)
 
 
+def fold_steps(post) -> int:
+    """A refitted fold's chain length: FOLD_TAUS of the full chain's largest autocorrelation
+    time (its first 5 discarded, bwuq.inference.sampling.draws), FOLD_STEPS_MIN at least. A
+    fold's posterior differs from the full one by a test's worth of data and its chain starts
+    from its own Laplace approximation (sampling.laplace_ball), so that 10 autocorrelation
+    times of 32 walkers (about 300 independent draws) give its held-out density and
+    prediction; 50 of them, the full chain's criterion, took 3-5 times as long.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> fold_steps(SimpleNamespace(summary_dict={"diagnostics": {"autocorr_time": {"a": 12.0, "b": 31.2}}}))
+    468
+    """
+    tau = [t for t in post.summary_dict["diagnostics"]["autocorr_time"].values() if t is not None and math.isfinite(t)]
+    return max(FOLD_STEPS_MIN, math.ceil(FOLD_TAUS * max(tau))) if tau else FOLD_STEPS_MIN
+
+
 def _folds(exp, todo, name: str, run: Run, fit, pool=None) -> dict:
     """{j: :func:`_fold`} of the tests ``todo``, over ``pool`` (a process pool) when given."""
     return _over(pool, _fold, {j: (exp, j, name, run, fit) for j in todo})
@@ -816,7 +837,8 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
     refitted, loto, failed = [], [], {}
     todo = [j for j in range(exp.M) if k[j] > K_MAX and exp.M > 1]
     updated = _laplace_folds(exp, fit, post, todo, run, src, pool) if run.fast and not run.refit else {}
-    folds = {**updated, **_folds(exp, [j for j in todo if j not in updated], name, run, fit, pool)}
+    fold_run = run if run.fast or run.steps is not None else dataclasses.replace(run, steps=fold_steps(post))
+    folds = {**updated, **_folds(exp, [j for j in todo if j not in updated], name, fold_run, fit, pool)}
     sources = {}
     for j in range(exp.M):
         elpd_j, fold_src, error, *_ = folds.get(j, (None, None, None))
@@ -834,6 +856,7 @@ def compare_class(exp, name: str, run: Run, folder=None, context=None, pool=None
         how = "laplace" if j in updated else ("refit" if j in refitted else "psis")
         fold_k = folds.get(j, ())[3:]
         loto.append({**pred, "fold": how, **({"refit_error": failed[j]} if j in failed else {}),
+                     **({"fold_steps": fold_run.steps} if how == "refit" and not run.fast else {}),
                      **({"laplace_k": fold_k[0]} if fold_k else {})})
     loo = _corrected(loo, elpd_i)
     if later:
