@@ -312,14 +312,16 @@ def test_a_prior_excluding_the_lm_optimum_warns(work, capfd):
     iso = work / "iso"
     man = iso / "isolator.toml"
     man.write_text(man.read_text().replace("[[tests]]", '[priors]\nb = "uniform(100, 200)"\n\n[[tests]]', 1))
-    # every walker starts with b clipped to 100 and no move can change a coordinate the
-    # whole ensemble shares: b's sd is 0 however long the chain, so 60 steps tell as 300 did
+    # the walkers start inside the prior by the Laplace approximation's stencil (before, every
+    # one was clipped onto 100 and no move could change a coordinate the ensemble shared: b
+    # "did not move"); the records pull b to 0.1, so its posterior is the prior's edge
     code, err = run(sample_args(iso, work / "s", 60), capfd)
     assert code == 0
     assert any("lies outside its prior uniform(100, 200)" in line for line in err), err
-    assert any("b did not move" in line for line in err), err
     s = json.loads((work / "s" / "summary.json").read_text())
-    assert any("b did not move" in w for w in s["diagnostics"]["warnings"])
+    b = s["parameters"]["b"]
+    assert not any("b did not move" in w for w in s["diagnostics"]["warnings"]) and b["sd"] > 0
+    assert 100 <= b["hdi_90"][0] < b["hdi_90"][1] < 110
 
 
 def test_noise_free_records_are_refused_by_sample(tmp_path, capfd):

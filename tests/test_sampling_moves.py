@@ -110,3 +110,24 @@ def test_walkers_moving_in_logarithms_sample_the_posterior_itself(start):
     assert abs(X[:, 1].mean() - 2.0) < 0.1 and abs(X[:, 1].var() - 3.0) < 0.4  # y = x + N(0, 1)
     lps = backend.get_log_prob(discard=500, flat=True)  # stored: the posterior's own, no Jacobian
     np.testing.assert_allclose(lps[:100], lp.batch(X[:100]), rtol=1e-12)
+
+
+def test_nested_rhat_passes_mixed_walkers_fifty_tau_long_and_flags_a_stuck_one():
+    """The convergence check's R-hat (bwuq.inference.stats.nested_rhat): 32 independent AR(1)
+    walkers with tau = 19 (rho 0.9), 50 tau long, are mixed by construction; R-hat over the
+    walkers as chains (ArviZ's) is still above 1.01 there, about 1 + 1 / (2 n) for n effective
+    draws per split half, while the nested one, over superchains of walkers, is below it. A
+    walker stuck 3 sd out, which the check must see, lifts the nested one above 1.01."""
+    import arviz as az
+
+    from bwuq.inference.stats import nested_rhat
+    rng = np.random.default_rng(4)
+    rho, n = 0.9, 50 * 19
+    e = rng.standard_normal((32, n)) * np.sqrt(1 - rho ** 2)
+    x = np.empty((32, n))
+    x[:, 0] = rng.standard_normal(32)
+    for t in range(1, n):
+        x[:, t] = rho * x[:, t - 1] + e[:, t]
+    assert float(az.rhat(x)) > 1.01 and nested_rhat(x) < 1.005
+    x[7] = 3.0
+    assert nested_rhat(x) > 1.01

@@ -2,9 +2,10 @@
 
 The chain is stored as it grows in an HDF5 backend (``chain.h5``, resumable); at the end
 ``posterior.nc`` (an ArviZ DataTree) and ``summary.json`` are written atomically.
-Walkers start in a ball around the LM optimum scaled by its standard errors; the default
-length runs in chunks until the chain is 50 integrated autocorrelation times long and
-R-hat over the walkers is <= 1.01. The proposal is a mixture of emcee's differential-
+Walkers start from the Laplace approximation about the LM optimum (:func:`laplace_ball`)
+and move in the logarithms of the positive coordinates (bwuq.inference.warp); the default
+length runs in chunks until the chain is 50 integrated autocorrelation times long and the
+nested R-hat of the walkers in superchains (bwuq.inference.stats.nested_rhat) is <= 1.01. The proposal is a mixture of emcee's differential-
 evolution moves (:data:`MOVES`).
 """
 
@@ -28,7 +29,7 @@ from ..models import DEFAULT, get as get_model
 from .posterior import LogPosterior
 from ..data.records import json_safe
 from ..runner import single_threaded_children
-from .stats import shortest_interval
+from .stats import SUPERCHAINS, nested_rhat, shortest_interval
 
 TAU_MULTIPLE = 50
 RHAT_MAX = 1.01
@@ -608,7 +609,8 @@ def long_rhat(backend) -> float | None:
 
 
 def rhat_max(backend) -> float:
-    """The largest R-hat over the walkers of any coordinate, on the draws kept (:func:`draws`).
+    """The largest nested R-hat of any coordinate (bwuq.inference.stats.nested_rhat, the
+    walkers in superchains), on the draws kept (:func:`draws`).
 
     Examples
     --------
@@ -619,9 +621,8 @@ def rhat_max(backend) -> float:
     >>> 1.0 <= rhat_max(backend) < 1.1  # 8 walkers on N(0, 1): near 1
     True
     """
-    import arviz as az
     _, chain, _, _ = draws(backend)
-    return max(float(az.rhat(chain[:, :, i])) for i in range(chain.shape[2]))
+    return max(nested_rhat(chain[:, :, i]) for i in range(chain.shape[2]))
 
 
 TAU_MIN_DRAWS = 20  # autocorr_time: steps kept below which no estimate is made (emcee's then falls under one step)
@@ -648,7 +649,7 @@ def autocorr_time(backend) -> np.ndarray:
     >>> with np.errstate(invalid="ignore"):  # emcee's estimate over every walker
     ...     bool(np.isnan(emcee.autocorr.integrated_time(backend.get_chain()[800:], tol=0, quiet=True)[0]))
     True
-    >>> bool(np.isfinite(autocorr_time(backend)[0])), rhat_max(backend) > 1.1  # R-hat near 1.3
+    >>> bool(np.isfinite(autocorr_time(backend)[0])), rhat_max(backend) > 1.1  # its nested R-hat
     (True, True)
     >>> long_rhat(backend) > 1.1  # 50 tau long: the check runs, and waits (before: None, no estimate)
     True
@@ -921,7 +922,7 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
     import arviz as az
     post = dt["posterior"]
     names = [n for n in logpost.names] + _not_sampled(logpost) + (["delta"] if logpost.discrepancy else [])
-    rhat = az.rhat(dt)
+    walker_rhat = az.rhat(dt)  # over the walkers as chains: about 1 + 1 / (2 n), n a walker's ESS (stats.nested_rhat)
     ess_b = az.ess(dt, method="bulk")
     ess_t = az.ess(dt, method="tail")
     hdi = az.hdi(dt, prob=0.9)
@@ -931,7 +932,8 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
         v = v[np.isfinite(v)]
         lo, hi = (float(x) for x in np.asarray(hdi["posterior"][name] if "posterior" in hdi else hdi[name]))
         return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)), "median": float(np.median(v)),
-                "hdi_90": [lo, hi], "r_hat": _f(rhat, name), "ess_bulk": _f(ess_b, name), "ess_tail": _f(ess_t, name)}
+                "hdi_90": [lo, hi], "r_hat": _nested(post, name), "r_hat_walkers": _f(walker_rhat, name),
+                "ess_bulk": _f(ess_b, name), "ess_tail": _f(ess_t, name)}
 
     params = {n: stats(n) for n in names}
     flat = np.column_stack([np.asarray(post[n]).ravel() for n in logpost.names])
@@ -965,6 +967,8 @@ def summarize(dt, logpost: LogPosterior, backend, settings: Settings, extra: dic
             "acceptance_fraction": {"mean": float(acc.mean()), "min": float(acc.min())},
             "autocorr_time": {name: float(t) for name, t in zip(logpost.all_names, tau)},
             "steps_per_tau": n / tau_max, "r_hat_max": float(r_max),
+            "r_hat_note": (f"nested R-hat, the walkers in {SUPERCHAINS} superchains (walker i in i mod "
+                           f"{SUPERCHAINS}); r_hat_walkers: ArviZ's over the walkers as chains"),
             "ess_bulk_min": float(min(v["ess_bulk"] for v in params.values())),
             "ess_tail_min": float(min(v["ess_tail"] for v in params.values())), "warnings": warn,
             "moves": {name: weight for name, weight in MOVES}}
@@ -1010,6 +1014,12 @@ def stuck_warnings(logpost: LogPosterior, params: dict) -> list[str]:
             out.append(f"{name} did not move (posterior sd {sd:.3g} against a prior of scale {scale:.3g}): stuck at "
                        f"a prior bound or a degenerate likelihood; its ESS and R-hat mean nothing")
     return out
+
+
+def _nested(post, name) -> float:
+    """The nested R-hat of a posterior variable's draws (chain, draw), NaN where one is not finite."""
+    v = np.asarray(post[name], dtype=float)
+    return nested_rhat(v) if np.all(np.isfinite(v)) else math.nan
 
 
 def _f(ds, name):

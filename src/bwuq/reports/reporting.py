@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import RecordError, RecordWarning
 from ..models.boucwen import FORMULA_NAMES, symbol
 from ..models import DEFAULT, get as get_model
+from ..inference.stats import SUPERCHAINS
 
 __all__ = ["FIGURES", "make_report", "report_folder", "refresh_report", "read_sample_folder", "check_fingerprint"]
 
@@ -471,7 +472,7 @@ def _sampler(f) -> list:
     rows = [["steps", d.get("steps")], ["walkers", d.get("walkers")], ["discarded steps", d.get("discard")],
             ["acceptance fraction (mean / min)", f"{_g(acc.get('mean'), '.3f')} / {_g(acc.get('min'), '.3f')}"],
             ["steps per autocorrelation time", _g(d.get("steps_per_tau"), ".1f")],
-            ["max R-hat", _g(d.get("r_hat_max"), ".4f")],
+            [f"max R-hat (nested: {SUPERCHAINS} superchains of walkers)", _g(d.get("r_hat_max"), ".4f")],
             ["min ESS bulk / tail", f"{_g(d.get('ess_bulk_min'), '.0f')} / {_g(d.get('ess_tail_min'), '.0f')}"]]
     rows += [[f"R-hat / ESS bulk of {_sym(f, k)}", f"{_g(v['r_hat'], '.4f')} / {_g(v['ess_bulk'], '.0f')}"]
              for k, v in f.summary["parameters"].items()]
