@@ -37,9 +37,10 @@ def shortest_interval(v, prob=0.9) -> list[float]:
 
 
 def nested_rhat(chains, superchains: int = SUPERCHAINS) -> float:
-    """Nested R-hat (Margossian, Hoffman, Sountsov, Riou-Durand, Vehtari and Gelman 2024,
-    "Nested R-hat: assessing the convergence of Markov chain Monte Carlo when running many
-    short chains") of ``chains`` (walkers, draws) of one coordinate, walker i in superchain
+    """Nested R-hat (Margossian, Hoffman, Sountsov, Riou-Durand, Vehtari and Gelman, "Nested
+    R-hat: assessing the convergence of Markov chain Monte Carlo when running many short
+    chains", arXiv:2110.13017; the R package posterior's ``rhat_nested``) of ``chains``
+    (walkers, draws) of one coordinate, walker i in superchain
     i mod ``superchains``: sqrt(1 + B / W), B the variance of the superchains' means, W the
     mean over superchains of their walkers' means' variance plus their within-walker variance.
 
