@@ -105,11 +105,22 @@ def _buffered_backend(path, final=None, on_replace=None):
                 g["accepted"][:] += self._accepted
                 for i, v in enumerate(self._steps[-1][2]):
                     g.attrs[f"random_state_{i}"] = v
+                if getattr(self, "sampler_state", None) is not None:  # the last step where the walkers move
+                    g.attrs["bwuq_sampler_coords"], g.attrs["bwuq_sampler_log_prob"] = self.sampler_state
                 g.attrs["iteration"] = it + k
 
         @property
         def iteration(self):
             return super().iteration + len(self._steps)
+
+        def stored_sampler_state(self):
+            """(coordinates, log-probabilities) of the last written step as the walkers move
+            (bwuq.inference.warp), None where the chain has none: what resumes it exactly."""
+            with self.open() as f:
+                a = f[self.name].attrs
+                if "bwuq_sampler_coords" not in a:
+                    return None
+                return np.array(a["bwuq_sampler_coords"]), np.array(a["bwuq_sampler_log_prob"])
 
     return Buffered(str(path))
 
@@ -464,9 +475,13 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Setting
     path = out_dir / "chain.h5"
     stored = check_chain(path, settings.nwalkers, logpost.ndim, fingerprint) if resume and path.exists() else 0
     out_dir.mkdir(parents=True, exist_ok=True)
+    exact = None
     if stored:
         backend = _buffered_backend(path)
         initial = backend.get_last_sample()  # coordinates, log-probabilities and random state
+        exact = backend.stored_sampler_state()
+        if exact is not None:  # the walkers' own coordinates: the resumed chain is the uninterrupted one
+            initial = emcee.State(exact[0], log_prob=exact[1], random_state=initial.random_state)
     else:
         tmp = out_dir / f".chain.h5.{os.getpid()}.tmp"
         backend = _buffered_backend(tmp, final=path, on_replace=on_replace)
@@ -480,7 +495,7 @@ def run(logpost: LogPosterior, lm_coords, lm_se, out_dir=None, settings: Setting
             raise RecordError(path, f"cannot be written ({e.strerror or e})") from None
         initial = fresh()
     try:
-        _sample(logpost, backend, initial, settings)
+        _sample(logpost, backend, initial, settings, warped=exact is not None)
     finally:
         if not stored:  # a run stopped before its first write leaves the older chain, and no temporary
             tmp.unlink(missing_ok=True)
@@ -547,7 +562,9 @@ def _describe(bar, tau_max: float, rhat: float | None = None) -> None:
         bar.set_postfix_str(note, refresh=False)
 
 
-def _sample(logpost, backend, initial, settings: Settings) -> None:
+def _sample(logpost, backend, initial, settings: Settings, warped: bool = False) -> None:
+    """Run the chain from ``initial`` (an emcee State in the sampled coordinates, or, ``warped``,
+    in the walkers' own: bwuq.inference.warp) into ``backend`` until it converges or ends."""
     import emcee
     from threadpoolctl import threadpool_limits
     from tqdm import tqdm
@@ -559,7 +576,8 @@ def _sample(logpost, backend, initial, settings: Settings) -> None:
     limits = threadpool_limits(limits=1)
     warp = warp_of(logpost)  # the walkers move in the logarithms of the positive coordinates; stored as they are
     log_prob = warped_log_prob(fn, warp)
-    initial = emcee.State(warp.to_sampler(initial.coords), random_state=initial.random_state)
+    if not warped:
+        initial = emcee.State(warp.to_sampler(initial.coords), random_state=initial.random_state)
     try:
         with _Interrupt() as stop:
             sampler = emcee.EnsembleSampler(settings.nwalkers, logpost.ndim, log_prob, vectorize=True, moves=moves(),

@@ -95,7 +95,9 @@ def warped_log_prob(fn, warp: Warp):
 
 def warped_backend(backend, warp: Warp):
     """``backend`` (emcee's) storing each step in theta with the posterior's log-density (the
-    Jacobian taken out), so that every reader of the chain sees the sampled coordinates."""
+    Jacobian taken out), so that every reader of the chain sees the sampled coordinates; the
+    last step as the walkers move is kept as ``backend.sampler_state`` (chain.h5 stores it, so
+    that a resumed chain continues bit for bit: log(exp(u)) is not always u)."""
     import emcee
 
     class Stored:
@@ -103,6 +105,7 @@ def warped_backend(backend, warp: Warp):
             return getattr(backend, name)
 
         def save_step(self, state, accepted):
+            backend.sampler_state = (np.array(state.coords), np.array(state.log_prob))  # what resumes exactly
             theta = warp.from_sampler(state.coords)
             lp = np.asarray(state.log_prob, dtype=float) - warp.log_jacobian(state.coords)
             backend.save_step(emcee.State(theta, log_prob=lp, blobs=state.blobs, random_state=state.random_state),
