@@ -298,17 +298,20 @@ def test_lack_of_fit_study_runs_and_writes_its_tables(tmp_path):
     assert len(list((out / ".store" / "lack-of-fit").glob("*.json"))) == 2 * 4 + 1 + 1
 
 
-def test_a_subnormal_direction_is_no_direction_in_the_projected_chi2():
-    """A fitted parameter on its bound in log coordinates (Spencer's spring k0 ~ 1e-314 on
-    series A) gives a Jacobian column of subnormal numbers, whose normalisation was inf / NaN
-    and stopped compare's folds ("SVD did not converge"). Oracle: the chi2 without that column."""
+def test_a_direction_that_overflows_is_no_direction_in_the_projected_chi2():
+    """A fitted parameter on its bound (Spencer's spring k0 ~ 6e-315 in a fold of series A)
+    gives a Jacobian column that overflows (dr/dk0 ~ 1 / k0: entries to 9e306, and inf),
+    whose normalisation was NaN and stopped compare's folds ("SVD did not converge"); a
+    column of subnormal numbers has no direction either. Oracle: the chi2 without them."""
     from bwuq.inference.adequacy import noise_model, projected_chi2
     from bwuq.inference.evaluators import make_residual
     exp = sine_experiment(SET1, "displacement", [(2.0, 0.2), (4.0, 0.4)], N=5, L=64, eps=0.01, seed=2)
     r, J = make_residual(exp, "output", "unit", 2).both(SET1.to_array())
     noise = noise_model(exp, "output")
     D = J[:, :5]
-    sub = np.column_stack([D, np.full(r.size, 4e-314) * np.arange(1, r.size + 1)])
-    chi, d = projected_chi2(r, noise, sub)
+    huge = 9e306 * np.sin(np.arange(r.size) + 1.0)
+    huge[3] = np.inf
     chi0, d0 = projected_chi2(r, noise, D)
-    assert np.all(np.isfinite(chi)) and np.allclose(chi, chi0, rtol=1e-12) and np.array_equal(d, d0)
+    for extra in (huge, 4e-314 * np.arange(1, r.size + 1)):
+        chi, d = projected_chi2(r, noise, np.column_stack([D, extra]))
+        assert np.all(np.isfinite(chi)) and np.allclose(chi, chi0, rtol=1e-12) and np.array_equal(d, d0)

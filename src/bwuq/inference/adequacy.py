@@ -188,8 +188,8 @@ def projected_chi2(r, noise: NoiseModel, directions) -> tuple[np.ndarray, np.nda
     for j, (a, n) in enumerate(zip(noise.starts, noise.rows.astype(int))):
         rj, A = r[a : a + n] * w[a : a + n], D[a : a + n] * w[a : a + n, None]
         norms = np.linalg.norm(A, axis=0)
-        keep = np.isfinite(norms) & (norms > np.finfo(float).tiny)  # a subnormal column (a parameter on its
-        A = A[:, keep] / norms[keep]  # bound in log coordinates, Spencer's k0 ~ 1e-314) has no direction left
+        keep = np.isfinite(norms) & (norms > np.finfo(float).tiny)  # a column that overflows (dr/dk0 ~ 1 / k0
+        A = A[:, keep] / norms[keep]  # at Spencer's k0 ~ 1e-314 on its bound) or is subnormal: no direction
         U, sv, _ = np.linalg.svd(A, full_matrices=False)
         U = U[:, sv > RANK_TOL * sv.max()] if sv.size else U
         e = rj - U @ (U.T @ rj)
