@@ -33,7 +33,8 @@ def summary_text(summary: dict) -> str:
                     f"{f'[{lo:.4g}, {hi:.4g}]':>26}{f(v['r_hat'], '.3f'):>8}{f(v['ess_bulk'], '.0f'):>8}")
     d = summary["diagnostics"]
     rows.append(f"{d['steps']} steps x {d['walkers']} walkers ({f(d['steps_per_tau'], '.0f')} autocorrelation "
-                f"times), acceptance {d['acceptance_fraction']['mean']:.2f}, max nested R-hat {f(d['r_hat_max'], '.3f')}")
+                f"times), acceptance {d['acceptance_fraction']['mean']:.2f}, "
+                f"max nested R-hat {f(d['r_hat_max'], '.3f')}")
     return "\n".join(rows)
 
 

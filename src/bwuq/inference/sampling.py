@@ -5,8 +5,8 @@ The chain is stored as it grows in an HDF5 backend (``chain.h5``, resumable); at
 Walkers start from the Laplace approximation about the LM optimum (:func:`laplace_ball`)
 and move in the logarithms of the positive coordinates (bwuq.inference.warp); the default
 length runs in chunks until the chain is 50 integrated autocorrelation times long and the
-nested R-hat of the walkers in superchains (bwuq.inference.stats.nested_rhat) is <= 1.01. The proposal is a mixture of emcee's differential-
-evolution moves (:data:`MOVES`).
+nested R-hat of the walkers in superchains (bwuq.inference.stats.nested_rhat) is <= 1.01.
+The proposal is a mixture of emcee's differential-evolution moves (:data:`MOVES`).
 """
 
 from __future__ import annotations
@@ -318,7 +318,7 @@ def posterior_draws(exp, fit, kind: str = "output", nwalkers: int | None = None,
 BALL_TRIES = 8  # initial_ball: redraws of a walker whose log-posterior is not finite, each half as far out
 
 
-BALL_FLOOR = 1e-4  # initial_ball: each coordinate's spread at least this part of its prior's scale (100 times the margin clip keeps)
+BALL_FLOOR = 1e-4  # initial_ball: each coordinate's spread at least this part of its prior's scale (clip: 1e-6)
 
 
 def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):

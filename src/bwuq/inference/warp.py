@@ -27,7 +27,7 @@ import numpy as np
 
 __all__ = ["Warp", "warp_of", "warped_backend", "warped_log_prob"]
 
-FLOOR = 1e-9  # a logged coordinate at or below 0 (a walker clipped onto its prior's bound) starts this part of its prior's scale up
+FLOOR = 1e-9  # a logged coordinate at or below 0 (on its prior's bound) starts this part of its prior's scale up
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
