@@ -84,7 +84,14 @@ def warp_of(logpost) -> Warp:
 
 def warped_log_prob(fn, warp: Warp):
     """The sampler's log-density of u: ``fn`` (batched, of theta) at theta(u), plus the
-    Jacobian's logarithm."""
+    Jacobian's logarithm.
+
+    Examples
+    --------
+    >>> f = warped_log_prob(lambda t: -t[:, 0], Warp(np.array([True])))  # theta ~ Exp(1)
+    >>> round(float(f(np.array([[0.0]]))[0]), 6)  # u = 0: theta = 1, -1 + log 1
+    -1.0
+    """
     def log_prob(us):
         us = np.atleast_2d(us)
         out = np.asarray(fn(warp.from_sampler(us)), dtype=float)
@@ -97,7 +104,19 @@ def warped_backend(backend, warp: Warp):
     """``backend`` (emcee's) storing each step in theta with the posterior's log-density (the
     Jacobian taken out), so that every reader of the chain sees the sampled coordinates; the
     last step as the walkers move is kept as ``backend.sampler_state`` (chain.h5 stores it, so
-    that a resumed chain continues bit for bit: log(exp(u)) is not always u)."""
+    that a resumed chain continues bit for bit: log(exp(u)) is not always u).
+
+    Examples
+    --------
+    >>> import emcee
+    >>> b = emcee.backends.Backend()
+    >>> b.reset(2, 1)
+    >>> b.grow(1, None)
+    >>> w = warped_backend(b, Warp(np.array([True])))
+    >>> w.save_step(emcee.State(np.zeros((2, 1)), log_prob=np.zeros(2)), np.ones(2, dtype=bool))
+    >>> b.get_chain()[0, :, 0].tolist(), b.get_log_prob()[0].tolist()  # theta = exp(0), the Jacobian out
+    ([1.0, 1.0], [0.0, 0.0])
+    """
     import emcee
 
     class Stored:
