@@ -357,6 +357,9 @@ def initial_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
     return p0
 
 
+BALL_NEWTON = 3  # laplace_ball: Newton steps from the LM optimum at most (a start, not the mode to 1e-3)
+
+
 def laplace_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
     """Walkers drawn from the Laplace approximation about the LM optimum (bwuq.inference.laplace,
     from :func:`laplace_start`) where the log-posterior is finite, the rest (or all, where
@@ -380,7 +383,7 @@ def laplace_ball(logpost: LogPosterior, lm_coords, lm_se, nwalkers, seed):
     q, scale = laplace_start(logpost, lm_coords, lm_se)
     try:
         approx = laplace(logpost, np.r_[q, logpost.initial_extra()],
-                         np.r_[scale, np.full(len(logpost.extra_names), 0.1)])
+                         np.r_[scale, np.full(len(logpost.extra_names), 0.1)], iterations=BALL_NEWTON)
     except (ModelError, np.linalg.LinAlgError):
         return initial_ball(logpost, lm_coords, lm_se, nwalkers, seed)
     p0, _ = draw_inside(approx, nwalkers, np.random.default_rng([seed, 2]), logpost.batch)
