@@ -675,9 +675,11 @@ class LogPosterior:
         off_mean, off_sd = np.full((W, n_off), np.nan), np.full((W, n_off), np.nan)
         if not W:
             return ll, pred, off_mean, off_sd
-        prior = np.array([self.log_prior(t) for t in thetas])
         ps = np.array([self.coords.to_p(t[:k]) for t in thetas])
-        ok = np.isfinite(prior) & np.all(np.isfinite(ps), axis=1) & self.coords.admissible(ps)
+        # the likelihood wherever the class can simulate, inside the priors or not: a fold's draws held
+        # out on a test whose log-posterior has the full fit's priors (compare's fold_elpd; on series A
+        # Bouc-Wen's fold without test 3 has sigma to 3.5e7, past the full fit's 100 sigma_LM = 7.5e6)
+        ok = np.all(np.isfinite(ps), axis=1) & self.coords.admissible(ps)
         v = self.variances(thetas)  # (W, M)
         logc = np.log(2 * np.pi * self.c)  # per entry
         if harmonic:

@@ -333,8 +333,18 @@ class ShootingResidual(Evaluator):
 
     def batch(self, ps) -> np.ndarray:
         """Residuals of many parameter vectors ``ps`` (W, n_params) at once: (W, M K), NaN rows
-        where no steady state was found; all W x M tests in one vectorised pass (a sampler's walkers)."""
+        where no steady state was found; all W x M tests in one vectorised pass (a sampler's walkers).
+        A row that fails from the anchor's first-order start is taken again from rest (a draw far
+        from the anchor, as a fold's posterior held out on its test: series A's, n 7.3 against 4.6)."""
         ps = np.atleast_2d(np.asarray(ps, dtype=float))
+        r = self._batch(ps, self._anchor is not None)
+        again = np.flatnonzero(np.any(~np.isfinite(r), axis=1))
+        if again.size and self._anchor is not None:
+            r[again] = self._batch(ps[again], False)
+        return r
+
+    def _batch(self, ps, anchored: bool) -> np.ndarray:
+        """:meth:`batch` from the anchor's prediction (``anchored``) or from rest."""
         exp = self.exp
         if exp.control == "force" and np.any(ps[:, 5] != 0.0):
             raise ModelError("force control with a viscous term needs mass > 0")
@@ -342,7 +352,7 @@ class ShootingResidual(Evaluator):
         t = self._tiled(W)
         pp = np.ascontiguousarray(np.repeat(ps[:, : kernels.NP].T, M, axis=1))  # column w M + j: walker w, test j
         pp[6] = self.test_force_offsets(ps).ravel()
-        if self._anchor is not None:
+        if anchored:
             z0 = (self._anchor[1][None, :] + (ps[:, :5] - self._anchor[0]) @ self._anchor[2].T).ravel()
         else:
             z0 = np.zeros(W * M)
